@@ -1,0 +1,765 @@
+//! The FMI 2.0 Co-Simulation C ABI, generic over the model. [`export_fmi2!`] instantiates it
+//! for one model type in the FMU's cdylib. Every entry point checks its pointers, catches
+//! panics (none crosses the C boundary) and answers misuse with fmi2Error and a logged reason.
+
+use std::ffi::{c_char, c_int, c_uint, c_void, CStr, CString};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use crate::instance::{Call, Instance, LogSink, Snapshot, State, Status};
+use crate::model::Model;
+use crate::variables::Vr;
+
+pub type Fmi2Status = c_int;
+pub type Fmi2Component = *mut c_void;
+pub type Fmi2FmuState = *mut c_void;
+pub type Fmi2String = *const c_char;
+pub type Fmi2Boolean = c_int;
+
+const OK: Fmi2Status = Status::Ok as c_int;
+const ERROR: Fmi2Status = Status::Error as c_int;
+
+/// `fmi2CallbackLogger`: a printf-style variadic function.
+pub type Fmi2Logger =
+    unsafe extern "C" fn(env: *mut c_void, instance_name: Fmi2String, status: c_int, category: Fmi2String, message: Fmi2String, ...);
+
+/// `fmi2CallbackFunctions`, as passed to fmi2Instantiate.
+#[repr(C)]
+pub struct Fmi2CallbackFunctions {
+    pub logger: Option<Fmi2Logger>,
+    pub allocate_memory: Option<unsafe extern "C" fn(usize, usize) -> *mut c_void>,
+    pub free_memory: Option<unsafe extern "C" fn(*mut c_void)>,
+    pub step_finished: Option<unsafe extern "C" fn(*mut c_void, c_int)>,
+    pub component_environment: *mut c_void,
+}
+
+/// The logger callback and its environment, copied at fmi2Instantiate.
+pub struct CLogger {
+    logger: Option<Fmi2Logger>,
+    env: *mut c_void,
+    instance_name: CString,
+}
+
+fn c_string(s: &str) -> CString {
+    CString::new(s.replace('\0', " ")).unwrap_or_default()
+}
+
+impl LogSink for CLogger {
+    fn log(&self, status: Status, category: &str, message: &str) {
+        if let Some(logger) = self.logger {
+            // The message is a printf format string and '#' starts a variable reference: escape both.
+            let msg = c_string(&message.replace('%', "%%").replace('#', "##"));
+            let cat = c_string(category);
+            unsafe { logger(self.env, self.instance_name.as_ptr(), status as c_int, cat.as_ptr(), msg.as_ptr()) };
+        }
+    }
+}
+
+/// What an `fmi2Component` points to.
+pub struct Component<M: Model> {
+    magic: u64,
+    pub instance: Instance<M, CLogger>,
+    /// Keeps the strings returned by fmi2GetString alive until the next call.
+    strings: Vec<CString>,
+    string_ptrs: Vec<Fmi2String>,
+}
+
+struct StateBox<M> {
+    magic: u64,
+    snapshot: Snapshot<M>,
+}
+
+/// A tag per model type, so that a pointer from another FMU or a freed one is recognised.
+fn magic<M: Model>() -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in M::INFO.model_identifier.bytes() {
+        h = (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+unsafe fn component<'a, M: Model>(c: Fmi2Component) -> Option<&'a mut Component<M>> {
+    if c.is_null() {
+        return None;
+    }
+    let comp = &mut *(c as *mut Component<M>);
+    (comp.magic == magic::<M>()).then_some(comp)
+}
+
+/// Run `f` on the component with panics caught: the common frame of every entry point.
+fn with<M: Model>(c: Fmi2Component, f: impl FnOnce(&mut Component<M>) -> Result<(), Status>) -> Fmi2Status {
+    let Some(comp) = (unsafe { component::<M>(c) }) else {
+        return ERROR;
+    };
+    let comp_ptr: *mut Component<M> = comp;
+    match catch_unwind(AssertUnwindSafe(|| f(unsafe { &mut *comp_ptr }))) {
+        Ok(Ok(())) => OK,
+        Ok(Err(status)) => status as c_int,
+        Err(panic) => {
+            let comp = unsafe { &mut *comp_ptr };
+            let what = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_default();
+            comp.instance.poison();
+            let _ = catch_unwind(AssertUnwindSafe(|| comp.instance.fail(Status::Error, format!("internal error (panic): {what}"))));
+            ERROR
+        }
+    }
+}
+
+/// Borrow a C array of `n` items; `None` (with an error logged) if the pointer is null.
+unsafe fn slice<'a, T, M: Model>(comp: &Component<M>, call: &str, what: &str, p: *const T, n: usize) -> Result<&'a [T], Status> {
+    if n == 0 {
+        return Ok(&[]);
+    }
+    if p.is_null() {
+        return Err(comp.instance.fail(Status::Error, format!("{call}: {what} is a null pointer (n = {n})")));
+    }
+    Ok(std::slice::from_raw_parts(p, n))
+}
+
+unsafe fn slice_mut<'a, T, M: Model>(comp: &Component<M>, call: &str, what: &str, p: *mut T, n: usize) -> Result<&'a mut [T], Status> {
+    if n == 0 {
+        return Ok(&mut []);
+    }
+    if p.is_null() {
+        return Err(comp.instance.fail(Status::Error, format!("{call}: {what} is a null pointer (n = {n})")));
+    }
+    Ok(std::slice::from_raw_parts_mut(p, n))
+}
+
+unsafe fn str_arg(p: Fmi2String) -> Option<String> {
+    (!p.is_null()).then(|| CStr::from_ptr(p).to_string_lossy().into_owned())
+}
+
+pub fn get_types_platform() -> *const c_char {
+    c"default".as_ptr()
+}
+
+pub fn get_version() -> *const c_char {
+    c"2.0".as_ptr()
+}
+
+/// fmi2Instantiate.
+///
+/// # Safety
+/// Pointer arguments must be null or valid C strings / a valid callback struct.
+pub unsafe fn instantiate<M: Model>(
+    instance_name: Fmi2String,
+    fmu_type: c_int,
+    guid: Fmi2String,
+    _resource_location: Fmi2String,
+    functions: *const Fmi2CallbackFunctions,
+    _visible: Fmi2Boolean,
+    logging_on: Fmi2Boolean,
+) -> Fmi2Component {
+    let result = catch_unwind(AssertUnwindSafe(|| {
+        let (logger, env) = if functions.is_null() {
+            (None, std::ptr::null_mut())
+        } else {
+            ((*functions).logger, (*functions).component_environment)
+        };
+        let name = str_arg(instance_name);
+        let sink = CLogger { logger, env, instance_name: c_string(name.as_deref().unwrap_or("?")) };
+        let id = M::INFO.model_identifier;
+        let fail = |sink: CLogger, msg: String| {
+            sink.log(Status::Error, "logStatusError", &format!("[{id}] {msg}"));
+            std::ptr::null_mut()
+        };
+        if functions.is_null() {
+            return std::ptr::null_mut();
+        }
+        let Some(name) = name else {
+            return fail(sink, "fmi2Instantiate: instanceName is a null pointer".into());
+        };
+        if fmu_type != 1 {
+            return fail(sink, format!("fmi2Instantiate: fmuType {fmu_type} requested, this FMU supports only fmi2CoSimulation (1)"));
+        }
+        let Some(guid) = str_arg(guid) else {
+            return fail(sink, "fmi2Instantiate: fmuGUID is a null pointer".into());
+        };
+        match Instance::<M, CLogger>::new(&name, &guid, sink, logging_on != 0) {
+            Ok(instance) => Box::into_raw(Box::new(Component::<M> {
+                magic: magic::<M>(),
+                instance,
+                strings: Vec::new(),
+                string_ptrs: Vec::new(),
+            })) as Fmi2Component,
+            Err((sink, msg)) => fail(sink, msg),
+        }
+    }));
+    result.unwrap_or(std::ptr::null_mut())
+}
+
+/// # Safety
+/// `c` must be null or a component of this model that has not been freed.
+pub unsafe fn free_instance<M: Model>(c: Fmi2Component) {
+    if component::<M>(c).is_some() {
+        let _ = catch_unwind(AssertUnwindSafe(|| {
+            let mut comp = Box::from_raw(c as *mut Component<M>);
+            comp.magic = 0;
+            drop(comp);
+        }));
+    }
+}
+
+/// # Safety
+/// As for every entry point: `c` is null or a live component; arrays hold `n` items.
+pub unsafe fn set_debug_logging<M: Model>(c: Fmi2Component, on: Fmi2Boolean, n: usize, categories: *const Fmi2String) -> Fmi2Status {
+    with::<M>(c, |comp| {
+        let cats = slice(comp, "fmi2SetDebugLogging", "categories", categories, n)?;
+        let mut names = Vec::with_capacity(n);
+        for &p in cats {
+            match str_arg(p) {
+                Some(s) => names.push(s),
+                None => return Err(comp.instance.fail(Status::Error, "fmi2SetDebugLogging: a category is a null pointer")),
+            }
+        }
+        let refs: Vec<&str> = names.iter().map(String::as_str).collect();
+        comp.instance.set_debug_logging(on != 0, &refs)
+    })
+}
+
+/// # Safety
+/// See [`set_debug_logging`].
+pub unsafe fn setup_experiment<M: Model>(
+    c: Fmi2Component,
+    tolerance_defined: Fmi2Boolean,
+    tolerance: f64,
+    start_time: f64,
+    stop_time_defined: Fmi2Boolean,
+    stop_time: f64,
+) -> Fmi2Status {
+    with::<M>(c, |comp| {
+        comp.instance.setup_experiment(
+            (tolerance_defined != 0).then_some(tolerance),
+            start_time,
+            (stop_time_defined != 0).then_some(stop_time),
+        )
+    })
+}
+
+/// # Safety
+/// See [`set_debug_logging`].
+pub unsafe fn enter_initialization_mode<M: Model>(c: Fmi2Component) -> Fmi2Status {
+    with::<M>(c, |comp| comp.instance.enter_initialization_mode())
+}
+
+/// # Safety
+/// See [`set_debug_logging`].
+pub unsafe fn exit_initialization_mode<M: Model>(c: Fmi2Component) -> Fmi2Status {
+    with::<M>(c, |comp| comp.instance.exit_initialization_mode())
+}
+
+/// # Safety
+/// See [`set_debug_logging`].
+pub unsafe fn terminate<M: Model>(c: Fmi2Component) -> Fmi2Status {
+    with::<M>(c, |comp| comp.instance.terminate())
+}
+
+/// # Safety
+/// See [`set_debug_logging`].
+pub unsafe fn reset<M: Model>(c: Fmi2Component) -> Fmi2Status {
+    with::<M>(c, |comp| comp.instance.reset())
+}
+
+macro_rules! get_set {
+    ($get:ident, $set:ident, $cty:ty, $getname:literal, $setname:literal, $iget:ident, $iset:ident, $to:expr, $from:expr, $rty:ty) => {
+        /// # Safety
+        /// See [`set_debug_logging`].
+        pub unsafe fn $get<M: Model>(c: Fmi2Component, vr: *const c_uint, n: usize, value: *mut $cty) -> Fmi2Status {
+            with::<M>(c, |comp| {
+                let vrs = slice(comp, $getname, "vr", vr, n)?;
+                let out = slice_mut(comp, $getname, "value", value, n)?;
+                let mut tmp: [$rty; 16] = [Default::default(); 16];
+                // Small requests need no allocation (the hot path of a master).
+                if n <= tmp.len() {
+                    comp.instance.$iget(vrs, &mut tmp[..n])?;
+                    for (o, t) in out.iter_mut().zip(&tmp[..n]) {
+                        *o = $to(*t);
+                    }
+                } else {
+                    let mut buf = vec![<$rty>::default(); n];
+                    comp.instance.$iget(vrs, &mut buf)?;
+                    for (o, t) in out.iter_mut().zip(&buf) {
+                        *o = $to(*t);
+                    }
+                }
+                Ok(())
+            })
+        }
+
+        /// # Safety
+        /// See [`set_debug_logging`].
+        pub unsafe fn $set<M: Model>(c: Fmi2Component, vr: *const c_uint, n: usize, value: *const $cty) -> Fmi2Status {
+            with::<M>(c, |comp| {
+                let vrs = slice(comp, $setname, "vr", vr, n)?;
+                let vals = slice(comp, $setname, "value", value, n)?;
+                let mut tmp: [$rty; 16] = [Default::default(); 16];
+                if n <= tmp.len() {
+                    for (t, v) in tmp.iter_mut().zip(vals) {
+                        *t = $from(*v);
+                    }
+                    comp.instance.$iset(vrs, &tmp[..n])
+                } else {
+                    let buf: Vec<$rty> = vals.iter().map(|v| $from(*v)).collect();
+                    comp.instance.$iset(vrs, &buf)
+                }
+            })
+        }
+    };
+}
+
+get_set!(get_real, set_real, f64, "fmi2GetReal", "fmi2SetReal", get_real, set_real, |x| x, |x| x, f64);
+get_set!(get_integer, set_integer, c_int, "fmi2GetInteger", "fmi2SetInteger", get_integer, set_integer, |x| x, |x| x, i32);
+get_set!(
+    get_boolean,
+    set_boolean,
+    Fmi2Boolean,
+    "fmi2GetBoolean",
+    "fmi2SetBoolean",
+    get_boolean,
+    set_boolean,
+    |x: bool| x as c_int,
+    |x: c_int| x != 0,
+    bool
+);
+
+/// # Safety
+/// See [`set_debug_logging`]. The returned strings stay valid until the next call on `c`.
+pub unsafe fn get_string<M: Model>(c: Fmi2Component, vr: *const c_uint, n: usize, value: *mut Fmi2String) -> Fmi2Status {
+    with::<M>(c, |comp| {
+        let vrs = slice(comp, "fmi2GetString", "vr", vr, n)?;
+        let out = slice_mut(comp, "fmi2GetString", "value", value, n)?;
+        let strings = comp.instance.get_string(vrs)?;
+        comp.strings = strings.iter().map(|s| c_string(s)).collect();
+        comp.string_ptrs = comp.strings.iter().map(|s| s.as_ptr()).collect();
+        out.copy_from_slice(&comp.string_ptrs);
+        Ok(())
+    })
+}
+
+/// # Safety
+/// See [`set_debug_logging`].
+pub unsafe fn set_string<M: Model>(c: Fmi2Component, vr: *const c_uint, n: usize, value: *const Fmi2String) -> Fmi2Status {
+    with::<M>(c, |comp| {
+        let vrs = slice(comp, "fmi2SetString", "vr", vr, n)?;
+        let vals = slice(comp, "fmi2SetString", "value", value, n)?;
+        let mut owned = Vec::with_capacity(n);
+        for &p in vals {
+            match str_arg(p) {
+                Some(s) => owned.push(s),
+                None => return Err(comp.instance.fail(Status::Error, "fmi2SetString: a value is a null pointer")),
+            }
+        }
+        comp.instance.set_string(vrs, &owned)
+    })
+}
+
+unsafe fn state_box<'a, M: Model>(comp: &Component<M>, call: &str, s: Fmi2FmuState) -> Result<&'a mut StateBox<M>, Status> {
+    if s.is_null() {
+        return Err(comp.instance.fail(Status::Error, format!("{call}: FMUstate is a null pointer")));
+    }
+    let b = &mut *(s as *mut StateBox<M>);
+    if b.magic != magic::<M>() {
+        return Err(comp.instance.fail(Status::Error, format!("{call}: FMUstate was not created by this FMU (or was freed)")));
+    }
+    Ok(b)
+}
+
+/// # Safety
+/// `state` points to null or to an FMU state of this model.
+pub unsafe fn get_fmu_state<M: Model>(c: Fmi2Component, state: *mut Fmi2FmuState) -> Fmi2Status {
+    with::<M>(c, |comp| {
+        if state.is_null() {
+            return Err(comp.instance.fail(Status::Error, "fmi2GetFMUstate: FMUstate is a null pointer"));
+        }
+        let snapshot = comp.instance.snapshot()?;
+        if (*state).is_null() {
+            *state = Box::into_raw(Box::new(StateBox { magic: magic::<M>(), snapshot })) as Fmi2FmuState;
+        } else {
+            state_box(comp, "fmi2GetFMUstate", *state)?.snapshot = snapshot;
+        }
+        Ok(())
+    })
+}
+
+/// # Safety
+/// `state` is an FMU state of this model.
+pub unsafe fn set_fmu_state<M: Model>(c: Fmi2Component, state: Fmi2FmuState) -> Fmi2Status {
+    with::<M>(c, |comp| {
+        let b = state_box(comp, "fmi2SetFMUstate", state)?;
+        comp.instance.restore(&b.snapshot)
+    })
+}
+
+/// # Safety
+/// `state` points to null or to an FMU state of this model.
+pub unsafe fn free_fmu_state<M: Model>(c: Fmi2Component, state: *mut Fmi2FmuState) -> Fmi2Status {
+    with::<M>(c, |comp| {
+        comp.instance.check(Call::FmuState)?;
+        if state.is_null() || (*state).is_null() {
+            return Ok(());
+        }
+        state_box(comp, "fmi2FreeFMUstate", *state)?;
+        let mut b = Box::from_raw(*state as *mut StateBox<M>);
+        b.magic = 0;
+        drop(b);
+        *state = std::ptr::null_mut();
+        Ok(())
+    })
+}
+
+/// # Safety
+/// See [`set_fmu_state`]; `size` is writable.
+pub unsafe fn serialized_fmu_state_size<M: Model>(c: Fmi2Component, state: Fmi2FmuState, size: *mut usize) -> Fmi2Status {
+    with::<M>(c, |comp| {
+        comp.instance.check(Call::FmuState)?;
+        let b = state_box(comp, "fmi2SerializedFMUstateSize", state)?;
+        if size.is_null() {
+            return Err(comp.instance.fail(Status::Error, "fmi2SerializedFMUstateSize: size is a null pointer"));
+        }
+        *size = comp.instance.serialize_snapshot(&b.snapshot)?.len();
+        Ok(())
+    })
+}
+
+/// # Safety
+/// See [`set_fmu_state`]; `bytes` holds `size` writable bytes.
+pub unsafe fn serialize_fmu_state<M: Model>(c: Fmi2Component, state: Fmi2FmuState, bytes: *mut c_char, size: usize) -> Fmi2Status {
+    with::<M>(c, |comp| {
+        comp.instance.check(Call::FmuState)?;
+        let b = state_box(comp, "fmi2SerializeFMUstate", state)?;
+        let data = comp.instance.serialize_snapshot(&b.snapshot)?;
+        if data.len() > size {
+            return Err(comp.instance.fail(
+                Status::Error,
+                format!("fmi2SerializeFMUstate: buffer of {size} bytes is smaller than the {} bytes needed", data.len()),
+            ));
+        }
+        let out = slice_mut(comp, "fmi2SerializeFMUstate", "serializedState", bytes as *mut u8, data.len())?;
+        out.copy_from_slice(&data);
+        Ok(())
+    })
+}
+
+/// # Safety
+/// `bytes` holds `size` readable bytes; `state` is writable.
+pub unsafe fn deserialize_fmu_state<M: Model>(c: Fmi2Component, bytes: *const c_char, size: usize, state: *mut Fmi2FmuState) -> Fmi2Status {
+    with::<M>(c, |comp| {
+        if state.is_null() {
+            return Err(comp.instance.fail(Status::Error, "fmi2DeSerializeFMUstate: FMUstate is a null pointer"));
+        }
+        let data = slice(comp, "fmi2DeSerializeFMUstate", "serializedState", bytes as *const u8, size)?;
+        let snapshot = comp.instance.deserialize_snapshot(data)?;
+        if (*state).is_null() {
+            *state = Box::into_raw(Box::new(StateBox { magic: magic::<M>(), snapshot })) as Fmi2FmuState;
+        } else {
+            state_box(comp, "fmi2DeSerializeFMUstate", *state)?.snapshot = snapshot;
+        }
+        Ok(())
+    })
+}
+
+/// # Safety
+/// See [`set_debug_logging`].
+pub unsafe fn get_directional_derivative<M: Model>(c: Fmi2Component) -> Fmi2Status {
+    with::<M>(c, |comp| {
+        Err(comp.instance.unsupported(Call::GetDirectionalDerivative, "not provided (providesDirectionalDerivative=\"false\")"))
+    })
+}
+
+/// # Safety
+/// See [`set_debug_logging`].
+pub unsafe fn set_real_input_derivatives<M: Model>(
+    c: Fmi2Component,
+    vr: *const c_uint,
+    n: usize,
+    order: *const c_int,
+    value: *const f64,
+) -> Fmi2Status {
+    const CALL: &str = "fmi2SetRealInputDerivatives";
+    with::<M>(c, |comp| {
+        let vrs: &[Vr] = slice(comp, CALL, "vr", vr, n)?;
+        let orders = slice(comp, CALL, "order", order, n)?;
+        let vals = slice(comp, CALL, "value", value, n)?;
+        comp.instance.set_real_input_derivatives(vrs, orders, vals)
+    })
+}
+
+/// # Safety
+/// See [`set_debug_logging`].
+pub unsafe fn get_real_output_derivatives<M: Model>(
+    c: Fmi2Component,
+    vr: *const c_uint,
+    n: usize,
+    order: *const c_int,
+    value: *mut f64,
+) -> Fmi2Status {
+    const CALL: &str = "fmi2GetRealOutputDerivatives";
+    with::<M>(c, |comp| {
+        let vrs: &[Vr] = slice(comp, CALL, "vr", vr, n)?;
+        let orders = slice(comp, CALL, "order", order, n)?;
+        let out = slice_mut(comp, CALL, "value", value, n)?;
+        comp.instance.get_real_output_derivatives(vrs, orders, out)
+    })
+}
+
+/// # Safety
+/// See [`set_debug_logging`].
+pub unsafe fn do_step<M: Model>(c: Fmi2Component, tc: f64, h: f64, _no_set_prior: Fmi2Boolean) -> Fmi2Status {
+    with::<M>(c, |comp| comp.instance.do_step(tc, h))
+}
+
+/// # Safety
+/// See [`set_debug_logging`].
+pub unsafe fn cancel_step<M: Model>(c: Fmi2Component) -> Fmi2Status {
+    with::<M>(c, |comp| Err(comp.instance.unsupported(Call::CancelStep, "fmi2DoStep is synchronous")))
+}
+
+/// The fmi2StatusKind values.
+const DO_STEP_STATUS: c_int = 0;
+const PENDING_STATUS: c_int = 1;
+const LAST_SUCCESSFUL_TIME: c_int = 2;
+const TERMINATED: c_int = 3;
+
+fn status_kind_name(kind: c_int) -> String {
+    match kind {
+        DO_STEP_STATUS => "fmi2DoStepStatus".into(),
+        PENDING_STATUS => "fmi2PendingStatus".into(),
+        LAST_SUCCESSFUL_TIME => "fmi2LastSuccessfulTime".into(),
+        TERMINATED => "fmi2Terminated".into(),
+        k => format!("status kind {k}"),
+    }
+}
+
+unsafe fn status_query<M: Model, T>(
+    c: Fmi2Component,
+    call: &'static str,
+    kind: c_int,
+    value: *mut T,
+    answer: impl FnOnce(&Instance<M, CLogger>, c_int) -> Option<T>,
+) -> Fmi2Status {
+    with::<M>(c, |comp| {
+        comp.instance.check(Call::GetStatus)?;
+        if value.is_null() {
+            return Err(comp.instance.fail(Status::Error, format!("{call}: value is a null pointer")));
+        }
+        match answer(&comp.instance, kind) {
+            Some(v) => {
+                *value = v;
+                Ok(())
+            }
+            None => Err(comp.instance.fail(
+                Status::Error,
+                format!("{call}: {} is not available here (fmi2DoStep never returns fmi2Pending)", status_kind_name(kind)),
+            )),
+        }
+    })
+}
+
+/// # Safety
+/// `value` is writable.
+pub unsafe fn get_status<M: Model>(c: Fmi2Component, kind: c_int, value: *mut c_int) -> Fmi2Status {
+    status_query::<M, c_int>(c, "fmi2GetStatus", kind, value, |_, _| None)
+}
+
+/// # Safety
+/// `value` is writable.
+pub unsafe fn get_real_status<M: Model>(c: Fmi2Component, kind: c_int, value: *mut f64) -> Fmi2Status {
+    status_query::<M, f64>(c, "fmi2GetRealStatus", kind, value, |i, k| (k == LAST_SUCCESSFUL_TIME).then(|| i.time()))
+}
+
+/// # Safety
+/// `value` is writable.
+pub unsafe fn get_integer_status<M: Model>(c: Fmi2Component, kind: c_int, value: *mut c_int) -> Fmi2Status {
+    status_query::<M, c_int>(c, "fmi2GetIntegerStatus", kind, value, |_, _| None)
+}
+
+/// # Safety
+/// `value` is writable.
+pub unsafe fn get_boolean_status<M: Model>(c: Fmi2Component, kind: c_int, value: *mut Fmi2Boolean) -> Fmi2Status {
+    status_query::<M, c_int>(c, "fmi2GetBooleanStatus", kind, value, |i, k| (k == TERMINATED).then(|| i.terminated() as c_int))
+}
+
+/// # Safety
+/// `value` is writable.
+pub unsafe fn get_string_status<M: Model>(c: Fmi2Component, kind: c_int, value: *mut Fmi2String) -> Fmi2Status {
+    status_query::<M, Fmi2String>(c, "fmi2GetStringStatus", kind, value, |_, _| None)
+}
+
+impl<M: Model, L: LogSink> Instance<M, L> {
+    /// After a panic the instance is in an unknown condition: only reset or free make sense.
+    pub fn poison(&mut self) {
+        self.force_state(State::Error);
+    }
+}
+
+/// Export the 34 FMI 2.0 Co-Simulation functions for one model type. Use once, in the
+/// FMU's cdylib crate: `fmi2_slave::export_fmi2!(my_crate::MyModel);`
+#[macro_export]
+macro_rules! export_fmi2 {
+    ($model:ty) => {
+        mod fmi2_exports {
+            #![allow(non_snake_case, clippy::missing_safety_doc)]
+            use super::*;
+            use std::ffi::{c_char, c_int, c_uint};
+            use $crate::ffi::{self, Fmi2Boolean, Fmi2CallbackFunctions, Fmi2Component, Fmi2FmuState, Fmi2Status, Fmi2String};
+            type M = $model;
+
+            #[no_mangle]
+            pub extern "C" fn fmi2GetTypesPlatform() -> *const c_char {
+                ffi::get_types_platform()
+            }
+            #[no_mangle]
+            pub extern "C" fn fmi2GetVersion() -> *const c_char {
+                ffi::get_version()
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2SetDebugLogging(c: Fmi2Component, on: Fmi2Boolean, n: usize, cats: *const Fmi2String) -> Fmi2Status {
+                ffi::set_debug_logging::<M>(c, on, n, cats)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2Instantiate(
+                name: Fmi2String,
+                ty: c_int,
+                guid: Fmi2String,
+                resources: Fmi2String,
+                functions: *const Fmi2CallbackFunctions,
+                visible: Fmi2Boolean,
+                logging_on: Fmi2Boolean,
+            ) -> Fmi2Component {
+                ffi::instantiate::<M>(name, ty, guid, resources, functions, visible, logging_on)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2FreeInstance(c: Fmi2Component) {
+                ffi::free_instance::<M>(c)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2SetupExperiment(c: Fmi2Component, tol_def: Fmi2Boolean, tol: f64, start: f64, stop_def: Fmi2Boolean, stop: f64) -> Fmi2Status {
+                ffi::setup_experiment::<M>(c, tol_def, tol, start, stop_def, stop)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2EnterInitializationMode(c: Fmi2Component) -> Fmi2Status {
+                ffi::enter_initialization_mode::<M>(c)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2ExitInitializationMode(c: Fmi2Component) -> Fmi2Status {
+                ffi::exit_initialization_mode::<M>(c)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2Terminate(c: Fmi2Component) -> Fmi2Status {
+                ffi::terminate::<M>(c)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2Reset(c: Fmi2Component) -> Fmi2Status {
+                ffi::reset::<M>(c)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2GetReal(c: Fmi2Component, vr: *const c_uint, n: usize, v: *mut f64) -> Fmi2Status {
+                ffi::get_real::<M>(c, vr, n, v)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2GetInteger(c: Fmi2Component, vr: *const c_uint, n: usize, v: *mut c_int) -> Fmi2Status {
+                ffi::get_integer::<M>(c, vr, n, v)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2GetBoolean(c: Fmi2Component, vr: *const c_uint, n: usize, v: *mut Fmi2Boolean) -> Fmi2Status {
+                ffi::get_boolean::<M>(c, vr, n, v)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2GetString(c: Fmi2Component, vr: *const c_uint, n: usize, v: *mut Fmi2String) -> Fmi2Status {
+                ffi::get_string::<M>(c, vr, n, v)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2SetReal(c: Fmi2Component, vr: *const c_uint, n: usize, v: *const f64) -> Fmi2Status {
+                ffi::set_real::<M>(c, vr, n, v)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2SetInteger(c: Fmi2Component, vr: *const c_uint, n: usize, v: *const c_int) -> Fmi2Status {
+                ffi::set_integer::<M>(c, vr, n, v)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2SetBoolean(c: Fmi2Component, vr: *const c_uint, n: usize, v: *const Fmi2Boolean) -> Fmi2Status {
+                ffi::set_boolean::<M>(c, vr, n, v)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2SetString(c: Fmi2Component, vr: *const c_uint, n: usize, v: *const Fmi2String) -> Fmi2Status {
+                ffi::set_string::<M>(c, vr, n, v)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2GetFMUstate(c: Fmi2Component, s: *mut Fmi2FmuState) -> Fmi2Status {
+                ffi::get_fmu_state::<M>(c, s)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2SetFMUstate(c: Fmi2Component, s: Fmi2FmuState) -> Fmi2Status {
+                ffi::set_fmu_state::<M>(c, s)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2FreeFMUstate(c: Fmi2Component, s: *mut Fmi2FmuState) -> Fmi2Status {
+                ffi::free_fmu_state::<M>(c, s)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2SerializedFMUstateSize(c: Fmi2Component, s: Fmi2FmuState, size: *mut usize) -> Fmi2Status {
+                ffi::serialized_fmu_state_size::<M>(c, s, size)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2SerializeFMUstate(c: Fmi2Component, s: Fmi2FmuState, bytes: *mut c_char, size: usize) -> Fmi2Status {
+                ffi::serialize_fmu_state::<M>(c, s, bytes, size)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2DeSerializeFMUstate(c: Fmi2Component, bytes: *const c_char, size: usize, s: *mut Fmi2FmuState) -> Fmi2Status {
+                ffi::deserialize_fmu_state::<M>(c, bytes, size, s)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
+                c: Fmi2Component,
+                _unknown: *const c_uint,
+                _n_unknown: usize,
+                _known: *const c_uint,
+                _n_known: usize,
+                _dv_known: *const f64,
+                _dv_unknown: *mut f64,
+            ) -> Fmi2Status {
+                ffi::get_directional_derivative::<M>(c)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2SetRealInputDerivatives(c: Fmi2Component, vr: *const c_uint, n: usize, order: *const c_int, v: *const f64) -> Fmi2Status {
+                ffi::set_real_input_derivatives::<M>(c, vr, n, order, v)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(c: Fmi2Component, vr: *const c_uint, n: usize, order: *const c_int, v: *mut f64) -> Fmi2Status {
+                ffi::get_real_output_derivatives::<M>(c, vr, n, order, v)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2DoStep(c: Fmi2Component, tc: f64, h: f64, no_prior: Fmi2Boolean) -> Fmi2Status {
+                ffi::do_step::<M>(c, tc, h, no_prior)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2CancelStep(c: Fmi2Component) -> Fmi2Status {
+                ffi::cancel_step::<M>(c)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2GetStatus(c: Fmi2Component, kind: c_int, v: *mut c_int) -> Fmi2Status {
+                ffi::get_status::<M>(c, kind, v)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2GetRealStatus(c: Fmi2Component, kind: c_int, v: *mut f64) -> Fmi2Status {
+                ffi::get_real_status::<M>(c, kind, v)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2GetIntegerStatus(c: Fmi2Component, kind: c_int, v: *mut c_int) -> Fmi2Status {
+                ffi::get_integer_status::<M>(c, kind, v)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2GetBooleanStatus(c: Fmi2Component, kind: c_int, v: *mut Fmi2Boolean) -> Fmi2Status {
+                ffi::get_boolean_status::<M>(c, kind, v)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi2GetStringStatus(c: Fmi2Component, kind: c_int, v: *mut Fmi2String) -> Fmi2Status {
+                ffi::get_string_status::<M>(c, kind, v)
+            }
+        }
+    };
+}

@@ -1,0 +1,722 @@
+//! One FMU instance: the FMI 2.0 Co-Simulation state machine, the value store and the model,
+//! in safe Rust. The C ABI in [`crate::ffi`] only converts arguments and calls these methods.
+
+use serde::{Deserialize, Serialize};
+
+use crate::model::{EventLog, InputPolynomial, Model, StepError, Values};
+use crate::variables::{Causality, VarType, Vr};
+
+/// fmi2Status.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+#[repr(i32)]
+pub enum Status {
+    Ok = 0,
+    Warning = 1,
+    Discard = 2,
+    Error = 3,
+    Fatal = 4,
+    Pending = 5,
+}
+
+/// The states of the FMI 2.0 Co-Simulation state machine (FMI 2.0.5 §4.2.4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum State {
+    Instantiated,
+    InitializationMode,
+    StepComplete,
+    StepInProgress,
+    StepFailed,
+    StepCanceled,
+    Terminated,
+    Error,
+    Fatal,
+}
+
+impl State {
+    const fn bit(self) -> u16 {
+        1 << (self as u16)
+    }
+}
+
+/// The FMI functions whose legality depends on the state.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Call {
+    SetDebugLogging,
+    FreeInstance,
+    SetupExperiment,
+    EnterInitializationMode,
+    ExitInitializationMode,
+    Terminate,
+    Reset,
+    Get,
+    Set,
+    FmuState,
+    GetDirectionalDerivative,
+    SetRealInputDerivatives,
+    GetRealOutputDerivatives,
+    DoStep,
+    CancelStep,
+    GetStatus,
+}
+
+use State::*;
+
+const fn mask(states: &[State]) -> u16 {
+    let mut m = 0;
+    let mut i = 0;
+    while i < states.len() {
+        m |= states[i].bit();
+        i += 1;
+    }
+    m
+}
+
+const ALL_BUT_FATAL_AND_PROGRESS: u16 =
+    mask(&[Instantiated, InitializationMode, StepComplete, StepFailed, StepCanceled, Terminated, Error]);
+
+impl Call {
+    pub fn name(self) -> &'static str {
+        match self {
+            Call::SetDebugLogging => "fmi2SetDebugLogging",
+            Call::FreeInstance => "fmi2FreeInstance",
+            Call::SetupExperiment => "fmi2SetupExperiment",
+            Call::EnterInitializationMode => "fmi2EnterInitializationMode",
+            Call::ExitInitializationMode => "fmi2ExitInitializationMode",
+            Call::Terminate => "fmi2Terminate",
+            Call::Reset => "fmi2Reset",
+            Call::Get => "fmi2GetXXX",
+            Call::Set => "fmi2SetXXX",
+            Call::FmuState => "fmi2Get/Set/Free/SerializeFMUstate",
+            Call::GetDirectionalDerivative => "fmi2GetDirectionalDerivative",
+            Call::SetRealInputDerivatives => "fmi2SetRealInputDerivatives",
+            Call::GetRealOutputDerivatives => "fmi2GetRealOutputDerivatives",
+            Call::DoStep => "fmi2DoStep",
+            Call::CancelStep => "fmi2CancelStep",
+            Call::GetStatus => "fmi2GetXXXStatus",
+        }
+    }
+
+    /// The states in which the call is allowed (the state table of FMI 2.0.5 §4.2.4).
+    pub fn allowed(self) -> u16 {
+        match self {
+            Call::SetDebugLogging => ALL_BUT_FATAL_AND_PROGRESS | StepInProgress.bit(),
+            Call::FreeInstance | Call::Reset | Call::FmuState => ALL_BUT_FATAL_AND_PROGRESS,
+            Call::SetupExperiment | Call::EnterInitializationMode => Instantiated.bit(),
+            Call::ExitInitializationMode => InitializationMode.bit(),
+            Call::Terminate => mask(&[StepComplete, StepFailed, StepCanceled]),
+            Call::Get | Call::GetDirectionalDerivative => {
+                mask(&[InitializationMode, StepComplete, StepFailed, StepCanceled, Terminated, Error])
+            }
+            Call::Set | Call::SetRealInputDerivatives => mask(&[Instantiated, InitializationMode, StepComplete]),
+            Call::GetRealOutputDerivatives => mask(&[StepComplete, StepFailed, StepCanceled, Terminated, Error]),
+            Call::DoStep => StepComplete.bit(),
+            Call::CancelStep => StepInProgress.bit(),
+            Call::GetStatus => mask(&[StepComplete, StepInProgress, StepFailed, StepCanceled, Terminated]),
+        }
+    }
+}
+
+/// Messages go to a sink: the C logger callback in an FMU, a vector in tests.
+pub trait LogSink {
+    fn log(&self, status: Status, category: &str, message: &str);
+}
+
+/// Log categories declared by every FMU of this layer.
+pub const STANDARD_LOG_CATEGORIES: &[(&str, &str)] = &[
+    ("logEvents", "Cycle resets and other events, with their time"),
+    ("logStatusWarning", "Calls that returned fmi2Warning"),
+    ("logStatusDiscard", "Calls that returned fmi2Discard: the physics left its valid domain"),
+    ("logStatusError", "Calls that returned fmi2Error: illegal calls and bad arguments, with the reason"),
+    ("logStatusFatal", "Calls that returned fmi2Fatal"),
+    ("logAll", "Every message"),
+];
+
+/// Everything that an FMU state captures (fmi2GetFMUstate / fmi2SerializeFMUstate).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Snapshot<M> {
+    pub state: State,
+    pub time: f64,
+    pub start_time: f64,
+    pub stop_time: Option<f64>,
+    pub terminated: bool,
+    pub values: Values,
+    pub inputs: Vec<InputPolynomial>,
+    pub model: M,
+}
+
+/// The envelope of a serialized FMU state: plain JSON with a format tag and version.
+#[derive(Serialize, Deserialize)]
+struct SerializedState<M> {
+    format: String,
+    version: u32,
+    model_identifier: String,
+    guid: String,
+    snapshot: Snapshot<M>,
+}
+
+pub const STATE_FORMAT: &str = "fmi2-slave FMU state";
+pub const STATE_VERSION: u32 = 1;
+
+/// Tolerance for "the communication point continues the last step" (relative to time).
+const TIME_TOLERANCE: f64 = 1e-9;
+
+pub struct Instance<M: Model, L: LogSink> {
+    pub instance_name: String,
+    pub guid: String,
+    sink: L,
+    logging_on: bool,
+    /// Enabled categories, by position in [`Instance::categories`].
+    enabled: Vec<bool>,
+    categories: Vec<&'static str>,
+    dirty: bool,
+    set_since_step: bool,
+    snapshot: Snapshot<M>,
+}
+
+struct Events<'a, L: LogSink> {
+    sink: &'a L,
+    enabled: bool,
+}
+
+impl<L: LogSink> EventLog for Events<'_, L> {
+    fn events_enabled(&self) -> bool {
+        self.enabled
+    }
+    fn event(&self, message: &str) {
+        if self.enabled {
+            self.sink.log(Status::Ok, "logEvents", message);
+        }
+    }
+}
+
+pub type Result<T> = std::result::Result<T, Status>;
+
+impl<M: Model, L: LogSink> Instance<M, L> {
+    /// fmi2Instantiate, after the C layer has checked the type and the pointers.
+    pub fn new(instance_name: &str, guid: &str, sink: L, logging_on: bool) -> std::result::Result<Self, (L, String)> {
+        let expected = crate::xml::guid(&M::INFO);
+        if guid != expected {
+            return Err((
+                sink,
+                format!(
+                    "fmi2Instantiate: GUID '{guid}' does not match this FMU's GUID '{expected}' \
+                     (the modelDescription.xml and the binary come from different builds)"
+                ),
+            ));
+        }
+        if let Err(e) = crate::variables::check_table(M::INFO.variables) {
+            return Err((sink, format!("fmi2Instantiate: invalid variable table: {e}")));
+        }
+        let categories: Vec<&'static str> = STANDARD_LOG_CATEGORIES
+            .iter()
+            .chain(M::INFO.extra_log_categories.iter())
+            .map(|(n, _)| *n)
+            .collect();
+        let enabled = vec![logging_on; categories.len()];
+        Ok(Instance {
+            instance_name: instance_name.to_string(),
+            guid: guid.to_string(),
+            sink,
+            logging_on,
+            enabled,
+            categories,
+            dirty: true,
+            set_since_step: false,
+            snapshot: Self::fresh_snapshot(),
+        })
+    }
+
+    fn fresh_snapshot() -> Snapshot<M> {
+        let vars = M::INFO.variables;
+        let values = Values::from_start(vars);
+        let inputs = vars
+            .iter()
+            .map(|v| InputPolynomial { value: values.real[v.vr as usize], ..Default::default() })
+            .collect();
+        Snapshot {
+            state: State::Instantiated,
+            time: 0.0,
+            start_time: 0.0,
+            stop_time: None,
+            terminated: false,
+            model: M::new(&values),
+            values,
+            inputs,
+        }
+    }
+
+    pub fn state(&self) -> State {
+        self.snapshot.state
+    }
+
+    pub fn time(&self) -> f64 {
+        self.snapshot.time
+    }
+
+    pub fn values(&self) -> &Values {
+        &self.snapshot.values
+    }
+
+    pub fn model(&self) -> &M {
+        &self.snapshot.model
+    }
+
+    pub fn sink(&self) -> &L {
+        &self.sink
+    }
+
+    fn category_enabled(&self, category: &str) -> bool {
+        self.logging_on
+            && self.categories.iter().zip(&self.enabled).any(|(c, &e)| e && (*c == category || *c == "logAll"))
+    }
+
+    /// Log an error (always delivered: errors are never silent) and return `status`.
+    pub fn fail(&self, status: Status, message: impl AsRef<str>) -> Status {
+        let category = match status {
+            Status::Warning => "logStatusWarning",
+            Status::Discard => "logStatusDiscard",
+            Status::Fatal => "logStatusFatal",
+            _ => "logStatusError",
+        };
+        self.sink.log(status, category, &format!("[{}] {}", M::INFO.model_identifier, message.as_ref()));
+        status
+    }
+
+    fn event(&self, message: impl FnOnce() -> String) {
+        if self.category_enabled("logEvents") {
+            self.sink.log(Status::Ok, "logEvents", &message());
+        }
+    }
+
+    /// The state-machine check at the top of every call.
+    pub fn check(&self, call: Call) -> Result<()> {
+        if call.allowed() & self.snapshot.state.bit() != 0 {
+            Ok(())
+        } else {
+            Err(self.fail(
+                Status::Error,
+                format!("{} is not allowed in state {:?} (FMI 2.0 Co-Simulation state machine)", call.name(), self.snapshot.state),
+            ))
+        }
+    }
+
+    pub fn set_debug_logging(&mut self, on: bool, categories: &[&str]) -> Result<()> {
+        self.check(Call::SetDebugLogging)?;
+        for c in categories {
+            if !self.categories.contains(c) {
+                return Err(self.fail(
+                    Status::Error,
+                    format!("fmi2SetDebugLogging: unknown log category '{c}' (declared: {})", self.categories.join(", ")),
+                ));
+            }
+        }
+        self.logging_on = on;
+        for (c, e) in self.categories.iter().zip(self.enabled.iter_mut()) {
+            *e = categories.is_empty() || categories.contains(c);
+        }
+        Ok(())
+    }
+
+    pub fn setup_experiment(&mut self, tolerance: Option<f64>, start_time: f64, stop_time: Option<f64>) -> Result<()> {
+        self.check(Call::SetupExperiment)?;
+        if !start_time.is_finite() {
+            return Err(self.fail(Status::Error, format!("fmi2SetupExperiment: startTime {start_time} is not finite")));
+        }
+        if let Some(stop) = stop_time {
+            if !(stop.is_finite() && stop >= start_time) {
+                return Err(self.fail(
+                    Status::Error,
+                    format!("fmi2SetupExperiment: stopTime {stop} is not a finite time at or after startTime {start_time}"),
+                ));
+            }
+        }
+        if let Some(tol) = tolerance {
+            if !(tol.is_finite() && tol > 0.0) {
+                return Err(self.fail(Status::Error, format!("fmi2SetupExperiment: tolerance {tol} is not positive")));
+            }
+        }
+        self.snapshot.start_time = start_time;
+        self.snapshot.time = start_time;
+        self.snapshot.stop_time = stop_time;
+        for p in &mut self.snapshot.inputs {
+            p.t0 = start_time;
+        }
+        Ok(())
+    }
+
+    pub fn enter_initialization_mode(&mut self) -> Result<()> {
+        self.check(Call::EnterInitializationMode)?;
+        self.snapshot.state = InitializationMode;
+        self.dirty = true;
+        Ok(())
+    }
+
+    fn refresh(&mut self) -> Result<()> {
+        if self.dirty && self.snapshot.state == InitializationMode {
+            let s = &mut self.snapshot;
+            if let Err(e) = s.model.initialize(&mut s.values, s.start_time) {
+                return Err(self.fail(Status::Error, format!("initialization: {e}")));
+            }
+            self.dirty = false;
+        }
+        Ok(())
+    }
+
+    pub fn exit_initialization_mode(&mut self) -> Result<()> {
+        self.check(Call::ExitInitializationMode)?;
+        self.dirty = true;
+        if let Err(st) = self.refresh() {
+            self.snapshot.state = Error;
+            return Err(st);
+        }
+        self.snapshot.state = StepComplete;
+        self.set_since_step = false;
+        Ok(())
+    }
+
+    pub fn terminate(&mut self) -> Result<()> {
+        self.check(Call::Terminate)?;
+        self.snapshot.state = Terminated;
+        Ok(())
+    }
+
+    pub fn reset(&mut self) -> Result<()> {
+        self.check(Call::Reset)?;
+        self.snapshot = Self::fresh_snapshot();
+        self.dirty = true;
+        self.set_since_step = false;
+        Ok(())
+    }
+
+    fn lookup(&self, call: &str, vr: Vr, ty: VarType) -> Result<&'static crate::variables::Variable> {
+        match M::INFO.variable(vr) {
+            Some(v) if v.ty == ty => Ok(v),
+            Some(v) => Err(self.fail(
+                Status::Error,
+                format!("{call}: value reference {vr} is '{}', a {} variable, not {}", v.name, v.ty.xml_name(), ty.xml_name()),
+            )),
+            None => Err(self.fail(
+                Status::Error,
+                format!("{call}: unknown value reference {vr} (this FMU has {} variables)", M::INFO.variables.len()),
+            )),
+        }
+    }
+
+    fn check_get(&mut self, call: &str) -> Result<()> {
+        self.check(Call::Get)?;
+        if self.set_since_step && self.snapshot.state == StepComplete {
+            return Err(self.fail(
+                Status::Error,
+                format!("{call} after fmi2SetXXX without fmi2DoStep in between is not allowed (FMI 2.0 §4.2.1)"),
+            ));
+        }
+        self.refresh()
+    }
+
+    fn check_set(&mut self, call: &str, vr: Vr, ty: VarType) -> Result<&'static crate::variables::Variable> {
+        self.check(Call::Set)?;
+        let v = self.lookup(call, vr, ty)?;
+        let ok = match self.snapshot.state {
+            StepComplete => v.settable_in_step_mode(),
+            _ => v.settable_before_init(),
+        };
+        if !ok {
+            return Err(self.fail(
+                Status::Error,
+                format!(
+                    "{call}: variable '{}' ({}, {}) cannot be set in state {:?}",
+                    v.name,
+                    v.causality.xml_name(),
+                    v.variability.xml_name(),
+                    self.snapshot.state
+                ),
+            ));
+        }
+        Ok(v)
+    }
+
+    fn mark_set(&mut self) {
+        self.dirty = true;
+        if self.snapshot.state == StepComplete {
+            self.set_since_step = true;
+        }
+    }
+
+    pub fn get_real(&mut self, vrs: &[Vr], out: &mut [f64]) -> Result<()> {
+        self.check_get("fmi2GetReal")?;
+        for (&vr, o) in vrs.iter().zip(out.iter_mut()) {
+            self.lookup("fmi2GetReal", vr, VarType::Real)?;
+            *o = self.snapshot.values.real[vr as usize];
+        }
+        Ok(())
+    }
+
+    pub fn get_integer(&mut self, vrs: &[Vr], out: &mut [i32]) -> Result<()> {
+        self.check_get("fmi2GetInteger")?;
+        for (&vr, o) in vrs.iter().zip(out.iter_mut()) {
+            self.lookup("fmi2GetInteger", vr, VarType::Integer)?;
+            *o = self.snapshot.values.integer[vr as usize];
+        }
+        Ok(())
+    }
+
+    pub fn get_boolean(&mut self, vrs: &[Vr], out: &mut [bool]) -> Result<()> {
+        self.check_get("fmi2GetBoolean")?;
+        for (&vr, o) in vrs.iter().zip(out.iter_mut()) {
+            self.lookup("fmi2GetBoolean", vr, VarType::Boolean)?;
+            *o = self.snapshot.values.boolean[vr as usize];
+        }
+        Ok(())
+    }
+
+    /// String values by value reference (the C layer keeps the returned strings alive).
+    pub fn get_string(&mut self, vrs: &[Vr]) -> Result<Vec<String>> {
+        self.check_get("fmi2GetString")?;
+        let mut out = Vec::with_capacity(vrs.len());
+        for &vr in vrs {
+            self.lookup("fmi2GetString", vr, VarType::String)?;
+            out.push(self.snapshot.values.string[vr as usize].clone());
+        }
+        Ok(out)
+    }
+
+    pub fn set_real(&mut self, vrs: &[Vr], vals: &[f64]) -> Result<()> {
+        // Validate everything first so that a rejected call changes nothing.
+        for (&vr, &x) in vrs.iter().zip(vals) {
+            let v = self.check_set("fmi2SetReal", vr, VarType::Real)?;
+            if !x.is_finite() {
+                return Err(self.fail(Status::Error, format!("fmi2SetReal: value {x} for '{}' is not finite", v.name)));
+            }
+            if v.min.is_some_and(|m| x < m) || v.max.is_some_and(|m| x > m) {
+                return Err(self.fail(
+                    Status::Error,
+                    format!(
+                        "fmi2SetReal: value {x} for '{}' is outside [{}, {}] [{}]",
+                        v.name,
+                        v.min.unwrap_or(f64::NEG_INFINITY),
+                        v.max.unwrap_or(f64::INFINITY),
+                        v.unit.unwrap_or("1")
+                    ),
+                ));
+            }
+        }
+        let t = self.snapshot.time;
+        for (&vr, &x) in vrs.iter().zip(vals) {
+            self.snapshot.values.real[vr as usize] = x;
+            // A new value without derivatives means derivatives zero from now on.
+            self.snapshot.inputs[vr as usize] = InputPolynomial { value: x, t0: t, d1: 0.0, d2: 0.0 };
+        }
+        self.mark_set();
+        Ok(())
+    }
+
+    pub fn set_integer(&mut self, vrs: &[Vr], vals: &[i32]) -> Result<()> {
+        for &vr in vrs {
+            self.check_set("fmi2SetInteger", vr, VarType::Integer)?;
+        }
+        for (&vr, &x) in vrs.iter().zip(vals) {
+            self.snapshot.values.integer[vr as usize] = x;
+        }
+        self.mark_set();
+        Ok(())
+    }
+
+    pub fn set_boolean(&mut self, vrs: &[Vr], vals: &[bool]) -> Result<()> {
+        for &vr in vrs {
+            self.check_set("fmi2SetBoolean", vr, VarType::Boolean)?;
+        }
+        for (&vr, &x) in vrs.iter().zip(vals) {
+            self.snapshot.values.boolean[vr as usize] = x;
+        }
+        self.mark_set();
+        Ok(())
+    }
+
+    pub fn set_string(&mut self, vrs: &[Vr], vals: &[String]) -> Result<()> {
+        for &vr in vrs {
+            self.check_set("fmi2SetString", vr, VarType::String)?;
+        }
+        for (&vr, x) in vrs.iter().zip(vals) {
+            self.snapshot.values.string[vr as usize] = x.clone();
+        }
+        self.mark_set();
+        Ok(())
+    }
+
+    pub fn set_real_input_derivatives(&mut self, vrs: &[Vr], orders: &[i32], vals: &[f64]) -> Result<()> {
+        const CALL: &str = "fmi2SetRealInputDerivatives";
+        self.check(Call::SetRealInputDerivatives)?;
+        if !M::INFO.capabilities.can_interpolate_inputs {
+            return Err(self.fail(Status::Error, format!("{CALL}: this FMU declares canInterpolateInputs=\"false\"")));
+        }
+        for ((&vr, &order), &x) in vrs.iter().zip(orders).zip(vals) {
+            let v = self.lookup(CALL, vr, VarType::Real)?;
+            if v.causality != Causality::Input || v.variability != crate::variables::Variability::Continuous {
+                return Err(self.fail(Status::Error, format!("{CALL}: '{}' is not a continuous Real input", v.name)));
+            }
+            if !(1..=2).contains(&order) {
+                return Err(self.fail(Status::Error, format!("{CALL}: order {order} for '{}' is not 1 or 2", v.name)));
+            }
+            if !x.is_finite() {
+                return Err(self.fail(Status::Error, format!("{CALL}: derivative {x} of order {order} for '{}' is not finite", v.name)));
+            }
+        }
+        let t = self.snapshot.time;
+        for ((&vr, &order), &x) in vrs.iter().zip(orders).zip(vals) {
+            let p = &mut self.snapshot.inputs[vr as usize];
+            // The polynomial restarts from the current value at the current time.
+            if p.t0 != t {
+                *p = InputPolynomial { value: p.at(t), t0: t, d1: 0.0, d2: 0.0 };
+            }
+            if order == 1 {
+                p.d1 = x;
+            } else {
+                p.d2 = x;
+            }
+        }
+        self.mark_set();
+        Ok(())
+    }
+
+    pub fn get_real_output_derivatives(&mut self, vrs: &[Vr], orders: &[i32], out: &mut [f64]) -> Result<()> {
+        const CALL: &str = "fmi2GetRealOutputDerivatives";
+        self.check(Call::GetRealOutputDerivatives)?;
+        if self.set_since_step && self.snapshot.state == StepComplete {
+            return Err(self.fail(Status::Error, format!("{CALL} after fmi2SetXXX without fmi2DoStep in between is not allowed")));
+        }
+        let max = M::INFO.capabilities.max_output_derivative_order as i32;
+        for ((&vr, &order), o) in vrs.iter().zip(orders).zip(out.iter_mut()) {
+            let v = self.lookup(CALL, vr, VarType::Real)?;
+            if v.causality != Causality::Output {
+                return Err(self.fail(Status::Error, format!("{CALL}: '{}' is not an output", v.name)));
+            }
+            if order < 1 || order > max {
+                return Err(self.fail(
+                    Status::Error,
+                    format!("{CALL}: order {order} for '{}' is outside 1..={max} (maxOutputDerivativeOrder)", v.name),
+                ));
+            }
+            match self.snapshot.model.output_derivative(&self.snapshot.values, vr, order as u32) {
+                Ok(d) if d.is_finite() => *o = d,
+                Ok(d) => return Err(self.fail(Status::Error, format!("{CALL}: derivative of '{}' is {d}", v.name))),
+                Err(e) => return Err(self.fail(Status::Error, format!("{CALL}: '{}': {e}", v.name))),
+            }
+        }
+        Ok(())
+    }
+
+    pub fn do_step(&mut self, tc: f64, h: f64) -> Result<()> {
+        const CALL: &str = "fmi2DoStep";
+        self.check(Call::DoStep)?;
+        let s = &self.snapshot;
+        let tol = TIME_TOLERANCE * s.time.abs().max(1.0);
+        if !(h > 0.0 && h.is_finite()) {
+            return Err(self.fail(Status::Error, format!("{CALL}: communicationStepSize {h} must be positive and finite")));
+        }
+        if !tc.is_finite() || (tc - s.time).abs() > tol {
+            return Err(self.fail(
+                Status::Error,
+                format!(
+                    "{CALL}: currentCommunicationPoint {tc} does not continue the last step, which ended at {} \
+                     (use fmi2SetFMUstate to go back in time)",
+                    s.time
+                ),
+            ));
+        }
+        if let Some(stop) = s.stop_time {
+            if tc + h > stop + tol {
+                return Err(self.fail(Status::Error, format!("{CALL}: step to {} goes past stopTime {stop}", tc + h)));
+            }
+        }
+        let events = Events { sink: &self.sink, enabled: self.category_enabled("logEvents") };
+        let s = &mut self.snapshot;
+        // Model::do_step leaves the model and the values untouched when it fails.
+        match s.model.do_step(&mut s.values, &s.inputs, tc, h, &events) {
+            Ok(()) => {
+                s.time = tc + h;
+                self.set_since_step = false;
+                Ok(())
+            }
+            Err(err) => {
+                match err {
+                    StepError::Discard(msg) => {
+                        s.state = StepFailed;
+                        s.terminated = true;
+                        Err(self.fail(Status::Discard, format!("{CALL} at t = {tc}: {msg}; the simulation cannot continue (fmi2Terminated = true)")))
+                    }
+                    StepError::Error(msg) => {
+                        s.state = Error;
+                        Err(self.fail(Status::Error, format!("{CALL} at t = {tc}: {msg}")))
+                    }
+                }
+            }
+        }
+    }
+
+    pub fn snapshot(&self) -> Result<Snapshot<M>> {
+        self.check(Call::FmuState)?;
+        Ok(self.snapshot.clone())
+    }
+
+    pub fn restore(&mut self, snap: &Snapshot<M>) -> Result<()> {
+        self.check(Call::FmuState)?;
+        if snap.values.real.len() != M::INFO.variables.len() || snap.inputs.len() != M::INFO.variables.len() {
+            return Err(self.fail(Status::Error, "fmi2SetFMUstate: the FMU state does not belong to this model"));
+        }
+        self.snapshot = snap.clone();
+        self.dirty = true;
+        self.set_since_step = false;
+        Ok(())
+    }
+
+    pub fn serialize_snapshot(&self, snap: &Snapshot<M>) -> Result<Vec<u8>> {
+        let env = SerializedState {
+            format: STATE_FORMAT.to_string(),
+            version: STATE_VERSION,
+            model_identifier: M::INFO.model_identifier.to_string(),
+            guid: self.guid.clone(),
+            snapshot: snap.clone(),
+        };
+        serde_json::to_vec(&env).map_err(|e| self.fail(Status::Error, format!("fmi2SerializeFMUstate: {e}")))
+    }
+
+    pub fn deserialize_snapshot(&self, bytes: &[u8]) -> Result<Snapshot<M>> {
+        const CALL: &str = "fmi2DeSerializeFMUstate";
+        self.check(Call::FmuState)?;
+        let env: SerializedState<M> = serde_json::from_slice(bytes)
+            .map_err(|e| self.fail(Status::Error, format!("{CALL}: not a serialized state of this FMU: {e}")))?;
+        if env.format != STATE_FORMAT || env.version != STATE_VERSION {
+            return Err(self.fail(
+                Status::Error,
+                format!("{CALL}: format '{}' version {} is not '{STATE_FORMAT}' version {STATE_VERSION}", env.format, env.version),
+            ));
+        }
+        if env.model_identifier != M::INFO.model_identifier || env.guid != self.guid {
+            return Err(self.fail(
+                Status::Error,
+                format!("{CALL}: the state was saved by '{}' {} , not by this FMU", env.model_identifier, env.guid),
+            ));
+        }
+        Ok(env.snapshot)
+    }
+
+    pub(crate) fn force_state(&mut self, state: State) {
+        self.snapshot.state = state;
+    }
+
+    pub fn terminated(&self) -> bool {
+        self.snapshot.terminated
+    }
+
+    /// fmi2GetDirectionalDerivative and the asynchronous-step functions are not provided.
+    pub fn unsupported(&self, call: Call, what: &str) -> Status {
+        if let Err(st) = self.check(call) {
+            return st;
+        }
+        self.fail(Status::Error, format!("{}: {what}", call.name()))
+    }
+
+    pub fn log_event(&self, message: impl FnOnce() -> String) {
+        self.event(message)
+    }
+}

@@ -1,0 +1,182 @@
+//! What an FMU supplies to the shared layer: its description (identity, capabilities, the
+//! variable table) and its equations (the [`Model`] trait). Nothing here touches the C ABI.
+
+use serde::{de::DeserializeOwned, Deserialize, Serialize};
+
+use crate::variables::{Start, VarType, Variable, Vr};
+
+/// Capabilities that vary between FMUs. The layer always provides variable communication step
+/// sizes, FMU state get/set/serialize, and does not use the memory-management callbacks.
+#[derive(Clone, Copy, Debug)]
+pub struct Capabilities {
+    /// `canInterpolateInputs`: fmi2SetRealInputDerivatives is honoured (orders 1 and 2).
+    pub can_interpolate_inputs: bool,
+    /// `maxOutputDerivativeOrder`: fmi2GetRealOutputDerivatives answers up to this order.
+    pub max_output_derivative_order: u32,
+}
+
+#[derive(Clone, Copy, Debug)]
+pub struct DefaultExperiment {
+    pub start_time: f64,
+    pub stop_time: f64,
+    pub tolerance: f64,
+    pub step_size: f64,
+}
+
+/// Who the model is. One `const` of this per FMU.
+#[derive(Clone, Copy, Debug)]
+pub struct ModelInfo {
+    pub model_identifier: &'static str,
+    pub model_name: &'static str,
+    pub description: &'static str,
+    pub author: &'static str,
+    pub version: &'static str,
+    pub variables: &'static [Variable],
+    pub capabilities: Capabilities,
+    pub default_experiment: DefaultExperiment,
+    /// Log categories beyond the standard ones: (name, description).
+    pub extra_log_categories: &'static [(&'static str, &'static str)],
+    /// HTML fragment (paragraphs) for `documentation/index.html`, placed before the variable table.
+    pub documentation_html: &'static str,
+}
+
+impl ModelInfo {
+    pub fn variable(&self, vr: Vr) -> Option<&'static Variable> {
+        self.variables.get(vr as usize)
+    }
+
+    pub fn by_name(&self, name: &str) -> Option<&'static Variable> {
+        self.variables.iter().find(|v| v.name == name)
+    }
+}
+
+/// The values of all variables, indexed by value reference (each vector has one slot per
+/// variable; only the slots of the matching type are used).
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Values {
+    pub real: Vec<f64>,
+    pub integer: Vec<i32>,
+    pub boolean: Vec<bool>,
+    pub string: Vec<String>,
+}
+
+impl Values {
+    /// The start values of a table; variables without a start value begin at 0 / false / "".
+    pub fn from_start(vars: &[Variable]) -> Self {
+        let n = vars.len();
+        let mut v = Values {
+            real: vec![0.0; n],
+            integer: vec![0; n],
+            boolean: vec![false; n],
+            string: vec![String::new(); n],
+        };
+        for var in vars {
+            let i = var.vr as usize;
+            match (var.ty, var.start) {
+                (VarType::Real, Some(Start::Real(x))) => v.real[i] = x,
+                (VarType::Integer, Some(Start::Integer(x))) => v.integer[i] = x,
+                (VarType::Boolean, Some(Start::Boolean(x))) => v.boolean[i] = x,
+                (VarType::String, Some(Start::String(x))) => v.string[i] = x.to_string(),
+                _ => {}
+            }
+        }
+        v
+    }
+
+    #[inline]
+    pub fn r(&self, vr: Vr) -> f64 {
+        self.real[vr as usize]
+    }
+
+    #[inline]
+    pub fn set_r(&mut self, vr: Vr, x: f64) {
+        self.real[vr as usize] = x;
+    }
+
+    #[inline]
+    pub fn i(&self, vr: Vr) -> i32 {
+        self.integer[vr as usize]
+    }
+
+    #[inline]
+    pub fn set_i(&mut self, vr: Vr, x: i32) {
+        self.integer[vr as usize] = x;
+    }
+
+    #[inline]
+    pub fn b(&self, vr: Vr) -> bool {
+        self.boolean[vr as usize]
+    }
+
+    #[inline]
+    pub fn set_b(&mut self, vr: Vr, x: bool) {
+        self.boolean[vr as usize] = x;
+    }
+}
+
+/// A Real input over a communication step: the value set at `t0` extrapolated with the
+/// derivatives given by fmi2SetRealInputDerivatives, u(t) = u + u'·(t − t0) + u''·(t − t0)²/2.
+/// Setting the value again without derivatives makes them zero.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct InputPolynomial {
+    pub value: f64,
+    pub t0: f64,
+    pub d1: f64,
+    pub d2: f64,
+}
+
+impl InputPolynomial {
+    #[inline]
+    pub fn at(&self, t: f64) -> f64 {
+        let tau = t - self.t0;
+        self.value + tau * (self.d1 + 0.5 * tau * self.d2)
+    }
+}
+
+/// Where event messages go. Formatting happens only when the category is enabled, so a
+/// model can call this on its hot path.
+pub trait EventLog {
+    fn events_enabled(&self) -> bool;
+    fn event(&self, message: &str);
+}
+
+/// A step that could not be completed.
+#[derive(Clone, Debug, PartialEq)]
+pub enum StepError {
+    /// The physics left its valid domain; the model state is the one at the start of the
+    /// step, the FMU reports fmi2Discard and fmi2Terminated = true.
+    Discard(String),
+    /// Something the model cannot recover from: fmi2Error.
+    Error(String),
+}
+
+/// The equations of an FMU. The layer owns the values and the state machine and calls these.
+pub trait Model: Clone + Serialize + DeserializeOwned + Sized + 'static {
+    const INFO: ModelInfo;
+
+    /// A model in its start state, built from the start values.
+    fn new(values: &Values) -> Self;
+
+    /// Compute calculated parameters, the initial internal state and the outputs from the
+    /// current parameters and inputs. Called in Initialization Mode before a get that needs
+    /// fresh values and at fmi2ExitInitializationMode. Errors name the offending variable.
+    fn initialize(&mut self, values: &mut Values, start_time: f64) -> Result<(), String>;
+
+    /// Advance from `t` to `t + h` with the inputs in `values` (Real inputs as polynomials in
+    /// `inputs`, indexed by value reference), then write the outputs into `values`.
+    /// On `Err` the model and `values` must be left as they were (the layer does not copy
+    /// them, so that doStep never allocates).
+    fn do_step(
+        &mut self,
+        values: &mut Values,
+        inputs: &[InputPolynomial],
+        t: f64,
+        h: f64,
+        log: &dyn EventLog,
+    ) -> Result<(), StepError>;
+
+    /// d^order/dt^order of a Real output at the current communication point.
+    fn output_derivative(&self, _values: &Values, vr: Vr, order: u32) -> Result<f64, String> {
+        Err(format!("no derivative of order {order} for value reference {vr}"))
+    }
+}

@@ -19,8 +19,14 @@ const OK: Fmi2Status = Status::Ok as c_int;
 const ERROR: Fmi2Status = Status::Error as c_int;
 
 /// `fmi2CallbackLogger`: a printf-style variadic function.
-pub type Fmi2Logger =
-    unsafe extern "C" fn(env: *mut c_void, instance_name: Fmi2String, status: c_int, category: Fmi2String, message: Fmi2String, ...);
+pub type Fmi2Logger = unsafe extern "C" fn(
+    env: *mut c_void,
+    instance_name: Fmi2String,
+    status: c_int,
+    category: Fmi2String,
+    message: Fmi2String,
+    ...
+);
 
 /// `fmi2CallbackFunctions`, as passed to fmi2Instantiate.
 #[repr(C)]
@@ -49,12 +55,22 @@ impl LogSink for CLogger {
             // The message is a printf format string and '#' starts a variable reference: escape both.
             let msg = c_string(&message.replace('%', "%%").replace('#', "##"));
             let cat = c_string(category);
-            unsafe { logger(self.env, self.instance_name.as_ptr(), status as c_int, cat.as_ptr(), msg.as_ptr()) };
+            unsafe {
+                logger(
+                    self.env,
+                    self.instance_name.as_ptr(),
+                    status as c_int,
+                    cat.as_ptr(),
+                    msg.as_ptr(),
+                )
+            };
         }
     }
 }
 
-/// What an `fmi2Component` points to.
+/// What an `fmi2Component` points to. `repr(C)` puts `magic` first for every model type, so
+/// that a pointer from another FMU of this layer is recognised by reading the same field.
+#[repr(C)]
 pub struct Component<M: Model> {
     magic: u64,
     pub instance: Instance<M, CLogger>,
@@ -63,6 +79,7 @@ pub struct Component<M: Model> {
     string_ptrs: Vec<Fmi2String>,
 }
 
+#[repr(C)]
 struct StateBox<M> {
     magic: u64,
     snapshot: Snapshot<M>,
@@ -86,7 +103,10 @@ unsafe fn component<'a, M: Model>(c: Fmi2Component) -> Option<&'a mut Component<
 }
 
 /// Run `f` on the component with panics caught: the common frame of every entry point.
-fn with<M: Model>(c: Fmi2Component, f: impl FnOnce(&mut Component<M>) -> Result<(), Status>) -> Fmi2Status {
+fn with<M: Model>(
+    c: Fmi2Component,
+    f: impl FnOnce(&mut Component<M>) -> Result<(), Status>,
+) -> Fmi2Status {
     let Some(comp) = (unsafe { component::<M>(c) }) else {
         return ERROR;
     };
@@ -102,29 +122,50 @@ fn with<M: Model>(c: Fmi2Component, f: impl FnOnce(&mut Component<M>) -> Result<
                 .or_else(|| panic.downcast_ref::<String>().cloned())
                 .unwrap_or_default();
             comp.instance.poison();
-            let _ = catch_unwind(AssertUnwindSafe(|| comp.instance.fail(Status::Error, format!("internal error (panic): {what}"))));
+            let _ = catch_unwind(AssertUnwindSafe(|| {
+                comp.instance
+                    .fail(Status::Error, format!("internal error (panic): {what}"))
+            }));
             ERROR
         }
     }
 }
 
 /// Borrow a C array of `n` items; `None` (with an error logged) if the pointer is null.
-unsafe fn slice<'a, T, M: Model>(comp: &Component<M>, call: &str, what: &str, p: *const T, n: usize) -> Result<&'a [T], Status> {
+unsafe fn slice<'a, T, M: Model>(
+    comp: &Component<M>,
+    call: &str,
+    what: &str,
+    p: *const T,
+    n: usize,
+) -> Result<&'a [T], Status> {
     if n == 0 {
         return Ok(&[]);
     }
     if p.is_null() {
-        return Err(comp.instance.fail(Status::Error, format!("{call}: {what} is a null pointer (n = {n})")));
+        return Err(comp.instance.fail(
+            Status::Error,
+            format!("{call}: {what} is a null pointer (n = {n})"),
+        ));
     }
     Ok(std::slice::from_raw_parts(p, n))
 }
 
-unsafe fn slice_mut<'a, T, M: Model>(comp: &Component<M>, call: &str, what: &str, p: *mut T, n: usize) -> Result<&'a mut [T], Status> {
+unsafe fn slice_mut<'a, T, M: Model>(
+    comp: &Component<M>,
+    call: &str,
+    what: &str,
+    p: *mut T,
+    n: usize,
+) -> Result<&'a mut [T], Status> {
     if n == 0 {
         return Ok(&mut []);
     }
     if p.is_null() {
-        return Err(comp.instance.fail(Status::Error, format!("{call}: {what} is a null pointer (n = {n})")));
+        return Err(comp.instance.fail(
+            Status::Error,
+            format!("{call}: {what} is a null pointer (n = {n})"),
+        ));
     }
     Ok(std::slice::from_raw_parts_mut(p, n))
 }
@@ -161,7 +202,11 @@ pub unsafe fn instantiate<M: Model>(
             ((*functions).logger, (*functions).component_environment)
         };
         let name = str_arg(instance_name);
-        let sink = CLogger { logger, env, instance_name: c_string(name.as_deref().unwrap_or("?")) };
+        let sink = CLogger {
+            logger,
+            env,
+            instance_name: c_string(name.as_deref().unwrap_or("?")),
+        };
         let id = M::INFO.model_identifier;
         let fail = |sink: CLogger, msg: String| {
             sink.log(Status::Error, "logStatusError", &format!("[{id}] {msg}"));
@@ -171,7 +216,10 @@ pub unsafe fn instantiate<M: Model>(
             return std::ptr::null_mut();
         }
         let Some(name) = name else {
-            return fail(sink, "fmi2Instantiate: instanceName is a null pointer".into());
+            return fail(
+                sink,
+                "fmi2Instantiate: instanceName is a null pointer".into(),
+            );
         };
         if fmu_type != 1 {
             return fail(sink, format!("fmi2Instantiate: fmuType {fmu_type} requested, this FMU supports only fmi2CoSimulation (1)"));
@@ -206,14 +254,24 @@ pub unsafe fn free_instance<M: Model>(c: Fmi2Component) {
 
 /// # Safety
 /// As for every entry point: `c` is null or a live component; arrays hold `n` items.
-pub unsafe fn set_debug_logging<M: Model>(c: Fmi2Component, on: Fmi2Boolean, n: usize, categories: *const Fmi2String) -> Fmi2Status {
+pub unsafe fn set_debug_logging<M: Model>(
+    c: Fmi2Component,
+    on: Fmi2Boolean,
+    n: usize,
+    categories: *const Fmi2String,
+) -> Fmi2Status {
     with::<M>(c, |comp| {
         let cats = slice(comp, "fmi2SetDebugLogging", "categories", categories, n)?;
         let mut names = Vec::with_capacity(n);
         for &p in cats {
             match str_arg(p) {
                 Some(s) => names.push(s),
-                None => return Err(comp.instance.fail(Status::Error, "fmi2SetDebugLogging: a category is a null pointer")),
+                None => {
+                    return Err(comp.instance.fail(
+                        Status::Error,
+                        "fmi2SetDebugLogging: a category is a null pointer",
+                    ))
+                }
             }
         }
         let refs: Vec<&str> = names.iter().map(String::as_str).collect();
@@ -268,7 +326,12 @@ macro_rules! get_set {
     ($get:ident, $set:ident, $cty:ty, $getname:literal, $setname:literal, $iget:ident, $iset:ident, $to:expr, $from:expr, $rty:ty) => {
         /// # Safety
         /// See [`set_debug_logging`].
-        pub unsafe fn $get<M: Model>(c: Fmi2Component, vr: *const c_uint, n: usize, value: *mut $cty) -> Fmi2Status {
+        pub unsafe fn $get<M: Model>(
+            c: Fmi2Component,
+            vr: *const c_uint,
+            n: usize,
+            value: *mut $cty,
+        ) -> Fmi2Status {
             with::<M>(c, |comp| {
                 let vrs = slice(comp, $getname, "vr", vr, n)?;
                 let out = slice_mut(comp, $getname, "value", value, n)?;
@@ -292,7 +355,12 @@ macro_rules! get_set {
 
         /// # Safety
         /// See [`set_debug_logging`].
-        pub unsafe fn $set<M: Model>(c: Fmi2Component, vr: *const c_uint, n: usize, value: *const $cty) -> Fmi2Status {
+        pub unsafe fn $set<M: Model>(
+            c: Fmi2Component,
+            vr: *const c_uint,
+            n: usize,
+            value: *const $cty,
+        ) -> Fmi2Status {
             with::<M>(c, |comp| {
                 let vrs = slice(comp, $setname, "vr", vr, n)?;
                 let vals = slice(comp, $setname, "value", value, n)?;
@@ -311,8 +379,30 @@ macro_rules! get_set {
     };
 }
 
-get_set!(get_real, set_real, f64, "fmi2GetReal", "fmi2SetReal", get_real, set_real, |x| x, |x| x, f64);
-get_set!(get_integer, set_integer, c_int, "fmi2GetInteger", "fmi2SetInteger", get_integer, set_integer, |x| x, |x| x, i32);
+get_set!(
+    get_real,
+    set_real,
+    f64,
+    "fmi2GetReal",
+    "fmi2SetReal",
+    get_real,
+    set_real,
+    |x| x,
+    |x| x,
+    f64
+);
+get_set!(
+    get_integer,
+    set_integer,
+    c_int,
+    "fmi2GetInteger",
+    "fmi2SetInteger",
+    get_integer,
+    set_integer,
+    |x| x,
+    |x| x,
+    i32
+);
 get_set!(
     get_boolean,
     set_boolean,
@@ -328,7 +418,12 @@ get_set!(
 
 /// # Safety
 /// See [`set_debug_logging`]. The returned strings stay valid until the next call on `c`.
-pub unsafe fn get_string<M: Model>(c: Fmi2Component, vr: *const c_uint, n: usize, value: *mut Fmi2String) -> Fmi2Status {
+pub unsafe fn get_string<M: Model>(
+    c: Fmi2Component,
+    vr: *const c_uint,
+    n: usize,
+    value: *mut Fmi2String,
+) -> Fmi2Status {
     with::<M>(c, |comp| {
         let vrs = slice(comp, "fmi2GetString", "vr", vr, n)?;
         let out = slice_mut(comp, "fmi2GetString", "value", value, n)?;
@@ -342,7 +437,12 @@ pub unsafe fn get_string<M: Model>(c: Fmi2Component, vr: *const c_uint, n: usize
 
 /// # Safety
 /// See [`set_debug_logging`].
-pub unsafe fn set_string<M: Model>(c: Fmi2Component, vr: *const c_uint, n: usize, value: *const Fmi2String) -> Fmi2Status {
+pub unsafe fn set_string<M: Model>(
+    c: Fmi2Component,
+    vr: *const c_uint,
+    n: usize,
+    value: *const Fmi2String,
+) -> Fmi2Status {
     with::<M>(c, |comp| {
         let vrs = slice(comp, "fmi2SetString", "vr", vr, n)?;
         let vals = slice(comp, "fmi2SetString", "value", value, n)?;
@@ -350,20 +450,33 @@ pub unsafe fn set_string<M: Model>(c: Fmi2Component, vr: *const c_uint, n: usize
         for &p in vals {
             match str_arg(p) {
                 Some(s) => owned.push(s),
-                None => return Err(comp.instance.fail(Status::Error, "fmi2SetString: a value is a null pointer")),
+                None => {
+                    return Err(comp
+                        .instance
+                        .fail(Status::Error, "fmi2SetString: a value is a null pointer"))
+                }
             }
         }
         comp.instance.set_string(vrs, &owned)
     })
 }
 
-unsafe fn state_box<'a, M: Model>(comp: &Component<M>, call: &str, s: Fmi2FmuState) -> Result<&'a mut StateBox<M>, Status> {
+unsafe fn state_box<'a, M: Model>(
+    comp: &Component<M>,
+    call: &str,
+    s: Fmi2FmuState,
+) -> Result<&'a mut StateBox<M>, Status> {
     if s.is_null() {
-        return Err(comp.instance.fail(Status::Error, format!("{call}: FMUstate is a null pointer")));
+        return Err(comp
+            .instance
+            .fail(Status::Error, format!("{call}: FMUstate is a null pointer")));
     }
     let b = &mut *(s as *mut StateBox<M>);
     if b.magic != magic::<M>() {
-        return Err(comp.instance.fail(Status::Error, format!("{call}: FMUstate was not created by this FMU (or was freed)")));
+        return Err(comp.instance.fail(
+            Status::Error,
+            format!("{call}: FMUstate was not created by this FMU (or was freed)"),
+        ));
     }
     Ok(b)
 }
@@ -373,11 +486,16 @@ unsafe fn state_box<'a, M: Model>(comp: &Component<M>, call: &str, s: Fmi2FmuSta
 pub unsafe fn get_fmu_state<M: Model>(c: Fmi2Component, state: *mut Fmi2FmuState) -> Fmi2Status {
     with::<M>(c, |comp| {
         if state.is_null() {
-            return Err(comp.instance.fail(Status::Error, "fmi2GetFMUstate: FMUstate is a null pointer"));
+            return Err(comp
+                .instance
+                .fail(Status::Error, "fmi2GetFMUstate: FMUstate is a null pointer"));
         }
         let snapshot = comp.instance.snapshot()?;
         if (*state).is_null() {
-            *state = Box::into_raw(Box::new(StateBox { magic: magic::<M>(), snapshot })) as Fmi2FmuState;
+            *state = Box::into_raw(Box::new(StateBox {
+                magic: magic::<M>(),
+                snapshot,
+            })) as Fmi2FmuState;
         } else {
             state_box(comp, "fmi2GetFMUstate", *state)?.snapshot = snapshot;
         }
@@ -413,12 +531,19 @@ pub unsafe fn free_fmu_state<M: Model>(c: Fmi2Component, state: *mut Fmi2FmuStat
 
 /// # Safety
 /// See [`set_fmu_state`]; `size` is writable.
-pub unsafe fn serialized_fmu_state_size<M: Model>(c: Fmi2Component, state: Fmi2FmuState, size: *mut usize) -> Fmi2Status {
+pub unsafe fn serialized_fmu_state_size<M: Model>(
+    c: Fmi2Component,
+    state: Fmi2FmuState,
+    size: *mut usize,
+) -> Fmi2Status {
     with::<M>(c, |comp| {
         comp.instance.check(Call::FmuState)?;
         let b = state_box(comp, "fmi2SerializedFMUstateSize", state)?;
         if size.is_null() {
-            return Err(comp.instance.fail(Status::Error, "fmi2SerializedFMUstateSize: size is a null pointer"));
+            return Err(comp.instance.fail(
+                Status::Error,
+                "fmi2SerializedFMUstateSize: size is a null pointer",
+            ));
         }
         *size = comp.instance.serialize_snapshot(&b.snapshot)?.len();
         Ok(())
@@ -427,7 +552,12 @@ pub unsafe fn serialized_fmu_state_size<M: Model>(c: Fmi2Component, state: Fmi2F
 
 /// # Safety
 /// See [`set_fmu_state`]; `bytes` holds `size` writable bytes.
-pub unsafe fn serialize_fmu_state<M: Model>(c: Fmi2Component, state: Fmi2FmuState, bytes: *mut c_char, size: usize) -> Fmi2Status {
+pub unsafe fn serialize_fmu_state<M: Model>(
+    c: Fmi2Component,
+    state: Fmi2FmuState,
+    bytes: *mut c_char,
+    size: usize,
+) -> Fmi2Status {
     with::<M>(c, |comp| {
         comp.instance.check(Call::FmuState)?;
         let b = state_box(comp, "fmi2SerializeFMUstate", state)?;
@@ -438,7 +568,13 @@ pub unsafe fn serialize_fmu_state<M: Model>(c: Fmi2Component, state: Fmi2FmuStat
                 format!("fmi2SerializeFMUstate: buffer of {size} bytes is smaller than the {} bytes needed", data.len()),
             ));
         }
-        let out = slice_mut(comp, "fmi2SerializeFMUstate", "serializedState", bytes as *mut u8, data.len())?;
+        let out = slice_mut(
+            comp,
+            "fmi2SerializeFMUstate",
+            "serializedState",
+            bytes as *mut u8,
+            data.len(),
+        )?;
         out.copy_from_slice(&data);
         Ok(())
     })
@@ -446,15 +582,32 @@ pub unsafe fn serialize_fmu_state<M: Model>(c: Fmi2Component, state: Fmi2FmuStat
 
 /// # Safety
 /// `bytes` holds `size` readable bytes; `state` is writable.
-pub unsafe fn deserialize_fmu_state<M: Model>(c: Fmi2Component, bytes: *const c_char, size: usize, state: *mut Fmi2FmuState) -> Fmi2Status {
+pub unsafe fn deserialize_fmu_state<M: Model>(
+    c: Fmi2Component,
+    bytes: *const c_char,
+    size: usize,
+    state: *mut Fmi2FmuState,
+) -> Fmi2Status {
     with::<M>(c, |comp| {
         if state.is_null() {
-            return Err(comp.instance.fail(Status::Error, "fmi2DeSerializeFMUstate: FMUstate is a null pointer"));
+            return Err(comp.instance.fail(
+                Status::Error,
+                "fmi2DeSerializeFMUstate: FMUstate is a null pointer",
+            ));
         }
-        let data = slice(comp, "fmi2DeSerializeFMUstate", "serializedState", bytes as *const u8, size)?;
+        let data = slice(
+            comp,
+            "fmi2DeSerializeFMUstate",
+            "serializedState",
+            bytes as *const u8,
+            size,
+        )?;
         let snapshot = comp.instance.deserialize_snapshot(data)?;
         if (*state).is_null() {
-            *state = Box::into_raw(Box::new(StateBox { magic: magic::<M>(), snapshot })) as Fmi2FmuState;
+            *state = Box::into_raw(Box::new(StateBox {
+                magic: magic::<M>(),
+                snapshot,
+            })) as Fmi2FmuState;
         } else {
             state_box(comp, "fmi2DeSerializeFMUstate", *state)?.snapshot = snapshot;
         }
@@ -466,7 +619,10 @@ pub unsafe fn deserialize_fmu_state<M: Model>(c: Fmi2Component, bytes: *const c_
 /// See [`set_debug_logging`].
 pub unsafe fn get_directional_derivative<M: Model>(c: Fmi2Component) -> Fmi2Status {
     with::<M>(c, |comp| {
-        Err(comp.instance.unsupported(Call::GetDirectionalDerivative, "not provided (providesDirectionalDerivative=\"false\")"))
+        Err(comp.instance.unsupported(
+            Call::GetDirectionalDerivative,
+            "not provided (providesDirectionalDerivative=\"false\")",
+        ))
     })
 }
 
@@ -508,14 +664,23 @@ pub unsafe fn get_real_output_derivatives<M: Model>(
 
 /// # Safety
 /// See [`set_debug_logging`].
-pub unsafe fn do_step<M: Model>(c: Fmi2Component, tc: f64, h: f64, _no_set_prior: Fmi2Boolean) -> Fmi2Status {
+pub unsafe fn do_step<M: Model>(
+    c: Fmi2Component,
+    tc: f64,
+    h: f64,
+    _no_set_prior: Fmi2Boolean,
+) -> Fmi2Status {
     with::<M>(c, |comp| comp.instance.do_step(tc, h))
 }
 
 /// # Safety
 /// See [`set_debug_logging`].
 pub unsafe fn cancel_step<M: Model>(c: Fmi2Component) -> Fmi2Status {
-    with::<M>(c, |comp| Err(comp.instance.unsupported(Call::CancelStep, "fmi2DoStep is synchronous")))
+    with::<M>(c, |comp| {
+        Err(comp
+            .instance
+            .unsupported(Call::CancelStep, "fmi2DoStep is synchronous"))
+    })
 }
 
 /// The fmi2StatusKind values.
@@ -544,7 +709,9 @@ unsafe fn status_query<M: Model, T>(
     with::<M>(c, |comp| {
         comp.instance.check(Call::GetStatus)?;
         if value.is_null() {
-            return Err(comp.instance.fail(Status::Error, format!("{call}: value is a null pointer")));
+            return Err(comp
+                .instance
+                .fail(Status::Error, format!("{call}: value is a null pointer")));
         }
         match answer(&comp.instance, kind) {
             Some(v) => {
@@ -553,7 +720,10 @@ unsafe fn status_query<M: Model, T>(
             }
             None => Err(comp.instance.fail(
                 Status::Error,
-                format!("{call}: {} is not available here (fmi2DoStep never returns fmi2Pending)", status_kind_name(kind)),
+                format!(
+                    "{call}: {} is not available here (fmi2DoStep never returns fmi2Pending)",
+                    status_kind_name(kind)
+                ),
             )),
         }
     })
@@ -567,25 +737,45 @@ pub unsafe fn get_status<M: Model>(c: Fmi2Component, kind: c_int, value: *mut c_
 
 /// # Safety
 /// `value` is writable.
-pub unsafe fn get_real_status<M: Model>(c: Fmi2Component, kind: c_int, value: *mut f64) -> Fmi2Status {
-    status_query::<M, f64>(c, "fmi2GetRealStatus", kind, value, |i, k| (k == LAST_SUCCESSFUL_TIME).then(|| i.time()))
+pub unsafe fn get_real_status<M: Model>(
+    c: Fmi2Component,
+    kind: c_int,
+    value: *mut f64,
+) -> Fmi2Status {
+    status_query::<M, f64>(c, "fmi2GetRealStatus", kind, value, |i, k| {
+        (k == LAST_SUCCESSFUL_TIME).then(|| i.time())
+    })
 }
 
 /// # Safety
 /// `value` is writable.
-pub unsafe fn get_integer_status<M: Model>(c: Fmi2Component, kind: c_int, value: *mut c_int) -> Fmi2Status {
+pub unsafe fn get_integer_status<M: Model>(
+    c: Fmi2Component,
+    kind: c_int,
+    value: *mut c_int,
+) -> Fmi2Status {
     status_query::<M, c_int>(c, "fmi2GetIntegerStatus", kind, value, |_, _| None)
 }
 
 /// # Safety
 /// `value` is writable.
-pub unsafe fn get_boolean_status<M: Model>(c: Fmi2Component, kind: c_int, value: *mut Fmi2Boolean) -> Fmi2Status {
-    status_query::<M, c_int>(c, "fmi2GetBooleanStatus", kind, value, |i, k| (k == TERMINATED).then(|| i.terminated() as c_int))
+pub unsafe fn get_boolean_status<M: Model>(
+    c: Fmi2Component,
+    kind: c_int,
+    value: *mut Fmi2Boolean,
+) -> Fmi2Status {
+    status_query::<M, c_int>(c, "fmi2GetBooleanStatus", kind, value, |i, k| {
+        (k == TERMINATED).then(|| i.terminated() as c_int)
+    })
 }
 
 /// # Safety
 /// `value` is writable.
-pub unsafe fn get_string_status<M: Model>(c: Fmi2Component, kind: c_int, value: *mut Fmi2String) -> Fmi2Status {
+pub unsafe fn get_string_status<M: Model>(
+    c: Fmi2Component,
+    kind: c_int,
+    value: *mut Fmi2String,
+) -> Fmi2Status {
     status_query::<M, Fmi2String>(c, "fmi2GetStringStatus", kind, value, |_, _| None)
 }
 
@@ -605,7 +795,10 @@ macro_rules! export_fmi2 {
             #![allow(non_snake_case, clippy::missing_safety_doc)]
             use super::*;
             use std::ffi::{c_char, c_int, c_uint};
-            use $crate::ffi::{self, Fmi2Boolean, Fmi2CallbackFunctions, Fmi2Component, Fmi2FmuState, Fmi2Status, Fmi2String};
+            use $crate::ffi::{
+                self, Fmi2Boolean, Fmi2CallbackFunctions, Fmi2Component, Fmi2FmuState, Fmi2Status,
+                Fmi2String,
+            };
             type M = $model;
 
             #[no_mangle]
@@ -617,7 +810,12 @@ macro_rules! export_fmi2 {
                 ffi::get_version()
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetDebugLogging(c: Fmi2Component, on: Fmi2Boolean, n: usize, cats: *const Fmi2String) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2SetDebugLogging(
+                c: Fmi2Component,
+                on: Fmi2Boolean,
+                n: usize,
+                cats: *const Fmi2String,
+            ) -> Fmi2Status {
                 ffi::set_debug_logging::<M>(c, on, n, cats)
             }
             #[no_mangle]
@@ -637,7 +835,14 @@ macro_rules! export_fmi2 {
                 ffi::free_instance::<M>(c)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetupExperiment(c: Fmi2Component, tol_def: Fmi2Boolean, tol: f64, start: f64, stop_def: Fmi2Boolean, stop: f64) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2SetupExperiment(
+                c: Fmi2Component,
+                tol_def: Fmi2Boolean,
+                tol: f64,
+                start: f64,
+                stop_def: Fmi2Boolean,
+                stop: f64,
+            ) -> Fmi2Status {
                 ffi::setup_experiment::<M>(c, tol_def, tol, start, stop_def, stop)
             }
             #[no_mangle]
@@ -657,59 +862,122 @@ macro_rules! export_fmi2 {
                 ffi::reset::<M>(c)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetReal(c: Fmi2Component, vr: *const c_uint, n: usize, v: *mut f64) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2GetReal(
+                c: Fmi2Component,
+                vr: *const c_uint,
+                n: usize,
+                v: *mut f64,
+            ) -> Fmi2Status {
                 ffi::get_real::<M>(c, vr, n, v)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetInteger(c: Fmi2Component, vr: *const c_uint, n: usize, v: *mut c_int) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2GetInteger(
+                c: Fmi2Component,
+                vr: *const c_uint,
+                n: usize,
+                v: *mut c_int,
+            ) -> Fmi2Status {
                 ffi::get_integer::<M>(c, vr, n, v)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetBoolean(c: Fmi2Component, vr: *const c_uint, n: usize, v: *mut Fmi2Boolean) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2GetBoolean(
+                c: Fmi2Component,
+                vr: *const c_uint,
+                n: usize,
+                v: *mut Fmi2Boolean,
+            ) -> Fmi2Status {
                 ffi::get_boolean::<M>(c, vr, n, v)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetString(c: Fmi2Component, vr: *const c_uint, n: usize, v: *mut Fmi2String) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2GetString(
+                c: Fmi2Component,
+                vr: *const c_uint,
+                n: usize,
+                v: *mut Fmi2String,
+            ) -> Fmi2Status {
                 ffi::get_string::<M>(c, vr, n, v)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetReal(c: Fmi2Component, vr: *const c_uint, n: usize, v: *const f64) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2SetReal(
+                c: Fmi2Component,
+                vr: *const c_uint,
+                n: usize,
+                v: *const f64,
+            ) -> Fmi2Status {
                 ffi::set_real::<M>(c, vr, n, v)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetInteger(c: Fmi2Component, vr: *const c_uint, n: usize, v: *const c_int) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2SetInteger(
+                c: Fmi2Component,
+                vr: *const c_uint,
+                n: usize,
+                v: *const c_int,
+            ) -> Fmi2Status {
                 ffi::set_integer::<M>(c, vr, n, v)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetBoolean(c: Fmi2Component, vr: *const c_uint, n: usize, v: *const Fmi2Boolean) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2SetBoolean(
+                c: Fmi2Component,
+                vr: *const c_uint,
+                n: usize,
+                v: *const Fmi2Boolean,
+            ) -> Fmi2Status {
                 ffi::set_boolean::<M>(c, vr, n, v)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetString(c: Fmi2Component, vr: *const c_uint, n: usize, v: *const Fmi2String) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2SetString(
+                c: Fmi2Component,
+                vr: *const c_uint,
+                n: usize,
+                v: *const Fmi2String,
+            ) -> Fmi2Status {
                 ffi::set_string::<M>(c, vr, n, v)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetFMUstate(c: Fmi2Component, s: *mut Fmi2FmuState) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2GetFMUstate(
+                c: Fmi2Component,
+                s: *mut Fmi2FmuState,
+            ) -> Fmi2Status {
                 ffi::get_fmu_state::<M>(c, s)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetFMUstate(c: Fmi2Component, s: Fmi2FmuState) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2SetFMUstate(
+                c: Fmi2Component,
+                s: Fmi2FmuState,
+            ) -> Fmi2Status {
                 ffi::set_fmu_state::<M>(c, s)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2FreeFMUstate(c: Fmi2Component, s: *mut Fmi2FmuState) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2FreeFMUstate(
+                c: Fmi2Component,
+                s: *mut Fmi2FmuState,
+            ) -> Fmi2Status {
                 ffi::free_fmu_state::<M>(c, s)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SerializedFMUstateSize(c: Fmi2Component, s: Fmi2FmuState, size: *mut usize) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
+                c: Fmi2Component,
+                s: Fmi2FmuState,
+                size: *mut usize,
+            ) -> Fmi2Status {
                 ffi::serialized_fmu_state_size::<M>(c, s, size)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SerializeFMUstate(c: Fmi2Component, s: Fmi2FmuState, bytes: *mut c_char, size: usize) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2SerializeFMUstate(
+                c: Fmi2Component,
+                s: Fmi2FmuState,
+                bytes: *mut c_char,
+                size: usize,
+            ) -> Fmi2Status {
                 ffi::serialize_fmu_state::<M>(c, s, bytes, size)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2DeSerializeFMUstate(c: Fmi2Component, bytes: *const c_char, size: usize, s: *mut Fmi2FmuState) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
+                c: Fmi2Component,
+                bytes: *const c_char,
+                size: usize,
+                s: *mut Fmi2FmuState,
+            ) -> Fmi2Status {
                 ffi::deserialize_fmu_state::<M>(c, bytes, size, s)
             }
             #[no_mangle]
@@ -725,15 +993,32 @@ macro_rules! export_fmi2 {
                 ffi::get_directional_derivative::<M>(c)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2SetRealInputDerivatives(c: Fmi2Component, vr: *const c_uint, n: usize, order: *const c_int, v: *const f64) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2SetRealInputDerivatives(
+                c: Fmi2Component,
+                vr: *const c_uint,
+                n: usize,
+                order: *const c_int,
+                v: *const f64,
+            ) -> Fmi2Status {
                 ffi::set_real_input_derivatives::<M>(c, vr, n, order, v)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(c: Fmi2Component, vr: *const c_uint, n: usize, order: *const c_int, v: *mut f64) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
+                c: Fmi2Component,
+                vr: *const c_uint,
+                n: usize,
+                order: *const c_int,
+                v: *mut f64,
+            ) -> Fmi2Status {
                 ffi::get_real_output_derivatives::<M>(c, vr, n, order, v)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2DoStep(c: Fmi2Component, tc: f64, h: f64, no_prior: Fmi2Boolean) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2DoStep(
+                c: Fmi2Component,
+                tc: f64,
+                h: f64,
+                no_prior: Fmi2Boolean,
+            ) -> Fmi2Status {
                 ffi::do_step::<M>(c, tc, h, no_prior)
             }
             #[no_mangle]
@@ -741,23 +1026,43 @@ macro_rules! export_fmi2 {
                 ffi::cancel_step::<M>(c)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetStatus(c: Fmi2Component, kind: c_int, v: *mut c_int) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2GetStatus(
+                c: Fmi2Component,
+                kind: c_int,
+                v: *mut c_int,
+            ) -> Fmi2Status {
                 ffi::get_status::<M>(c, kind, v)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetRealStatus(c: Fmi2Component, kind: c_int, v: *mut f64) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2GetRealStatus(
+                c: Fmi2Component,
+                kind: c_int,
+                v: *mut f64,
+            ) -> Fmi2Status {
                 ffi::get_real_status::<M>(c, kind, v)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetIntegerStatus(c: Fmi2Component, kind: c_int, v: *mut c_int) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2GetIntegerStatus(
+                c: Fmi2Component,
+                kind: c_int,
+                v: *mut c_int,
+            ) -> Fmi2Status {
                 ffi::get_integer_status::<M>(c, kind, v)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetBooleanStatus(c: Fmi2Component, kind: c_int, v: *mut Fmi2Boolean) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2GetBooleanStatus(
+                c: Fmi2Component,
+                kind: c_int,
+                v: *mut Fmi2Boolean,
+            ) -> Fmi2Status {
                 ffi::get_boolean_status::<M>(c, kind, v)
             }
             #[no_mangle]
-            pub unsafe extern "C" fn fmi2GetStringStatus(c: Fmi2Component, kind: c_int, v: *mut Fmi2String) -> Fmi2Status {
+            pub unsafe extern "C" fn fmi2GetStringStatus(
+                c: Fmi2Component,
+                kind: c_int,
+                v: *mut Fmi2String,
+            ) -> Fmi2Status {
                 ffi::get_string_status::<M>(c, kind, v)
             }
         }

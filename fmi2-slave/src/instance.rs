@@ -71,8 +71,15 @@ const fn mask(states: &[State]) -> u16 {
     m
 }
 
-const ALL_BUT_FATAL_AND_PROGRESS: u16 =
-    mask(&[Instantiated, InitializationMode, StepComplete, StepFailed, StepCanceled, Terminated, Error]);
+const ALL_BUT_FATAL_AND_PROGRESS: u16 = mask(&[
+    Instantiated,
+    InitializationMode,
+    StepComplete,
+    StepFailed,
+    StepCanceled,
+    Terminated,
+    Error,
+]);
 
 impl Call {
     pub fn name(self) -> &'static str {
@@ -104,14 +111,29 @@ impl Call {
             Call::SetupExperiment | Call::EnterInitializationMode => Instantiated.bit(),
             Call::ExitInitializationMode => InitializationMode.bit(),
             Call::Terminate => mask(&[StepComplete, StepFailed, StepCanceled]),
-            Call::Get | Call::GetDirectionalDerivative => {
-                mask(&[InitializationMode, StepComplete, StepFailed, StepCanceled, Terminated, Error])
+            Call::Get | Call::GetDirectionalDerivative => mask(&[
+                InitializationMode,
+                StepComplete,
+                StepFailed,
+                StepCanceled,
+                Terminated,
+                Error,
+            ]),
+            Call::Set | Call::SetRealInputDerivatives => {
+                mask(&[Instantiated, InitializationMode, StepComplete])
             }
-            Call::Set | Call::SetRealInputDerivatives => mask(&[Instantiated, InitializationMode, StepComplete]),
-            Call::GetRealOutputDerivatives => mask(&[StepComplete, StepFailed, StepCanceled, Terminated, Error]),
+            Call::GetRealOutputDerivatives => {
+                mask(&[StepComplete, StepFailed, StepCanceled, Terminated, Error])
+            }
             Call::DoStep => StepComplete.bit(),
             Call::CancelStep => StepInProgress.bit(),
-            Call::GetStatus => mask(&[StepComplete, StepInProgress, StepFailed, StepCanceled, Terminated]),
+            Call::GetStatus => mask(&[
+                StepComplete,
+                StepInProgress,
+                StepFailed,
+                StepCanceled,
+                Terminated,
+            ]),
         }
     }
 }
@@ -123,10 +145,19 @@ pub trait LogSink {
 
 /// Log categories declared by every FMU of this layer.
 pub const STANDARD_LOG_CATEGORIES: &[(&str, &str)] = &[
-    ("logEvents", "Cycle resets and other events, with their time"),
+    (
+        "logEvents",
+        "Cycle resets and other events, with their time",
+    ),
     ("logStatusWarning", "Calls that returned fmi2Warning"),
-    ("logStatusDiscard", "Calls that returned fmi2Discard: the physics left its valid domain"),
-    ("logStatusError", "Calls that returned fmi2Error: illegal calls and bad arguments, with the reason"),
+    (
+        "logStatusDiscard",
+        "Calls that returned fmi2Discard: the physics left its valid domain",
+    ),
+    (
+        "logStatusError",
+        "Calls that returned fmi2Error: illegal calls and bad arguments, with the reason",
+    ),
     ("logStatusFatal", "Calls that returned fmi2Fatal"),
     ("logAll", "Every message"),
 ];
@@ -193,7 +224,12 @@ pub type Result<T> = std::result::Result<T, Status>;
 
 impl<M: Model, L: LogSink> Instance<M, L> {
     /// fmi2Instantiate, after the C layer has checked the type and the pointers.
-    pub fn new(instance_name: &str, guid: &str, sink: L, logging_on: bool) -> std::result::Result<Self, (L, String)> {
+    pub fn new(
+        instance_name: &str,
+        guid: &str,
+        sink: L,
+        logging_on: bool,
+    ) -> std::result::Result<Self, (L, String)> {
         let expected = crate::xml::guid(&M::INFO);
         if guid != expected {
             return Err((
@@ -205,7 +241,10 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             ));
         }
         if let Err(e) = crate::variables::check_table(M::INFO.variables) {
-            return Err((sink, format!("fmi2Instantiate: invalid variable table: {e}")));
+            return Err((
+                sink,
+                format!("fmi2Instantiate: invalid variable table: {e}"),
+            ));
         }
         let categories: Vec<&'static str> = STANDARD_LOG_CATEGORIES
             .iter()
@@ -231,7 +270,10 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         let values = Values::from_start(vars);
         let inputs = vars
             .iter()
-            .map(|v| InputPolynomial { value: values.real[v.vr as usize], ..Default::default() })
+            .map(|v| InputPolynomial {
+                value: values.real[v.vr as usize],
+                ..Default::default()
+            })
             .collect();
         Snapshot {
             state: State::Instantiated,
@@ -267,7 +309,11 @@ impl<M: Model, L: LogSink> Instance<M, L> {
 
     fn category_enabled(&self, category: &str) -> bool {
         self.logging_on
-            && self.categories.iter().zip(&self.enabled).any(|(c, &e)| e && (*c == category || *c == "logAll"))
+            && self
+                .categories
+                .iter()
+                .zip(&self.enabled)
+                .any(|(c, &e)| e && (*c == category || *c == "logAll"))
     }
 
     /// Log an error (always delivered: errors are never silent) and return `status`.
@@ -278,7 +324,11 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             Status::Fatal => "logStatusFatal",
             _ => "logStatusError",
         };
-        self.sink.log(status, category, &format!("[{}] {}", M::INFO.model_identifier, message.as_ref()));
+        self.sink.log(
+            status,
+            category,
+            &format!("[{}] {}", M::INFO.model_identifier, message.as_ref()),
+        );
         status
     }
 
@@ -295,7 +345,11 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         } else {
             Err(self.fail(
                 Status::Error,
-                format!("{} is not allowed in state {:?} (FMI 2.0 Co-Simulation state machine)", call.name(), self.snapshot.state),
+                format!(
+                    "{} is not allowed in state {:?} (FMI 2.0 Co-Simulation state machine)",
+                    call.name(),
+                    self.snapshot.state
+                ),
             ))
         }
     }
@@ -306,7 +360,10 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             if !self.categories.contains(c) {
                 return Err(self.fail(
                     Status::Error,
-                    format!("fmi2SetDebugLogging: unknown log category '{c}' (declared: {})", self.categories.join(", ")),
+                    format!(
+                        "fmi2SetDebugLogging: unknown log category '{c}' (declared: {})",
+                        self.categories.join(", ")
+                    ),
                 ));
             }
         }
@@ -317,10 +374,18 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         Ok(())
     }
 
-    pub fn setup_experiment(&mut self, tolerance: Option<f64>, start_time: f64, stop_time: Option<f64>) -> Result<()> {
+    pub fn setup_experiment(
+        &mut self,
+        tolerance: Option<f64>,
+        start_time: f64,
+        stop_time: Option<f64>,
+    ) -> Result<()> {
         self.check(Call::SetupExperiment)?;
         if !start_time.is_finite() {
-            return Err(self.fail(Status::Error, format!("fmi2SetupExperiment: startTime {start_time} is not finite")));
+            return Err(self.fail(
+                Status::Error,
+                format!("fmi2SetupExperiment: startTime {start_time} is not finite"),
+            ));
         }
         if let Some(stop) = stop_time {
             if !(stop.is_finite() && stop >= start_time) {
@@ -332,7 +397,10 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         }
         if let Some(tol) = tolerance {
             if !(tol.is_finite() && tol > 0.0) {
-                return Err(self.fail(Status::Error, format!("fmi2SetupExperiment: tolerance {tol} is not positive")));
+                return Err(self.fail(
+                    Status::Error,
+                    format!("fmi2SetupExperiment: tolerance {tol} is not positive"),
+                ));
             }
         }
         self.snapshot.start_time = start_time;
@@ -388,16 +456,29 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         Ok(())
     }
 
-    fn lookup(&self, call: &str, vr: Vr, ty: VarType) -> Result<&'static crate::variables::Variable> {
+    fn lookup(
+        &self,
+        call: &str,
+        vr: Vr,
+        ty: VarType,
+    ) -> Result<&'static crate::variables::Variable> {
         match M::INFO.variable(vr) {
             Some(v) if v.ty == ty => Ok(v),
             Some(v) => Err(self.fail(
                 Status::Error,
-                format!("{call}: value reference {vr} is '{}', a {} variable, not {}", v.name, v.ty.xml_name(), ty.xml_name()),
+                format!(
+                    "{call}: value reference {vr} is '{}', a {} variable, not {}",
+                    v.name,
+                    v.ty.xml_name(),
+                    ty.xml_name()
+                ),
             )),
             None => Err(self.fail(
                 Status::Error,
-                format!("{call}: unknown value reference {vr} (this FMU has {} variables)", M::INFO.variables.len()),
+                format!(
+                    "{call}: unknown value reference {vr} (this FMU has {} variables)",
+                    M::INFO.variables.len()
+                ),
             )),
         }
     }
@@ -413,7 +494,12 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         self.refresh()
     }
 
-    fn check_set(&mut self, call: &str, vr: Vr, ty: VarType) -> Result<&'static crate::variables::Variable> {
+    fn check_set(
+        &mut self,
+        call: &str,
+        vr: Vr,
+        ty: VarType,
+    ) -> Result<&'static crate::variables::Variable> {
         self.check(Call::Set)?;
         let v = self.lookup(call, vr, ty)?;
         let ok = match self.snapshot.state {
@@ -485,7 +571,10 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         for (&vr, &x) in vrs.iter().zip(vals) {
             let v = self.check_set("fmi2SetReal", vr, VarType::Real)?;
             if !x.is_finite() {
-                return Err(self.fail(Status::Error, format!("fmi2SetReal: value {x} for '{}' is not finite", v.name)));
+                return Err(self.fail(
+                    Status::Error,
+                    format!("fmi2SetReal: value {x} for '{}' is not finite", v.name),
+                ));
             }
             if v.min.is_some_and(|m| x < m) || v.max.is_some_and(|m| x > m) {
                 return Err(self.fail(
@@ -504,7 +593,12 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         for (&vr, &x) in vrs.iter().zip(vals) {
             self.snapshot.values.real[vr as usize] = x;
             // A new value without derivatives means derivatives zero from now on.
-            self.snapshot.inputs[vr as usize] = InputPolynomial { value: x, t0: t, d1: 0.0, d2: 0.0 };
+            self.snapshot.inputs[vr as usize] = InputPolynomial {
+                value: x,
+                t0: t,
+                d1: 0.0,
+                d2: 0.0,
+            };
         }
         self.mark_set();
         Ok(())
@@ -543,22 +637,44 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         Ok(())
     }
 
-    pub fn set_real_input_derivatives(&mut self, vrs: &[Vr], orders: &[i32], vals: &[f64]) -> Result<()> {
+    pub fn set_real_input_derivatives(
+        &mut self,
+        vrs: &[Vr],
+        orders: &[i32],
+        vals: &[f64],
+    ) -> Result<()> {
         const CALL: &str = "fmi2SetRealInputDerivatives";
         self.check(Call::SetRealInputDerivatives)?;
         if !M::INFO.capabilities.can_interpolate_inputs {
-            return Err(self.fail(Status::Error, format!("{CALL}: this FMU declares canInterpolateInputs=\"false\"")));
+            return Err(self.fail(
+                Status::Error,
+                format!("{CALL}: this FMU declares canInterpolateInputs=\"false\""),
+            ));
         }
         for ((&vr, &order), &x) in vrs.iter().zip(orders).zip(vals) {
             let v = self.lookup(CALL, vr, VarType::Real)?;
-            if v.causality != Causality::Input || v.variability != crate::variables::Variability::Continuous {
-                return Err(self.fail(Status::Error, format!("{CALL}: '{}' is not a continuous Real input", v.name)));
+            if v.causality != Causality::Input
+                || v.variability != crate::variables::Variability::Continuous
+            {
+                return Err(self.fail(
+                    Status::Error,
+                    format!("{CALL}: '{}' is not a continuous Real input", v.name),
+                ));
             }
             if !(1..=2).contains(&order) {
-                return Err(self.fail(Status::Error, format!("{CALL}: order {order} for '{}' is not 1 or 2", v.name)));
+                return Err(self.fail(
+                    Status::Error,
+                    format!("{CALL}: order {order} for '{}' is not 1 or 2", v.name),
+                ));
             }
             if !x.is_finite() {
-                return Err(self.fail(Status::Error, format!("{CALL}: derivative {x} of order {order} for '{}' is not finite", v.name)));
+                return Err(self.fail(
+                    Status::Error,
+                    format!(
+                        "{CALL}: derivative {x} of order {order} for '{}' is not finite",
+                        v.name
+                    ),
+                ));
             }
         }
         let t = self.snapshot.time;
@@ -566,7 +682,12 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             let p = &mut self.snapshot.inputs[vr as usize];
             // The polynomial restarts from the current value at the current time.
             if p.t0 != t {
-                *p = InputPolynomial { value: p.at(t), t0: t, d1: 0.0, d2: 0.0 };
+                *p = InputPolynomial {
+                    value: p.at(t),
+                    t0: t,
+                    d1: 0.0,
+                    d2: 0.0,
+                };
             }
             if order == 1 {
                 p.d1 = x;
@@ -578,17 +699,28 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         Ok(())
     }
 
-    pub fn get_real_output_derivatives(&mut self, vrs: &[Vr], orders: &[i32], out: &mut [f64]) -> Result<()> {
+    pub fn get_real_output_derivatives(
+        &mut self,
+        vrs: &[Vr],
+        orders: &[i32],
+        out: &mut [f64],
+    ) -> Result<()> {
         const CALL: &str = "fmi2GetRealOutputDerivatives";
         self.check(Call::GetRealOutputDerivatives)?;
         if self.set_since_step && self.snapshot.state == StepComplete {
-            return Err(self.fail(Status::Error, format!("{CALL} after fmi2SetXXX without fmi2DoStep in between is not allowed")));
+            return Err(self.fail(
+                Status::Error,
+                format!("{CALL} after fmi2SetXXX without fmi2DoStep in between is not allowed"),
+            ));
         }
         let max = M::INFO.capabilities.max_output_derivative_order as i32;
         for ((&vr, &order), o) in vrs.iter().zip(orders).zip(out.iter_mut()) {
             let v = self.lookup(CALL, vr, VarType::Real)?;
             if v.causality != Causality::Output {
-                return Err(self.fail(Status::Error, format!("{CALL}: '{}' is not an output", v.name)));
+                return Err(self.fail(
+                    Status::Error,
+                    format!("{CALL}: '{}' is not an output", v.name),
+                ));
             }
             if order < 1 || order > max {
                 return Err(self.fail(
@@ -596,10 +728,21 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                     format!("{CALL}: order {order} for '{}' is outside 1..={max} (maxOutputDerivativeOrder)", v.name),
                 ));
             }
-            match self.snapshot.model.output_derivative(&self.snapshot.values, vr, order as u32) {
+            match self
+                .snapshot
+                .model
+                .output_derivative(&self.snapshot.values, vr, order as u32)
+            {
                 Ok(d) if d.is_finite() => *o = d,
-                Ok(d) => return Err(self.fail(Status::Error, format!("{CALL}: derivative of '{}' is {d}", v.name))),
-                Err(e) => return Err(self.fail(Status::Error, format!("{CALL}: '{}': {e}", v.name))),
+                Ok(d) => {
+                    return Err(self.fail(
+                        Status::Error,
+                        format!("{CALL}: derivative of '{}' is {d}", v.name),
+                    ))
+                }
+                Err(e) => {
+                    return Err(self.fail(Status::Error, format!("{CALL}: '{}': {e}", v.name)))
+                }
             }
         }
         Ok(())
@@ -611,7 +754,10 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         let s = &self.snapshot;
         let tol = TIME_TOLERANCE * s.time.abs().max(1.0);
         if !(h > 0.0 && h.is_finite()) {
-            return Err(self.fail(Status::Error, format!("{CALL}: communicationStepSize {h} must be positive and finite")));
+            return Err(self.fail(
+                Status::Error,
+                format!("{CALL}: communicationStepSize {h} must be positive and finite"),
+            ));
         }
         if !tc.is_finite() || (tc - s.time).abs() > tol {
             return Err(self.fail(
@@ -625,10 +771,16 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         }
         if let Some(stop) = s.stop_time {
             if tc + h > stop + tol {
-                return Err(self.fail(Status::Error, format!("{CALL}: step to {} goes past stopTime {stop}", tc + h)));
+                return Err(self.fail(
+                    Status::Error,
+                    format!("{CALL}: step to {} goes past stopTime {stop}", tc + h),
+                ));
             }
         }
-        let events = Events { sink: &self.sink, enabled: self.category_enabled("logEvents") };
+        let events = Events {
+            sink: &self.sink,
+            enabled: self.category_enabled("logEvents"),
+        };
         let s = &mut self.snapshot;
         // Model::do_step leaves the model and the values untouched when it fails.
         match s.model.do_step(&mut s.values, &s.inputs, tc, h, &events) {
@@ -637,19 +789,17 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                 self.set_since_step = false;
                 Ok(())
             }
-            Err(err) => {
-                match err {
-                    StepError::Discard(msg) => {
-                        s.state = StepFailed;
-                        s.terminated = true;
-                        Err(self.fail(Status::Discard, format!("{CALL} at t = {tc}: {msg}; the simulation cannot continue (fmi2Terminated = true)")))
-                    }
-                    StepError::Error(msg) => {
-                        s.state = Error;
-                        Err(self.fail(Status::Error, format!("{CALL} at t = {tc}: {msg}")))
-                    }
+            Err(err) => match err {
+                StepError::Discard(msg) => {
+                    s.state = StepFailed;
+                    s.terminated = true;
+                    Err(self.fail(Status::Discard, format!("{CALL} at t = {tc}: {msg}; the simulation cannot continue (fmi2Terminated = true)")))
                 }
-            }
+                StepError::Error(msg) => {
+                    s.state = Error;
+                    Err(self.fail(Status::Error, format!("{CALL} at t = {tc}: {msg}")))
+                }
+            },
         }
     }
 
@@ -660,8 +810,13 @@ impl<M: Model, L: LogSink> Instance<M, L> {
 
     pub fn restore(&mut self, snap: &Snapshot<M>) -> Result<()> {
         self.check(Call::FmuState)?;
-        if snap.values.real.len() != M::INFO.variables.len() || snap.inputs.len() != M::INFO.variables.len() {
-            return Err(self.fail(Status::Error, "fmi2SetFMUstate: the FMU state does not belong to this model"));
+        if snap.values.real.len() != M::INFO.variables.len()
+            || snap.inputs.len() != M::INFO.variables.len()
+        {
+            return Err(self.fail(
+                Status::Error,
+                "fmi2SetFMUstate: the FMU state does not belong to this model",
+            ));
         }
         self.snapshot = snap.clone();
         self.dirty = true;
@@ -670,6 +825,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     }
 
     pub fn serialize_snapshot(&self, snap: &Snapshot<M>) -> Result<Vec<u8>> {
+        self.check(Call::FmuState)?;
         let env = SerializedState {
             format: STATE_FORMAT.to_string(),
             version: STATE_VERSION,
@@ -677,14 +833,19 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             guid: self.guid.clone(),
             snapshot: snap.clone(),
         };
-        serde_json::to_vec(&env).map_err(|e| self.fail(Status::Error, format!("fmi2SerializeFMUstate: {e}")))
+        serde_json::to_vec(&env)
+            .map_err(|e| self.fail(Status::Error, format!("fmi2SerializeFMUstate: {e}")))
     }
 
     pub fn deserialize_snapshot(&self, bytes: &[u8]) -> Result<Snapshot<M>> {
         const CALL: &str = "fmi2DeSerializeFMUstate";
         self.check(Call::FmuState)?;
-        let env: SerializedState<M> = serde_json::from_slice(bytes)
-            .map_err(|e| self.fail(Status::Error, format!("{CALL}: not a serialized state of this FMU: {e}")))?;
+        let env: SerializedState<M> = serde_json::from_slice(bytes).map_err(|e| {
+            self.fail(
+                Status::Error,
+                format!("{CALL}: not a serialized state of this FMU: {e}"),
+            )
+        })?;
         if env.format != STATE_FORMAT || env.version != STATE_VERSION {
             return Err(self.fail(
                 Status::Error,
@@ -694,7 +855,10 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         if env.model_identifier != M::INFO.model_identifier || env.guid != self.guid {
             return Err(self.fail(
                 Status::Error,
-                format!("{CALL}: the state was saved by '{}' {} , not by this FMU", env.model_identifier, env.guid),
+                format!(
+                    "{CALL}: the state was saved by '{}' {} , not by this FMU",
+                    env.model_identifier, env.guid
+                ),
             ));
         }
         Ok(env.snapshot)

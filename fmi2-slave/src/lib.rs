@@ -15,5 +15,7 @@ pub mod variables;
 pub mod xml;
 
 pub use instance::{Instance, LogSink, Snapshot, State, Status};
-pub use model::{Capabilities, DefaultExperiment, EventLog, InputPolynomial, Model, ModelInfo, StepError, Values};
+pub use model::{
+    Capabilities, DefaultExperiment, EventLog, InputPolynomial, Model, ModelInfo, StepError, Values,
+};
 pub use variables::{Causality, Dependencies, Initial, Start, VarType, Variability, Variable, Vr};

@@ -177,6 +177,8 @@ pub trait Model: Clone + Serialize + DeserializeOwned + Sized + 'static {
 
     /// d^order/dt^order of a Real output at the current communication point.
     fn output_derivative(&self, _values: &Values, vr: Vr, order: u32) -> Result<f64, String> {
-        Err(format!("no derivative of order {order} for value reference {vr}"))
+        Err(format!(
+            "no derivative of order {order} for value reference {vr}"
+        ))
     }
 }

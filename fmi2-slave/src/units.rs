@@ -13,7 +13,14 @@ pub struct Unit {
 }
 
 const fn u(name: &'static str, kg: i8, m: i8, s: i8, a: i8, rad: i8) -> Unit {
-    Unit { name, kg, m, s, a, rad }
+    Unit {
+        name,
+        kg,
+        m,
+        s,
+        a,
+        rad,
+    }
 }
 
 /// The units any FMU of this project may use.
@@ -68,10 +75,17 @@ mod tests {
         let h = get("H");
         assert_eq!((h.kg, h.m, h.s, h.a), (ohm.kg, ohm.m, ohm.s + 1, ohm.a));
         let coil_a = get("N.m2/A2");
-        assert_eq!((coil_a.kg, coil_a.m, coil_a.s, coil_a.a), (h.kg, h.m + 1, h.s, h.a));
+        assert_eq!(
+            (coil_a.kg, coil_a.m, coil_a.s, coil_a.a),
+            (h.kg, h.m + 1, h.s, h.a)
+        );
         // names unique
         for (i, a) in UNITS.iter().enumerate() {
-            assert!(UNITS[..i].iter().all(|b| b.name != a.name), "{} twice", a.name);
+            assert!(
+                UNITS[..i].iter().all(|b| b.name != a.name),
+                "{} twice",
+                a.name
+            );
         }
     }
 }

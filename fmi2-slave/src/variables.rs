@@ -156,7 +156,14 @@ impl Variable {
         unit: &'static str,
         description: &'static str,
     ) -> Self {
-        let mut v = Self::base(vr, name, VarType::Real, Causality::Parameter, Variability::Fixed, description);
+        let mut v = Self::base(
+            vr,
+            name,
+            VarType::Real,
+            Causality::Parameter,
+            Variability::Fixed,
+            description,
+        );
         v.start = Some(Start::Real(start));
         v.unit = Some(unit);
         v.initial = Some(Initial::Exact);
@@ -164,47 +171,120 @@ impl Variable {
     }
 
     /// A fixed Integer parameter with an exact start value.
-    pub const fn parameter_integer(vr: Vr, name: &'static str, start: i32, description: &'static str) -> Self {
-        let mut v = Self::base(vr, name, VarType::Integer, Causality::Parameter, Variability::Fixed, description);
+    pub const fn parameter_integer(
+        vr: Vr,
+        name: &'static str,
+        start: i32,
+        description: &'static str,
+    ) -> Self {
+        let mut v = Self::base(
+            vr,
+            name,
+            VarType::Integer,
+            Causality::Parameter,
+            Variability::Fixed,
+            description,
+        );
         v.start = Some(Start::Integer(start));
         v.initial = Some(Initial::Exact);
         v
     }
 
     /// A fixed Boolean parameter with an exact start value.
-    pub const fn parameter_boolean(vr: Vr, name: &'static str, start: bool, description: &'static str) -> Self {
-        let mut v = Self::base(vr, name, VarType::Boolean, Causality::Parameter, Variability::Fixed, description);
+    pub const fn parameter_boolean(
+        vr: Vr,
+        name: &'static str,
+        start: bool,
+        description: &'static str,
+    ) -> Self {
+        let mut v = Self::base(
+            vr,
+            name,
+            VarType::Boolean,
+            Causality::Parameter,
+            Variability::Fixed,
+            description,
+        );
         v.start = Some(Start::Boolean(start));
         v.initial = Some(Initial::Exact);
         v
     }
 
     /// A fixed Real parameter computed from other parameters at the end of initialization.
-    pub const fn calculated_parameter(vr: Vr, name: &'static str, unit: &'static str, description: &'static str) -> Self {
-        let mut v = Self::base(vr, name, VarType::Real, Causality::CalculatedParameter, Variability::Fixed, description);
+    pub const fn calculated_parameter(
+        vr: Vr,
+        name: &'static str,
+        unit: &'static str,
+        description: &'static str,
+    ) -> Self {
+        let mut v = Self::base(
+            vr,
+            name,
+            VarType::Real,
+            Causality::CalculatedParameter,
+            Variability::Fixed,
+            description,
+        );
         v.unit = Some(unit);
         v.initial = Some(Initial::Calculated);
         v
     }
 
     /// A continuous Real input (inputs carry a start value and no `initial`).
-    pub const fn input(vr: Vr, name: &'static str, start: f64, unit: &'static str, description: &'static str) -> Self {
-        let mut v = Self::base(vr, name, VarType::Real, Causality::Input, Variability::Continuous, description);
+    pub const fn input(
+        vr: Vr,
+        name: &'static str,
+        start: f64,
+        unit: &'static str,
+        description: &'static str,
+    ) -> Self {
+        let mut v = Self::base(
+            vr,
+            name,
+            VarType::Real,
+            Causality::Input,
+            Variability::Continuous,
+            description,
+        );
         v.start = Some(Start::Real(start));
         v.unit = Some(unit);
         v
     }
 
     /// A discrete Integer input.
-    pub const fn input_integer(vr: Vr, name: &'static str, start: i32, description: &'static str) -> Self {
-        let mut v = Self::base(vr, name, VarType::Integer, Causality::Input, Variability::Discrete, description);
+    pub const fn input_integer(
+        vr: Vr,
+        name: &'static str,
+        start: i32,
+        description: &'static str,
+    ) -> Self {
+        let mut v = Self::base(
+            vr,
+            name,
+            VarType::Integer,
+            Causality::Input,
+            Variability::Discrete,
+            description,
+        );
         v.start = Some(Start::Integer(start));
         v
     }
 
     /// A continuous Real output, calculated from the state (`dependencies=""`).
-    pub const fn output(vr: Vr, name: &'static str, unit: &'static str, description: &'static str) -> Self {
-        let mut v = Self::base(vr, name, VarType::Real, Causality::Output, Variability::Continuous, description);
+    pub const fn output(
+        vr: Vr,
+        name: &'static str,
+        unit: &'static str,
+        description: &'static str,
+    ) -> Self {
+        let mut v = Self::base(
+            vr,
+            name,
+            VarType::Real,
+            Causality::Output,
+            Variability::Continuous,
+            description,
+        );
         v.unit = Some(unit);
         v.initial = Some(Initial::Calculated);
         v
@@ -212,7 +292,28 @@ impl Variable {
 
     /// A discrete Integer output, calculated.
     pub const fn output_integer(vr: Vr, name: &'static str, description: &'static str) -> Self {
-        let mut v = Self::base(vr, name, VarType::Integer, Causality::Output, Variability::Discrete, description);
+        let mut v = Self::base(
+            vr,
+            name,
+            VarType::Integer,
+            Causality::Output,
+            Variability::Discrete,
+            description,
+        );
+        v.initial = Some(Initial::Calculated);
+        v
+    }
+
+    /// A discrete Boolean output, calculated.
+    pub const fn output_boolean(vr: Vr, name: &'static str, description: &'static str) -> Self {
+        let mut v = Self::base(
+            vr,
+            name,
+            VarType::Boolean,
+            Causality::Output,
+            Variability::Discrete,
+            description,
+        );
         v.initial = Some(Initial::Calculated);
         v
     }
@@ -258,7 +359,10 @@ impl Variable {
 pub fn check_table(vars: &[Variable]) -> Result<(), String> {
     for (i, v) in vars.iter().enumerate() {
         if v.vr as usize != i {
-            return Err(format!("variable '{}' has value reference {} at position {}", v.name, v.vr, i));
+            return Err(format!(
+                "variable '{}' has value reference {} at position {}",
+                v.name, v.vr, i
+            ));
         }
         if vars[..i].iter().any(|w| w.name == v.name) {
             return Err(format!("variable name '{}' is used twice", v.name));
@@ -268,13 +372,22 @@ pub fn check_table(vars: &[Variable]) -> Result<(), String> {
         }
         if let Some(u) = v.unit {
             if v.ty != VarType::Real {
-                return Err(format!("variable '{}': only Real variables carry units", v.name));
+                return Err(format!(
+                    "variable '{}': only Real variables carry units",
+                    v.name
+                ));
             }
             if crate::units::find(u).is_none() {
-                return Err(format!("variable '{}': unit '{}' is not in the unit table", v.name, u));
+                return Err(format!(
+                    "variable '{}': unit '{}' is not in the unit table",
+                    v.name, u
+                ));
             }
         } else if v.ty == VarType::Real {
-            return Err(format!("Real variable '{}' has no unit (use \"1\" for dimensionless)", v.name));
+            return Err(format!(
+                "Real variable '{}' has no unit (use \"1\" for dimensionless)",
+                v.name
+            ));
         }
         if let Some(s) = v.start {
             let ok = matches!(
@@ -285,7 +398,10 @@ pub fn check_table(vars: &[Variable]) -> Result<(), String> {
                     | (Start::String(_), VarType::String)
             );
             if !ok {
-                return Err(format!("variable '{}': start value of the wrong type", v.name));
+                return Err(format!(
+                    "variable '{}': start value of the wrong type",
+                    v.name
+                ));
             }
             if let Start::Real(x) = s {
                 if !x.is_finite() {
@@ -304,7 +420,10 @@ pub fn check_table(vars: &[Variable]) -> Result<(), String> {
             }
             Causality::Parameter => {
                 if v.initial != Some(Initial::Exact) || v.start.is_none() {
-                    return Err(format!("parameter '{}' needs initial=exact and a start value", v.name));
+                    return Err(format!(
+                        "parameter '{}' needs initial=exact and a start value",
+                        v.name
+                    ));
                 }
                 if !matches!(v.variability, Variability::Fixed | Variability::Tunable) {
                     return Err(format!("parameter '{}' must be fixed or tunable", v.name));
@@ -312,12 +431,18 @@ pub fn check_table(vars: &[Variable]) -> Result<(), String> {
             }
             Causality::CalculatedParameter | Causality::Output | Causality::Local => {
                 if v.initial == Some(Initial::Calculated) && v.start.is_some() {
-                    return Err(format!("calculated variable '{}' must not carry a start value", v.name));
+                    return Err(format!(
+                        "calculated variable '{}' must not carry a start value",
+                        v.name
+                    ));
                 }
             }
         }
         if v.ty != VarType::Real && v.variability == Variability::Continuous {
-            return Err(format!("non-Real variable '{}' cannot be continuous", v.name));
+            return Err(format!(
+                "non-Real variable '{}' cannot be continuous",
+                v.name
+            ));
         }
         if let Dependencies::On(deps) = v.dependencies {
             if v.causality != Causality::Output {
@@ -326,7 +451,12 @@ pub fn check_table(vars: &[Variable]) -> Result<(), String> {
             for &d in deps {
                 match vars.get(d as usize) {
                     Some(w) if w.causality == Causality::Input => {}
-                    _ => return Err(format!("output '{}' depends on vr {} which is not an input", v.name, d)),
+                    _ => {
+                        return Err(format!(
+                            "output '{}' depends on vr {} which is not an input",
+                            v.name, d
+                        ))
+                    }
                 }
             }
         }

@@ -147,8 +147,18 @@ fn render(info: &ModelInfo, guid: &str) -> String {
     );
     out.push_str("  <UnitDefinitions>\n");
     for u in used_units(info) {
-        let _ = write!(out, "    <Unit name=\"{}\">\n      <BaseUnit", escape(u.name));
-        for (name, e) in [("kg", u.kg), ("m", u.m), ("s", u.s), ("A", u.a), ("rad", u.rad)] {
+        let _ = write!(
+            out,
+            "    <Unit name=\"{}\">\n      <BaseUnit",
+            escape(u.name)
+        );
+        for (name, e) in [
+            ("kg", u.kg),
+            ("m", u.m),
+            ("s", u.s),
+            ("A", u.a),
+            ("rad", u.rad),
+        ] {
             if e != 0 {
                 let _ = write!(out, " {name}=\"{e}\"");
             }
@@ -157,8 +167,16 @@ fn render(info: &ModelInfo, guid: &str) -> String {
     }
     out.push_str("  </UnitDefinitions>\n");
     out.push_str("  <LogCategories>\n");
-    for (name, desc) in STANDARD_LOG_CATEGORIES.iter().chain(info.extra_log_categories) {
-        let _ = writeln!(out, "    <Category name=\"{}\" description=\"{}\"/>", escape(name), escape(desc));
+    for (name, desc) in STANDARD_LOG_CATEGORIES
+        .iter()
+        .chain(info.extra_log_categories)
+    {
+        let _ = writeln!(
+            out,
+            "    <Category name=\"{}\" description=\"{}\"/>",
+            escape(name),
+            escape(desc)
+        );
     }
     out.push_str("  </LogCategories>\n");
     let _ = writeln!(
@@ -176,15 +194,28 @@ fn render(info: &ModelInfo, guid: &str) -> String {
     }
     out.push_str("  </ModelVariables>\n  <ModelStructure>\n");
     let index = |vr: u32| vr + 1;
-    let outputs: Vec<&Variable> = info.variables.iter().filter(|v| v.causality == Causality::Output).collect();
+    let outputs: Vec<&Variable> = info
+        .variables
+        .iter()
+        .filter(|v| v.causality == Causality::Output)
+        .collect();
     if !outputs.is_empty() {
         out.push_str("    <Outputs>\n");
         for v in &outputs {
             let deps = match v.dependencies {
                 Dependencies::None => String::new(),
-                Dependencies::On(d) => d.iter().map(|&vr| index(vr).to_string()).collect::<Vec<_>>().join(" "),
+                Dependencies::On(d) => d
+                    .iter()
+                    .map(|&vr| index(vr).to_string())
+                    .collect::<Vec<_>>()
+                    .join(" "),
             };
-            let _ = writeln!(out, "      <Unknown index=\"{}\" dependencies=\"{}\"/>", index(v.vr), deps);
+            let _ = writeln!(
+                out,
+                "      <Unknown index=\"{}\" dependencies=\"{}\"/>",
+                index(v.vr),
+                deps
+            );
         }
         out.push_str("    </Outputs>\n");
     }
@@ -192,7 +223,8 @@ fn render(info: &ModelInfo, guid: &str) -> String {
         .variables
         .iter()
         .filter(|v| {
-            (v.causality == Causality::Output && matches!(v.initial, Some(Initial::Approx | Initial::Calculated)))
+            (v.causality == Causality::Output
+                && matches!(v.initial, Some(Initial::Approx | Initial::Calculated)))
                 || v.causality == Causality::CalculatedParameter
         })
         .collect();

@@ -4,7 +4,8 @@
 pub mod physics;
 
 use fmi2_slave::{
-    Capabilities, DefaultExperiment, EventLog, InputPolynomial, Model, ModelInfo, StepError, Values, Variable,
+    Capabilities, DefaultExperiment, EventLog, InputPolynomial, Model, ModelInfo, StepError,
+    Values, Variable,
 };
 use serde::{Deserialize, Serialize};
 
@@ -177,8 +178,19 @@ impl Model for Plant {
 
     fn new(values: &Values) -> Self {
         let params = params_from(values);
-        let start = State { x: values.r(vr::X_START), v: values.r(vr::V_START), i: 0.0 };
-        Plant { params, start, state: start, max_substep: values.r(vr::MAX_SUBSTEP), last_cycle: values.i(vr::CYCLE), resets: 0 }
+        let start = State {
+            x: values.r(vr::X_START),
+            v: values.r(vr::V_START),
+            i: 0.0,
+        };
+        Plant {
+            params,
+            start,
+            state: start,
+            max_substep: values.r(vr::MAX_SUBSTEP),
+            last_cycle: values.i(vr::CYCLE),
+            resets: 0,
+        }
     }
 
     fn initialize(&mut self, values: &mut Values, _start_time: f64) -> Result<(), String> {
@@ -186,7 +198,9 @@ impl Model for Plant {
         params.validate()?;
         let x = values.r(vr::X_START);
         if params.coil_b + x <= 0.0 {
-            return Err(format!("x_start = {x} m closes the gap (coil_b + x_start must be positive)"));
+            return Err(format!(
+                "x_start = {x} m closes the gap (coil_b + x_start must be positive)"
+            ));
         }
         let i = params.holding_current(x).ok_or_else(|| {
             format!(
@@ -200,7 +214,11 @@ impl Model for Plant {
         }
         values.set_r(vr::I_START, i);
         self.params = params;
-        self.start = State { x, v: values.r(vr::V_START), i };
+        self.start = State {
+            x,
+            v: values.r(vr::V_START),
+            i,
+        };
         self.state = self.start;
         self.max_substep = max_substep;
         self.last_cycle = values.i(vr::CYCLE);
@@ -218,8 +236,15 @@ impl Model for Plant {
         log: &dyn EventLog,
     ) -> Result<(), StepError> {
         let u = inputs[vr::U as usize];
-        let next = physics::integrate(&self.params, &self.state, &|tau| u.at(tau), t, h, self.max_substep)
-            .map_err(|f| StepError::Discard(f.to_string()))?;
+        let next = physics::integrate(
+            &self.params,
+            &self.state,
+            &|tau| u.at(tau),
+            t,
+            h,
+            self.max_substep,
+        )
+        .map_err(|f| StepError::Discard(f.to_string()))?;
         let cycle = values.i(vr::CYCLE);
         if cycle != self.last_cycle {
             // The reset takes effect at the end of the step in which the new cycle is seen.

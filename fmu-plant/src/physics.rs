@@ -44,16 +44,34 @@ impl Params {
     pub fn validate(&self) -> Result<(), String> {
         let checks = [
             ("mass", self.mass, self.mass > 0.0),
-            ("coil_resistance", self.coil_resistance, self.coil_resistance >= 0.0),
-            ("damping (true, with delta_damping)", self.damping, self.damping.is_finite()),
-            ("spring_stiffness (true, with delta_stiffness)", self.spring_stiffness, self.spring_stiffness.is_finite()),
-            ("spring_rest_position", self.spring_rest_position, self.spring_rest_position.is_finite()),
+            (
+                "coil_resistance",
+                self.coil_resistance,
+                self.coil_resistance >= 0.0,
+            ),
+            (
+                "damping (true, with delta_damping)",
+                self.damping,
+                self.damping.is_finite(),
+            ),
+            (
+                "spring_stiffness (true, with delta_stiffness)",
+                self.spring_stiffness,
+                self.spring_stiffness.is_finite(),
+            ),
+            (
+                "spring_rest_position",
+                self.spring_rest_position,
+                self.spring_rest_position.is_finite(),
+            ),
             ("coil_a", self.coil_a, self.coil_a > 0.0),
             ("coil_b", self.coil_b, self.coil_b >= 0.0),
         ];
         for (name, value, ok) in checks {
             if !(ok && value.is_finite()) {
-                return Err(format!("parameter {name} = {value} is outside its physical range"));
+                return Err(format!(
+                    "parameter {name} = {value} is outside its physical range"
+                ));
             }
         }
         Ok(())
@@ -83,7 +101,9 @@ impl Params {
     /// ẍ [m/s²] at a state.
     #[inline]
     pub fn acceleration(&self, s: &State) -> f64 {
-        (self.spring_stiffness * (self.spring_rest_position - s.x) - self.damping * s.v - self.magnetic_force(s.x, s.i))
+        (self.spring_stiffness * (self.spring_rest_position - s.x)
+            - self.damping * s.v
+            - self.magnetic_force(s.x, s.i))
             / self.mass
     }
 
@@ -97,7 +117,11 @@ impl Params {
     /// The right-hand side of the state equation.
     #[inline]
     pub fn derivatives(&self, s: &State, u: f64) -> State {
-        State { x: s.v, v: self.acceleration(s), i: self.current_rate(s, u) }
+        State {
+            x: s.v,
+            v: self.acceleration(s),
+            i: self.current_rate(s, u),
+        }
     }
 
     /// Jacobian ∂f/∂(x, v, i) of the state equation at a state (for linearization checks).
@@ -110,7 +134,11 @@ impl Params {
         let ddi_dx = (u - r * s.i) / a - s.i * s.v / (g * g);
         let ddi_dv = s.i / g;
         let ddi_di = -g * r / a + s.v / g;
-        [[0.0, 1.0, 0.0], [dacc_dx, dacc_dv, dacc_di], [ddi_dx, ddi_dv, ddi_di]]
+        [
+            [0.0, 1.0, 0.0],
+            [dacc_dx, dacc_dv, dacc_di],
+            [ddi_dx, ddi_dv, ddi_di],
+        ]
     }
 }
 
@@ -125,7 +153,11 @@ pub struct State {
 impl State {
     #[inline]
     fn axpy(&self, h: f64, d: &State) -> State {
-        State { x: self.x + h * d.x, v: self.v + h * d.v, i: self.i + h * d.i }
+        State {
+            x: self.x + h * d.x,
+            v: self.v + h * d.v,
+            i: self.i + h * d.i,
+        }
     }
 
     pub fn is_finite(&self) -> bool {
@@ -139,7 +171,11 @@ pub enum Failure {
     /// b + x ≤ 0: the armature reached the magnet pole, the model is singular there.
     GapClosed { t: f64, x: f64 },
     /// A state variable stopped being a finite number.
-    NotFinite { t: f64, variable: &'static str, value: f64 },
+    NotFinite {
+        t: f64,
+        variable: &'static str,
+        value: f64,
+    },
 }
 
 impl std::fmt::Display for Failure {
@@ -148,7 +184,9 @@ impl std::fmt::Display for Failure {
             Failure::GapClosed { t, x } => {
                 write!(f, "the air gap b + x closed at t = {t} s (x = {x} m): the armature reached the magnet")
             }
-            Failure::NotFinite { t, variable, value } => write!(f, "state variable '{variable}' became {value} at t = {t} s"),
+            Failure::NotFinite { t, variable, value } => {
+                write!(f, "state variable '{variable}' became {value} at t = {t} s")
+            }
         }
     }
 }
@@ -187,11 +225,18 @@ pub fn integrate(
         let tend = tk + dt;
         for (variable, value) in [("x", state.x), ("v", state.v), ("i", state.i)] {
             if !value.is_finite() {
-                return Err(Failure::NotFinite { t: tend, variable, value });
+                return Err(Failure::NotFinite {
+                    t: tend,
+                    variable,
+                    value,
+                });
             }
         }
         if p.coil_b + state.x <= 0.0 {
-            return Err(Failure::GapClosed { t: tend, x: state.x });
+            return Err(Failure::GapClosed {
+                t: tend,
+                x: state.x,
+            });
         }
     }
     Ok(state)
@@ -207,7 +252,10 @@ mod tests {
         for x in [0.0, 1e-5, 2.5e-4, 5e-4, 7e-3] {
             let i = p.holding_current(x).unwrap();
             let spring = p.spring_stiffness * (p.spring_rest_position - x);
-            assert!((p.magnetic_force(x, i) - spring).abs() <= 1e-12 * spring, "x = {x}");
+            assert!(
+                (p.magnetic_force(x, i) - spring).abs() <= 1e-12 * spring,
+                "x = {x}"
+            );
         }
         // numerics.md §1: about 0.52 A at x = 0 and 6.8 A at 0.5 mm.
         assert!((p.holding_current(0.0).unwrap() - 0.52).abs() < 0.01);
@@ -218,7 +266,11 @@ mod tests {
     #[test]
     fn jacobian_matches_finite_differences() {
         let p = Params::PAPER;
-        let s = State { x: 1e-4, v: 2e-3, i: 1.5 };
+        let s = State {
+            x: 1e-4,
+            v: 2e-3,
+            i: 1.5,
+        };
         let u = 3.0;
         let j = p.jacobian(&s, u);
         let f0 = p.derivatives(&s, u);
@@ -231,10 +283,19 @@ mod tests {
                 _ => sp.i += scale[2],
             }
             let f1 = p.derivatives(&sp, u);
-            let fd = [(f1.x - f0.x) / scale[col], (f1.v - f0.v) / scale[col], (f1.i - f0.i) / scale[col]];
+            let fd = [
+                (f1.x - f0.x) / scale[col],
+                (f1.v - f0.v) / scale[col],
+                (f1.i - f0.i) / scale[col],
+            ];
             for row in 0..3 {
                 let tol = 1e-4 * j[row][col].abs().max(1.0);
-                assert!((fd[row] - j[row][col]).abs() < tol, "J[{row}][{col}] = {} vs fd {}", j[row][col], fd[row]);
+                assert!(
+                    (fd[row] - j[row][col]).abs() < tol,
+                    "J[{row}][{col}] = {} vs fd {}",
+                    j[row][col],
+                    fd[row]
+                );
             }
         }
     }
@@ -243,7 +304,11 @@ mod tests {
     fn gap_closing_is_reported() {
         let p = Params::PAPER;
         // A large current pulls the armature onto the magnet.
-        let s = State { x: 1e-6, v: -1.0, i: 20.0 };
+        let s = State {
+            x: 1e-6,
+            v: -1.0,
+            i: 20.0,
+        };
         let r = integrate(&p, &s, &|_| 0.0, 0.0, 1e-3, 1e-6);
         assert!(matches!(r, Err(Failure::GapClosed { .. })), "{r:?}");
     }

@@ -13,41 +13,76 @@ pub struct Fmu {
 }
 
 /// The FMUs of the project.
-pub const FMUS: &[Fmu] = &[Fmu { info: &fmu_plant::Plant::INFO, package: "em-actuator" }];
+pub const FMUS: &[Fmu] = &[
+    Fmu {
+        info: &fmu_plant::Plant::INFO,
+        package: "em-actuator",
+    },
+    Fmu {
+        info: &fmu_controller::Controller::INFO,
+        package: "mes-controller",
+    },
+];
 
 /// The workspace root (this crate lives in `tools/`).
 pub fn workspace_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tools/ has a parent").to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("tools/ has a parent")
+        .to_path_buf()
 }
 
 /// Where the committed modelDescription of an FMU lives.
 pub fn committed_model_description(root: &Path, info: &ModelInfo) -> PathBuf {
-    root.join("modelDescription").join(info.model_identifier).join("modelDescription.xml")
+    root.join("modelDescription")
+        .join(info.model_identifier)
+        .join("modelDescription.xml")
 }
 
 /// The shared library that `cargo build` produces for an FMU.
 pub fn built_library(target_dir: &Path, profile: &str, info: &ModelInfo) -> PathBuf {
-    target_dir.join(profile).join(format!("lib{}.so", info.model_identifier))
+    target_dir
+        .join(profile)
+        .join(format!("lib{}.so", info.model_identifier))
 }
 
 /// Write `<out_dir>/<modelIdentifier>.fmu` from a built binary.
 pub fn package(info: &ModelInfo, library: &Path, out_dir: &Path) -> Result<PathBuf, String> {
-    let binary = std::fs::read(library).map_err(|e| format!("reading {}: {e}", library.display()))?;
+    let binary =
+        std::fs::read(library).map_err(|e| format!("reading {}: {e}", library.display()))?;
     std::fs::create_dir_all(out_dir).map_err(|e| format!("creating {}: {e}", out_dir.display()))?;
     let path = out_dir.join(format!("{}.fmu", info.model_identifier));
-    let file = std::fs::File::create(&path).map_err(|e| format!("creating {}: {e}", path.display()))?;
+    let file =
+        std::fs::File::create(&path).map_err(|e| format!("creating {}: {e}", path.display()))?;
     let mut zip = zip::ZipWriter::new(file);
-    let deflate = zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+    let deflate = zip::write::SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Deflated);
     let entries: [(String, Vec<u8>); 3] = [
-        ("modelDescription.xml".into(), xml::model_description(info).into_bytes()),
-        (format!("binaries/linux64/{}.so", info.model_identifier), binary),
-        ("documentation/index.html".into(), xml::documentation_html(info).into_bytes()),
+        (
+            "modelDescription.xml".into(),
+            xml::model_description(info).into_bytes(),
+        ),
+        (
+            format!("binaries/linux64/{}.so", info.model_identifier),
+            binary,
+        ),
+        (
+            "documentation/index.html".into(),
+            xml::documentation_html(info).into_bytes(),
+        ),
     ];
     for (name, data) in entries {
-        let options = if name.ends_with(".so") { deflate.unix_permissions(0o755) } else { deflate.unix_permissions(0o644) };
-        zip.start_file(name.as_str(), options).map_err(|e| format!("{}: {name}: {e}", path.display()))?;
-        zip.write_all(&data).map_err(|e| format!("{}: {name}: {e}", path.display()))?;
+        let options = if name.ends_with(".so") {
+            deflate.unix_permissions(0o755)
+        } else {
+            deflate.unix_permissions(0o644)
+        };
+        zip.start_file(name.as_str(), options)
+            .map_err(|e| format!("{}: {name}: {e}", path.display()))?;
+        zip.write_all(&data)
+            .map_err(|e| format!("{}: {name}: {e}", path.display()))?;
     }
-    zip.finish().map_err(|e| format!("{}: {e}", path.display()))?;
+    zip.finish()
+        .map_err(|e| format!("{}: {e}", path.display()))?;
     Ok(path)
 }

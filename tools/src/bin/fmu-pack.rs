@@ -25,7 +25,9 @@ fn build(debug: bool) -> Result<(), String> {
     if !status.success() {
         return Err(format!("cargo build of the FMU binaries failed ({status})"));
     }
-    let target = std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from).unwrap_or_else(|| root.join("target"));
+    let target = std::env::var_os("CARGO_TARGET_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root.join("target"));
     let dist = root.join("dist");
     for fmu in FMUS {
         let lib = built_library(&target, if debug { "debug" } else { "release" }, fmu.info);
@@ -40,7 +42,8 @@ fn write_model_descriptions() -> Result<(), String> {
     for fmu in FMUS {
         let path = committed_model_description(&root, fmu.info);
         std::fs::create_dir_all(path.parent().unwrap()).map_err(|e| e.to_string())?;
-        std::fs::write(&path, xml::model_description(fmu.info)).map_err(|e| format!("{}: {e}", path.display()))?;
+        std::fs::write(&path, xml::model_description(fmu.info))
+            .map_err(|e| format!("{}: {e}", path.display()))?;
         println!("wrote {}", path.display());
     }
     Ok(())
@@ -68,7 +71,10 @@ fn main() -> ExitCode {
         Some("build") => build(args.iter().any(|a| a == "--debug")),
         Some("model-descriptions") => write_model_descriptions(),
         Some("check-model-descriptions") => check_model_descriptions(),
-        _ => Err("usage: fmu-pack build [--debug] | model-descriptions | check-model-descriptions".into()),
+        _ => Err(
+            "usage: fmu-pack build [--debug] | model-descriptions | check-model-descriptions"
+                .into(),
+        ),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

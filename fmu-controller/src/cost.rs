@@ -1,0 +1,53 @@
+//! The learning cost of a finished cycle: the terminal cost of eq. `cost_function_example`
+//! (a special case of eq. `cost_function1`) or the integral cost of eq. `cost_function2`.
+//!
+//! The errors are multiplied by `scale` before weighting. The paper does not state the units
+//! of Q; its amplitude schedule (a·Q(1)/2) implies Q of order one, i.e. z in mm, mm/s, mm/s²
+//! — scale 1000, the default.
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum CostKind {
+    /// Q = C1 z1² + C2 z2² + C3 z3² at the end of the cycle (eq. `cost_function_example`).
+    Terminal,
+    /// Q = ∫ (C1 z1² + C2 z2² + C3 z3²) dt + C_u ∫ u² dt over the cycle (eq. `cost_function2`).
+    Integral,
+}
+
+impl CostKind {
+    /// The value of the `cost_kind` parameter: 1 terminal, 2 integral.
+    pub fn from_code(code: i32) -> Option<CostKind> {
+        match code {
+            1 => Some(CostKind::Terminal),
+            2 => Some(CostKind::Integral),
+            _ => None,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Cost {
+    pub kind: CostKind,
+    /// C1, C2, C3
+    pub weights: [f64; 3],
+    /// C_u, weight of the control power in the integral cost [1/V²]
+    pub control_weight: f64,
+    /// Multiplier applied to z before weighting (1000: mm, mm/s, mm/s²)
+    pub scale: f64,
+}
+
+impl Cost {
+    /// C1 (s z1)² + C2 (s z2)² + C3 (s z3)².
+    pub fn quadratic(&self, z: &Vector3<f64>) -> f64 {
+        (0..3)
+            .map(|j| self.weights[j] * (self.scale * z[j]).powi(2))
+            .sum()
+    }
+
+    /// The integrand of the integral cost at one instant.
+    pub fn rate(&self, z: &Vector3<f64>, u: f64) -> f64 {
+        self.quadratic(z) + self.control_weight * u * u
+    }
+}

@@ -1,0 +1,191 @@
+//! The passive robust controller of Theorem 1 for the actuator, eq. `example_u` with
+//! eq. `tildea_example`, built on the nominal model (eq. `linearization_equation`):
+//!
+//!   x⁽³⁾ = −k/m·ẋ − η/m·ẍ + R·i²/((b+x)·m) − i/(m(b+x))·u  (+ Δb)
+//!   u = −m(b+x)/i · (v_s + k/m·ẋ + η/m·ẍ − R·i²/((b+x)·m))
+//!       + m(b+x)/i · ∂V/∂z3 · k_r · d2,           d2 = δk_max/m·|ẋ| + δη_max/m·|ẍ|
+//!   v_s = x_ref⁽³⁾ + K3·z3 + K2·z2 + K1·z1,      ∂V/∂z3 = 2(P z)₃.
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::gains::Gains;
+use crate::reference::RefPoint;
+
+/// The controller's model of the plant: the nominal parameters and the uncertainty bounds.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct NominalModel {
+    /// m [kg]
+    pub mass: f64,
+    /// R [Ohm]
+    pub coil_resistance: f64,
+    /// η nominal [kg/s]
+    pub damping: f64,
+    /// k nominal [N/m]
+    pub spring_stiffness: f64,
+    /// x0 [m]
+    pub spring_rest_position: f64,
+    /// a [N·m²/A²]
+    pub coil_a: f64,
+    /// b [m]
+    pub coil_b: f64,
+    /// δk_max [N/m]
+    pub delta_stiffness_max: f64,
+    /// δη_max [kg/s]
+    pub delta_damping_max: f64,
+}
+
+/// The measured plant outputs the controller uses.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Measurement {
+    /// x [m]
+    pub x: f64,
+    /// ẋ [m/s]
+    pub v: f64,
+    /// ẍ [m/s²]
+    pub acc: f64,
+    /// i [A]
+    pub i: f64,
+}
+
+/// z = (x − x_ref, ẋ − ẋ_ref, ẍ − ẍ_ref).
+pub fn tracking_error(y: &Measurement, r: &RefPoint) -> Vector3<f64> {
+    Vector3::new(y.x - r.x, y.v - r.v, y.acc - r.a)
+}
+
+impl NominalModel {
+    /// d2(ẋ, ẍ) = δk_max/m·|ẋ| + δη_max/m·|ẍ|, the bound on Δb.
+    pub fn uncertainty_bound(&self, y: &Measurement) -> f64 {
+        (self.delta_stiffness_max * y.v.abs() + self.delta_damping_max * y.acc.abs()) / self.mass
+    }
+
+    /// The nominal x⁽³⁾ under voltage u (eq. `linearization_equation` with Δb = 0).
+    pub fn jerk(&self, y: &Measurement, u: f64) -> f64 {
+        let g = self.coil_b + y.x;
+        (-self.spring_stiffness * y.v - self.damping * y.acc + self.coil_resistance * y.i * y.i / g
+            - y.i * u / g)
+            / self.mass
+    }
+
+    /// The nominal di/dt under voltage u (paper's state form).
+    pub fn current_rate(&self, y: &Measurement, u: f64) -> f64 {
+        let g = self.coil_b + y.x;
+        g / self.coil_a * (u - self.coil_resistance * y.i) + y.i * y.v / g
+    }
+
+    /// The coil voltage of eq. `example_u`. `Err` names the singularity when the law is not
+    /// defined (no current, closed gap).
+    pub fn control(
+        &self,
+        y: &Measurement,
+        r: &RefPoint,
+        gains: &Gains,
+        p: &Matrix3<f64>,
+    ) -> Result<f64, String> {
+        let g = self.coil_b + y.x;
+        if !(g > 0.0) {
+            return Err(format!(
+                "the gap b + x = {g} m is closed: the input-output linearization is singular"
+            ));
+        }
+        if y.i == 0.0 || !y.i.is_finite() {
+            return Err(format!("coil current i = {} A: the input-output linearization is singular (A = -i/(m(b+x)))", y.i));
+        }
+        let z = tracking_error(y, r);
+        let v_s = r.jerk + gains.k3 * z[2] + gains.k2 * z[1] + gains.k1 * z[0];
+        let m = self.mass;
+        let scale = m * g / y.i;
+        let nominal = -scale
+            * (v_s + self.spring_stiffness / m * y.v + self.damping / m * y.acc
+                - self.coil_resistance * y.i * y.i / (g * m));
+        let dv_dz3 = 2.0 * (p * z)[2];
+        let robust = scale * dv_dz3 * gains.k * self.uncertainty_bound(y);
+        Ok(nominal + robust)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gains::lyapunov_p;
+
+    fn paper() -> NominalModel {
+        NominalModel {
+            mass: 0.27,
+            coil_resistance: 6.0,
+            damping: 7.53,
+            spring_stiffness: 1.58e5,
+            spring_rest_position: 8e-3,
+            coil_a: 14.96e-6,
+            coil_b: 4e-5,
+            delta_stiffness_max: 316.0,
+            delta_damping_max: 0.15,
+        }
+    }
+
+    #[test]
+    fn the_law_linearizes_the_nominal_model() {
+        // Under u, the nominal jerk equals v_s minus the robust term: x⁽³⁾ = v_s − ∂V/∂z3·k·d2.
+        let model = paper();
+        let gains = Gains::PAPER_NOMINAL;
+        let p = lyapunov_p(&gains).unwrap();
+        let y = Measurement {
+            x: 2e-4,
+            v: 1e-3,
+            acc: 5e-3,
+            i: 3.0,
+        };
+        let r = RefPoint {
+            x: 1.9e-4,
+            v: 0.9e-3,
+            a: 4e-3,
+            jerk: 0.01,
+        };
+        let u = model.control(&y, &r, &gains, &p).unwrap();
+        let z = tracking_error(&y, &r);
+        let v_s = r.jerk + gains.k3 * z[2] + gains.k2 * z[1] + gains.k1 * z[0];
+        let robust = 2.0 * (p * z)[2] * gains.k * model.uncertainty_bound(&y);
+        let jerk = model.jerk(&y, u);
+        // The law cancels terms of order R i²/((b+x) m) ≈ 8e5 m/s³: compare at that scale.
+        let largest = model.coil_resistance * y.i * y.i / ((model.coil_b + y.x) * model.mass);
+        assert!(
+            (jerk - (v_s - robust)).abs() <= 1e-13 * largest,
+            "{jerk} vs {}",
+            v_s - robust
+        );
+    }
+
+    #[test]
+    fn singular_points_are_errors() {
+        let model = paper();
+        let gains = Gains::PAPER_NOMINAL;
+        let p = lyapunov_p(&gains).unwrap();
+        let r = RefPoint::default();
+        assert!(model
+            .control(
+                &Measurement {
+                    x: 1e-4,
+                    v: 0.0,
+                    acc: 0.0,
+                    i: 0.0
+                },
+                &r,
+                &gains,
+                &p
+            )
+            .is_err());
+        assert!(model
+            .control(
+                &Measurement {
+                    x: -1e-4,
+                    v: 0.0,
+                    acc: 0.0,
+                    i: 1.0
+                },
+                &r,
+                &gains,
+                &p
+            )
+            .is_err());
+    }
+}

@@ -1,0 +1,172 @@
+//! The cycle-to-cycle logic shared by the controller FMU and the monolithic reference: which
+//! gains each cycle runs with (eq. `gains_update`, `estimated_para`), the safeguard, and P.
+
+use nalgebra::Matrix3;
+use serde::{Deserialize, Serialize};
+
+use crate::cost::Cost;
+use crate::gains::{lyapunov_p, Gains};
+use crate::law::NominalModel;
+use crate::mes::{Mes, MesParams};
+use crate::reference::Reference;
+
+/// Everything fixed for a run (the controller FMU's parameters).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Settings {
+    pub model: NominalModel,
+    pub reference: Reference,
+    pub nominal: Gains,
+    pub cost: Cost,
+    pub learning: bool,
+    pub mes: MesParams,
+    /// Never apply gains that are not admissible (non-Hurwitz or k ≤ 0): keep the last
+    /// applied ones instead.
+    pub safeguard: bool,
+}
+
+/// What the end of a cycle did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CycleOutcome {
+    pub q: f64,
+    pub candidate: Gains,
+    pub applied: Gains,
+    /// Why the candidate was not applied (safeguard), if it was not.
+    pub rejected: Option<String>,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Learner {
+    pub settings: Settings,
+    mes: Mes,
+    applied: Gains,
+    candidate: Gains,
+    rejected: bool,
+    rejections: u32,
+    iterations: u32,
+    q_last: Option<f64>,
+    q_first: Option<f64>,
+    /// P for the applied gains, column-major.
+    p: [f64; 9],
+}
+
+impl Learner {
+    /// The learner at the start of the first cycle (time t0): with learning, the first gains
+    /// are nominal + δ̂(t0).
+    pub fn new(settings: Settings, t0: f64) -> Result<Learner, String> {
+        if let Some(why) = settings.nominal.why_not_admissible() {
+            return Err(format!("nominal gains {:?}: {why}", settings.nominal));
+        }
+        let p = lyapunov_p(&settings.nominal).ok_or("no Lyapunov matrix for the nominal gains")?;
+        let mut learner = Learner {
+            settings,
+            mes: Mes::new(settings.mes, t0),
+            applied: settings.nominal,
+            candidate: settings.nominal,
+            rejected: false,
+            rejections: 0,
+            iterations: 0,
+            q_last: None,
+            q_first: None,
+            p: p.as_slice().try_into().expect("3x3"),
+        };
+        if settings.learning {
+            let delta = learner.mes.estimate(t0);
+            learner.install(learner.offset(delta));
+        }
+        Ok(learner)
+    }
+
+    fn offset(&self, delta: [f64; 4]) -> Gains {
+        let n = self.settings.nominal.as_array();
+        Gains::from_array([
+            n[0] + delta[0],
+            n[1] + delta[1],
+            n[2] + delta[2],
+            n[3] + delta[3],
+        ])
+    }
+
+    /// Apply `candidate` unless the safeguard refuses it; returns the refusal reason.
+    fn install(&mut self, candidate: Gains) -> Option<String> {
+        self.candidate = candidate;
+        let why = candidate.why_not_admissible();
+        let refuse = self.settings.safeguard && why.is_some();
+        self.rejected = refuse;
+        if refuse {
+            self.rejections += 1;
+            return why;
+        }
+        if candidate != self.applied {
+            // P is recomputed only when the gains change. No unique P exists only for gains
+            // with λi + λj = 0, which the safeguard excludes; without it the previous P stays.
+            if let Some(p) = lyapunov_p(&candidate) {
+                self.p = p.as_slice().try_into().expect("3x3");
+            }
+            self.applied = candidate;
+        }
+        None
+    }
+
+    /// The cycle that ends at FMU time `t` cost `q`: advance the MES and choose the gains of
+    /// the next cycle. A non-finite cost is refused and changes nothing.
+    pub fn finish_cycle(&mut self, t: f64, q: f64) -> Result<CycleOutcome, String> {
+        if !q.is_finite() {
+            return Err(format!(
+                "cycle cost Q = {q} is not finite; gains and learner unchanged"
+            ));
+        }
+        self.iterations += 1;
+        self.q_last = Some(q);
+        self.q_first.get_or_insert(q);
+        let mut rejected = None;
+        if self.settings.learning {
+            let delta = self.mes.finish_cycle(t, q)?;
+            rejected = self.install(self.offset(delta));
+        }
+        Ok(CycleOutcome {
+            q,
+            candidate: self.candidate,
+            applied: self.applied,
+            rejected,
+        })
+    }
+
+    pub fn gains(&self) -> &Gains {
+        &self.applied
+    }
+
+    pub fn candidate(&self) -> &Gains {
+        &self.candidate
+    }
+
+    /// Was the current cycle's candidate refused by the safeguard?
+    pub fn rejected(&self) -> bool {
+        self.rejected
+    }
+
+    /// Number of cycles whose candidate gains the safeguard refused.
+    pub fn rejections(&self) -> u32 {
+        self.rejections
+    }
+
+    /// Finished cycles.
+    pub fn iterations(&self) -> u32 {
+        self.iterations
+    }
+
+    pub fn q_last(&self) -> Option<f64> {
+        self.q_last
+    }
+
+    pub fn q_first(&self) -> Option<f64> {
+        self.q_first
+    }
+
+    pub fn schedule_level(&self) -> u8 {
+        self.mes.level
+    }
+
+    pub fn p(&self) -> Matrix3<f64> {
+        Matrix3::from_column_slice(&self.p)
+    }
+}

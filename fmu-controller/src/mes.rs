@@ -1,0 +1,261 @@
+//! Multi-parametric extremum seeking, eq. `partial_para_estimat`, with the gains update of
+//! eq. `gains_update` and the amplitude schedule of the simulation section.
+//!
+//!   ẋ_j = a_j·sin(ω_j t − π/2)·Q,      δ̂_j(t) = x_j(t) + a_j·sin(ω_j t + π/2)
+//!
+//! in FMU time t. Q is piecewise constant between cycle ends, so the integral of the sine is
+//! taken exactly: ∫ sin(ω t − π/2) dt from t0 to t1 = (sin ω t0 − sin ω t1)/ω.
+//! Two causal readings of Q (numerics.md §7):
+//! - [`Integration::HeldQ`] (default): during cycle I, Q is held at the last finished cycle's
+//!   value Q(I−1) (zero before the first cycle ends). Causal in real time: the update at every
+//!   instant uses only costs already measured. One cycle of delay in the learning loop.
+//! - [`Integration::FinishedCycle`]: at the end of cycle I, integrate over the whole finished
+//!   cycle with its own Q(I). No delay; identical to continuous integration with Q(I) at the
+//!   cycle starts, where δ̂ is sampled.
+
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Integration {
+    HeldQ,
+    FinishedCycle,
+}
+
+impl Integration {
+    /// The value of the `mes_integration` parameter: 1 held Q, 2 finished cycle.
+    pub fn from_code(code: i32) -> Option<Integration> {
+        match code {
+            1 => Some(Integration::HeldQ),
+            2 => Some(Integration::FinishedCycle),
+            _ => None,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MesParams {
+    /// a_K1, a_K2, a_K3, a_k before any schedule step (same units as the gains)
+    pub amplitudes: [f64; 4],
+    /// ω_1..ω_4 [rad/s]
+    pub frequencies: [f64; 4],
+    /// The paper's piecewise-constant amplitudes: ×Q(1)/2 once Q ≤ Q(1)/2, ×Q(1)/3 once Q ≤ Q(1)/3.
+    pub amplitude_schedule: bool,
+    pub integration: Integration,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Mes {
+    pub params: MesParams,
+    /// The integrator states x_j at time `t`.
+    pub x: [f64; 4],
+    /// The time up to which `x` is integrated [s].
+    pub t: f64,
+    /// Q used for the integration of the running cycle (HeldQ: the last finished cycle's).
+    pub q_held: f64,
+    /// Q(1), the cost of the first finished cycle.
+    pub q_first: Option<f64>,
+    /// Schedule level: 0 initial amplitudes, 1 scaled by Q(1)/2, 2 scaled by Q(1)/3. Latched.
+    pub level: u8,
+}
+
+impl Mes {
+    pub fn new(params: MesParams, t0: f64) -> Mes {
+        Mes {
+            params,
+            x: [0.0; 4],
+            t: t0,
+            q_held: 0.0,
+            q_first: None,
+            level: 0,
+        }
+    }
+
+    /// The amplitudes in force now.
+    pub fn amplitudes(&self) -> [f64; 4] {
+        let factor = match (self.level, self.q_first) {
+            (1, Some(q1)) => q1 / 2.0,
+            (2, Some(q1)) => q1 / 3.0,
+            _ => 1.0,
+        };
+        self.params.amplitudes.map(|a| a * factor)
+    }
+
+    /// The integrator states at time t ≥ self.t with the current Q and amplitudes.
+    fn x_at(&self, t: f64, q: f64) -> [f64; 4] {
+        let a = self.amplitudes();
+        let mut x = self.x;
+        for j in 0..4 {
+            let w = self.params.frequencies[j];
+            x[j] += a[j] * q * ((w * self.t).sin() - (w * t).sin()) / w;
+        }
+        x
+    }
+
+    /// δ̂_j(t) = x_j(t) + a_j cos(ω_j t), for t ≥ self.t, with the running cycle's Q.
+    pub fn estimate(&self, t: f64) -> [f64; 4] {
+        let x = match self.params.integration {
+            Integration::HeldQ => self.x_at(t, self.q_held),
+            // Nothing is integrated before the running cycle's own cost is known.
+            Integration::FinishedCycle => self.x,
+        };
+        let a = self.amplitudes();
+        let mut d = [0.0; 4];
+        for j in 0..4 {
+            d[j] = x[j] + a[j] * (self.params.frequencies[j] * t).cos();
+        }
+        d
+    }
+
+    /// The cycle that ran from `self.t` to `t` finished with cost `q`: integrate over it,
+    /// step the amplitude schedule, and return δ̂(t) for the next cycle's gains.
+    /// A cost that is not finite is refused and leaves the learner unchanged.
+    pub fn finish_cycle(&mut self, t: f64, q: f64) -> Result<[f64; 4], String> {
+        if !q.is_finite() || q < 0.0 {
+            return Err(format!(
+                "cycle cost Q = {q} is not a finite non-negative number; the learner is unchanged"
+            ));
+        }
+        let q_integrated = match self.params.integration {
+            Integration::HeldQ => self.q_held,
+            Integration::FinishedCycle => q,
+        };
+        self.x = self.x_at(t, q_integrated);
+        self.t = t;
+        self.q_held = q;
+        let q1 = *self.q_first.get_or_insert(q);
+        if self.params.amplitude_schedule {
+            let level = if q <= q1 / 3.0 {
+                2
+            } else if q <= q1 / 2.0 {
+                1
+            } else {
+                0
+            };
+            self.level = self.level.max(level);
+        }
+        Ok(self.estimate(t))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params(integration: Integration, schedule: bool) -> MesParams {
+        MesParams {
+            amplitudes: [200.0, 120.0, 20.0, 0.2],
+            frequencies: [7.5, 5.3, 5.1, 6.1],
+            amplitude_schedule: schedule,
+            integration,
+        }
+    }
+
+    #[test]
+    fn first_estimate_is_the_dither_amplitude() {
+        let m = Mes::new(params(Integration::HeldQ, true), 0.0);
+        assert_eq!(m.estimate(0.0), [200.0, 120.0, 20.0, 0.2]);
+    }
+
+    #[test]
+    fn exact_integral_matches_fine_quadrature() {
+        let mut m = Mes::new(params(Integration::FinishedCycle, false), 0.0);
+        let d = m.finish_cycle(1.0, 0.7).unwrap();
+        // ∫0^1 a sin(ω t − π/2) Q dt by the midpoint rule with 1e6 intervals.
+        for j in 0..4 {
+            let (a, w) = (m.params.amplitudes[j], m.params.frequencies[j]);
+            let n = 1_000_000;
+            let quad: f64 = (0..n)
+                .map(|k| {
+                    a * (w * (k as f64 + 0.5) / n as f64 - std::f64::consts::FRAC_PI_2).sin() * 0.7
+                })
+                .sum::<f64>()
+                / n as f64;
+            assert!(
+                (m.x[j] - quad).abs() < 1e-9 * a,
+                "j = {j}: {} vs {quad}",
+                m.x[j]
+            );
+            assert!(
+                (d[j] - (quad + a * (w * 1.0 + std::f64::consts::FRAC_PI_2).sin())).abs()
+                    < 1e-9 * a
+            );
+        }
+    }
+
+    #[test]
+    fn held_q_lags_one_cycle() {
+        let mut held = Mes::new(params(Integration::HeldQ, false), 0.0);
+        let mut fin = Mes::new(params(Integration::FinishedCycle, false), 0.0);
+        held.finish_cycle(1.0, 3.0).unwrap();
+        assert_eq!(held.x, [0.0; 4], "Q before the first cycle end is zero");
+        fin.finish_cycle(1.0, 3.0).unwrap();
+        assert!(fin.x.iter().all(|&x| x != 0.0));
+    }
+
+    #[test]
+    fn schedule_switches_at_half_and_third_and_latches() {
+        let mut m = Mes::new(params(Integration::HeldQ, true), 0.0);
+        m.finish_cycle(1.0, 0.06).unwrap();
+        assert_eq!(m.level, 0);
+        m.finish_cycle(2.0, 0.031).unwrap(); // above Q(1)/2 = 0.03
+        assert_eq!(m.level, 0);
+        m.finish_cycle(3.0, 0.03).unwrap(); // = Q(1)/2
+        assert_eq!(m.level, 1);
+        assert!((m.amplitudes()[0] - 200.0 * 0.03).abs() < 1e-12);
+        m.finish_cycle(4.0, 0.05).unwrap(); // latched
+        assert_eq!(m.level, 1);
+        m.finish_cycle(5.0, 0.02).unwrap(); // = Q(1)/3
+        assert_eq!(m.level, 2);
+        assert!((m.amplitudes()[3] - 0.2 * 0.02).abs() < 1e-15);
+        let mut off = Mes::new(params(Integration::HeldQ, false), 0.0);
+        off.finish_cycle(1.0, 0.06).unwrap();
+        off.finish_cycle(2.0, 0.001).unwrap();
+        assert_eq!(off.amplitudes(), off.params.amplitudes);
+    }
+
+    #[test]
+    fn non_finite_cost_leaves_the_learner_unchanged() {
+        let mut m = Mes::new(params(Integration::FinishedCycle, true), 0.0);
+        m.finish_cycle(1.0, 0.5).unwrap();
+        let before = m.clone();
+        assert!(m.finish_cycle(2.0, f64::NAN).is_err());
+        assert!(m.finish_cycle(2.0, f64::INFINITY).is_err());
+        assert_eq!(m, before);
+    }
+
+    #[test]
+    fn averaged_update_descends_a_known_quadratic() {
+        // Q(β) = Σ (β_j − β*_j)² / s_j², evaluated at the dithered gains of each "cycle"; with
+        // the cycle much shorter than the dither period the law behaves like continuous MES and
+        // the average of δ̂ must approach β*.
+        let target = [30.0, -20.0, 5.0, 0.1];
+        let scales = [100.0, 60.0, 10.0, 0.1];
+        let p = MesParams {
+            amplitudes: [20.0, 12.0, 2.0, 0.02],
+            frequencies: [75.0, 53.0, 51.0, 61.0],
+            amplitude_schedule: false,
+            integration: Integration::FinishedCycle,
+        };
+        let mut m = Mes::new(p, 0.0);
+        let cost = |d: &[f64; 4]| {
+            (0..4)
+                .map(|j| ((d[j] - target[j]) / scales[j]).powi(2))
+                .sum::<f64>()
+        };
+        let dt = 5e-3;
+        let mut d = m.estimate(0.0);
+        let q0 = cost(&[0.0; 4]);
+        let mut t = 0.0;
+        for _ in 0..400_000 {
+            let q = cost(&d);
+            t += dt;
+            d = m.finish_cycle(t, q * 100.0).unwrap();
+        }
+        let centre: [f64; 4] = m.x;
+        let q_end = cost(&centre);
+        assert!(
+            q_end < 0.05 * q0,
+            "Q at the learned centre {q_end} vs at start {q0}: x = {centre:?}"
+        );
+    }
+}

@@ -1,0 +1,208 @@
+//! The monolithic continuous-time reference: plant (eq. `nonlin_model`) and controller
+//! (eq. `example_u`) as one ODE, integrated by an adaptive 8th-order Dormand–Prince method at
+//! a tight tolerance, with the same cycle-to-cycle learning as the FMU ([`Learner`]). No FMI,
+//! no sampling: the continuous loop the co-simulation approximates.
+
+use fmu_plant::physics::{Params, State};
+use nalgebra::Matrix3;
+use ode_solvers::{Dop853, OutputType, System, Vector4};
+
+use crate::cost::CostKind;
+use crate::gains::Gains;
+use crate::law::{tracking_error, Measurement, NominalModel};
+use crate::learner::{Learner, Settings};
+use crate::reference::Reference;
+
+#[derive(Clone, Copy, Debug)]
+pub struct Options {
+    pub rtol: f64,
+    pub atol: f64,
+    /// Record the trajectory every `output_dt` seconds (None: only the cycle ends).
+    pub output_dt: Option<f64>,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            rtol: 1e-11,
+            atol: 1e-14,
+            output_dt: None,
+        }
+    }
+}
+
+/// One recorded instant of a cycle.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sample {
+    /// Time since the cycle start [s]
+    pub t: f64,
+    pub x: f64,
+    pub v: f64,
+    pub acc: f64,
+    pub i: f64,
+    pub u: f64,
+    pub x_ref: f64,
+    pub v_ref: f64,
+}
+
+#[derive(Clone, Debug)]
+pub struct CycleResult {
+    /// The gains the cycle ran with.
+    pub gains: Gains,
+    /// The cost of the cycle.
+    pub q: f64,
+    /// The tracking error at the cycle end.
+    pub z_end: [f64; 3],
+    pub trace: Vec<Sample>,
+    pub steps: u32,
+}
+
+struct Loop<'a> {
+    plant: &'a Params,
+    model: &'a NominalModel,
+    reference: &'a Reference,
+    gains: Gains,
+    p: Matrix3<f64>,
+    cost: crate::cost::Cost,
+}
+
+impl Loop<'_> {
+    fn measurement(&self, y: &Vector4<f64>) -> Measurement {
+        let s = State {
+            x: y[0],
+            v: y[1],
+            i: y[2],
+        };
+        Measurement {
+            x: s.x,
+            v: s.v,
+            acc: self.plant.acceleration(&s),
+            i: s.i,
+        }
+    }
+
+    fn voltage(&self, t: f64, m: &Measurement) -> f64 {
+        self.model
+            .control(m, &self.reference.at(t), &self.gains, &self.p)
+            .unwrap_or(f64::NAN)
+    }
+}
+
+impl System<f64, Vector4<f64>> for Loop<'_> {
+    fn system(&self, t: f64, y: &Vector4<f64>, dy: &mut Vector4<f64>) {
+        let m = self.measurement(y);
+        let u = self.voltage(t, &m);
+        let s = State {
+            x: y[0],
+            v: y[1],
+            i: y[2],
+        };
+        let d = self.plant.derivatives(&s, u);
+        let z = tracking_error(&m, &self.reference.at(t));
+        *dy = Vector4::new(d.x, d.v, d.i, self.cost.rate(&z, u));
+    }
+}
+
+/// Run `cycles` cycles of the continuous loop from the reset state `start` (the true plant
+/// `plant`), learning between cycles exactly as the controller FMU does.
+pub fn run(
+    plant: &Params,
+    start: &State,
+    settings: &Settings,
+    cycles: usize,
+    opts: &Options,
+) -> Result<Vec<CycleResult>, String> {
+    let tf = settings.reference.cycle_time;
+    let mut learner = Learner::new(*settings, 0.0)?;
+    let mut results = Vec::with_capacity(cycles);
+    for cycle in 0..cycles {
+        let sys = Loop {
+            plant,
+            model: &settings.model,
+            reference: &settings.reference,
+            gains: *learner.gains(),
+            p: learner.p(),
+            cost: settings.cost,
+        };
+        let y0 = Vector4::new(start.x, start.v, start.i, 0.0);
+        let (dx, out) = match opts.output_dt {
+            Some(dt) => (dt, OutputType::Dense),
+            None => (tf, OutputType::Sparse),
+        };
+        let mut solver = Dop853::from_param(
+            sys,
+            0.0,
+            tf,
+            dx,
+            y0,
+            opts.rtol,
+            opts.atol,
+            0.9,
+            0.0,
+            0.333,
+            6.0,
+            1e-3,
+            0.0,
+            50_000_000,
+            u32::MAX,
+            out,
+        );
+        let stats = solver
+            .integrate()
+            .map_err(|e| format!("cycle {}: integration failed: {e:?}", cycle + 1))?;
+        let sys = Loop {
+            plant,
+            model: &settings.model,
+            reference: &settings.reference,
+            gains: *learner.gains(),
+            p: learner.p(),
+            cost: settings.cost,
+        };
+        let ys = solver.y_out();
+        let ts = solver.x_out();
+        let y_end = ys.last().ok_or("no output")?;
+        if (ts.last().copied().unwrap_or(0.0) - tf).abs() > 1e-12 * tf {
+            return Err(format!(
+                "cycle {}: the solver stopped at t = {:?}",
+                cycle + 1,
+                ts.last()
+            ));
+        }
+        let m_end = sys.measurement(y_end);
+        let z = tracking_error(&m_end, &settings.reference.at(tf));
+        let q = match settings.cost.kind {
+            CostKind::Terminal => settings.cost.quadratic(&z),
+            CostKind::Integral => y_end[3],
+        };
+        let trace = if opts.output_dt.is_some() {
+            ts.iter()
+                .zip(ys)
+                .map(|(&t, y)| {
+                    let m = sys.measurement(y);
+                    let r = settings.reference.at(t);
+                    Sample {
+                        t,
+                        x: m.x,
+                        v: m.v,
+                        acc: m.acc,
+                        i: m.i,
+                        u: sys.voltage(t, &m),
+                        x_ref: r.x,
+                        v_ref: r.v,
+                    }
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        results.push(CycleResult {
+            gains: *learner.gains(),
+            q,
+            z_end: z.into(),
+            trace,
+            steps: stats.accepted_steps,
+        });
+        learner.finish_cycle((cycle + 1) as f64 * tf, q)?;
+    }
+    Ok(results)
+}

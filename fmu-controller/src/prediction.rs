@@ -1,0 +1,125 @@
+//! The controller's output derivatives for the plant's input extrapolation.
+//!
+//! A co-simulated controller is sampled: between communication points the plant sees
+//! u(tc + τ) = u + u̇·τ + ü·τ²/2 (fmi2SetRealInputDerivatives). How u̇ and ü are chosen decides
+//! how closely the co-simulation follows the continuous loop (numerics.md §4):
+//! - [`Extrapolation::Predictive`] (default): integrate the controller's own nominal closed loop
+//!   (eq. `linearization_equation` under eq. `example_u`) over the coming step with RK4 and
+//!   return the quadratic through u at τ = 0, h/2 and h. The plant then receives the voltage the
+//!   continuous controller would apply along the nominal trajectory.
+//! - [`Extrapolation::Tangent`]: u̇ along the nominal closed-loop trajectory, ü = 0.
+//! - [`Extrapolation::BackwardDifference`]: u̇ = (u_k − u_{k−1})/h, ü = 0 (the tangent at a
+//!   cycle reset, where the difference would be a spike).
+//! None of them jumps across a cycle reset: all are computed from the new cycle's state.
+
+use nalgebra::Matrix3;
+use serde::{Deserialize, Serialize};
+
+use crate::gains::Gains;
+use crate::law::{Measurement, NominalModel};
+use crate::reference::Reference;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Extrapolation {
+    Predictive,
+    Tangent,
+    BackwardDifference,
+}
+
+impl Extrapolation {
+    /// The value of the `u_derivative` parameter.
+    pub fn from_code(code: i32) -> Option<Extrapolation> {
+        match code {
+            1 => Some(Extrapolation::Predictive),
+            2 => Some(Extrapolation::Tangent),
+            3 => Some(Extrapolation::BackwardDifference),
+            _ => None,
+        }
+    }
+}
+
+/// The control law with everything fixed for a cycle.
+#[derive(Clone, Copy)]
+pub struct ClosedLoop<'a> {
+    pub model: &'a NominalModel,
+    pub reference: &'a Reference,
+    pub gains: &'a Gains,
+    pub p: &'a Matrix3<f64>,
+}
+
+fn add(y: &Measurement, e: f64, d: &Measurement) -> Measurement {
+    Measurement {
+        x: y.x + e * d.x,
+        v: y.v + e * d.v,
+        acc: y.acc + e * d.acc,
+        i: y.i + e * d.i,
+    }
+}
+
+impl ClosedLoop<'_> {
+    /// u at reference time τ and measurement y (eq. `example_u`).
+    pub fn u(&self, tau: f64, y: &Measurement) -> Result<f64, String> {
+        self.model
+            .control(y, &self.reference.at(tau), self.gains, self.p)
+    }
+
+    /// ẏ of the nominal closed loop under the voltage u.
+    fn rate(&self, y: &Measurement, u: f64) -> Measurement {
+        Measurement {
+            x: y.v,
+            v: y.acc,
+            acc: self.model.jerk(y, u),
+            i: self.model.current_rate(y, u),
+        }
+    }
+
+    /// The nominal closed loop from (τ, y) after a time dt (one RK4 step).
+    pub fn predict(&self, tau: f64, y: &Measurement, dt: f64) -> Result<Measurement, String> {
+        let k1 = self.rate(y, self.u(tau, y)?);
+        let y2 = add(y, 0.5 * dt, &k1);
+        let k2 = self.rate(&y2, self.u(tau + 0.5 * dt, &y2)?);
+        let y3 = add(y, 0.5 * dt, &k2);
+        let k3 = self.rate(&y3, self.u(tau + 0.5 * dt, &y3)?);
+        let y4 = add(y, dt, &k3);
+        let k4 = self.rate(&y4, self.u(tau + dt, &y4)?);
+        Ok(Measurement {
+            x: y.x + dt / 6.0 * (k1.x + 2.0 * (k2.x + k3.x) + k4.x),
+            v: y.v + dt / 6.0 * (k1.v + 2.0 * (k2.v + k3.v) + k4.v),
+            acc: y.acc + dt / 6.0 * (k1.acc + 2.0 * (k2.acc + k3.acc) + k4.acc),
+            i: y.i + dt / 6.0 * (k1.i + 2.0 * (k2.i + k3.i) + k4.i),
+        })
+    }
+
+    /// (u̇, ü) of the quadratic through the predicted u at τ, τ + h/2 and τ + h.
+    pub fn quadratic(
+        &self,
+        tau: f64,
+        y: &Measurement,
+        u0: f64,
+        h: f64,
+    ) -> Result<[f64; 2], String> {
+        let y1 = self.predict(tau, y, 0.5 * h)?;
+        let u1 = self.u(tau + 0.5 * h, &y1)?;
+        let y2 = self.predict(tau + 0.5 * h, &y1, 0.5 * h)?;
+        let u2 = self.u(tau + h, &y2)?;
+        Ok([
+            (4.0 * u1 - 3.0 * u0 - u2) / h,
+            4.0 * (u2 - 2.0 * u1 + u0) / (h * h),
+        ])
+    }
+
+    /// u̇ along the nominal closed-loop trajectory (central difference over ±1e-8 s, forward
+    /// at the start of a cycle where the reference begins).
+    pub fn tangent(&self, tau: f64, y: &Measurement, u0: f64) -> Result<f64, String> {
+        const EPS: f64 = 1e-8;
+        let d = self.rate(y, u0);
+        if tau >= EPS {
+            Ok(
+                (self.u(tau + EPS, &add(y, EPS, &d))? - self.u(tau - EPS, &add(y, -EPS, &d))?)
+                    / (2.0 * EPS),
+            )
+        } else {
+            Ok((self.u(tau + EPS, &add(y, EPS, &d))? - u0) / EPS)
+        }
+    }
+}

@@ -115,52 +115,51 @@ pub fn run(
     let tf = settings.reference.cycle_time;
     let mut learner = Learner::new(*settings, 0.0)?;
     let mut results = Vec::with_capacity(cycles);
+    let sys_for = |learner: &Learner| Loop {
+        plant,
+        model: &settings.model,
+        reference: &settings.reference,
+        gains: *learner.gains(),
+        p: learner.p(),
+        cost: settings.cost,
+    };
     for cycle in 0..cycles {
-        let sys = Loop {
-            plant,
-            model: &settings.model,
-            reference: &settings.reference,
-            gains: *learner.gains(),
-            p: learner.p(),
-            cost: settings.cost,
-        };
         let y0 = Vector4::new(start.x, start.v, start.i, 0.0);
-        let (dx, out) = match opts.output_dt {
-            Some(dt) => (dt, OutputType::Dense),
-            None => (tf, OutputType::Sparse),
-        };
-        let mut solver = Dop853::from_param(
-            sys,
-            0.0,
-            tf,
-            dx,
-            y0,
-            opts.rtol,
-            opts.atol,
-            0.9,
-            0.0,
-            0.333,
-            6.0,
-            1e-3,
-            0.0,
-            50_000_000,
-            u32::MAX,
-            out,
-        );
-        let stats = solver
-            .integrate()
-            .map_err(|e| format!("cycle {}: integration failed: {e:?}", cycle + 1))?;
-        let sys = Loop {
-            plant,
-            model: &settings.model,
-            reference: &settings.reference,
-            gains: *learner.gains(),
-            p: learner.p(),
-            cost: settings.cost,
-        };
-        let ys = solver.y_out();
-        let ts = solver.x_out();
-        let y_end = ys.last().ok_or("no output")?;
+        let integrate =
+            |out: OutputType, dx: f64| -> Result<(Vec<f64>, Vec<Vector4<f64>>, u32), String> {
+                let sys = Loop {
+                    ..sys_for(&learner)
+                };
+                let mut solver = Dop853::from_param(
+                    sys,
+                    0.0,
+                    tf,
+                    dx,
+                    y0,
+                    opts.rtol,
+                    opts.atol,
+                    0.9,
+                    0.0,
+                    0.333,
+                    6.0,
+                    1e-3,
+                    0.0,
+                    50_000_000,
+                    u32::MAX,
+                    out,
+                );
+                let stats = solver
+                    .integrate()
+                    .map_err(|e| format!("cycle {}: integration failed: {e:?}", cycle + 1))?;
+                Ok((
+                    solver.x_out().clone(),
+                    solver.y_out().clone(),
+                    stats.accepted_steps,
+                ))
+            };
+        // The end state from a sparse run: ode_solvers' dense output is wrong at x_end.
+        let (ts, ys, steps) = integrate(OutputType::Sparse, tf)?;
+        let y_end = *ys.last().ok_or("no output")?;
         if (ts.last().copied().unwrap_or(0.0) - tf).abs() > 1e-12 * tf {
             return Err(format!(
                 "cycle {}: the solver stopped at t = {:?}",
@@ -168,39 +167,42 @@ pub fn run(
                 ts.last()
             ));
         }
-        let m_end = sys.measurement(y_end);
+        let sys = sys_for(&learner);
+        let m_end = sys.measurement(&y_end);
         let z = tracking_error(&m_end, &settings.reference.at(tf));
         let q = match settings.cost.kind {
             CostKind::Terminal => settings.cost.quadratic(&z),
             CostKind::Integral => y_end[3],
         };
-        let trace = if opts.output_dt.is_some() {
-            ts.iter()
-                .zip(ys)
-                .map(|(&t, y)| {
-                    let m = sys.measurement(y);
-                    let r = settings.reference.at(t);
-                    Sample {
-                        t,
-                        x: m.x,
-                        v: m.v,
-                        acc: m.acc,
-                        i: m.i,
-                        u: sys.voltage(t, &m),
-                        x_ref: r.x,
-                        v_ref: r.v,
-                    }
-                })
-                .collect()
-        } else {
-            Vec::new()
-        };
+        let mut trace = Vec::new();
+        if let Some(dt) = opts.output_dt {
+            let (ts, ys, _) = integrate(OutputType::Dense, dt)?;
+            let points = ts
+                .iter()
+                .zip(&ys)
+                .filter(|(&t, _)| t < tf - 0.5 * dt)
+                .map(|(&t, y)| (t, *y));
+            for (t, y) in points.chain(std::iter::once((tf, y_end))) {
+                let m = sys.measurement(&y);
+                let r = settings.reference.at(t);
+                trace.push(Sample {
+                    t,
+                    x: m.x,
+                    v: m.v,
+                    acc: m.acc,
+                    i: m.i,
+                    u: sys.voltage(t, &m),
+                    x_ref: r.x,
+                    v_ref: r.v,
+                });
+            }
+        }
         results.push(CycleResult {
             gains: *learner.gains(),
             q,
             z_end: z.into(),
             trace,
-            steps: stats.accepted_steps,
+            steps,
         });
         learner.finish_cycle((cycle + 1) as f64 * tf, q)?;
     }

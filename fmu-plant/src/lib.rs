@@ -38,8 +38,10 @@ pub mod vr {
 }
 
 /// Default bound on the internal RK4 substep [s]: a communication step of 1e-5 s is two
-/// substeps, which agrees with a tight reference to about 1e-12 relative (test
-/// `one_step_matches_tight_reference`).
+/// substeps. From the default start with a held or ramped voltage that step agrees with a
+/// tight reference (Dopri5, rtol 1e-13) to about 1e-13 relative in x and i and 3e-10 in v,
+/// and within 1e-9 in every state even with a second input derivative of 2e9 V/s² (test
+/// `one_step_matches_tight_reference` in tests/physics.rs).
 pub const DEFAULT_MAX_SUBSTEP: f64 = 5e-6;
 
 pub const VARIABLES: &[Variable] = &[

@@ -1,6 +1,8 @@
 //! Packaging: every FMU of the project, its modelDescription.xml generated from its variable
 //! table, its binary and its documentation, zipped into `dist/<modelIdentifier>.fmu`.
 
+pub mod scenario;
+
 use std::io::Write;
 use std::path::{Path, PathBuf};
 

@@ -244,6 +244,9 @@ start, middle and end of the next step (assumed as long as the last one). They a
 from the new cycle's state after a reset, so there is no spike across a reset.</p>
 "#;
 
+/// Horizon [s] of the prediction that gives the Taylor derivatives of u at initialization.
+const TAYLOR_HORIZON: f64 = 1e-6;
+
 /// The controller as the FMI layer sees it.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Controller {
@@ -411,6 +414,9 @@ impl Controller {
         };
         match (self.extrapolation, h) {
             (Extrapolation::Predictive, Some(h)) => law.quadratic(tau, y, u, h),
+            // At initialization the master's step is not known yet: the quadratic over a short
+            // horizon is the Taylor polynomial (u̇, ü) along the nominal closed loop.
+            (Extrapolation::Predictive, None) => law.quadratic(tau, y, u, TAYLOR_HORIZON),
             (Extrapolation::BackwardDifference, Some(h)) if !new_cycle => {
                 Ok([(u - self.u) / h, 0.0])
             }

@@ -108,11 +108,12 @@ impl Learner {
     }
 
     /// The cycle that ends at FMU time `t` cost `q`: advance the MES and choose the gains of
-    /// the next cycle. A non-finite cost is refused and changes nothing.
+    /// the next cycle. A cost that is not a finite non-negative number is refused and changes
+    /// nothing (checked here, before any state changes: the MES refuses negative costs too).
     pub fn finish_cycle(&mut self, t: f64, q: f64) -> Result<CycleOutcome, String> {
-        if !q.is_finite() {
+        if !(q.is_finite() && q >= 0.0) {
             return Err(format!(
-                "cycle cost Q = {q} is not finite; gains and learner unchanged"
+                "cycle cost Q = {q} is not a finite non-negative number; gains and learner unchanged"
             ));
         }
         self.iterations += 1;

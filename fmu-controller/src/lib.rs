@@ -532,7 +532,11 @@ impl Model for Controller {
         }
         let du = next
             .output_derivatives(&y, tau, u, Some(h), new_cycle)
-            .map_err(StepError::Discard)?;
+            .map_err(|e| {
+                StepError::Discard(format!(
+                    "predicting u over the next step from t = {t_end} along the nominal closed loop: {e}"
+                ))
+            })?;
         if !du.iter().all(|d| d.is_finite()) {
             return Err(StepError::Discard(format!(
                 "output derivatives of u {du:?} at t = {t_end}"

@@ -5,7 +5,7 @@
 
 use fmu_plant::physics::{Params, State};
 use nalgebra::Matrix3;
-use ode_solvers::{Dop853, OutputType, System, Vector4};
+use ode_solvers::{Dop853, OutputType, System, Vector5};
 
 use crate::cost::CostKind;
 use crate::gains::Gains;
@@ -66,8 +66,15 @@ struct Loop<'a> {
     cost: crate::cost::Cost,
 }
 
+/// The state of the ODE: x, v, i, the integral cost so far and the time τ since the cycle
+/// start. τ is a state (τ' = 1) so that the system is autonomous: ode_solvers 0.6's DOP853 has
+/// the wrong node c12 = 0 (instead of 1; srenevey/ode-solvers PR #42), which evaluates stage 12
+/// at the step start and makes the method first order in an explicit time argument. Every
+/// explicit RK method integrates τ' = 1 exactly, so the stages see τ at their correct nodes.
+type Y = Vector5<f64>;
+
 impl Loop<'_> {
-    fn measurement(&self, y: &Vector4<f64>) -> Measurement {
+    fn measurement(&self, y: &Y) -> Measurement {
         let s = State {
             x: y[0],
             v: y[1],
@@ -88,8 +95,11 @@ impl Loop<'_> {
     }
 }
 
-impl System<f64, Vector4<f64>> for Loop<'_> {
-    fn system(&self, t: f64, y: &Vector4<f64>, dy: &mut Vector4<f64>) {
+impl System<f64, Y> for Loop<'_> {
+    fn system(&self, _t: f64, y: &Y, dy: &mut Y) {
+        // The cycle is [0, tf]: the integrated τ may end a few ulp past tf, where the reference
+        // is held (zero jerk) instead of the polynomial's end value.
+        let t = y[4].min(self.reference.cycle_time);
         let m = self.measurement(y);
         let u = self.voltage(t, &m);
         let s = State {
@@ -99,7 +109,7 @@ impl System<f64, Vector4<f64>> for Loop<'_> {
         };
         let d = self.plant.derivatives(&s, u);
         let z = tracking_error(&m, &self.reference.at(t));
-        *dy = Vector4::new(d.x, d.v, d.i, self.cost.rate(&z, u));
+        *dy = Y::new(d.x, d.v, d.i, self.cost.rate(&z, u), 1.0);
     }
 }
 
@@ -124,39 +134,38 @@ pub fn run(
         cost: settings.cost,
     };
     for cycle in 0..cycles {
-        let y0 = Vector4::new(start.x, start.v, start.i, 0.0);
-        let integrate =
-            |out: OutputType, dx: f64| -> Result<(Vec<f64>, Vec<Vector4<f64>>, u32), String> {
-                let sys = Loop {
-                    ..sys_for(&learner)
-                };
-                let mut solver = Dop853::from_param(
-                    sys,
-                    0.0,
-                    tf,
-                    dx,
-                    y0,
-                    opts.rtol,
-                    opts.atol,
-                    0.9,
-                    0.0,
-                    0.333,
-                    6.0,
-                    1e-3,
-                    0.0,
-                    50_000_000,
-                    u32::MAX,
-                    out,
-                );
-                let stats = solver
-                    .integrate()
-                    .map_err(|e| format!("cycle {}: integration failed: {e:?}", cycle + 1))?;
-                Ok((
-                    solver.x_out().clone(),
-                    solver.y_out().clone(),
-                    stats.accepted_steps,
-                ))
+        let y0 = Y::new(start.x, start.v, start.i, 0.0, 0.0);
+        let integrate = |out: OutputType, dx: f64| -> Result<(Vec<f64>, Vec<Y>, u32), String> {
+            let sys = Loop {
+                ..sys_for(&learner)
             };
+            let mut solver = Dop853::from_param(
+                sys,
+                0.0,
+                tf,
+                dx,
+                y0,
+                opts.rtol,
+                opts.atol,
+                0.9,
+                0.0,
+                0.333,
+                6.0,
+                1e-3,
+                0.0,
+                50_000_000,
+                u32::MAX,
+                out,
+            );
+            let stats = solver
+                .integrate()
+                .map_err(|e| format!("cycle {}: integration failed: {e:?}", cycle + 1))?;
+            Ok((
+                solver.x_out().clone(),
+                solver.y_out().clone(),
+                stats.accepted_steps,
+            ))
+        };
         // The end state from a sparse run: ode_solvers' dense output is wrong at x_end.
         let (ts, ys, steps) = integrate(OutputType::Sparse, tf)?;
         let y_end = *ys.last().ok_or("no output")?;

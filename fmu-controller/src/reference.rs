@@ -31,7 +31,9 @@ impl Reference {
         if t < 0.0 {
             return RefPoint::default();
         }
-        if t >= tf {
+        // The polynomial holds on the closed interval [0, tf] (its jerk at tf is 60 x_f/t_f³,
+        // not 0): an integrator's last stage of a cycle evaluates exactly at tf.
+        if t > tf {
             return RefPoint {
                 x: xf,
                 v: 0.0,

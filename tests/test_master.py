@@ -49,9 +49,11 @@ def test_one_cycle_matches_the_monolithic_reference(fmus, tmp_path):
 def test_learning_off_gives_the_same_cost_every_cycle(fmus):
     res = master.run(passive(cycles=3, step_size=1e-4, record_every=0), strict=True, progress=False)
     q = res.q()
-    # Equal to rounding: z3 comes from a force balance of ~4400 m/s² terms, so rounding of the
-    # cycle's clock (t − cycle start) shows at ~1e-8 relative in Q.
-    assert all(math.isclose(x, q[0], rel_tol=1e-7) for x in q), q
+    # Every cycle after the first repeats bit for bit (the FMUs run on their own clocks and the
+    # reference on a per-cycle clock). The first differs slightly: at initialization the step is
+    # not known yet, so the controller's first output derivatives are the Taylor ones.
+    assert q[1:] == [q[1]] * (len(q) - 1), q
+    assert math.isclose(q[0], q[1], rel_tol=1e-5), q
     gains = {(c["K1"], c["K2"], c["K3"], c["k"]) for c in res.cycles}
     assert gains == {(-500.0, -125.0, -26.0, 1.0)}
     assert not any(c["gains_rejected"] for c in res.cycles)
@@ -148,6 +150,6 @@ def test_full_40_cycle_run_of_the_paper_scenario(fmus, tmp_path):
     runs = experiment.run_pair(PAPER, tmp_path, progress=False)
     qp, ql = runs["passive"].q(), runs["learning"].q()
     assert len(qp) == len(ql) == 40
-    assert np.allclose(qp, qp[0], rtol=1e-7)
+    assert qp[1:] == [qp[1]] * 39 and math.isclose(qp[0], qp[1], rel_tol=1e-5)
     assert np.median(ql[-10:]) < 0.1 * ql[0], ql
     assert all(math.isfinite(c["K1"]) for c in runs["learning"].cycles)

@@ -783,9 +783,13 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         };
         let s = &mut self.snapshot;
         // Model::do_step leaves the model and the values untouched when it fails.
-        match s.model.do_step(&mut s.values, &s.inputs, tc, h, &events) {
+        // The model runs on the FMU's own clock, which the check above keeps within rounding of
+        // the master's: inputs set at this communication point are then exactly at offset 0 of
+        // their polynomials, and the same inputs give the same step at any absolute time.
+        let t = s.time;
+        match s.model.do_step(&mut s.values, &s.inputs, t, h, &events) {
             Ok(()) => {
-                s.time = tc + h;
+                s.time = t + h;
                 self.set_since_step = false;
                 Ok(())
             }

@@ -128,7 +128,12 @@ pub struct InputPolynomial {
 impl InputPolynomial {
     #[inline]
     pub fn at(&self, t: f64) -> f64 {
-        let tau = t - self.t0;
+        self.at_offset(t - self.t0)
+    }
+
+    /// The value a time `tau` after t0.
+    #[inline]
+    pub fn at_offset(&self, tau: f64) -> f64 {
         self.value + tau * (self.d1 + 0.5 * tau * self.d2)
     }
 }

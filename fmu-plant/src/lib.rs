@@ -238,10 +238,12 @@ impl Model for Plant {
         log: &dyn EventLog,
     ) -> Result<(), StepError> {
         let u = inputs[vr::U as usize];
+        // Time of the step start on the input polynomial's clock (0 when u was set now).
+        let offset = t - u.t0;
         let next = physics::integrate(
             &self.params,
             &self.state,
-            &|tau| u.at(tau),
+            &|tau| u.at_offset(offset + tau),
             t,
             h,
             self.max_substep,

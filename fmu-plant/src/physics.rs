@@ -207,7 +207,9 @@ pub fn rk4_step(p: &Params, s: &State, u: &impl Fn(f64) -> f64, t: f64, h: f64) 
 }
 
 /// Integrate exactly from t to t + h with RK4 on ⌈h / max_substep⌉ equal substeps, checking
-/// the gap and finiteness after each substep.
+/// the gap and finiteness after each substep. The voltage `u` is a function of the time since
+/// the start of the step (τ ∈ [0, h]), so that the same inputs give bit-identical steps at any
+/// absolute time (cycles repeat exactly); `t` only dates the failure messages.
 pub fn integrate(
     p: &Params,
     s: &State,
@@ -220,9 +222,9 @@ pub fn integrate(
     let dt = h / n as f64;
     let mut state = *s;
     for k in 0..n {
-        let tk = t + k as f64 * dt;
+        let tk = k as f64 * dt;
         state = rk4_step(p, &state, u, tk, dt);
-        let tend = tk + dt;
+        let tend = t + tk + dt;
         for (variable, value) in [("x", state.x), ("v", state.v), ("i", state.i)] {
             if !value.is_finite() {
                 return Err(Failure::NotFinite {

@@ -108,7 +108,8 @@ def test_errors_name_the_fmu_the_call_and_the_variable(fmus):
     with pytest.raises(FmuCallError) as err:
         master.run(sc, progress=False)
     text = str(err.value)
-    assert "controller" in text and "fmi2ExitInitializationMode" in text and "cost_kind" in text, text
+    # The FMU refuses the value when it first computes its outputs in Initialization Mode.
+    assert "controller" in text and "fmi2GetReal(u)" in text and "cost_kind" in text, text
     with pytest.raises(FmuCallError) as err:
         master.run(passive(cycles=1, step_size=1e-4).with_(plant={"mass": -1.0}), progress=False)
     assert "plant" in str(err.value) and "fmi2SetReal(mass)" in str(err.value), str(err.value)

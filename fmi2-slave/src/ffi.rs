@@ -113,7 +113,15 @@ fn with<M: Model>(
     let comp_ptr: *mut Component<M> = comp;
     match catch_unwind(AssertUnwindSafe(|| f(unsafe { &mut *comp_ptr }))) {
         Ok(Ok(())) => OK,
-        Ok(Err(status)) => status as c_int,
+        Ok(Err(status)) => {
+            // FMI 2.0 §2.1.3: after fmi2Error "the simulation cannot be continued with this FMU
+            // instance": only fmi2SetFMUstate, fmi2Reset, fmi2FreeInstance (and gets) remain.
+            let comp = unsafe { &mut *comp_ptr };
+            if status >= Status::Error {
+                comp.instance.enter_error_state(status == Status::Fatal);
+            }
+            status as c_int
+        }
         Err(panic) => {
             let comp = unsafe { &mut *comp_ptr };
             let what = panic
@@ -516,7 +524,8 @@ pub unsafe fn set_fmu_state<M: Model>(c: Fmi2Component, state: Fmi2FmuState) -> 
 /// `state` points to null or to an FMU state of this model.
 pub unsafe fn free_fmu_state<M: Model>(c: Fmi2Component, state: *mut Fmi2FmuState) -> Fmi2Status {
     with::<M>(c, |comp| {
-        comp.instance.check(Call::FmuState)?;
+        comp.instance
+            .check_named(Call::FmuState, "fmi2FreeFMUstate")?;
         if state.is_null() || (*state).is_null() {
             return Ok(());
         }
@@ -537,7 +546,8 @@ pub unsafe fn serialized_fmu_state_size<M: Model>(
     size: *mut usize,
 ) -> Fmi2Status {
     with::<M>(c, |comp| {
-        comp.instance.check(Call::FmuState)?;
+        comp.instance
+            .check_named(Call::FmuState, "fmi2SerializedFMUstateSize")?;
         let b = state_box(comp, "fmi2SerializedFMUstateSize", state)?;
         if size.is_null() {
             return Err(comp.instance.fail(
@@ -559,7 +569,8 @@ pub unsafe fn serialize_fmu_state<M: Model>(
     size: usize,
 ) -> Fmi2Status {
     with::<M>(c, |comp| {
-        comp.instance.check(Call::FmuState)?;
+        comp.instance
+            .check_named(Call::FmuState, "fmi2SerializeFMUstate")?;
         let b = state_box(comp, "fmi2SerializeFMUstate", state)?;
         let data = comp.instance.serialize_snapshot(&b.snapshot)?;
         if data.len() > size {
@@ -707,7 +718,7 @@ unsafe fn status_query<M: Model, T>(
     answer: impl FnOnce(&Instance<M, CLogger>, c_int) -> Option<T>,
 ) -> Fmi2Status {
     with::<M>(c, |comp| {
-        comp.instance.check(Call::GetStatus)?;
+        comp.instance.check_named(Call::GetStatus, call)?;
         if value.is_null() {
             return Err(comp
                 .instance
@@ -718,8 +729,10 @@ unsafe fn status_query<M: Model, T>(
                 *value = v;
                 Ok(())
             }
+            // "fmi2Discard is returned also if the slave is not able to return the required
+            // status information" (FMI 2.0 §2.1.3).
             None => Err(comp.instance.fail(
-                Status::Error,
+                Status::Discard,
                 format!(
                     "{call}: {} is not available here (fmi2DoStep never returns fmi2Pending)",
                     status_kind_name(kind)
@@ -783,6 +796,13 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     /// After a panic the instance is in an unknown condition: only reset or free make sense.
     pub fn poison(&mut self) {
         self.force_state(State::Error);
+    }
+
+    /// The state after a call returned fmi2Error (or fmi2Fatal).
+    pub fn enter_error_state(&mut self, fatal: bool) {
+        if self.state() != State::Fatal {
+            self.force_state(if fatal { State::Fatal } else { State::Error });
+        }
     }
 }
 

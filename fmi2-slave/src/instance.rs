@@ -340,14 +340,18 @@ impl<M: Model, L: LogSink> Instance<M, L> {
 
     /// The state-machine check at the top of every call.
     pub fn check(&self, call: Call) -> Result<()> {
+        self.check_named(call, call.name())
+    }
+
+    /// The state-machine check, naming the exact function (`fmi2GetReal`, not `fmi2GetXXX`).
+    pub fn check_named(&self, call: Call, name: &str) -> Result<()> {
         if call.allowed() & self.snapshot.state.bit() != 0 {
             Ok(())
         } else {
             Err(self.fail(
                 Status::Error,
                 format!(
-                    "{} is not allowed in state {:?} (FMI 2.0 Co-Simulation state machine)",
-                    call.name(),
+                    "{name} is not allowed in state {:?} (FMI 2.0 Co-Simulation state machine)",
                     self.snapshot.state
                 ),
             ))
@@ -484,7 +488,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     }
 
     fn check_get(&mut self, call: &str) -> Result<()> {
-        self.check(Call::Get)?;
+        self.check_named(Call::Get, call)?;
         if self.set_since_step && self.snapshot.state == StepComplete {
             return Err(self.fail(
                 Status::Error,
@@ -500,7 +504,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         vr: Vr,
         ty: VarType,
     ) -> Result<&'static crate::variables::Variable> {
-        self.check(Call::Set)?;
+        self.check_named(Call::Set, call)?;
         let v = self.lookup(call, vr, ty)?;
         let ok = match self.snapshot.state {
             StepComplete => v.settable_in_step_mode(),
@@ -808,12 +812,12 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     }
 
     pub fn snapshot(&self) -> Result<Snapshot<M>> {
-        self.check(Call::FmuState)?;
+        self.check_named(Call::FmuState, "fmi2GetFMUstate")?;
         Ok(self.snapshot.clone())
     }
 
     pub fn restore(&mut self, snap: &Snapshot<M>) -> Result<()> {
-        self.check(Call::FmuState)?;
+        self.check_named(Call::FmuState, "fmi2SetFMUstate")?;
         if snap.values.real.len() != M::INFO.variables.len()
             || snap.inputs.len() != M::INFO.variables.len()
         {
@@ -829,7 +833,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     }
 
     pub fn serialize_snapshot(&self, snap: &Snapshot<M>) -> Result<Vec<u8>> {
-        self.check(Call::FmuState)?;
+        self.check_named(Call::FmuState, "fmi2SerializeFMUstate")?;
         let env = SerializedState {
             format: STATE_FORMAT.to_string(),
             version: STATE_VERSION,
@@ -843,7 +847,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
 
     pub fn deserialize_snapshot(&self, bytes: &[u8]) -> Result<Snapshot<M>> {
         const CALL: &str = "fmi2DeSerializeFMUstate";
-        self.check(Call::FmuState)?;
+        self.check_named(Call::FmuState, CALL)?;
         let env: SerializedState<M> = serde_json::from_slice(bytes).map_err(|e| {
             self.fail(
                 Status::Error,

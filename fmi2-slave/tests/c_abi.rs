@@ -293,8 +293,16 @@ fn a_null_component_is_an_error() {
     }
 }
 
-/// Run `f`, expect fmi2Error and a logged message containing "null pointer" and `call`.
-fn expect_null_error(rec: &Record, call: &str, f: impl FnOnce() -> c_int) {
+/// Run `f`, expect fmi2Error and a logged message containing "null pointer" and `call`; the
+/// instance is then in the Error state (FMI 2.0 §2.1.3) and is brought back with
+/// fmi2SetFMUstate from `saved`, the recovery the standard offers.
+fn expect_null_error(
+    rec: &Record,
+    c: Fmi2Component,
+    saved: Fmi2FmuState,
+    call: &str,
+    f: impl FnOnce() -> c_int,
+) {
     let n = rec.count();
     assert_eq!(f(), ERROR, "{call}");
     assert_eq!(rec.count(), n + 1, "{call}: one message expected");
@@ -305,12 +313,29 @@ fn expect_null_error(rec: &Record, call: &str, f: impl FnOnce() -> c_int) {
         "{call}: {}",
         e.raw
     );
+    unsafe {
+        // In the Error state a step is refused ...
+        assert_eq!(
+            ffi::do_step::<M>(c, 0.0, 1e-3, 1),
+            ERROR,
+            "{call}: not in the Error state"
+        );
+        assert!(
+            rec.last().raw.contains("not allowed in state Error"),
+            "{}",
+            rec.last().raw
+        );
+        // ... and restoring a state saved before recovers the instance.
+        assert_eq!(ffi::set_fmu_state::<M>(c, saved), OK, "{call}: recovery");
+    }
 }
 
 #[test]
 fn null_pointer_arguments_are_errors() {
     let rec = Record::default();
     let c = stepping_c(&rec);
+    let mut saved: Fmi2FmuState = null_mut();
+    assert_eq!(unsafe { ffi::get_fmu_state::<M>(c, &mut saved) }, OK);
     let vr: c_uint = U;
     let mut r = 1.0;
     let mut i: c_int = 0;
@@ -318,111 +343,113 @@ fn null_pointer_arguments_are_errors() {
     let order: c_int = 1;
     let mut size = 0usize;
     unsafe {
-        expect_null_error(&rec, "fmi2SetDebugLogging", || {
+        expect_null_error(&rec, c, saved, "fmi2SetDebugLogging", || {
             ffi::set_debug_logging::<M>(c, 1, 1, null())
         });
         let cats: [Fmi2String; 1] = [null()];
-        expect_null_error(&rec, "fmi2SetDebugLogging", || {
+        expect_null_error(&rec, c, saved, "fmi2SetDebugLogging", || {
             ffi::set_debug_logging::<M>(c, 1, 1, cats.as_ptr())
         });
 
-        expect_null_error(&rec, "fmi2GetReal", || {
+        expect_null_error(&rec, c, saved, "fmi2GetReal", || {
             ffi::get_real::<M>(c, null(), 1, &mut r)
         });
-        expect_null_error(&rec, "fmi2GetReal", || {
+        expect_null_error(&rec, c, saved, "fmi2GetReal", || {
             ffi::get_real::<M>(c, &vr, 1, null_mut())
         });
-        expect_null_error(&rec, "fmi2GetInteger", || {
+        expect_null_error(&rec, c, saved, "fmi2GetInteger", || {
             ffi::get_integer::<M>(c, null(), 1, &mut i)
         });
-        expect_null_error(&rec, "fmi2GetInteger", || {
+        expect_null_error(&rec, c, saved, "fmi2GetInteger", || {
             ffi::get_integer::<M>(c, &N, 1, null_mut())
         });
-        expect_null_error(&rec, "fmi2GetBoolean", || {
+        expect_null_error(&rec, c, saved, "fmi2GetBoolean", || {
             ffi::get_boolean::<M>(c, null(), 1, &mut i)
         });
-        expect_null_error(&rec, "fmi2GetBoolean", || {
+        expect_null_error(&rec, c, saved, "fmi2GetBoolean", || {
             ffi::get_boolean::<M>(c, &FLAG, 1, null_mut())
         });
-        expect_null_error(&rec, "fmi2GetString", || {
+        expect_null_error(&rec, c, saved, "fmi2GetString", || {
             ffi::get_string::<M>(c, null(), 1, &mut s)
         });
-        expect_null_error(&rec, "fmi2GetString", || {
+        expect_null_error(&rec, c, saved, "fmi2GetString", || {
             ffi::get_string::<M>(c, &LABEL, 1, null_mut())
         });
 
-        expect_null_error(&rec, "fmi2SetReal", || ffi::set_real::<M>(c, null(), 1, &r));
-        expect_null_error(&rec, "fmi2SetReal", || {
+        expect_null_error(&rec, c, saved, "fmi2SetReal", || {
+            ffi::set_real::<M>(c, null(), 1, &r)
+        });
+        expect_null_error(&rec, c, saved, "fmi2SetReal", || {
             ffi::set_real::<M>(c, &vr, 1, null())
         });
-        expect_null_error(&rec, "fmi2SetInteger", || {
+        expect_null_error(&rec, c, saved, "fmi2SetInteger", || {
             ffi::set_integer::<M>(c, null(), 1, &i)
         });
-        expect_null_error(&rec, "fmi2SetInteger", || {
+        expect_null_error(&rec, c, saved, "fmi2SetInteger", || {
             ffi::set_integer::<M>(c, &N, 1, null())
         });
-        expect_null_error(&rec, "fmi2SetBoolean", || {
+        expect_null_error(&rec, c, saved, "fmi2SetBoolean", || {
             ffi::set_boolean::<M>(c, null(), 1, &i)
         });
-        expect_null_error(&rec, "fmi2SetBoolean", || {
+        expect_null_error(&rec, c, saved, "fmi2SetBoolean", || {
             ffi::set_boolean::<M>(c, &FLAG, 1, null())
         });
         let txt = cstr("t");
         let p: Fmi2String = txt.as_ptr();
-        expect_null_error(&rec, "fmi2SetString", || {
+        expect_null_error(&rec, c, saved, "fmi2SetString", || {
             ffi::set_string::<M>(c, null(), 1, &p)
         });
-        expect_null_error(&rec, "fmi2SetString", || {
+        expect_null_error(&rec, c, saved, "fmi2SetString", || {
             ffi::set_string::<M>(c, &LABEL, 1, null())
         });
         let np: Fmi2String = null();
-        expect_null_error(&rec, "fmi2SetString", || {
+        expect_null_error(&rec, c, saved, "fmi2SetString", || {
             ffi::set_string::<M>(c, &LABEL, 1, &np)
         });
 
-        expect_null_error(&rec, "fmi2SetRealInputDerivatives", || {
+        expect_null_error(&rec, c, saved, "fmi2SetRealInputDerivatives", || {
             ffi::set_real_input_derivatives::<M>(c, null(), 1, &order, &r)
         });
-        expect_null_error(&rec, "fmi2SetRealInputDerivatives", || {
+        expect_null_error(&rec, c, saved, "fmi2SetRealInputDerivatives", || {
             ffi::set_real_input_derivatives::<M>(c, &vr, 1, null(), &r)
         });
-        expect_null_error(&rec, "fmi2SetRealInputDerivatives", || {
+        expect_null_error(&rec, c, saved, "fmi2SetRealInputDerivatives", || {
             ffi::set_real_input_derivatives::<M>(c, &vr, 1, &order, null())
         });
         let x: c_uint = X;
-        expect_null_error(&rec, "fmi2GetRealOutputDerivatives", || {
+        expect_null_error(&rec, c, saved, "fmi2GetRealOutputDerivatives", || {
             ffi::get_real_output_derivatives::<M>(c, null(), 1, &order, &mut r)
         });
-        expect_null_error(&rec, "fmi2GetRealOutputDerivatives", || {
+        expect_null_error(&rec, c, saved, "fmi2GetRealOutputDerivatives", || {
             ffi::get_real_output_derivatives::<M>(c, &x, 1, null(), &mut r)
         });
-        expect_null_error(&rec, "fmi2GetRealOutputDerivatives", || {
+        expect_null_error(&rec, c, saved, "fmi2GetRealOutputDerivatives", || {
             ffi::get_real_output_derivatives::<M>(c, &x, 1, &order, null_mut())
         });
 
         // FMU state functions.
-        expect_null_error(&rec, "fmi2GetFMUstate", || {
+        expect_null_error(&rec, c, saved, "fmi2GetFMUstate", || {
             ffi::get_fmu_state::<M>(c, null_mut())
         });
-        expect_null_error(&rec, "fmi2SetFMUstate", || {
+        expect_null_error(&rec, c, saved, "fmi2SetFMUstate", || {
             ffi::set_fmu_state::<M>(c, null_mut())
         });
-        expect_null_error(&rec, "fmi2SerializedFMUstateSize", || {
+        expect_null_error(&rec, c, saved, "fmi2SerializedFMUstateSize", || {
             ffi::serialized_fmu_state_size::<M>(c, null_mut(), &mut size)
         });
         let mut st: Fmi2FmuState = null_mut();
         assert_eq!(ffi::get_fmu_state::<M>(c, &mut st), OK);
         assert!(!st.is_null());
-        expect_null_error(&rec, "fmi2SerializedFMUstateSize", || {
+        expect_null_error(&rec, c, saved, "fmi2SerializedFMUstateSize", || {
             ffi::serialized_fmu_state_size::<M>(c, st, null_mut())
         });
         assert_eq!(ffi::serialized_fmu_state_size::<M>(c, st, &mut size), OK);
         assert!(size > 0);
         let mut buf = vec![0 as c_char; size];
-        expect_null_error(&rec, "fmi2SerializeFMUstate", || {
+        expect_null_error(&rec, c, saved, "fmi2SerializeFMUstate", || {
             ffi::serialize_fmu_state::<M>(c, null_mut(), buf.as_mut_ptr(), size)
         });
-        expect_null_error(&rec, "fmi2SerializeFMUstate", || {
+        expect_null_error(&rec, c, saved, "fmi2SerializeFMUstate", || {
             ffi::serialize_fmu_state::<M>(c, st, null_mut(), size)
         });
         assert_eq!(
@@ -430,28 +457,28 @@ fn null_pointer_arguments_are_errors() {
             OK
         );
         let mut st2: Fmi2FmuState = null_mut();
-        expect_null_error(&rec, "fmi2DeSerializeFMUstate", || {
+        expect_null_error(&rec, c, saved, "fmi2DeSerializeFMUstate", || {
             ffi::deserialize_fmu_state::<M>(c, null(), size, &mut st2)
         });
-        expect_null_error(&rec, "fmi2DeSerializeFMUstate", || {
+        expect_null_error(&rec, c, saved, "fmi2DeSerializeFMUstate", || {
             ffi::deserialize_fmu_state::<M>(c, buf.as_ptr(), size, null_mut())
         });
         assert!(st2.is_null());
 
         // Status queries.
-        expect_null_error(&rec, "fmi2GetStatus", || {
+        expect_null_error(&rec, c, saved, "fmi2GetStatus", || {
             ffi::get_status::<M>(c, 0, null_mut())
         });
-        expect_null_error(&rec, "fmi2GetRealStatus", || {
+        expect_null_error(&rec, c, saved, "fmi2GetRealStatus", || {
             ffi::get_real_status::<M>(c, 2, null_mut())
         });
-        expect_null_error(&rec, "fmi2GetIntegerStatus", || {
+        expect_null_error(&rec, c, saved, "fmi2GetIntegerStatus", || {
             ffi::get_integer_status::<M>(c, 0, null_mut())
         });
-        expect_null_error(&rec, "fmi2GetBooleanStatus", || {
+        expect_null_error(&rec, c, saved, "fmi2GetBooleanStatus", || {
             ffi::get_boolean_status::<M>(c, 3, null_mut())
         });
-        expect_null_error(&rec, "fmi2GetStringStatus", || {
+        expect_null_error(&rec, c, saved, "fmi2GetStringStatus", || {
             ffi::get_string_status::<M>(c, 1, null_mut())
         });
 
@@ -530,6 +557,11 @@ fn percent_and_hash_in_messages_are_escaped() {
             .expect("the message is not a safe printf format string");
         assert!(f.contains("'50%s##r3##'"), "{f}");
         assert!(f.replace("##", "#").contains("'50%s#r3#'"));
+        // The refused call left the instance in the Error state: start it again.
+        assert_eq!(ffi::reset::<M>(c), OK);
+        assert_eq!(ffi::setup_experiment::<M>(c, 0, 0.0, 0.0, 0, 0.0), OK);
+        assert_eq!(ffi::enter_initialization_mode::<M>(c), OK);
+        assert_eq!(ffi::exit_initialization_mode::<M>(c), OK);
 
         // The Discard message of the model carries a '%' as well.
         assert_eq!(set_real(c, U, DISCARD_U), OK);
@@ -560,16 +592,24 @@ fn status_queries() {
         assert_eq!(b, 0);
         assert_eq!(ffi::get_real_status::<M>(c, 2, &mut t), OK);
         assert_eq!(t, 0.25);
-        // Kinds that a synchronous FMU does not provide.
-        assert_eq!(ffi::get_status::<M>(c, 0, &mut i), ERROR);
+        // Kinds that a synchronous FMU does not provide: fmi2Discard, "not able to return the
+        // required status information" (FMI 2.0 §2.1.3), and the instance goes on.
+        assert_eq!(ffi::get_status::<M>(c, 0, &mut i), DISCARD);
         assert!(rec.last().raw.contains("fmi2DoStepStatus"));
-        assert_eq!(ffi::get_string_status::<M>(c, 1, &mut s), ERROR);
-        assert_eq!(ffi::get_integer_status::<M>(c, 0, &mut i), ERROR);
-        assert_eq!(ffi::get_real_status::<M>(c, 3, &mut t), ERROR);
-        assert_eq!(ffi::get_boolean_status::<M>(c, 2, &mut b), ERROR);
+        assert_eq!(ffi::get_string_status::<M>(c, 1, &mut s), DISCARD);
+        assert_eq!(ffi::get_integer_status::<M>(c, 0, &mut i), DISCARD);
+        assert_eq!(ffi::get_real_status::<M>(c, 3, &mut t), DISCARD);
+        assert_eq!(ffi::get_boolean_status::<M>(c, 2, &mut b), DISCARD);
+        // Unsupported functions are errors, which leave the instance in the Error state;
+        // fmi2SetFMUstate recovers it.
+        let mut saved: Fmi2FmuState = null_mut();
+        assert_eq!(ffi::get_fmu_state::<M>(c, &mut saved), OK);
         assert_eq!(ffi::cancel_step::<M>(c), ERROR);
         assert_eq!(ffi::get_directional_derivative::<M>(c), ERROR);
         assert!(rec.last().raw.contains("fmi2GetDirectionalDerivative"));
+        assert_eq!(ffi::do_step::<M>(c, 0.25, 0.25, 1), ERROR);
+        assert_eq!(ffi::set_fmu_state::<M>(c, saved), OK);
+        assert_eq!(ffi::free_fmu_state::<M>(c, &mut saved), OK);
 
         // After a Discard: terminated, last successful time at the step start.
         assert_eq!(set_real(c, U, DISCARD_U), OK);
@@ -578,9 +618,15 @@ fn status_queries() {
         assert_eq!(b, 1);
         assert_eq!(ffi::get_real_status::<M>(c, 2, &mut t), OK);
         assert_eq!(t, 0.25);
-        assert_eq!(ffi::do_step::<M>(c, 0.25, 0.25, 1), ERROR);
         assert_eq!(ffi::terminate::<M>(c), OK);
         assert_eq!(ffi::get_boolean_status::<M>(c, 3, &mut b), OK);
+        // A step after terminate is refused and leaves the instance in the Error state.
+        assert_eq!(ffi::do_step::<M>(c, 0.25, 0.25, 1), ERROR);
+        assert_eq!(ffi::terminate::<M>(c), ERROR);
+        assert!(rec
+            .last()
+            .raw
+            .contains("fmi2Terminate is not allowed in state Error"));
         // Not allowed in Instantiated.
         assert_eq!(ffi::reset::<M>(c), OK);
         assert_eq!(ffi::get_boolean_status::<M>(c, 3, &mut b), ERROR);

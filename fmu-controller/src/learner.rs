@@ -5,10 +5,12 @@ use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
 use crate::cost::Cost;
+use crate::cycle_es::{Coords, CycleEs, CycleEsParams};
 use crate::gains::{lyapunov_p, Gains};
 use crate::law::NominalModel;
 use crate::mes::{Mes, MesParams};
 use crate::reference::Reference;
+use crate::window_ls::{WindowLs, WindowLsParams};
 
 /// Everything fixed for a run (the controller FMU's parameters).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -22,6 +24,50 @@ pub struct Settings {
     /// Never apply gains that are not admissible (non-Hurwitz or k ≤ 0): keep the last
     /// applied ones instead.
     pub safeguard: bool,
+    /// Which learner tunes the gains, and the external-gains mode (issue 6).
+    pub tuner: TunerSettings,
+}
+
+/// The learning law: the paper's (default) or one of the normalised per-cycle learners.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum LearnerKind {
+    /// Eq. `partial_para_estimat` with the amplitude schedule ([`Mes`]).
+    Paper,
+    /// Per-cycle extremum seeking in normalised coordinates ([`CycleEs`]).
+    CycleEs,
+    /// Window least squares with orthogonal dithers and a trust region ([`WindowLs`]).
+    WindowLs,
+}
+
+impl LearnerKind {
+    /// The value of the `learner` parameter: 1 paper, 2 per-cycle ES, 3 window least squares.
+    pub fn from_code(code: i32) -> Option<LearnerKind> {
+        match code {
+            1 => Some(LearnerKind::Paper),
+            2 => Some(LearnerKind::CycleEs),
+            3 => Some(LearnerKind::WindowLs),
+            _ => None,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TunerSettings {
+    pub kind: LearnerKind,
+    /// Box of θ = ln(K / K_nominal) for the normalised learners.
+    pub theta_min: [f64; 4],
+    pub theta_max: [f64; 4],
+    pub cycle_es: CycleEsParams,
+    pub window_ls: WindowLsParams,
+    /// Gains come from outside (`K1_external`..`k_external`) at every cycle start, through
+    /// the safeguard; the learner does not learn.
+    pub external: bool,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+enum Tuner {
+    CycleEs(CycleEs),
+    WindowLs(WindowLs),
 }
 
 /// What the end of a cycle did.
@@ -47,6 +93,7 @@ pub struct Learner {
     q_first: Option<f64>,
     /// P for the applied gains, column-major.
     p: [f64; 9],
+    tuner: Option<Tuner>,
 }
 
 impl Learner {
@@ -57,6 +104,18 @@ impl Learner {
             return Err(format!("nominal gains {:?}: {why}", settings.nominal));
         }
         let p = lyapunov_p(&settings.nominal).ok_or("no Lyapunov matrix for the nominal gains")?;
+        let t = settings.tuner;
+        let tuner = match t.kind {
+            _ if !settings.learning || t.external => None,
+            LearnerKind::Paper => None,
+            kind => {
+                let coords = Coords::new(&settings.nominal, t.theta_min, t.theta_max)?;
+                Some(match kind {
+                    LearnerKind::CycleEs => Tuner::CycleEs(CycleEs::new(t.cycle_es, coords)?),
+                    _ => Tuner::WindowLs(WindowLs::new(t.window_ls, coords)?),
+                })
+            }
+        };
         let mut learner = Learner {
             settings,
             mes: Mes::new(settings.mes, t0),
@@ -68,8 +127,9 @@ impl Learner {
             q_last: None,
             q_first: None,
             p: p.as_slice().try_into().expect("3x3"),
+            tuner,
         };
-        if settings.learning {
+        if settings.learning && !t.external && t.kind == LearnerKind::Paper {
             let delta = learner.mes.estimate(t0);
             learner.install(learner.offset(delta));
         }
@@ -120,7 +180,13 @@ impl Learner {
         self.q_last = Some(q);
         self.q_first.get_or_insert(q);
         let mut rejected = None;
-        if self.settings.learning {
+        if let Some(tuner) = self.tuner.as_mut() {
+            let (theta, coords) = match tuner {
+                Tuner::CycleEs(es) => (es.finish_cycle(q), es.coords),
+                Tuner::WindowLs(ls) => (ls.finish_cycle(q), ls.coords),
+            };
+            rejected = self.install(coords.gains(&theta));
+        } else if self.settings.learning && !self.settings.tuner.external {
             let delta = self.mes.finish_cycle(t, q)?;
             rejected = self.install(self.offset(delta));
         }
@@ -134,6 +200,21 @@ impl Learner {
 
     pub fn gains(&self) -> &Gains {
         &self.applied
+    }
+
+    /// Gains set from outside for the next cycle (external-gains mode), through the
+    /// safeguard; returns the refusal reason if they are not applied.
+    pub fn apply_external(&mut self, gains: Gains) -> Option<String> {
+        self.install(gains)
+    }
+
+    /// The dither-free centre of the normalised learners; the applied gains otherwise.
+    pub fn centre(&self) -> Gains {
+        match &self.tuner {
+            Some(Tuner::CycleEs(es)) => es.coords.gains(&es.centre),
+            Some(Tuner::WindowLs(ls)) => ls.coords.gains(&ls.centre),
+            None => self.applied,
+        }
     }
 
     pub fn candidate(&self) -> &Gains {

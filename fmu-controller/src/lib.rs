@@ -4,6 +4,7 @@
 //! The control laws are plain Rust modules; this file is the variable table and the glue.
 
 pub mod cost;
+pub mod cycle_es;
 pub mod gains;
 pub mod law;
 pub mod learner;
@@ -11,6 +12,7 @@ pub mod mes;
 pub mod monolithic;
 pub mod prediction;
 pub mod reference;
+pub mod window_ls;
 
 use fmi2_slave::{
     Capabilities, DefaultExperiment, EventLog, InputPolynomial, Model, ModelInfo, StepError,
@@ -19,12 +21,14 @@ use fmi2_slave::{
 use serde::{Deserialize, Serialize};
 
 use cost::{Cost, CostKind};
+use cycle_es::CycleEsParams;
 use gains::Gains;
 use law::{Measurement, NominalModel};
-use learner::{Learner, Settings};
+use learner::{Learner, LearnerKind, Settings, TunerSettings};
 use mes::{Integration, MesParams};
 use prediction::{ClosedLoop, Extrapolation};
 use reference::{RefPoint, Reference};
+use window_ls::WindowLsParams;
 
 /// Value references: the position in [`VARIABLES`].
 pub mod vr {
@@ -89,6 +93,39 @@ pub mod vr {
     pub const K3_CANDIDATE: Vr = 57;
     pub const K_CANDIDATE: Vr = 58;
     pub const AMPLITUDE_LEVEL: Vr = 59;
+    // Issue 6: normalised learners and external gains (appended; never renumber).
+    pub const LEARNER: Vr = 60;
+    pub const THETA_MAX_K1: Vr = 61;
+    pub const THETA_MAX_K2: Vr = 62;
+    pub const THETA_MAX_K3: Vr = 63;
+    pub const THETA_MAX_K: Vr = 64;
+    pub const THETA_MIN: Vr = 65;
+    pub const ES_W_K1: Vr = 66;
+    pub const ES_W_K2: Vr = 67;
+    pub const ES_W_K3: Vr = 68;
+    pub const ES_W_K: Vr = 69;
+    pub const ES_AMPLITUDE: Vr = 70;
+    pub const ES_AMPLITUDE_FLOOR: Vr = 71;
+    pub const ES_GAIN: Vr = 72;
+    pub const ES_WASHOUT: Vr = 73;
+    pub const ES_FREQUENCY_MARGIN: Vr = 74;
+    pub const LS_WINDOW: Vr = 75;
+    pub const LS_STEP: Vr = 76;
+    pub const LS_STEP_MAX: Vr = 77;
+    pub const LS_STEP_MIN: Vr = 78;
+    pub const LS_GROW: Vr = 79;
+    pub const LS_SHRINK: Vr = 80;
+    pub const LS_DITHER: Vr = 81;
+    pub const LS_DITHER_FLOOR: Vr = 82;
+    pub const EXTERNAL_GAINS: Vr = 83;
+    pub const K1_EXTERNAL: Vr = 84;
+    pub const K2_EXTERNAL: Vr = 85;
+    pub const K3_EXTERNAL: Vr = 86;
+    pub const K_EXTERNAL: Vr = 87;
+    pub const K1_CENTRE: Vr = 88;
+    pub const K2_CENTRE: Vr = 89;
+    pub const K3_CENTRE: Vr = 90;
+    pub const K_CENTRE: Vr = 91;
 }
 
 /// The plant's reset state with the default parameters (x_start, v_start, the true
@@ -205,6 +242,73 @@ pub const VARIABLES: &[Variable] = &[
     Variable::output(vr::K3_CANDIDATE, "K3_candidate", "1/s", "K3 proposed by the extremum seeking for this cycle"),
     Variable::output(vr::K_CANDIDATE, "k_candidate", "1", "k proposed by the extremum seeking for this cycle"),
     Variable::output_integer(vr::AMPLITUDE_LEVEL, "amplitude_level", "Amplitude schedule: 0 initial, 1 x Q(1)/2, 2 x Q(1)/3"),
+    Variable::parameter_integer(
+        vr::LEARNER,
+        "learner",
+        1,
+        "Learning law: 1 the paper's MES with its amplitude schedule (default); 2 per-cycle extremum seeking in \
+         normalised coordinates theta = ln(K/K_nominal) on ln(Q/Q(1)); 3 window least squares with orthogonal +-1 \
+         dithers and a trust-region step",
+    ),
+    Variable::parameter(vr::THETA_MAX_K1, "theta_max_K1", 6.0, "1", "Learners 2, 3: upper bound of ln(K1/K1_nominal)"),
+    Variable::parameter(vr::THETA_MAX_K2, "theta_max_K2", 4.0, "1", "Learners 2, 3: upper bound of ln(K2/K2_nominal)"),
+    Variable::parameter(vr::THETA_MAX_K3, "theta_max_K3", 2.0, "1", "Learners 2, 3: upper bound of ln(K3/K3_nominal)"),
+    Variable::parameter(vr::THETA_MAX_K, "theta_max_k", 11.0, "1", "Learners 2, 3: upper bound of ln(k/k_nominal)"),
+    Variable::parameter(vr::THETA_MIN, "theta_min", -2.0, "1", "Learners 2, 3: lower bound of every ln(gain/nominal)")
+        .with_max(0.0),
+    Variable::parameter(vr::ES_W_K1, "es_w_K1", 0.35, "1", "Learner 2 (rad per cycle): dither frequency of ln K1, per cycle"),
+    Variable::parameter(vr::ES_W_K2, "es_w_K2", 1.15, "1", "Learner 2 (rad per cycle): dither frequency of ln K2, per cycle"),
+    Variable::parameter(vr::ES_W_K3, "es_w_K3", 1.95, "1", "Learner 2 (rad per cycle): dither frequency of ln K3, per cycle"),
+    Variable::parameter(vr::ES_W_K, "es_w_k", 2.75, "1", "Learner 2 (rad per cycle): dither frequency of ln k, per cycle"),
+    Variable::parameter(vr::ES_AMPLITUDE, "es_amplitude", 0.3, "1", "Learner 2: dither amplitude a0 in ln(gain)")
+        .with_min(0.0),
+    Variable::parameter(
+        vr::ES_AMPLITUDE_FLOOR,
+        "es_amplitude_floor",
+        0.3,
+        "1",
+        "Learner 2: the amplitude is a0 max(floor, min(1, sqrt(J))), J the low-passed Q/Q(1)",
+    )
+    .with_min(0.0),
+    Variable::parameter(vr::ES_GAIN, "es_gain", 0.5, "1", "Learner 2: centre step per unit of demodulated high-passed ln(Q/Q(1))")
+        .with_min(0.0),
+    Variable::parameter(vr::ES_WASHOUT, "es_washout", 0.3, "1", "Learner 2: coefficient beta in (0, 1] of the washout high-pass filter on ln(Q/Q(1))"),
+    Variable::parameter(
+        vr::ES_FREQUENCY_MARGIN,
+        "es_frequency_margin",
+        0.3,
+        "1",
+        "Learner 2 (rad per cycle): refuse dither frequencies whose aliases, or sums/differences of two, come closer than this to a third",
+    ),
+    Variable::parameter_integer(vr::LS_WINDOW, "ls_window", 8, "Learner 3: number of past cycles in the least-squares gradient (5..64)"),
+    Variable::parameter(vr::LS_STEP, "ls_step", 1.0, "1", "Learner 3: initial trust radius in ln(gain)"),
+    Variable::parameter(vr::LS_STEP_MAX, "ls_step_max", 3.0, "1", "Learner 3: largest trust radius in ln(gain)"),
+    Variable::parameter(vr::LS_STEP_MIN, "ls_step_min", 0.02, "1", "Learner 3: smallest trust radius in ln(gain)"),
+    Variable::parameter(vr::LS_GROW, "ls_grow", 2.0, "1", "Learner 3: trust radius factor after a step that improved Q"),
+    Variable::parameter(vr::LS_SHRINK, "ls_shrink", 0.5, "1", "Learner 3: trust radius factor after a step that did not"),
+    Variable::parameter(vr::LS_DITHER, "ls_dither", 0.3, "1", "Learner 3: amplitude of the orthogonal +-1 dither in ln(gain)"),
+    Variable::parameter(
+        vr::LS_DITHER_FLOOR,
+        "ls_dither_floor",
+        0.1,
+        "1",
+        "Learner 3: the dither is ls_dither max(floor, min(1, sqrt(best Q/Q(1)))), at most the trust radius",
+    ),
+    Variable::parameter_boolean(
+        vr::EXTERNAL_GAINS,
+        "external_gains",
+        false,
+        "Gains set from outside: at initialization and at every cycle start apply K1_external..k_external (through \
+         the safeguard); the learner does not learn",
+    ),
+    Variable::parameter(vr::K1_EXTERNAL, "K1_external", -500.0, "1/s3", "External K1 for the next cycle (external_gains)").tunable(),
+    Variable::parameter(vr::K2_EXTERNAL, "K2_external", -125.0, "1/s2", "External K2 for the next cycle (external_gains)").tunable(),
+    Variable::parameter(vr::K3_EXTERNAL, "K3_external", -26.0, "1/s", "External K3 for the next cycle (external_gains)").tunable(),
+    Variable::parameter(vr::K_EXTERNAL, "k_external", 1.0, "1", "External k for the next cycle (external_gains)").tunable(),
+    Variable::output(vr::K1_CENTRE, "K1_centre", "1/s3", "Learners 2, 3: dither-free centre of K1 (the learned gain); else K1"),
+    Variable::output(vr::K2_CENTRE, "K2_centre", "1/s2", "Learners 2, 3: dither-free centre of K2; else K2"),
+    Variable::output(vr::K3_CENTRE, "K3_centre", "1/s", "Learners 2, 3: dither-free centre of K3; else K3"),
+    Variable::output(vr::K_CENTRE, "k_centre", "1", "Learners 2, 3: dither-free centre of k; else k"),
 ];
 
 const DOCUMENTATION: &str = r#"
@@ -253,8 +357,9 @@ pub struct Controller {
     learner: Option<Learner>,
     extrapolation: Extrapolation,
     last_cycle: i32,
-    /// FMU time at which the running cycle's reference started [s].
-    cycle_start: f64,
+    /// Time since the running cycle's reference started, accumulated step by step [s], so
+    /// that every cycle sees the same reference times (no rounding of t − t_cycle_start).
+    tau: f64,
     /// Tracking error at the last communication point.
     z_last: [f64; 3],
     /// ∫ of the integral cost's integrand over the running cycle so far, and its last sample.
@@ -332,7 +437,70 @@ pub fn settings_from(values: &Values) -> Result<Settings, String> {
             integration,
         },
         safeguard: values.b(vr::SAFEGUARD),
+        tuner: tuner_settings(values)?,
     })
+}
+
+/// The issue-6 learners' settings from the parameter values.
+fn tuner_settings(values: &Values) -> Result<TunerSettings, String> {
+    let r = |vr| values.r(vr);
+    let kind = LearnerKind::from_code(values.i(vr::LEARNER)).ok_or_else(|| {
+        format!(
+            "parameter learner = {} must be 1 (paper), 2 (per-cycle ES) or 3 (window least squares)",
+            values.i(vr::LEARNER)
+        )
+    })?;
+    let window = values.i(vr::LS_WINDOW);
+    let settings = TunerSettings {
+        kind,
+        theta_min: [r(vr::THETA_MIN); 4],
+        theta_max: [
+            r(vr::THETA_MAX_K1),
+            r(vr::THETA_MAX_K2),
+            r(vr::THETA_MAX_K3),
+            r(vr::THETA_MAX_K),
+        ],
+        cycle_es: CycleEsParams {
+            frequencies: [
+                r(vr::ES_W_K1),
+                r(vr::ES_W_K2),
+                r(vr::ES_W_K3),
+                r(vr::ES_W_K),
+            ],
+            amplitude: r(vr::ES_AMPLITUDE),
+            amplitude_floor: r(vr::ES_AMPLITUDE_FLOOR),
+            gain: r(vr::ES_GAIN),
+            washout: r(vr::ES_WASHOUT),
+            margin: r(vr::ES_FREQUENCY_MARGIN),
+        },
+        window_ls: WindowLsParams {
+            window: window.max(0) as u32,
+            step: r(vr::LS_STEP),
+            step_max: r(vr::LS_STEP_MAX),
+            step_min: r(vr::LS_STEP_MIN),
+            grow: r(vr::LS_GROW),
+            shrink: r(vr::LS_SHRINK),
+            dither: r(vr::LS_DITHER),
+            dither_floor: r(vr::LS_DITHER_FLOOR),
+        },
+        external: values.b(vr::EXTERNAL_GAINS),
+    };
+    // Refuse bad learning parameters at initialization, with the reason.
+    match kind {
+        LearnerKind::CycleEs => settings.cycle_es.check()?,
+        LearnerKind::WindowLs => settings.window_ls.check()?,
+        LearnerKind::Paper => {}
+    }
+    Ok(settings)
+}
+
+fn external_gains(values: &Values) -> Gains {
+    Gains {
+        k1: values.r(vr::K1_EXTERNAL),
+        k2: values.r(vr::K2_EXTERNAL),
+        k3: values.r(vr::K3_EXTERNAL),
+        k: values.r(vr::K_EXTERNAL),
+    }
 }
 
 fn measurement(values: &Values) -> Measurement {
@@ -368,7 +536,12 @@ impl Controller {
         let l = self.learner();
         let g = l.gains();
         let c = l.candidate();
+        let centre = l.centre();
         for (vr, x) in [
+            (vr::K1_CENTRE, centre.k1),
+            (vr::K2_CENTRE, centre.k2),
+            (vr::K3_CENTRE, centre.k3),
+            (vr::K_CENTRE, centre.k),
             (vr::U, self.u),
             (vr::K1, g.k1),
             (vr::K2, g.k2),
@@ -445,7 +618,7 @@ impl Model for Controller {
             learner: None,
             extrapolation: Extrapolation::Predictive,
             last_cycle: values.i(vr::CYCLE),
-            cycle_start: 0.0,
+            tau: 0.0,
             z_last: [0.0; 3],
             integral: 0.0,
             rate_last: 0.0,
@@ -462,10 +635,13 @@ impl Model for Controller {
                 values.i(vr::U_DERIVATIVE)
             )
         })?;
-        let learner = Learner::new(settings, start_time)?;
+        let mut learner = Learner::new(settings, start_time)?;
+        if settings.tuner.external {
+            learner.apply_external(external_gains(values));
+        }
         self.learner = Some(learner);
         self.last_cycle = values.i(vr::CYCLE);
-        self.cycle_start = start_time;
+        self.tau = 0.0;
         self.integral = 0.0;
         let y = measurement(values);
         let (u, r, z) = self
@@ -514,11 +690,18 @@ impl Model for Controller {
                 }
                 Err(e) => return Err(StepError::Discard(format!("cycle {cycle}: {e}"))),
             }
+            if l.settings.tuner.external {
+                if let Some(why) = l.apply_external(external_gains(values)) {
+                    if log.events_enabled() {
+                        log.event(&format!("cycle {cycle}: external gains refused: {why}"));
+                    }
+                }
+            }
             next.last_cycle = cycle;
-            next.cycle_start = t_end;
             next.integral = 0.0;
         }
-        let tau = t_end - next.cycle_start;
+        next.tau = if new_cycle { 0.0 } else { next.tau + h };
+        let tau = next.tau;
         let (u, r, z) = next
             .evaluate(&y, tau)
             .map_err(|e| StepError::Discard(format!("control law at t = {t_end}: {e}")))?;

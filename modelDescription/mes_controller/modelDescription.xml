@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="mes_controller" guid="{400100a3-5610-a43a-5a91-812df59b4db1}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="mes_controller" guid="{476c0f6a-e49e-fb5b-2226-2d8535f5d45e}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="mes_controller" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="2" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="1">
@@ -304,6 +304,134 @@
     <ScalarVariable name="amplitude_level" valueReference="59" description="Amplitude schedule: 0 initial, 1 x Q(1)/2, 2 x Q(1)/3" causality="output" variability="discrete" initial="calculated">
       <Integer/>
     </ScalarVariable>
+    <!-- index 61 -->
+    <ScalarVariable name="learner" valueReference="60" description="Learning law: 1 the paper&apos;s MES with its amplitude schedule (default); 2 per-cycle extremum seeking in normalised coordinates theta = ln(K/K_nominal) on ln(Q/Q(1)); 3 window least squares with orthogonal +-1 dithers and a trust-region step" causality="parameter" variability="fixed" initial="exact">
+      <Integer start="1"/>
+    </ScalarVariable>
+    <!-- index 62 -->
+    <ScalarVariable name="theta_max_K1" valueReference="61" description="Learners 2, 3: upper bound of ln(K1/K1_nominal)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="6.0"/>
+    </ScalarVariable>
+    <!-- index 63 -->
+    <ScalarVariable name="theta_max_K2" valueReference="62" description="Learners 2, 3: upper bound of ln(K2/K2_nominal)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="4.0"/>
+    </ScalarVariable>
+    <!-- index 64 -->
+    <ScalarVariable name="theta_max_K3" valueReference="63" description="Learners 2, 3: upper bound of ln(K3/K3_nominal)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="2.0"/>
+    </ScalarVariable>
+    <!-- index 65 -->
+    <ScalarVariable name="theta_max_k" valueReference="64" description="Learners 2, 3: upper bound of ln(k/k_nominal)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="11.0"/>
+    </ScalarVariable>
+    <!-- index 66 -->
+    <ScalarVariable name="theta_min" valueReference="65" description="Learners 2, 3: lower bound of every ln(gain/nominal)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" max="0.0" start="-2.0"/>
+    </ScalarVariable>
+    <!-- index 67 -->
+    <ScalarVariable name="es_w_K1" valueReference="66" description="Learner 2 (rad per cycle): dither frequency of ln K1, per cycle" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="0.35"/>
+    </ScalarVariable>
+    <!-- index 68 -->
+    <ScalarVariable name="es_w_K2" valueReference="67" description="Learner 2 (rad per cycle): dither frequency of ln K2, per cycle" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="1.15"/>
+    </ScalarVariable>
+    <!-- index 69 -->
+    <ScalarVariable name="es_w_K3" valueReference="68" description="Learner 2 (rad per cycle): dither frequency of ln K3, per cycle" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="1.95"/>
+    </ScalarVariable>
+    <!-- index 70 -->
+    <ScalarVariable name="es_w_k" valueReference="69" description="Learner 2 (rad per cycle): dither frequency of ln k, per cycle" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="2.75"/>
+    </ScalarVariable>
+    <!-- index 71 -->
+    <ScalarVariable name="es_amplitude" valueReference="70" description="Learner 2: dither amplitude a0 in ln(gain)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" min="0.0" start="0.3"/>
+    </ScalarVariable>
+    <!-- index 72 -->
+    <ScalarVariable name="es_amplitude_floor" valueReference="71" description="Learner 2: the amplitude is a0 max(floor, min(1, sqrt(J))), J the low-passed Q/Q(1)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" min="0.0" start="0.3"/>
+    </ScalarVariable>
+    <!-- index 73 -->
+    <ScalarVariable name="es_gain" valueReference="72" description="Learner 2: centre step per unit of demodulated high-passed ln(Q/Q(1))" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" min="0.0" start="0.5"/>
+    </ScalarVariable>
+    <!-- index 74 -->
+    <ScalarVariable name="es_washout" valueReference="73" description="Learner 2: coefficient beta in (0, 1] of the washout high-pass filter on ln(Q/Q(1))" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="0.3"/>
+    </ScalarVariable>
+    <!-- index 75 -->
+    <ScalarVariable name="es_frequency_margin" valueReference="74" description="Learner 2 (rad per cycle): refuse dither frequencies whose aliases, or sums/differences of two, come closer than this to a third" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="0.3"/>
+    </ScalarVariable>
+    <!-- index 76 -->
+    <ScalarVariable name="ls_window" valueReference="75" description="Learner 3: number of past cycles in the least-squares gradient (5..64)" causality="parameter" variability="fixed" initial="exact">
+      <Integer start="8"/>
+    </ScalarVariable>
+    <!-- index 77 -->
+    <ScalarVariable name="ls_step" valueReference="76" description="Learner 3: initial trust radius in ln(gain)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="1.0"/>
+    </ScalarVariable>
+    <!-- index 78 -->
+    <ScalarVariable name="ls_step_max" valueReference="77" description="Learner 3: largest trust radius in ln(gain)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="3.0"/>
+    </ScalarVariable>
+    <!-- index 79 -->
+    <ScalarVariable name="ls_step_min" valueReference="78" description="Learner 3: smallest trust radius in ln(gain)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="0.02"/>
+    </ScalarVariable>
+    <!-- index 80 -->
+    <ScalarVariable name="ls_grow" valueReference="79" description="Learner 3: trust radius factor after a step that improved Q" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="2.0"/>
+    </ScalarVariable>
+    <!-- index 81 -->
+    <ScalarVariable name="ls_shrink" valueReference="80" description="Learner 3: trust radius factor after a step that did not" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="0.5"/>
+    </ScalarVariable>
+    <!-- index 82 -->
+    <ScalarVariable name="ls_dither" valueReference="81" description="Learner 3: amplitude of the orthogonal +-1 dither in ln(gain)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="0.3"/>
+    </ScalarVariable>
+    <!-- index 83 -->
+    <ScalarVariable name="ls_dither_floor" valueReference="82" description="Learner 3: the dither is ls_dither max(floor, min(1, sqrt(best Q/Q(1)))), at most the trust radius" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="0.1"/>
+    </ScalarVariable>
+    <!-- index 84 -->
+    <ScalarVariable name="external_gains" valueReference="83" description="Gains set from outside: at initialization and at every cycle start apply K1_external..k_external (through the safeguard); the learner does not learn" causality="parameter" variability="fixed" initial="exact">
+      <Boolean start="false"/>
+    </ScalarVariable>
+    <!-- index 85 -->
+    <ScalarVariable name="K1_external" valueReference="84" description="External K1 for the next cycle (external_gains)" causality="parameter" variability="tunable" initial="exact">
+      <Real unit="1/s3" start="-500.0"/>
+    </ScalarVariable>
+    <!-- index 86 -->
+    <ScalarVariable name="K2_external" valueReference="85" description="External K2 for the next cycle (external_gains)" causality="parameter" variability="tunable" initial="exact">
+      <Real unit="1/s2" start="-125.0"/>
+    </ScalarVariable>
+    <!-- index 87 -->
+    <ScalarVariable name="K3_external" valueReference="86" description="External K3 for the next cycle (external_gains)" causality="parameter" variability="tunable" initial="exact">
+      <Real unit="1/s" start="-26.0"/>
+    </ScalarVariable>
+    <!-- index 88 -->
+    <ScalarVariable name="k_external" valueReference="87" description="External k for the next cycle (external_gains)" causality="parameter" variability="tunable" initial="exact">
+      <Real unit="1" start="1.0"/>
+    </ScalarVariable>
+    <!-- index 89 -->
+    <ScalarVariable name="K1_centre" valueReference="88" description="Learners 2, 3: dither-free centre of K1 (the learned gain); else K1" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s3"/>
+    </ScalarVariable>
+    <!-- index 90 -->
+    <ScalarVariable name="K2_centre" valueReference="89" description="Learners 2, 3: dither-free centre of K2; else K2" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s2"/>
+    </ScalarVariable>
+    <!-- index 91 -->
+    <ScalarVariable name="K3_centre" valueReference="90" description="Learners 2, 3: dither-free centre of K3; else K3" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s"/>
+    </ScalarVariable>
+    <!-- index 92 -->
+    <ScalarVariable name="k_centre" valueReference="91" description="Learners 2, 3: dither-free centre of k; else k" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1"/>
+    </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -328,6 +456,10 @@
       <Unknown index="58" dependencies=""/>
       <Unknown index="59" dependencies=""/>
       <Unknown index="60" dependencies=""/>
+      <Unknown index="89" dependencies=""/>
+      <Unknown index="90" dependencies=""/>
+      <Unknown index="91" dependencies=""/>
+      <Unknown index="92" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
       <Unknown index="40"/>
@@ -351,6 +483,10 @@
       <Unknown index="58"/>
       <Unknown index="59"/>
       <Unknown index="60"/>
+      <Unknown index="89"/>
+      <Unknown index="90"/>
+      <Unknown index="91"/>
+      <Unknown index="92"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

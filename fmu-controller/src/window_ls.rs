@@ -1,0 +1,307 @@
+//! Window least-squares extremum seeking with orthogonal ±1 dithers and a trust-region step
+//! (issue 6, variant 2). The plant is deterministic and the cycles restart from the same
+//! state, so each cycle is one evaluation of a static map θ ↦ ln J; a model-based step
+//! uses every cycle, not only the dither's fundamental.
+//!
+//! Cycle i runs at θ(i) = c(i) + δ(i)·h(i), where h(i) is a row of the two-level factorial
+//! design [H4; −H4] (H4 the 4×4 Hadamard matrix, the fold-over makes every column zero-mean
+//! over 8 cycles and the columns mutually orthogonal). After each cycle:
+//! 1. y = ln(Q/Q(1)) joins the window of the last W points (θ, y); the best point so far is
+//!    kept.
+//! 2. If the cycle tested a step and improved on the best, the trust radius ρ grows
+//!    (×grow, up to ρ_max), otherwise it shrinks (×shrink, down to ρ_min).
+//! 3. Once the window holds at least 2 points, a least-squares fit y ≈ α + gᵀ(θ − θ_best)
+//!    (small ridge) gives the gradient g, and the next centre is θ_best − ρ·g/|g| (clipped
+//!    to the box and pulled back toward θ_best until admissible). Before that the centre
+//!    stays at the nominal point and the design explores around it.
+//! 4. δ = δ0·max(floor, min(1, √J_best)), at most ρ: the dither decays as Q falls.
+//!
+//! The reported gains are the dither-free centre c.
+
+use nalgebra::{SMatrix, SVector};
+use serde::{Deserialize, Serialize};
+
+use crate::cycle_es::{log_j, Coords};
+
+const H4: [[f64; 4]; 4] = [
+    [1.0, 1.0, 1.0, 1.0],
+    [1.0, -1.0, 1.0, -1.0],
+    [1.0, 1.0, -1.0, -1.0],
+    [1.0, -1.0, -1.0, 1.0],
+];
+
+/// Row i of the fold-over design [H4; −H4].
+pub fn design_row(i: u32) -> [f64; 4] {
+    let r = H4[(i % 4) as usize];
+    if (i / 4) % 2 == 0 {
+        r
+    } else {
+        r.map(|x| -x)
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WindowLsParams {
+    /// Number of past cycles in the least-squares fit (≥ 5)
+    pub window: u32,
+    /// Initial trust radius ρ0 [θ units]
+    pub step: f64,
+    pub step_max: f64,
+    pub step_min: f64,
+    pub grow: f64,
+    pub shrink: f64,
+    /// δ0 [θ units]
+    pub dither: f64,
+    /// floor of the dither factor min(1, √J_best)
+    pub dither_floor: f64,
+}
+
+impl WindowLsParams {
+    pub fn check(&self) -> Result<(), String> {
+        if self.window < 5 || self.window > 64 {
+            return Err(format!(
+                "least-squares window {} must lie in 5..=64 cycles (5 unknowns: intercept and 4 slopes)",
+                self.window
+            ));
+        }
+        if !(self.step_min > 0.0 && self.step_min <= self.step && self.step <= self.step_max)
+            || !self.step_max.is_finite()
+        {
+            return Err(format!(
+                "trust radii must satisfy 0 < min {} <= initial {} <= max {} < inf",
+                self.step_min, self.step, self.step_max
+            ));
+        }
+        if !(self.grow >= 1.0 && self.grow.is_finite() && self.shrink > 0.0 && self.shrink < 1.0) {
+            return Err(format!(
+                "trust-region factors need grow >= 1 (got {}) and 0 < shrink < 1 (got {})",
+                self.grow, self.shrink
+            ));
+        }
+        if !(self.dither > 0.0 && self.dither.is_finite() && self.dither_floor >= 0.0) {
+            return Err(format!(
+                "dither {} must be positive and its floor {} >= 0",
+                self.dither, self.dither_floor
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct WindowLs {
+    pub params: WindowLsParams,
+    pub coords: Coords,
+    /// The dither-free centre of the running cycle (admissible).
+    pub centre: [f64; 4],
+    /// θ of the running cycle.
+    pub applied: [f64; 4],
+    /// Trust radius.
+    pub rho: f64,
+    pub i: u32,
+    /// Did the running cycle test a model step (as opposed to pure exploration)?
+    stepped: bool,
+    window: Vec<([f64; 4], f64)>,
+    pub best: Option<([f64; 4], f64)>,
+    pub q_first: Option<f64>,
+    /// The last gradient estimate (in ln J per θ unit).
+    pub gradient: Option<[f64; 4]>,
+}
+
+/// Least-squares slope of y ≈ α + gᵀ(θ − θ_ref) over `points`, with a small ridge on g:
+/// with 5 or more points in general position the least-squares gradient, with 2 to 4 the
+/// (nearly) minimum-norm one, a simplex gradient in the directions explored so far.
+pub fn ls_gradient(points: &[([f64; 4], f64)], reference: &[f64; 4]) -> Option<[f64; 4]> {
+    if points.len() < 2 {
+        return None;
+    }
+    let mut a = SMatrix::<f64, 5, 5>::zeros();
+    let mut b = SVector::<f64, 5>::zeros();
+    for (th, y) in points {
+        let x = SVector::<f64, 5>::from([
+            1.0,
+            th[0] - reference[0],
+            th[1] - reference[1],
+            th[2] - reference[2],
+            th[3] - reference[3],
+        ]);
+        a += x * x.transpose();
+        b += x * *y;
+    }
+    let scale = (1..5).map(|j| a[(j, j)]).sum::<f64>() / 4.0;
+    for j in 1..5 {
+        a[(j, j)] += 1e-6 * scale.max(1e-300);
+    }
+    let sol = a.lu().solve(&b)?;
+    let g = [sol[1], sol[2], sol[3], sol[4]];
+    g.iter().all(|x| x.is_finite()).then_some(g)
+}
+
+impl WindowLs {
+    pub fn new(params: WindowLsParams, coords: Coords) -> Result<WindowLs, String> {
+        params.check()?;
+        Ok(WindowLs {
+            params,
+            coords,
+            centre: [0.0; 4],
+            applied: [0.0; 4], // the first cycle runs at the nominal gains: Q(1)
+            rho: params.step,
+            i: 0,
+            stepped: false,
+            window: Vec::new(),
+            best: None,
+            q_first: None,
+            gradient: None,
+        })
+    }
+
+    /// The running cycle cost `q` (finite, ≥ 0; checked by the caller): learn and return θ
+    /// of the next cycle (admissible).
+    pub fn finish_cycle(&mut self, q: f64) -> [f64; 4] {
+        let p = self.params;
+        let q1 = *self.q_first.get_or_insert(q);
+        let y = log_j(q, q1);
+        self.window.push((self.applied, y));
+        if self.window.len() > p.window as usize {
+            self.window.remove(0);
+        }
+        let improved = self.best.is_none_or(|(_, yb)| y < yb);
+        if improved {
+            self.best = Some((self.applied, y));
+        }
+        if self.stepped {
+            self.rho = if improved {
+                (self.rho * p.grow).min(p.step_max)
+            } else {
+                (self.rho * p.shrink).max(p.step_min)
+            };
+        }
+        let (best, y_best) = self.best.expect("set above");
+        self.gradient = ls_gradient(&self.window, &best);
+        self.stepped = false;
+        self.centre = best;
+        if let Some(mut g) = self.gradient {
+            // Project onto the box: no push against an active bound.
+            for j in 0..4 {
+                let c = &self.coords;
+                if (best[j] >= c.hi[j] && g[j] < 0.0) || (best[j] <= c.lo[j] && g[j] > 0.0) {
+                    g[j] = 0.0;
+                }
+            }
+            let norm = g.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if norm > 1e-12 {
+                let target: [f64; 4] = std::array::from_fn(|j| best[j] - self.rho * g[j] / norm);
+                self.centre = self.coords.backtrack(&best, &target);
+                self.stepped = self.centre != best;
+            }
+        }
+        let delta = (p.dither * (y_best.exp().sqrt().min(1.0)).max(p.dither_floor)).min(self.rho);
+        self.i += 1;
+        let h = design_row(self.i - 1);
+        let target: [f64; 4] = std::array::from_fn(|j| self.centre[j] + delta * h[j]);
+        self.applied = self.coords.backtrack(&self.centre, &target);
+        self.applied
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gains::Gains;
+
+    fn params() -> WindowLsParams {
+        WindowLsParams {
+            window: 8,
+            step: 0.5,
+            step_max: 2.0,
+            step_min: 0.02,
+            grow: 2.0,
+            shrink: 0.5,
+            dither: 0.2,
+            dither_floor: 0.1,
+        }
+    }
+
+    fn coords() -> Coords {
+        Coords::new(&Gains::PAPER_NOMINAL, [-2.0; 4], [6.0, 4.0, 2.0, 11.0]).unwrap()
+    }
+
+    #[test]
+    fn design_is_orthogonal_and_balanced_over_eight_cycles() {
+        for j in 0..4 {
+            for k in 0..4 {
+                let s: f64 = (0..8).map(|i| design_row(i)[j] * design_row(i)[k]).sum();
+                assert_eq!(s, if j == k { 8.0 } else { 0.0 });
+            }
+            assert_eq!((0..8).map(|i| design_row(i)[j]).sum::<f64>(), 0.0);
+        }
+    }
+
+    #[test]
+    fn least_squares_recovers_a_linear_gradient() {
+        let g = [-1.5, 0.3, -0.7, 0.05];
+        let pts: Vec<_> = (0..6)
+            .map(|i| {
+                let th: [f64; 4] =
+                    std::array::from_fn(|j| 0.1 * design_row(i)[j] + 0.01 * i as f64);
+                (th, 2.0 + (0..4).map(|j| g[j] * th[j]).sum::<f64>())
+            })
+            .collect();
+        let est = ls_gradient(&pts, &[0.0; 4]).unwrap();
+        for j in 0..4 {
+            assert!((est[j] - g[j]).abs() < 1e-4, "{est:?}");
+        }
+        assert!(ls_gradient(&pts[..1], &[0.0; 4]).is_none());
+        // Two points: the gradient along the one explored direction.
+        let two = ls_gradient(&pts[..2], &[0.0; 4]).unwrap();
+        let d: [f64; 4] = std::array::from_fn(|j| pts[1].0[j] - pts[0].0[j]);
+        let along: f64 = (0..4).map(|j| two[j] * d[j]).sum();
+        assert!((along - (pts[1].1 - pts[0].1)).abs() < 1e-4, "{along}");
+    }
+
+    #[test]
+    fn descends_fast_on_a_log_linear_cost_and_stays_admissible() {
+        let c = coords();
+        let mut ls = WindowLs::new(params(), c).unwrap();
+        let cost =
+            |th: &[f64; 4]| 74.0 * (-(1.5 * th[0] + 1.0 * th[1] + 0.5 * th[2] + 0.2 * th[3])).exp();
+        let mut th = ls.applied;
+        let mut reached = None;
+        for cycle in 1..=40 {
+            if cost(&th) <= 0.1 * 74.0 && reached.is_none() {
+                reached = Some(cycle);
+            }
+            th = ls.finish_cycle(cost(&th));
+            assert!(c.admissible(&th) && c.admissible(&ls.centre));
+        }
+        assert!(reached.unwrap() <= 12, "{reached:?}");
+    }
+
+    #[test]
+    fn parameters_are_checked() {
+        assert!(WindowLs::new(
+            WindowLsParams {
+                window: 4,
+                ..params()
+            },
+            coords()
+        )
+        .is_err());
+        assert!(WindowLs::new(
+            WindowLsParams {
+                shrink: 1.0,
+                ..params()
+            },
+            coords()
+        )
+        .is_err());
+        assert!(WindowLs::new(
+            WindowLsParams {
+                step: 3.0,
+                ..params()
+            },
+            coords()
+        )
+        .is_err());
+    }
+}

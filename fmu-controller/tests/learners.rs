@@ -1,0 +1,179 @@
+//! Issue 6: the normalised learners through the FMU (safe-Rust co-simulation at h = 1e-4):
+//! parameter checks, the safeguard at every cycle, external gains at cycle boundaries, and a
+//! short benchmark that asserts the ordering of the learners it measures.
+mod common;
+use common::*;
+use fmi2_slave::{Instance, Model};
+use fmu_controller::{vr, Controller};
+
+const H: f64 = 1e-4;
+
+/// Q/Q(1) per cycle and the controller's refusal count, for `extra` controller parameters on
+/// the paper's uncertainty scenario.
+fn run(extra: Vec<P>, cycles: usize) -> (Vec<f64>, Vec<[f64; 4]>, i32) {
+    let mut l = Loop::new(H, UNCERTAIN_PLANT, &with(uncertain_bounds(), extra));
+    let (mut j, mut applied) = (vec![], vec![]);
+    for _ in 0..cycles {
+        applied.push(l.gains());
+        l.cycle(0).expect("cycle runs");
+        j.push(l.controller_real(vr::Q));
+    }
+    let q1 = j[0];
+    let rejections = l.controller.values().i(vr::REJECTIONS);
+    (j.iter().map(|q| q / q1).collect(), applied, rejections)
+}
+
+fn first_below(j: &[f64], x: f64) -> Option<usize> {
+    j.iter().position(|v| *v <= x).map(|i| i + 1)
+}
+
+#[test]
+fn bad_learning_parameters_are_refused_at_initialization() {
+    for (params, needle) in [
+        (
+            vec![
+                P::I("learner", 2),
+                P::R("es_w_K1", 0.5),
+                P::R("es_w_K2", 1.0),
+                P::R("es_w_K3", 1.5),
+            ],
+            "collide",
+        ),
+        (vec![P::I("learner", 3), P::I("ls_window", 3)], "window"),
+        (vec![P::I("learner", 7)], "learner = 7"),
+    ] {
+        let mut c = Instance::<Controller, Log>::new(
+            "c",
+            &fmi2_slave::xml::guid(&Controller::INFO),
+            Log::default(),
+            false,
+        )
+        .map_err(|e| e.1)
+        .unwrap();
+        c.setup_experiment(None, 0.0, None).unwrap();
+        for p in &params {
+            match p {
+                P::I(n, x) => c
+                    .set_integer(&[Controller::INFO.by_name(n).unwrap().vr], &[*x])
+                    .unwrap(),
+                P::R(n, x) => c
+                    .set_real(&[Controller::INFO.by_name(n).unwrap().vr], &[*x])
+                    .unwrap(),
+                P::B(..) => unreachable!(),
+            }
+        }
+        assert!(c.enter_initialization_mode().is_err() || c.exit_initialization_mode().is_err());
+        let log: Vec<String> = c.sink().0.borrow().iter().map(|m| m.1.clone()).collect();
+        assert!(log.iter().any(|m| m.contains(needle)), "{needle}: {log:?}");
+    }
+}
+
+#[test]
+fn normalised_learners_never_apply_inadmissible_gains_and_report_the_centre() {
+    for kind in [2, 3] {
+        let (j, applied, rejections) = run(vec![P::I("learner", kind)], 25);
+        assert_eq!(rejections, 0, "learner {kind} proposed inadmissible gains");
+        for g in &applied {
+            assert!(admissible(g), "learner {kind} applied {g:?}");
+        }
+        assert!(j.iter().all(|x| x.is_finite()));
+    }
+    let mut l = Loop::new(
+        H,
+        UNCERTAIN_PLANT,
+        &with(uncertain_bounds(), vec![P::I("learner", 3)]),
+    );
+    for _ in 0..6 {
+        l.cycle(0).unwrap();
+    }
+    let v = l.controller.values();
+    let centre = [
+        v.r(vr::K1_CENTRE),
+        v.r(vr::K2_CENTRE),
+        v.r(vr::K3_CENTRE),
+        v.r(vr::K_CENTRE),
+    ];
+    assert!(admissible(&centre));
+    assert_ne!(
+        centre,
+        l.gains(),
+        "the applied gains carry the dither, the centre does not"
+    );
+}
+
+#[test]
+fn external_gains_apply_at_the_next_cycle_through_the_safeguard() {
+    let params = with(
+        uncertain_bounds(),
+        vec![
+            P::B("learning", false),
+            P::B("external_gains", true),
+            P::R("K1_external", -600.0),
+        ],
+    );
+    let mut l = Loop::new(H, UNCERTAIN_PLANT, &params);
+    assert_eq!(
+        l.gains(),
+        [-600.0, -125.0, -26.0, 1.0],
+        "applied at initialization"
+    );
+    let set = |l: &mut Loop, g: [f64; 4]| {
+        l.controller
+            .set_real(
+                &[
+                    vr::K1_EXTERNAL,
+                    vr::K2_EXTERNAL,
+                    vr::K3_EXTERNAL,
+                    vr::K_EXTERNAL,
+                ],
+                &g,
+            )
+            .expect("tunable in Step Mode")
+    };
+    for _ in 0..l.steps_per_cycle / 2 {
+        l.step(false).unwrap();
+    }
+    let good = [-2000.0, -300.0, -40.0, 2.0];
+    set(&mut l, good);
+    assert_eq!(
+        l.gains(),
+        [-600.0, -125.0, -26.0, 1.0],
+        "not before the cycle boundary"
+    );
+    for k in l.steps_per_cycle / 2..l.steps_per_cycle {
+        l.step(k + 1 == l.steps_per_cycle).unwrap();
+    }
+    assert_eq!(l.gains(), good);
+    // Not Hurwitz: refused, the last applied gains stay.
+    set(&mut l, [-1e6, -1.0, -1.0, 1.0]);
+    l.cycle(0).unwrap();
+    assert_eq!(l.gains(), good);
+    assert!(l.controller.values().b(vr::GAINS_REJECTED));
+    assert_eq!(l.controller.values().i(vr::REJECTIONS), 1);
+    // A fixed parameter stays refused in Step Mode.
+    assert!(l.controller.set_real(&[vr::K1_NOMINAL], &[-1.0]).is_err());
+}
+
+#[test]
+fn short_benchmark_orders_the_learners() {
+    // 20 cycles on the paper's scenario: the window least-squares learner reaches 0.1 Q(1)
+    // well before the paper-exact law, with no refused gains; the paper law has refusals.
+    let (paper, _, paper_refused) = run(vec![], 20);
+    let (ls, _, ls_refused) = run(vec![P::I("learner", 3)], 20);
+    let (es, _, es_refused) = run(vec![P::I("learner", 2)], 20);
+    let c_paper = first_below(&paper, 0.1).unwrap_or(usize::MAX);
+    let c_ls = first_below(&ls, 0.1).expect("window LS reaches 0.1 Q(1) within 20 cycles");
+    assert!(
+        c_ls <= 10 && c_ls < c_paper,
+        "window LS {c_ls} vs paper {c_paper}"
+    );
+    assert!(
+        ls[19] < paper[19] && ls[19] < es[19],
+        "{} {} {}",
+        ls[19],
+        paper[19],
+        es[19]
+    );
+    assert_eq!((ls_refused, es_refused), (0, 0));
+    assert!(paper_refused > 0);
+}

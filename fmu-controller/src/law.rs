@@ -9,26 +9,17 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
+use fmu_plant::physics::{Params, State};
+
 use crate::gains::Gains;
 use crate::reference::RefPoint;
 
-/// The controller's model of the plant: the nominal parameters and the uncertainty bounds.
+/// The controller's model of the plant: the plant's equations with the nominal parameters
+/// (eq. `nonlin_model`, shared with the plant FMU) and the uncertainty bounds.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct NominalModel {
-    /// m [kg]
-    pub mass: f64,
-    /// R [Ohm]
-    pub coil_resistance: f64,
-    /// η nominal [kg/s]
-    pub damping: f64,
-    /// k nominal [N/m]
-    pub spring_stiffness: f64,
-    /// x0 [m]
-    pub spring_rest_position: f64,
-    /// a [N·m²/A²]
-    pub coil_a: f64,
-    /// b [m]
-    pub coil_b: f64,
+    /// m, R, nominal η and k, x0, a, b
+    pub plant: Params,
     /// δk_max [N/m]
     pub delta_stiffness_max: f64,
     /// δη_max [kg/s]
@@ -56,21 +47,29 @@ pub fn tracking_error(y: &Measurement, r: &RefPoint) -> Vector3<f64> {
 impl NominalModel {
     /// d2(ẋ, ẍ) = δk_max/m·|ẋ| + δη_max/m·|ẍ|, the bound on Δb.
     pub fn uncertainty_bound(&self, y: &Measurement) -> f64 {
-        (self.delta_stiffness_max * y.v.abs() + self.delta_damping_max * y.acc.abs()) / self.mass
+        (self.delta_stiffness_max * y.v.abs() + self.delta_damping_max * y.acc.abs())
+            / self.plant.mass
     }
 
     /// The nominal x⁽³⁾ under voltage u (eq. `linearization_equation` with Δb = 0).
     pub fn jerk(&self, y: &Measurement, u: f64) -> f64 {
-        let g = self.coil_b + y.x;
-        (-self.spring_stiffness * y.v - self.damping * y.acc + self.coil_resistance * y.i * y.i / g
+        let p = &self.plant;
+        let g = p.coil_b + y.x;
+        (-p.spring_stiffness * y.v - p.damping * y.acc + p.coil_resistance * y.i * y.i / g
             - y.i * u / g)
-            / self.mass
+            / p.mass
     }
 
     /// The nominal di/dt under voltage u (paper's state form).
     pub fn current_rate(&self, y: &Measurement, u: f64) -> f64 {
-        let g = self.coil_b + y.x;
-        g / self.coil_a * (u - self.coil_resistance * y.i) + y.i * y.v / g
+        self.plant.current_rate(
+            &State {
+                x: y.x,
+                v: y.v,
+                i: y.i,
+            },
+            u,
+        )
     }
 
     /// The coil voltage of eq. `example_u`. `Err` names the singularity when the law is not
@@ -82,7 +81,8 @@ impl NominalModel {
         gains: &Gains,
         p: &Matrix3<f64>,
     ) -> Result<f64, String> {
-        let g = self.coil_b + y.x;
+        let pl = &self.plant;
+        let g = pl.coil_b + y.x;
         if !(g > 0.0) {
             return Err(format!(
                 "the gap b + x = {g} m is closed: the input-output linearization is singular"
@@ -93,11 +93,11 @@ impl NominalModel {
         }
         let z = tracking_error(y, r);
         let v_s = r.jerk + gains.k3 * z[2] + gains.k2 * z[1] + gains.k1 * z[0];
-        let m = self.mass;
+        let m = pl.mass;
         let scale = m * g / y.i;
         let nominal = -scale
-            * (v_s + self.spring_stiffness / m * y.v + self.damping / m * y.acc
-                - self.coil_resistance * y.i * y.i / (g * m));
+            * (v_s + pl.spring_stiffness / m * y.v + pl.damping / m * y.acc
+                - pl.coil_resistance * y.i * y.i / (g * m));
         let dv_dz3 = 2.0 * (p * z)[2];
         let robust = scale * dv_dz3 * gains.k * self.uncertainty_bound(y);
         Ok(nominal + robust)
@@ -111,13 +111,7 @@ mod tests {
 
     fn paper() -> NominalModel {
         NominalModel {
-            mass: 0.27,
-            coil_resistance: 6.0,
-            damping: 7.53,
-            spring_stiffness: 1.58e5,
-            spring_rest_position: 8e-3,
-            coil_a: 14.96e-6,
-            coil_b: 4e-5,
+            plant: Params::PAPER,
             delta_stiffness_max: 316.0,
             delta_damping_max: 0.15,
         }
@@ -147,7 +141,8 @@ mod tests {
         let robust = 2.0 * (p * z)[2] * gains.k * model.uncertainty_bound(&y);
         let jerk = model.jerk(&y, u);
         // The law cancels terms of order R i²/((b+x) m) ≈ 8e5 m/s³: compare at that scale.
-        let largest = model.coil_resistance * y.i * y.i / ((model.coil_b + y.x) * model.mass);
+        let pl = &model.plant;
+        let largest = pl.coil_resistance * y.i * y.i / ((pl.coil_b + y.x) * pl.mass);
         assert!(
             (jerk - (v_s - robust)).abs() <= 1e-13 * largest,
             "{jerk} vs {}",

@@ -373,7 +373,7 @@ pub struct Controller {
 /// The settings of a run from the controller's parameter values.
 pub fn settings_from(values: &Values) -> Result<Settings, String> {
     let r = |vr| values.r(vr);
-    let model = NominalModel {
+    let plant = fmu_plant::physics::Params {
         mass: r(vr::MASS),
         coil_resistance: r(vr::COIL_RESISTANCE),
         damping: r(vr::DAMPING),
@@ -381,17 +381,18 @@ pub fn settings_from(values: &Values) -> Result<Settings, String> {
         spring_rest_position: r(vr::SPRING_REST_POSITION),
         coil_a: r(vr::COIL_A),
         coil_b: r(vr::COIL_B),
+    };
+    plant.validate()?;
+    let model = NominalModel {
+        plant,
         delta_stiffness_max: r(vr::DELTA_STIFFNESS_MAX),
         delta_damping_max: r(vr::DELTA_DAMPING_MAX),
     };
-    for (name, value) in [
-        ("mass", model.mass),
-        ("coil_a", model.coil_a),
-        ("cycle_time", r(vr::CYCLE_TIME)),
-    ] {
-        if !(value > 0.0) {
-            return Err(format!("parameter {name} = {value} must be positive"));
-        }
+    if !(r(vr::CYCLE_TIME) > 0.0) {
+        return Err(format!(
+            "parameter cycle_time = {} s must be positive",
+            r(vr::CYCLE_TIME)
+        ));
     }
     let kind = CostKind::from_code(values.i(vr::COST_KIND)).ok_or_else(|| {
         format!(

@@ -1,6 +1,9 @@
 //! Packaging: every FMU of the project, its modelDescription.xml generated from its variable
 //! table, its binary and its documentation, zipped into `dist/<modelIdentifier>.fmu`.
 
+pub mod bench;
+pub mod campaign;
+pub mod native;
 pub mod scenario;
 
 use std::io::Write;

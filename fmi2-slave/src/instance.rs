@@ -199,6 +199,11 @@ pub struct Instance<M: Model, L: LogSink> {
     /// Enabled categories, by position in [`Instance::categories`].
     enabled: Vec<bool>,
     categories: Vec<&'static str>,
+    /// Whether logEvents messages are delivered (cached from the two fields above).
+    log_events: bool,
+    /// Per value reference: type and settability bits, so that the hot get/set path does not
+    /// read the variable table (see [`flags`]).
+    flags: Vec<u8>,
     dirty: bool,
     set_since_step: bool,
     snapshot: Snapshot<M>,
@@ -258,7 +263,9 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             sink,
             logging_on,
             enabled,
+            log_events: logging_on,
             categories,
+            flags: flags::table(M::INFO.variables),
             dirty: true,
             set_since_step: false,
             snapshot: Self::fresh_snapshot(),
@@ -333,7 +340,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     }
 
     fn event(&self, message: impl FnOnce() -> String) {
-        if self.category_enabled("logEvents") {
+        if self.log_events {
             self.sink.log(Status::Ok, "logEvents", &message());
         }
     }
@@ -375,6 +382,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         for (c, e) in self.categories.iter().zip(self.enabled.iter_mut()) {
             *e = categories.is_empty() || categories.contains(c);
         }
+        self.log_events = self.category_enabled("logEvents");
         Ok(())
     }
 
@@ -466,6 +474,13 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         vr: Vr,
         ty: VarType,
     ) -> Result<&'static crate::variables::Variable> {
+        if self
+            .flags
+            .get(vr as usize)
+            .is_some_and(|&f| f & flags::TYPE == flags::type_code(ty))
+        {
+            return Ok(&M::INFO.variables[vr as usize]);
+        }
         match M::INFO.variable(vr) {
             Some(v) if v.ty == ty => Ok(v),
             Some(v) => Err(self.fail(
@@ -506,9 +521,10 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     ) -> Result<&'static crate::variables::Variable> {
         self.check_named(Call::Set, call)?;
         let v = self.lookup(call, vr, ty)?;
+        let f = self.flags[vr as usize];
         let ok = match self.snapshot.state {
-            StepComplete => v.settable_in_step_mode(),
-            _ => v.settable_before_init(),
+            StepComplete => f & flags::STEP_MODE != 0,
+            _ => f & flags::BEFORE_INIT != 0,
         };
         if !ok {
             return Err(self.fail(
@@ -580,7 +596,9 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                     format!("fmi2SetReal: value {x} for '{}' is not finite", v.name),
                 ));
             }
-            if v.min.is_some_and(|m| x < m) || v.max.is_some_and(|m| x > m) {
+            if self.flags[vr as usize] & flags::BOUNDED != 0
+                && (v.min.is_some_and(|m| x < m) || v.max.is_some_and(|m| x > m))
+            {
                 return Err(self.fail(
                     Status::Error,
                     format!(
@@ -783,7 +801,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         }
         let events = Events {
             sink: &self.sink,
-            enabled: self.category_enabled("logEvents"),
+            enabled: self.log_events,
         };
         let s = &mut self.snapshot;
         // Model::do_step leaves the model and the values untouched when it fails.
@@ -890,5 +908,48 @@ impl<M: Model, L: LogSink> Instance<M, L> {
 
     pub fn log_event(&self, message: impl FnOnce() -> String) {
         self.event(message)
+    }
+}
+
+/// The per-value-reference bits of [`Instance::flags`].
+mod flags {
+    use crate::variables::{VarType, Variable};
+
+    pub const TYPE: u8 = 0b11;
+    pub const BEFORE_INIT: u8 = 1 << 2;
+    pub const STEP_MODE: u8 = 1 << 3;
+    pub const BOUNDED: u8 = 1 << 4;
+
+    #[inline]
+    pub fn type_code(ty: VarType) -> u8 {
+        match ty {
+            VarType::Real => 0,
+            VarType::Integer => 1,
+            VarType::Boolean => 2,
+            VarType::String => 3,
+        }
+    }
+
+    pub fn table(vars: &[Variable]) -> Vec<u8> {
+        vars.iter()
+            .map(|v| {
+                type_code(v.ty)
+                    | if v.settable_before_init() {
+                        BEFORE_INIT
+                    } else {
+                        0
+                    }
+                    | if v.settable_in_step_mode() {
+                        STEP_MODE
+                    } else {
+                        0
+                    }
+                    | if v.min.is_some() || v.max.is_some() {
+                        BOUNDED
+                    } else {
+                        0
+                    }
+            })
+            .collect()
     }
 }

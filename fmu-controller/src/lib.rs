@@ -587,7 +587,11 @@ impl Controller {
             p: &p,
         };
         match (self.extrapolation, h) {
-            (Extrapolation::Predictive, Some(h)) => law.quadratic(tau, y, u, h),
+            // If the prediction leaves the model's domain (e.g. closes the gap within the step),
+            // fall back to the tangent rather than end the run.
+            (Extrapolation::Predictive, Some(h)) => law
+                .quadratic(tau, y, u, h)
+                .or_else(|_| Ok([law.tangent(tau, y, u)?, 0.0])),
             // At initialization the master's step is not known yet: the quadratic over a short
             // horizon is the Taylor polynomial (u̇, ü) along the nominal closed loop.
             (Extrapolation::Predictive, None) => law.quadratic(tau, y, u, TAYLOR_HORIZON),
@@ -596,6 +600,78 @@ impl Controller {
             }
             _ => Ok([law.tangent(tau, y, u)?, 0.0]),
         }
+    }
+    /// One step ending at `t_end` (see `Model::do_step`): end the cycle if `new_cycle`, then
+    /// the voltage, the cost integrand and the output derivatives at `t_end`.
+    fn advance(
+        &mut self,
+        values: &Values,
+        cycle: i32,
+        new_cycle: bool,
+        t_end: f64,
+        h: f64,
+        log: &dyn EventLog,
+    ) -> Result<RefPoint, StepError> {
+        let y = measurement(values);
+        if new_cycle {
+            // The cycle ended at the last communication point before the reset.
+            let z_last = self.z_last.into();
+            let integral = self.integral;
+            let l = self.learner.as_mut().expect("initialized");
+            let q = match l.settings.cost.kind {
+                CostKind::Terminal => l.settings.cost.quadratic(&z_last),
+                CostKind::Integral => integral,
+            };
+            let outcome = l
+                .finish_cycle(t_end, q)
+                .map_err(|e| StepError::Discard(format!("cycle {cycle}: {e}")))?;
+            if log.events_enabled() {
+                log.event(&format!(
+                    "cycle {} -> {cycle} at t = {t_end}: Q = {q}; candidate gains {:?}; applied {:?}{}",
+                    self.last_cycle,
+                    outcome.candidate,
+                    outcome.applied,
+                    outcome.rejected.map(|w| format!(" (candidate refused: {w})")).unwrap_or_default()
+                ));
+            }
+            if l.settings.tuner.external {
+                if let Some(why) = l.apply_external(external_gains(values)) {
+                    if log.events_enabled() {
+                        log.event(&format!("cycle {cycle}: external gains refused: {why}"));
+                    }
+                }
+            }
+            self.last_cycle = cycle;
+        }
+        let tau = if new_cycle { 0.0 } else { self.tau + h };
+        let (u, r, z) = self
+            .evaluate(&y, tau)
+            .map_err(|e| StepError::Discard(format!("control law at t = {t_end}: {e}")))?;
+        let rate = self.learner().settings.cost.rate(&z, u);
+        let du = self
+            .output_derivatives(&y, tau, u, Some(h), new_cycle)
+            .map_err(|e| {
+                StepError::Discard(format!(
+                    "derivatives of u at t = {t_end} along the nominal closed loop: {e}"
+                ))
+            })?;
+        if !du.iter().all(|d| d.is_finite()) {
+            return Err(StepError::Discard(format!(
+                "output derivatives of u {du:?} at t = {t_end}"
+            )));
+        }
+        // Nothing can fail from here on.
+        self.integral = if new_cycle {
+            0.0
+        } else {
+            self.integral + 0.5 * (self.rate_last + rate) * h
+        };
+        self.rate_last = rate;
+        self.tau = tau;
+        self.u = u;
+        self.du = du;
+        self.z_last = z.into();
+        Ok(r)
     }
 }
 
@@ -664,74 +740,23 @@ impl Model for Controller {
         h: f64,
         log: &dyn EventLog,
     ) -> Result<(), StepError> {
-        let t_end = t + h;
-        let y = measurement(values);
         let cycle = values.i(vr::CYCLE);
-        // Work on a copy (plain data, no allocation) so that a failed step changes nothing.
-        let mut next = self.clone();
-        let new_cycle = cycle != next.last_cycle;
-        if new_cycle {
-            // The cycle ended at the last communication point before the reset.
-            let l = next.learner.as_mut().expect("initialized");
-            let q = match l.settings.cost.kind {
-                CostKind::Terminal => l.settings.cost.quadratic(&next.z_last.into()),
-                CostKind::Integral => next.integral,
-            };
-            match l.finish_cycle(t_end, q) {
-                Ok(outcome) => {
-                    if log.events_enabled() {
-                        log.event(&format!(
-                            "cycle {} -> {cycle} at t = {t_end}: Q = {q}; candidate gains {:?}; applied {:?}{}",
-                            next.last_cycle,
-                            outcome.candidate,
-                            outcome.applied,
-                            outcome.rejected.map(|w| format!(" (candidate refused: {w})")).unwrap_or_default()
-                        ));
-                    }
-                }
-                Err(e) => return Err(StepError::Discard(format!("cycle {cycle}: {e}"))),
+        let new_cycle = cycle != self.last_cycle;
+        // A cycle end changes the learner: keep a copy (plain data, once a cycle) to undo it if
+        // the step fails. Any other step computes everything before it changes anything.
+        let backup = new_cycle.then(|| self.clone());
+        match self.advance(values, cycle, new_cycle, t + h, h, log) {
+            Ok(r) => {
+                self.write_outputs(values, &r);
+                Ok(())
             }
-            if l.settings.tuner.external {
-                if let Some(why) = l.apply_external(external_gains(values)) {
-                    if log.events_enabled() {
-                        log.event(&format!("cycle {cycle}: external gains refused: {why}"));
-                    }
+            Err(e) => {
+                if let Some(b) = backup {
+                    *self = b;
                 }
+                Err(e)
             }
-            next.last_cycle = cycle;
-            next.integral = 0.0;
         }
-        next.tau = if new_cycle { 0.0 } else { next.tau + h };
-        let tau = next.tau;
-        let (u, r, z) = next
-            .evaluate(&y, tau)
-            .map_err(|e| StepError::Discard(format!("control law at t = {t_end}: {e}")))?;
-        let cost = next.learner().settings.cost;
-        let rate = cost.rate(&z, u);
-        if new_cycle {
-            next.rate_last = rate;
-        } else {
-            next.integral += 0.5 * (next.rate_last + rate) * h;
-            next.rate_last = rate;
-        }
-        let du = next
-            .output_derivatives(&y, tau, u, Some(h), new_cycle)
-            .map_err(|e| {
-                StepError::Discard(format!(
-                    "predicting u over the next step from t = {t_end} along the nominal closed loop: {e}"
-                ))
-            })?;
-        if !du.iter().all(|d| d.is_finite()) {
-            return Err(StepError::Discard(format!(
-                "output derivatives of u {du:?} at t = {t_end}"
-            )));
-        }
-        next.u = u;
-        next.du = du;
-        next.z_last = z.into();
-        *self = next;
-        self.write_outputs(values, &r);
-        Ok(())
     }
 
     fn output_derivative(

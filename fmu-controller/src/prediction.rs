@@ -73,9 +73,16 @@ impl ClosedLoop<'_> {
         }
     }
 
-    /// The nominal closed loop from (τ, y) after a time dt (one RK4 step).
-    pub fn predict(&self, tau: f64, y: &Measurement, dt: f64) -> Result<Measurement, String> {
-        let k1 = self.rate(y, self.u(tau, y)?);
+    /// The nominal closed loop from (τ, y), where the voltage is u0, after a time dt: one RK4
+    /// step whose first stage reuses u0.
+    pub fn predict(
+        &self,
+        tau: f64,
+        y: &Measurement,
+        u0: f64,
+        dt: f64,
+    ) -> Result<Measurement, String> {
+        let k1 = self.rate(y, u0);
         let y2 = add(y, 0.5 * dt, &k1);
         let k2 = self.rate(&y2, self.u(tau + 0.5 * dt, &y2)?);
         let y3 = add(y, 0.5 * dt, &k2);
@@ -90,6 +97,29 @@ impl ClosedLoop<'_> {
         })
     }
 
+    /// The predicted voltage at τ + h/2 and τ + h: one RK4 step over h to the end, and the
+    /// cubic Hermite interpolant of the state at the midpoint, y(h/2) = (y0 + y1)/2 +
+    /// h (ẏ0 − ẏ1)/8 (five control-law evaluations in all).
+    pub fn predicted_voltages(
+        &self,
+        tau: f64,
+        y: &Measurement,
+        u0: f64,
+        h: f64,
+    ) -> Result<[f64; 2], String> {
+        let y_end = self.predict(tau, y, u0, h)?;
+        let u_end = self.u(tau + h, &y_end)?;
+        let (d0, d1) = (self.rate(y, u0), self.rate(&y_end, u_end));
+        let mid = |a: f64, b: f64, da: f64, db: f64| 0.5 * (a + b) + 0.125 * h * (da - db);
+        let y_mid = Measurement {
+            x: mid(y.x, y_end.x, d0.x, d1.x),
+            v: mid(y.v, y_end.v, d0.v, d1.v),
+            acc: mid(y.acc, y_end.acc, d0.acc, d1.acc),
+            i: mid(y.i, y_end.i, d0.i, d1.i),
+        };
+        Ok([self.u(tau + 0.5 * h, &y_mid)?, u_end])
+    }
+
     /// (u̇, ü) of the quadratic through the predicted u at τ, τ + h/2 and τ + h.
     pub fn quadratic(
         &self,
@@ -98,10 +128,7 @@ impl ClosedLoop<'_> {
         u0: f64,
         h: f64,
     ) -> Result<[f64; 2], String> {
-        let y1 = self.predict(tau, y, 0.5 * h)?;
-        let u1 = self.u(tau + 0.5 * h, &y1)?;
-        let y2 = self.predict(tau + 0.5 * h, &y1, 0.5 * h)?;
-        let u2 = self.u(tau + h, &y2)?;
+        let [u1, u2] = self.predicted_voltages(tau, y, u0, h)?;
         Ok([
             (4.0 * u1 - 3.0 * u0 - u2) / h,
             4.0 * (u2 - 2.0 * u1 + u0) / (h * h),

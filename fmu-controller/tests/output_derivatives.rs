@@ -136,10 +136,7 @@ fn the_quadratic_goes_through_the_predicted_voltage() {
                 law.quadratic(tau, &y, u, H).unwrap().map(f64::to_bits),
                 du.map(f64::to_bits)
             );
-            let y1 = law.predict(tau, &y, 0.5 * H).unwrap();
-            let u1 = law.u(tau + 0.5 * H, &y1).unwrap();
-            let y2 = law.predict(tau + 0.5 * H, &y1, 0.5 * H).unwrap();
-            let u2 = law.u(tau + H, &y2).unwrap();
+            let [u1, u2] = law.predicted_voltages(tau, &y, u, H).unwrap();
             for (s, target) in [(0.5 * H, u1), (H, u2)] {
                 let poly = u + du[0] * s + 0.5 * du[1] * s * s;
                 worst_fit = worst_fit.max((poly - target).abs() / u.abs());

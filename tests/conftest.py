@@ -1,19 +1,32 @@
-"""Fixtures of the system tests: the packaged FMU and FMU2Slave instances that record the log.
+"""Fixtures of the system tests: the packaged FMUs and FMU2Slave instances that record the log,
+plus the checks of the FMI 2.0 error semantics that several test files share.
 
-The tests drive dist/em_actuator.fmu with fmpy, as an importing tool would. The FMU is built
-by the project's packager when it is missing (tools/setup.sh normally builds it first).
+The tests drive dist/em_actuator.fmu (the plant) and dist/mes_controller.fmu (the learning
+controller) with fmpy, as an importing tool would. The FMUs are built by the project's packager
+when one is missing (tools/setup.sh normally builds them first).
+
+Fixtures:
+    fmu                          parametrised over both FMUs: an FmuFile (path, md, dir, zip)
+    plant_fmu / plant_md / plant_dir / plant_zip                  the plant
+    controller_fmu / controller_md / controller_dir / controller_zip   the controller
+    make_slave, make_controller, make_instance (for `fmu`)        factories of Slave
+    plant, twin                  initialized plants with default parameters at t = 0
 """
 
 from __future__ import annotations
 
+import itertools
+import math
 import subprocess
 import sys
 import zipfile
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
 from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
@@ -24,14 +37,16 @@ from fmpy.fmi2 import (
 )
 
 ROOT = Path(__file__).resolve().parent.parent
-PLANT_FMU = ROOT / "dist" / "em_actuator.fmu"
+PLANT_ID, CONTROLLER_ID = "em_actuator", "mes_controller"
+MODEL_IDS = (PLANT_ID, CONTROLLER_ID)
+FMU_PATHS = {mid: ROOT / "dist" / f"{mid}.fmu" for mid in MODEL_IDS}
+PLANT_FMU, CONTROLLER_FMU = FMU_PATHS[PLANT_ID], FMU_PATHS[CONTROLLER_ID]
 
 # fmi2Status codes and fmi2StatusKind values (fmi2FunctionTypes.h).
 OK, WARNING, DISCARD, ERROR, FATAL = 0, 1, 2, 3, 4
-FMI2_TERMINATED = 3
-FMI2_LAST_SUCCESSFUL_TIME = 2
+FMI2_DO_STEP_STATUS, FMI2_PENDING_STATUS, FMI2_LAST_SUCCESSFUL_TIME, FMI2_TERMINATED = 0, 1, 2, 3
 
-H = 1e-5  # the default communication step of the plant [s]
+H = 1e-5  # the default communication step of both FMUs [s]
 
 
 def build_fmus() -> None:
@@ -43,33 +58,101 @@ def build_fmus() -> None:
     )
 
 
+@dataclass
+class FmuFile:
+    """One packaged FMU as importers see it: the archive, its model description, its files."""
+
+    id: str  # the modelIdentifier
+    path: Path
+    md: object  # fmpy's ModelDescription
+    dir: Path  # unzipped once per session (FMU2Slave loads the binary from here)
+    zip: zipfile.ZipFile
+
+    @property
+    def binary(self) -> str:
+        return f"binaries/linux64/{self.id}.so"
+
+    def __repr__(self) -> str:  # short test ids in failure reports
+        return f"FmuFile({self.id})"
+
+
 @pytest.fixture(scope="session")
-def plant_fmu() -> Path:
-    """Path to dist/em_actuator.fmu, built by the packager if it is missing."""
-    if not PLANT_FMU.exists():
+def fmu_files(tmp_path_factory):
+    """Both FMUs, built by the packager if one is missing, opened and unzipped once."""
+    if not all(p.exists() for p in FMU_PATHS.values()):
         build_fmus()
-    assert PLANT_FMU.exists(), f"the packager did not write {PLANT_FMU}"
-    return PLANT_FMU
+    files = {}
+    for mid, path in FMU_PATHS.items():
+        assert path.exists(), f"the packager did not write {path}"
+        unzipped = Path(extract(str(path), unzipdir=str(tmp_path_factory.mktemp(mid))))
+        files[mid] = FmuFile(mid, path, read_model_description(str(path)), unzipped, zipfile.ZipFile(path))
+    yield files
+    for f in files.values():
+        f.zip.close()
+
+
+@pytest.fixture(params=MODEL_IDS)
+def fmu(request, fmu_files) -> FmuFile:
+    """Each of the two FMUs in turn (the checks every FMU of the project must pass)."""
+    return fmu_files[request.param]
+
+
+# --- the plant ---------------------------------------------------------------------------------
+@pytest.fixture(scope="session")
+def plant_file(fmu_files) -> FmuFile:
+    return fmu_files[PLANT_ID]
 
 
 @pytest.fixture(scope="session")
-def plant_md(plant_fmu):
+def plant_fmu(plant_file) -> Path:
+    """Path to dist/em_actuator.fmu."""
+    return plant_file.path
+
+
+@pytest.fixture(scope="session")
+def plant_md(plant_file):
     """fmpy's ModelDescription of the packaged plant."""
-    return read_model_description(str(plant_fmu))
+    return plant_file.md
 
 
 @pytest.fixture(scope="session")
-def plant_dir(plant_fmu, tmp_path_factory) -> Path:
-    """The FMU unzipped once per session (FMU2Slave loads the binary from here)."""
-    return Path(extract(str(plant_fmu), unzipdir=str(tmp_path_factory.mktemp("em_actuator"))))
+def plant_dir(plant_file) -> Path:
+    return plant_file.dir
 
 
 @pytest.fixture(scope="session")
-def plant_zip(plant_fmu):
-    with zipfile.ZipFile(plant_fmu) as z:
-        yield z
+def plant_zip(plant_file):
+    return plant_file.zip
 
 
+# --- the controller ----------------------------------------------------------------------------
+@pytest.fixture(scope="session")
+def controller_file(fmu_files) -> FmuFile:
+    return fmu_files[CONTROLLER_ID]
+
+
+@pytest.fixture(scope="session")
+def controller_fmu(controller_file) -> Path:
+    """Path to dist/mes_controller.fmu."""
+    return controller_file.path
+
+
+@pytest.fixture(scope="session")
+def controller_md(controller_file):
+    return controller_file.md
+
+
+@pytest.fixture(scope="session")
+def controller_dir(controller_file) -> Path:
+    return controller_file.dir
+
+
+@pytest.fixture(scope="session")
+def controller_zip(controller_file):
+    return controller_file.zip
+
+
+# --- instances ---------------------------------------------------------------------------------
 @dataclass
 class LogRecord:
     status: int
@@ -88,6 +171,19 @@ class Slave:
     vr: dict[str, int]
     log: list[LogRecord] = field(default_factory=list)
     freed: bool = False
+    md: object = None
+
+    # --- the interface ------------------------------------------------------------------
+    def variables(self, causality: str, type_: str | None = None) -> list[str]:
+        return [v.name for v in self.md.modelVariables if v.causality == causality and (type_ is None or v.type == type_)]
+
+    def start(self, name: str):
+        v = next(v for v in self.md.modelVariables if v.name == name)
+        return {"Real": float, "Integer": int, "Boolean": lambda s: s in (True, "true", "1", 1)}[v.type](v.start)
+
+    @property
+    def model_identifier(self) -> str:
+        return self.md.coSimulation.modelIdentifier
 
     # --- values by name -----------------------------------------------------------------
     def real(self, *names: str) -> list[float] | float:
@@ -103,17 +199,43 @@ class Slave:
     def set_integer(self, **values: int) -> None:
         self.fmu.setInteger([self.vr[n] for n in values], list(values.values()))
 
+    def boolean(self, name: str) -> bool:
+        return bool(self.fmu.getBoolean([self.vr[name]])[0])
+
+    def set_boolean(self, **values: bool) -> None:
+        self.fmu.setBoolean([self.vr[n] for n in values], list(values.values()))
+
+    def set(self, **values) -> None:
+        """Set variables of any type by name (bool before int: bool is an int in Python)."""
+        for name, value in values.items():
+            if isinstance(value, bool):
+                self.set_boolean(**{name: value})
+            elif isinstance(value, int):
+                self.set_integer(**{name: value})
+            else:
+                self.set_real(**{name: value})
+
+    def outputs(self) -> tuple:
+        """Every output (Real, Integer, Boolean), in model-description order: for bit-for-bit
+        comparisons of two instances."""
+        out = []
+        for ty, get in (("Real", self.fmu.getReal), ("Integer", self.fmu.getInteger), ("Boolean", self.fmu.getBoolean)):
+            names = self.variables("output", ty)
+            if names:
+                out.extend(get([self.vr[n] for n in names]))
+        return tuple(out)
+
     def state(self) -> tuple[float, float, float]:
-        """(x, v, i) after the last step."""
+        """The plant's (x, v, i) after the last step."""
         return tuple(self.real("x", "v", "i"))
 
     # --- life cycle ---------------------------------------------------------------------
-    def initialize(self, start_time: float = 0.0, stop_time: float | None = None, **values: float) -> None:
-        """setupExperiment, set the given Real start values in Initialization Mode, exit it."""
+    def initialize(self, start_time: float = 0.0, stop_time: float | None = None, **values) -> None:
+        """setupExperiment, set the given start values in Initialization Mode, exit it."""
         self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
         self.fmu.enterInitializationMode()
         if values:
-            self.set_real(**values)
+            self.set(**values)
         self.fmu.exitInitializationMode()
 
     def free(self) -> None:
@@ -171,24 +293,23 @@ def recording_callbacks(records: list[LogRecord]) -> fmi2CallbackFunctions:
     return cb
 
 
-@pytest.fixture
-def make_slave(plant_md, plant_dir):
-    """Factory: make_slave(guid=None, logging_on=True, name=...) -> an instantiated Slave.
+def _factory(file: FmuFile, default_name: str):
+    """Factory: make(guid=None, logging_on=True, name=..., instantiate=True) -> a Slave of `file`.
 
-    Instances not freed by the test are freed at teardown. The callbacks structure and the
-    Python logger are kept alive on the FMU2Slave object.
+    Returns (make, made); the caller frees what is left in `made` at teardown. The callbacks
+    structure and the Python logger are kept alive on the FMU2Slave object.
     """
     made: list[Slave] = []
 
-    def make(guid: str | None = None, logging_on: bool = True, name: str = "plant", instantiate: bool = True) -> Slave:
+    def make(guid: str | None = None, logging_on: bool = True, name: str = default_name, instantiate: bool = True) -> Slave:
         records: list[LogRecord] = []
         fmu = FMU2Slave(
-            guid=plant_md.guid if guid is None else guid,
-            unzipDirectory=str(plant_dir),
-            modelIdentifier=plant_md.coSimulation.modelIdentifier,
+            guid=file.md.guid if guid is None else guid,
+            unzipDirectory=str(file.dir),
+            modelIdentifier=file.md.coSimulation.modelIdentifier,
             instanceName=name,
         )
-        slave = Slave(fmu, {v.name: v.valueReference for v in plant_md.modelVariables}, records)
+        slave = Slave(fmu, {v.name: v.valueReference for v in file.md.modelVariables}, records, md=file.md)
         fmu._test_callbacks = recording_callbacks(records)  # keep alive while the FMU lives
         made.append(slave)
         if instantiate:
@@ -197,7 +318,10 @@ def make_slave(plant_md, plant_dir):
             slave.freed = True  # nothing to free until the test instantiates it
         return slave
 
-    yield make
+    return make, made
+
+
+def _free_all(made: list[Slave]) -> None:
     for s in made:
         if not s.freed and getattr(s.fmu, "component", None):
             try:
@@ -207,9 +331,43 @@ def make_slave(plant_md, plant_dir):
 
 
 @pytest.fixture
+def make_slave(plant_file):
+    """Factory of plant instances: make_slave(guid=None, logging_on=True, name="plant",
+    instantiate=True) -> an instantiated Slave. Instances not freed by the test are freed at
+    teardown."""
+    make, made = _factory(plant_file, "plant")
+    yield make
+    _free_all(made)
+
+
+@pytest.fixture
+def make_controller(controller_file):
+    """Factory of controller instances, as make_slave."""
+    make, made = _factory(controller_file, "controller")
+    yield make
+    _free_all(made)
+
+
+@pytest.fixture
+def make_instance(fmu):
+    """Factory of instances of the parametrised `fmu`, as make_slave."""
+    make, made = _factory(fmu, fmu.id)
+    yield make
+    _free_all(made)
+
+
+@pytest.fixture
 def plant(make_slave) -> Slave:
     """An initialized plant with default parameters at t = 0."""
     s = make_slave()
+    s.initialize()
+    return s
+
+
+@pytest.fixture
+def twin(make_slave) -> Slave:
+    """A second default plant that never sees a bad call: what an untouched instance does."""
+    s = make_slave(name="twin")
     s.initialize()
     return s
 
@@ -222,3 +380,94 @@ def python() -> str:
 
 def pytest_configure(config):
     config.addinivalue_line("markers", "slow: a test that takes more than a few seconds")
+
+
+# --- FMI 2.0 §2.1.3: refusals, the Error state and the recovery from it ------------------------
+ERROR_STATE = "is not allowed in state Error"
+
+
+def refused(s: Slave, call, *words, status: int = ERROR) -> str:
+    """Run call(), expect FMICallException with `status` and a logged message of that status
+    containing every word (a tuple of words: any one of them); return the message."""
+    n = len(s.log)
+    with pytest.raises(FMICallException) as e:
+        call()
+    assert e.value.status == status, e.value
+    new = [r for r in s.log[n:] if r.status == status]
+    assert new, f"nothing logged with status {status}; log:\n{s.messages()}"
+    text = "\n".join(r.message for r in new)
+    for w in words:
+        alternatives = w if isinstance(w, tuple) else (w,)
+        assert any(a in text for a in alternatives), f"{w!r} not in the logged message:\n{text}"
+    category = {ERROR: "logStatusError", DISCARD: "logStatusDiscard"}[status]
+    assert all(r.category == category for r in new), [(r.category, r.message) for r in new]
+    return text
+
+
+def probe_input(s: Slave) -> str:
+    """A continuous Real input of the FMU (u of the plant, x of the controller)."""
+    return s.variables("input", "Real")[0]
+
+
+def in_error_state(s: Slave, t: float = 0.0) -> None:
+    """After a call that returned fmi2Error the instance is in the Error state (FMI 2.0 §2.1.3):
+    a doStep that would otherwise be legal (at the current communication point t, a positive
+    step) and a setReal of an input with its start value are refused, each with a message
+    naming the call and the Error state; the getters still answer."""
+    refused(s, lambda: s.fmu.doStep(t, H), f"fmi2DoStep {ERROR_STATE}")
+    name = probe_input(s)
+    refused(s, lambda: s.set_real(**{name: s.start(name)}), f"fmi2SetReal {ERROR_STATE}")
+    value = s.real(name)  # fmi2GetReal is allowed in Error (the values are for debugging)
+    assert isinstance(value, float)
+
+
+def in_error_state_without_log(s: Slave, t: float = 0.0) -> None:
+    """in_error_state by the status codes alone (an instance that has no logger)."""
+    for call in (lambda: s.fmu.doStep(t, H), lambda: s.set_real(**{probe_input(s): s.start(probe_input(s))})):
+        with pytest.raises(FMICallException) as e:
+            call()
+        assert e.value.status == ERROR, e.value
+
+
+@contextmanager
+def recovered(s: Slave, t: float = 0.0, logged: bool = True):
+    """Save the FMU state, run the body (which must end with a call refused with fmi2Error),
+    check that the instance is then in the Error state, and recover the way FMI 2.0 §2.1.3
+    allows: fmi2SetFMUstate with the state saved before the bad call."""
+    saved = s.fmu.getFMUstate()
+    try:
+        yield saved
+        (in_error_state if logged else in_error_state_without_log)(s, t)
+        s.fmu.setFMUstate(saved)
+    finally:
+        s.fmu.freeFMUstate(saved)
+
+
+_EVENTS = itertools.count(1000)
+
+
+def wobble(s: Slave, k: int) -> dict[str, float]:
+    """Deterministic inputs for step k: every continuous Real input near its start value (the
+    plant's u, which starts at 0 V, wobbles by 0.1 V)."""
+    values = {}
+    for name in s.variables("input", "Real"):
+        start = s.start(name)
+        scale = 1e-3 * abs(start) if start else 0.1
+        values[name] = start + scale * math.sin(0.7 * k + 0.3)
+    return values
+
+
+def continues_like(s: Slave, twin: Slave, t: float, n: int = 6, h: float = H) -> float:
+    """s (recovered) and twin (never touched by a bad call), both at communication point t,
+    given the same inputs for n steps, with a cycle event in the middle, have bit-identical
+    outputs after every step; return the time after them."""
+    event = next(_EVENTS)
+    for k in range(n):
+        for f in (s, twin):
+            f.set_real(**wobble(f, k))
+            if k == n // 2:
+                f.set_integer(cycle=event)
+            f.fmu.doStep(t, h)
+        t += h
+        assert s.outputs() == twin.outputs(), f"step {k} after the recovery differs from the untouched instance"
+    return t

@@ -10,7 +10,7 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 import state_driver
-from conftest import DISCARD, ERROR, FMI2_TERMINATED, H
+from conftest import DISCARD, FMI2_TERMINATED, H, continues_like, in_error_state, recovered, refused
 
 K_SAVE, K_END = 20, 100  # save after step 20; the continuation crosses the resets at 30 and 75
 
@@ -146,11 +146,35 @@ def test_retry_after_discard_from_a_saved_state(make_slave):
     s.fmu.freeFMUstate(saved)
 
 
-def test_deserializing_garbage_is_an_error(make_slave):
+def test_deserializing_garbage_is_an_error(make_slave, twin):
     s = make_slave()
     s.initialize()
-    with pytest.raises(FMICallException) as e:
-        s.fmu.deSerializeFMUstate(b'{"format": "something else"}')
-    assert e.value.status == ERROR
-    assert any("fmi2DeSerializeFMUstate" in r.message for r in s.errors()), s.messages()
-    s.fmu.doStep(0.0, H)  # the instance is unharmed
+    with recovered(s):
+        refused(s, lambda: s.fmu.deSerializeFMUstate(b'{"format": "something else"}'), "fmi2DeSerializeFMUstate")
+    # The instance is unharmed once restored.
+    continues_like(s, twin, 0.0)
+
+
+def test_fmu_state_functions_work_in_the_error_state(make_slave, twin):
+    """In the Error state the FMU-state functions remain (FMI 2.0 §2.1.3): a state saved there
+    serializes and restores the Error state itself; a state saved before the error restores the
+    instance, also after a round trip through the serialized form made in the Error state."""
+    s = make_slave()
+    s.initialize()
+    good = s.fmu.getFMUstate()
+    good_bytes = s.fmu.serializeFMUstate(good)
+    refused(s, lambda: s.fmu.getReal([999]), "fmi2GetReal", "999")
+    bad = s.fmu.getFMUstate()
+    bad_bytes = s.fmu.serializeFMUstate(bad)
+    assert bad_bytes != good_bytes
+    in_error_state(s)
+    # Restoring the state saved in Error gives Error again.
+    s.fmu.setFMUstate(good)
+    s.fmu.setFMUstate(bad)
+    in_error_state(s)
+    # The serialized good state, deserialized in the Error state, recovers the instance.
+    restored = s.fmu.deSerializeFMUstate(good_bytes)
+    s.fmu.setFMUstate(restored)
+    for st in (good, bad, restored):
+        s.fmu.freeFMUstate(st)
+    continues_like(s, twin, 0.0)

@@ -108,8 +108,14 @@ def test_errors_name_the_fmu_the_call_and_the_variable(fmus):
     with pytest.raises(FmuCallError) as err:
         master.run(sc, progress=False)
     text = str(err.value)
-    # The FMU refuses the value when it first computes its outputs in Initialization Mode.
-    assert "controller" in text and "fmi2GetReal(u)" in text and "cost_kind" in text, text
+    # The code parameter declares its range: the set itself is refused.
+    assert "controller" in text and "fmi2SetInteger(cost_kind)" in text and "outside [1, 2]" in text, text
+    # A value the FMU can only refuse when it computes its initial values: x_start beyond
+    # the spring's rest position.
+    with pytest.raises(FmuCallError) as err:
+        master.run(passive(cycles=1, step_size=1e-4).with_(plant={"x_start": 9e-3}), progress=False)
+    text = str(err.value)
+    assert "plant" in text and "fmi2GetReal(x, v, acc, i)" in text and "i_start" in text, text
     with pytest.raises(FmuCallError) as err:
         master.run(passive(cycles=1, step_size=1e-4).with_(plant={"mass": -1.0}), progress=False)
     assert "plant" in str(err.value) and "fmi2SetReal(mass)" in str(err.value), str(err.value)

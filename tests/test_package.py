@@ -1,7 +1,9 @@
-"""The FMU as a file: what importers and checkers see before anything runs."""
+"""The FMUs as files: what importers and checkers see before anything runs. The generic checks
+run on both FMUs (the `fmu` fixture); the interface checks are per FMU."""
 
 from __future__ import annotations
 
+import html as html_lib
 import re
 import shutil
 import subprocess
@@ -12,7 +14,7 @@ from pathlib import Path
 import pytest
 from fmpy.validation import validate_fmu
 
-from conftest import ROOT
+from conftest import CONTROLLER_ID, PLANT_ID, ROOT
 
 # The 34 functions every FMI 2.0 Co-Simulation FMU must export (fmi2Functions.h), also those
 # for capabilities it does not claim.
@@ -58,29 +60,31 @@ def test_the_list_has_34_distinct_functions():
     assert len(set(FMI2_CS_FUNCTIONS)) == 34
 
 
-def test_zip_layout(plant_zip):
-    names = set(plant_zip.namelist())
-    assert {"modelDescription.xml", "binaries/linux64/em_actuator.so", "documentation/index.html"} <= names
+def test_zip_layout(fmu):
+    names = set(fmu.zip.namelist())
+    assert {"modelDescription.xml", fmu.binary, "documentation/index.html"} <= names
     assert all("\\" not in n for n in names), names
+    assert fmu.md.coSimulation.modelIdentifier == fmu.id
+    assert fmu.md.modelExchange is None  # Co-Simulation only
 
 
-def test_fmpy_validate_reports_no_problem(plant_fmu):
-    problems = validate_fmu(str(plant_fmu))
+def test_fmpy_validate_reports_no_problem(fmu):
+    problems = validate_fmu(str(fmu.path))
     assert problems == [], "\n".join(problems)
 
 
-def test_fmpy_validate_cli(plant_fmu):
-    r = subprocess.run([sys.executable, "-m", "fmpy.cli", "validate", str(plant_fmu)], capture_output=True, text=True)
+def test_fmpy_validate_cli(fmu):
+    r = subprocess.run([sys.executable, "-m", "fmpy.cli", "validate", str(fmu.path)], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "No problems found" in r.stdout, r.stdout + r.stderr
 
 
-def test_fmutool_check_reports_no_error(plant_fmu):
+def test_fmutool_check_reports_no_error(fmu):
     fmutool = Path(sys.executable).parent / "fmutool"
     if not fmutool.exists():
         fmutool = shutil.which("fmutool")
     assert fmutool, "fmutool (fmu-manipulation-toolbox) is not installed in the test environment"
-    r = subprocess.run([str(fmutool), "-input", str(plant_fmu), "-check"], capture_output=True, text=True)
+    r = subprocess.run([str(fmutool), "-input", str(fmu.path), "-check"], capture_output=True, text=True)
     out = r.stdout + r.stderr
     assert r.returncode == 0, out
     levels = [line.split("|", 1)[0].strip() for line in out.splitlines() if "|" in line]
@@ -91,9 +95,9 @@ def test_fmutool_check_reports_no_error(plant_fmu):
     assert "No semantic error" in out, out
 
 
-def test_binary_exports_all_34_cs_functions(plant_zip, tmp_path):
-    so = tmp_path / "em_actuator.so"
-    so.write_bytes(plant_zip.read("binaries/linux64/em_actuator.so"))
+def test_binary_exports_all_34_cs_functions(fmu, tmp_path):
+    so = tmp_path / f"{fmu.id}.so"
+    so.write_bytes(fmu.zip.read(fmu.binary))
     r = subprocess.run(["nm", "-D", "--defined-only", str(so)], capture_output=True, text=True, check=True)
     exported = {}
     for line in r.stdout.splitlines():
@@ -108,32 +112,78 @@ def test_binary_exports_all_34_cs_functions(plant_zip, tmp_path):
     assert extra == [], f"unexpected fmi2 symbols: {extra}"
 
 
-def test_documentation_describes_the_reset_semantics(plant_zip):
-    html = plant_zip.read("documentation/index.html").decode("utf-8")
+def documentation_text(fmu) -> str:
+    html = fmu.zip.read("documentation/index.html").decode("utf-8")
     assert html.lstrip().lower().startswith(("<!doctype html", "<html")), html[:200]
     text = re.sub(r"<[^>]+>", "", html)
-    text = re.sub(r"\s+", " ", text).lower()
+    return re.sub(r"\s+", " ", text).lower()
+
+
+# What each FMU's documentation must say about a change of the `cycle` input, and variables it
+# must document.
+CYCLE_SEMANTICS = {
+    PLANT_ID: ["reset", "at the end of the step"],
+    CONTROLLER_ID: [
+        "when a dostep sees a new value of cycle",
+        "computes q",
+        "installs the new gains",
+        "restarts its reference at the end of this step",
+        "raise cycle on both fmus for the step that ends at the cycle boundary",
+    ],
+}
+DOCUMENTED = {
+    PLANT_ID: ["x_start", "v_start", "i_start", "max_substep", "resets"],
+    CONTROLLER_ID: ["cycle_time", "stroke", "gains_rejected", "k1_candidate", "u_derivative", "safeguard", "iteration"],
+}
+
+
+def test_documentation_describes_the_cycle_semantics(fmu):
+    text = documentation_text(fmu)
     assert "cycle" in text
-    assert "reset" in text
-    assert "at the end of the step" in text, "the documentation must say that the reset is applied at the END of the step"
-    # The variables are documented too, with their units.
-    for name in ("x_start", "v_start", "i_start", "max_substep", "resets"):
+    for phrase in CYCLE_SEMANTICS[fmu.id]:
+        assert phrase in text, f"{fmu.id}: the documentation must say {phrase!r}"
+    # Every variable is a row of the documentation's table: name, value reference, causality,
+    # variability, type and unit as in the model description.
+    html = fmu.zip.read("documentation/index.html").decode("utf-8")
+    rows = {}
+    for row in re.findall(r"<tr>(.*?)</tr>", html, re.S):
+        cells = [html_lib.unescape(re.sub(r"<[^>]+>", "", c)).strip() for c in re.findall(r"<td>(.*?)</td>", row, re.S)]
+        if cells:
+            rows[cells[0]] = cells
+    for v in fmu.md.modelVariables:
+        assert v.name in rows, f"{v.name} is not in the variable table"
+        want = [v.name, str(v.valueReference), v.causality, v.variability, v.type, v.unit or ""]
+        assert rows[v.name][:6] == want, (rows[v.name], want)
+    assert len(rows) == len(fmu.md.modelVariables)
+    for name in DOCUMENTED[fmu.id]:
         assert name in text, name
 
 
-def test_packaged_model_description_equals_the_committed_one(plant_zip):
-    packaged = plant_zip.read("modelDescription.xml")
-    committed = (ROOT / "modelDescription" / "em_actuator" / "modelDescription.xml").read_bytes()
+def test_plant_documentation_says_the_reset_is_at_the_end_of_the_step(plant_file):
+    assert "at the end of the step" in documentation_text(plant_file), (
+        "the documentation must say that the reset is applied at the END of the step"
+    )
+
+
+def test_controller_documentation_describes_the_output_derivatives(controller_file):
+    text = documentation_text(controller_file)
+    assert "fmi2getrealoutputderivatives" in text
+    assert "orders 1 and 2" in text
+
+
+def test_packaged_model_description_equals_the_committed_one(fmu):
+    packaged = fmu.zip.read("modelDescription.xml")
+    committed = (ROOT / "modelDescription" / fmu.id / "modelDescription.xml").read_bytes()
     assert packaged == committed, (
-        "dist/em_actuator.fmu carries a different modelDescription.xml than modelDescription/em_actuator/: "
+        f"dist/{fmu.id}.fmu carries a different modelDescription.xml than modelDescription/{fmu.id}/: "
         "run `cargo run -p tools --bin fmu-pack -- model-descriptions` and rebuild"
     )
 
 
-def test_every_real_has_a_unit_and_every_variable_a_description(plant_md, plant_zip):
-    defined_units = {u.name for u in plant_md.unitDefinitions}
+def test_every_real_has_a_unit_and_every_variable_a_description(fmu):
+    defined_units = {u.name for u in fmu.md.unitDefinitions}
     problems = []
-    for v in plant_md.modelVariables:
+    for v in fmu.md.modelVariables:
         if not (v.description and v.description.strip()):
             problems.append(f"{v.name}: no description")
         if v.type == "Real":
@@ -144,7 +194,7 @@ def test_every_real_has_a_unit_and_every_variable_a_description(plant_md, plant_
                 problems.append(f"{v.name}: unit {unit!r} is not in UnitDefinitions")
     assert problems == [], "\n".join(problems)
     # And in the raw XML (fmpy fills some attributes in from defaults).
-    root = ET.fromstring(plant_zip.read("modelDescription.xml"))
+    root = ET.fromstring(fmu.zip.read("modelDescription.xml"))
     for sv in root.iter("ScalarVariable"):
         assert sv.get("description"), sv.get("name")
         real = sv.find("Real")
@@ -152,7 +202,35 @@ def test_every_real_has_a_unit_and_every_variable_a_description(plant_md, plant_
             assert real.get("unit"), sv.get("name")
 
 
-def test_expected_interface(plant_md):
+# The outputs' direct dependencies on inputs (ModelStructure/Outputs); absent: none.
+DEPENDENCIES = {
+    PLANT_ID: {},
+    CONTROLLER_ID: {"u": {"x", "v", "acc", "i"}, "z1": {"x"}, "z2": {"v"}, "z3": {"acc"}},
+}
+
+
+def test_outputs_and_their_dependencies(fmu):
+    """Every output is listed once in ModelStructure/Outputs, in the order of the variables,
+    with an explicit dependencies list that names only inputs: exactly the expected ones."""
+    declared = [v.name for v in fmu.md.modelVariables if v.causality == "output"]
+    listed = [u.variable.name for u in fmu.md.outputs]
+    assert listed == declared
+    root = ET.fromstring(fmu.zip.read("modelDescription.xml"))
+    unknowns = root.find("ModelStructure").find("Outputs").findall("Unknown")
+    assert all(u.get("dependencies") is not None for u in unknowns), "an output without a dependencies list depends on everything"
+    got = {}
+    for u in fmu.md.outputs:
+        deps = {d.name for d in u.dependencies}
+        assert all(d.causality == "input" for d in u.dependencies), (u.variable.name, deps)
+        if deps:
+            got[u.variable.name] = deps
+    assert got == DEPENDENCIES[fmu.id]
+    # InitialUnknowns: the outputs (and calculated parameters) are computed at initialization.
+    initial = {u.variable.name for u in fmu.md.initialUnknowns}
+    assert set(declared) <= initial
+
+
+def test_expected_plant_interface(plant_md):
     """The variables the masters and the README rely on, with their causality."""
     by_name = {v.name: v for v in plant_md.modelVariables}
     parameters = [
@@ -171,10 +249,71 @@ def test_expected_interface(plant_md):
     assert cs.canInterpolateInputs and cs.canGetAndSetFMUstate and cs.canSerializeFMUstate
     assert cs.canHandleVariableCommunicationStepSize
     assert cs.canNotUseMemoryManagementFunctions
+    assert int(cs.maxOutputDerivativeOrder or 0) == 0
     assert float(plant_md.defaultExperiment.stepSize) == pytest.approx(1e-5)
 
 
-def test_platform_and_version(make_slave):
-    s = make_slave()
+def test_expected_controller_interface(controller_md):
+    """The controller's inputs are the plant's outputs (same units), u is the plant's input;
+    the learning outputs the masters record; the capabilities the loop relies on."""
+    by_name = {v.name: v for v in controller_md.modelVariables}
+    for n, unit in (("x", "m"), ("v", "m/s"), ("acc", "m/s2"), ("i", "A")):
+        v = by_name[n]
+        assert (v.causality, v.type, v.variability, v.unit) == ("input", "Real", "continuous", unit), n
+    assert (by_name["cycle"].causality, by_name["cycle"].type, by_name["cycle"].variability) == ("input", "Integer", "discrete")
+    assert {v.name for v in controller_md.modelVariables if v.causality == "input"} == {"x", "v", "acc", "i", "cycle"}
+    outputs = {
+        "u": ("Real", "V"), "K1": ("Real", "1/s3"), "K2": ("Real", "1/s2"), "K3": ("Real", "1/s"), "k": ("Real", "1"),
+        "Q": ("Real", "1"), "Q_first": ("Real", "1"), "z1": ("Real", "m"), "z2": ("Real", "m/s"), "z3": ("Real", "m/s2"),
+        "x_ref": ("Real", "m"), "v_ref": ("Real", "m/s"), "a_ref": ("Real", "m/s2"),
+        "K1_candidate": ("Real", "1/s3"), "K2_candidate": ("Real", "1/s2"), "K3_candidate": ("Real", "1/s"),
+        "k_candidate": ("Real", "1"), "K1_centre": ("Real", "1/s3"), "K2_centre": ("Real", "1/s2"),
+        "K3_centre": ("Real", "1/s"), "k_centre": ("Real", "1"),
+        "iteration": ("Integer", None), "rejections": ("Integer", None), "amplitude_level": ("Integer", None),
+        "gains_rejected": ("Boolean", None),
+    }
+    assert {v.name for v in controller_md.modelVariables if v.causality == "output"} == set(outputs)
+    for n, (ty, unit) in outputs.items():
+        assert (by_name[n].type, by_name[n].unit if ty == "Real" else None) == (ty, unit), n
+    for n in ("cycle_time", "stroke", "K1_nominal", "K2_nominal", "K3_nominal", "k_nominal", "C1", "C2", "C3",
+              "cost_scale", "a_K1", "w_K1", "delta_stiffness_max", "delta_damping_max"):
+        assert (by_name[n].causality, by_name[n].variability, by_name[n].type) == ("parameter", "fixed", "Real"), n
+    for n in ("cost_kind", "mes_integration", "u_derivative", "learner", "ls_window"):
+        assert (by_name[n].causality, by_name[n].variability, by_name[n].type) == ("parameter", "fixed", "Integer"), n
+    for n in ("learning", "safeguard", "amplitude_schedule", "external_gains"):
+        assert (by_name[n].causality, by_name[n].variability, by_name[n].type) == ("parameter", "fixed", "Boolean"), n
+    for n in ("K1_external", "K2_external", "K3_external", "k_external"):
+        assert (by_name[n].causality, by_name[n].variability) == ("parameter", "tunable"), n
+    # The paper's nominal gains and dither amplitudes are the start values.
+    starts = {n: float(by_name[n].start) for n in ("K1_nominal", "K2_nominal", "K3_nominal", "k_nominal", "a_K1", "a_K2", "a_K3", "a_k")}
+    assert starts == {"K1_nominal": -500.0, "K2_nominal": -125.0, "K3_nominal": -26.0, "k_nominal": 1.0,
+                      "a_K1": 200.0, "a_K2": 120.0, "a_K3": 20.0, "a_k": 0.2}
+    cs = controller_md.coSimulation
+    assert int(cs.maxOutputDerivativeOrder) == 2
+    assert not cs.canInterpolateInputs
+    assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate
+    assert cs.canHandleVariableCommunicationStepSize
+    assert cs.canNotUseMemoryManagementFunctions
+    assert float(controller_md.defaultExperiment.stepSize) == pytest.approx(1e-5)
+
+
+def test_units_shared_with_the_plant_are_the_same(plant_md, controller_md):
+    """Connected variables carry the same unit with the same base units in both FMUs."""
+    p = {v.name: v for v in plant_md.modelVariables}
+    c = {v.name: v for v in controller_md.modelVariables}
+    for n in ("x", "v", "acc", "i", "u"):
+        assert p[n].unit == c[n].unit, n
+    base = lambda md: {u.name: (u.baseUnit.kg, u.baseUnit.m, u.baseUnit.s, u.baseUnit.A) for u in md.unitDefinitions}
+    pb, cb = base(plant_md), base(controller_md)
+    for unit in set(pb) & set(cb):
+        assert pb[unit] == cb[unit], unit
+
+
+def test_guids_differ(plant_md, controller_md):
+    assert plant_md.guid != controller_md.guid
+
+
+def test_platform_and_version(make_instance):
+    s = make_instance()
     assert s.fmu.getTypesPlatform() == "default"
     assert s.fmu.getVersion() == "2.0"

@@ -3,7 +3,6 @@ derivatives, fmi2Reset, and fmpy's own simulate_fmu."""
 
 from __future__ import annotations
 
-import math
 import signal
 from contextlib import contextmanager
 

@@ -734,8 +734,13 @@ unsafe fn status_query<M: Model, T>(
             None => Err(comp.instance.fail(
                 Status::Discard,
                 format!(
-                    "{call}: {} is not available here (fmi2DoStep never returns fmi2Pending)",
-                    status_kind_name(kind)
+                    "{call}: {} is not available from this function{}",
+                    status_kind_name(kind),
+                    if matches!(kind, DO_STEP_STATUS | PENDING_STATUS) {
+                        " (fmi2DoStep is synchronous and never returns fmi2Pending)"
+                    } else {
+                        ""
+                    }
                 ),
             )),
         }

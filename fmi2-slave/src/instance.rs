@@ -431,11 +431,16 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         Ok(())
     }
 
-    fn refresh(&mut self) -> Result<()> {
+    /// Recompute the initial values in Initialization Mode if a set made them stale; `call`
+    /// is the function that needs them (named in the error).
+    fn refresh(&mut self, call: &str) -> Result<()> {
         if self.dirty && self.snapshot.state == InitializationMode {
             let s = &mut self.snapshot;
             if let Err(e) = s.model.initialize(&mut s.values, s.start_time) {
-                return Err(self.fail(Status::Error, format!("initialization: {e}")));
+                return Err(self.fail(
+                    Status::Error,
+                    format!("{call}: initialization failed: {e}"),
+                ));
             }
             self.dirty = false;
         }
@@ -445,7 +450,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     pub fn exit_initialization_mode(&mut self) -> Result<()> {
         self.check(Call::ExitInitializationMode)?;
         self.dirty = true;
-        if let Err(st) = self.refresh() {
+        if let Err(st) = self.refresh("fmi2ExitInitializationMode") {
             self.snapshot.state = Error;
             return Err(st);
         }
@@ -510,7 +515,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                 format!("{call} after fmi2SetXXX without fmi2DoStep in between is not allowed (FMI 2.0 §4.2.1)"),
             ));
         }
-        self.refresh()
+        self.refresh(call)
     }
 
     fn check_set(
@@ -627,8 +632,22 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     }
 
     pub fn set_integer(&mut self, vrs: &[Vr], vals: &[i32]) -> Result<()> {
-        for &vr in vrs {
-            self.check_set("fmi2SetInteger", vr, VarType::Integer)?;
+        for (&vr, &x) in vrs.iter().zip(vals) {
+            let v = self.check_set("fmi2SetInteger", vr, VarType::Integer)?;
+            let x = x as f64;
+            if self.flags[vr as usize] & flags::BOUNDED != 0
+                && (v.min.is_some_and(|m| x < m) || v.max.is_some_and(|m| x > m))
+            {
+                return Err(self.fail(
+                    Status::Error,
+                    format!(
+                        "fmi2SetInteger: value {x} for '{}' is outside [{}, {}]",
+                        v.name,
+                        v.min.unwrap_or(f64::NEG_INFINITY),
+                        v.max.unwrap_or(f64::INFINITY)
+                    ),
+                ));
+            }
         }
         for (&vr, &x) in vrs.iter().zip(vals) {
             self.snapshot.values.integer[vr as usize] = x;

@@ -9,7 +9,7 @@ use std::fmt::Write;
 use crate::instance::STANDARD_LOG_CATEGORIES;
 use crate::model::ModelInfo;
 use crate::units;
-use crate::variables::{Causality, Dependencies, Initial, Start, Variable};
+use crate::variables::{Causality, Dependencies, Initial, Start, VarType, Variable};
 
 /// Escape text for an XML attribute or element.
 pub fn escape(s: &str) -> String {
@@ -95,11 +95,19 @@ fn variable_xml(out: &mut String, v: &Variable) {
     if let Some(u) = v.unit {
         let _ = write!(out, " unit=\"{}\"", escape(u));
     }
+    // Integer bounds are written as integers (xs:int).
+    let bound = |x: f64| {
+        if v.ty == VarType::Integer {
+            format!("{}", x as i64)
+        } else {
+            num(x)
+        }
+    };
     if let Some(m) = v.min {
-        let _ = write!(out, " min=\"{}\"", num(m));
+        let _ = write!(out, " min=\"{}\"", bound(m));
     }
     if let Some(m) = v.max {
-        let _ = write!(out, " max=\"{}\"", num(m));
+        let _ = write!(out, " max=\"{}\"", bound(m));
     }
     match v.start {
         Some(Start::Real(x)) => {

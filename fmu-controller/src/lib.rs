@@ -134,7 +134,7 @@ pub mod vr {
 pub const START_X: f64 = 1e-5;
 pub const START_V: f64 = 1e-4;
 pub const START_ACC: f64 = -7.53 * 1e-4 / 0.27;
-pub const START_I: f64 = 0.649_562_791_886_756_3;
+pub const START_I: f64 = 0.649_562_790_022_503;
 
 const MEASURED: &[fmi2_slave::Vr] = &[vr::X, vr::V, vr::ACC, vr::I];
 
@@ -173,7 +173,9 @@ pub const VARIABLES: &[Variable] = &[
         1,
         "1: terminal cost C1 z1^2 + C2 z2^2 + C3 z3^2 at the cycle end (eq. cost_function_example); \
          2: integral over the cycle of the same plus C_u u^2 (eq. cost_function2)",
-    ),
+    )
+    .with_min(1.0)
+    .with_max(2.0),
     Variable::parameter(vr::C_U, "C_u", 0.0, "1/V2", "Weight of u^2 in the integral cost (cost_kind = 2)").with_min(0.0),
     Variable::parameter_boolean(vr::LEARNING, "learning", true, "Auto-tune the gains by extremum seeking; false: passive controller"),
     Variable::parameter(vr::A_K1, "a_K1", 200.0, "1/s3", "Dither amplitude of K1"),
@@ -202,7 +204,9 @@ pub const VARIABLES: &[Variable] = &[
         1,
         "1: during a cycle integrate the MES with Q held at the last finished cycle's value (causal, default); \
          2: at a cycle end integrate over the finished cycle with its own Q",
-    ),
+    )
+    .with_min(1.0)
+    .with_max(2.0),
     Variable::parameter_integer(
         vr::U_DERIVATIVE,
         "u_derivative",
@@ -210,7 +214,9 @@ pub const VARIABLES: &[Variable] = &[
         "Output derivatives of u for the plant's input extrapolation: 1 quadratic through the voltage predicted along \
          the nominal closed loop over the next step (orders 1 and 2, default); 2 tangent along the nominal closed loop \
          (order 1); 3 backward difference of u over the last step (order 1)",
-    ),
+    )
+    .with_min(1.0)
+    .with_max(3.0),
     Variable::input(vr::X, "x", START_X, "m", "Measured armature position"),
     Variable::input(vr::V, "v", START_V, "m/s", "Measured armature velocity"),
     Variable::input(vr::ACC, "acc", START_ACC, "m/s2", "Measured armature acceleration"),
@@ -249,7 +255,9 @@ pub const VARIABLES: &[Variable] = &[
         "Learning law: 1 the paper's MES with its amplitude schedule (default); 2 per-cycle extremum seeking in \
          normalised coordinates theta = ln(K/K_nominal) on ln(Q/Q(1)); 3 window least squares with orthogonal +-1 \
          dithers and a trust-region step",
-    ),
+    )
+    .with_min(1.0)
+    .with_max(3.0),
     Variable::parameter(vr::THETA_MAX_K1, "theta_max_K1", 6.0, "1", "Learners 2, 3: upper bound of ln(K1/K1_nominal)"),
     Variable::parameter(vr::THETA_MAX_K2, "theta_max_K2", 4.0, "1", "Learners 2, 3: upper bound of ln(K2/K2_nominal)"),
     Variable::parameter(vr::THETA_MAX_K3, "theta_max_K3", 2.0, "1", "Learners 2, 3: upper bound of ln(K3/K3_nominal)"),
@@ -280,7 +288,9 @@ pub const VARIABLES: &[Variable] = &[
         "1",
         "Learner 2 (rad per cycle): refuse dither frequencies whose aliases, or sums/differences of two, come closer than this to a third",
     ),
-    Variable::parameter_integer(vr::LS_WINDOW, "ls_window", 8, "Learner 3: number of past cycles in the least-squares gradient (5..64)"),
+    Variable::parameter_integer(vr::LS_WINDOW, "ls_window", 8, "Learner 3: number of past cycles in the least-squares gradient (5..64)")
+        .with_min(5.0)
+        .with_max(64.0),
     Variable::parameter(vr::LS_STEP, "ls_step", 1.0, "1", "Learner 3: initial trust radius in ln(gain)"),
     Variable::parameter(vr::LS_STEP_MAX, "ls_step_max", 3.0, "1", "Learner 3: largest trust radius in ln(gain)"),
     Variable::parameter(vr::LS_STEP_MIN, "ls_step_min", 0.02, "1", "Learner 3: smallest trust radius in ln(gain)"),

@@ -51,16 +51,37 @@ fn bad_learning_parameters_are_refused_at_initialization() {
         .map_err(|e| e.1)
         .unwrap();
         c.setup_experiment(None, 0.0, None).unwrap();
+        let mut refused_at_set = false;
         for p in &params {
             match p {
-                P::I(n, x) => c
-                    .set_integer(&[Controller::INFO.by_name(n).unwrap().vr], &[*x])
-                    .unwrap(),
+                // Integer codes carry min/max: a value outside is refused by the set itself.
+                P::I(n, x) => {
+                    if c.set_integer(&[Controller::INFO.by_name(n).unwrap().vr], &[*x])
+                        .is_err()
+                    {
+                        let last = c
+                            .sink()
+                            .0
+                            .borrow()
+                            .last()
+                            .map(|m| m.1.clone())
+                            .unwrap_or_default();
+                        assert!(
+                            last.contains(&format!("'{n}'")) && last.contains("outside"),
+                            "{last}"
+                        );
+                        refused_at_set = true;
+                        break;
+                    }
+                }
                 P::R(n, x) => c
                     .set_real(&[Controller::INFO.by_name(n).unwrap().vr], &[*x])
                     .unwrap(),
                 P::B(..) => unreachable!(),
             }
+        }
+        if refused_at_set {
+            continue;
         }
         assert!(c.enter_initialization_mode().is_err() || c.exit_initialization_mode().is_err());
         let log: Vec<String> = c.sink().0.borrow().iter().map(|m| m.1.clone()).collect();

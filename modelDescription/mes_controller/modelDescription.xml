@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="mes_controller" guid="{476c0f6a-e49e-fb5b-2226-2d8535f5d45e}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="mes_controller" guid="{ac1ae6bc-02e4-c406-01d6-922207c2bdbb}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="mes_controller" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="2" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="1">
@@ -142,7 +142,7 @@
     </ScalarVariable>
     <!-- index 20 -->
     <ScalarVariable name="cost_kind" valueReference="19" description="1: terminal cost C1 z1^2 + C2 z2^2 + C3 z3^2 at the cycle end (eq. cost_function_example); 2: integral over the cycle of the same plus C_u u^2 (eq. cost_function2)" causality="parameter" variability="fixed" initial="exact">
-      <Integer start="1"/>
+      <Integer min="1" max="2" start="1"/>
     </ScalarVariable>
     <!-- index 21 -->
     <ScalarVariable name="C_u" valueReference="20" description="Weight of u^2 in the integral cost (cost_kind = 2)" causality="parameter" variability="fixed" initial="exact">
@@ -194,11 +194,11 @@
     </ScalarVariable>
     <!-- index 33 -->
     <ScalarVariable name="mes_integration" valueReference="32" description="1: during a cycle integrate the MES with Q held at the last finished cycle&apos;s value (causal, default); 2: at a cycle end integrate over the finished cycle with its own Q" causality="parameter" variability="fixed" initial="exact">
-      <Integer start="1"/>
+      <Integer min="1" max="2" start="1"/>
     </ScalarVariable>
     <!-- index 34 -->
     <ScalarVariable name="u_derivative" valueReference="33" description="Output derivatives of u for the plant&apos;s input extrapolation: 1 quadratic through the voltage predicted along the nominal closed loop over the next step (orders 1 and 2, default); 2 tangent along the nominal closed loop (order 1); 3 backward difference of u over the last step (order 1)" causality="parameter" variability="fixed" initial="exact">
-      <Integer start="1"/>
+      <Integer min="1" max="3" start="1"/>
     </ScalarVariable>
     <!-- index 35 -->
     <ScalarVariable name="x" valueReference="34" description="Measured armature position" causality="input" variability="continuous">
@@ -214,7 +214,7 @@
     </ScalarVariable>
     <!-- index 38 -->
     <ScalarVariable name="i" valueReference="37" description="Measured coil current" causality="input" variability="continuous">
-      <Real unit="A" start="0.6495627918867563"/>
+      <Real unit="A" start="0.649562790022503"/>
     </ScalarVariable>
     <!-- index 39 -->
     <ScalarVariable name="cycle" valueReference="38" description="Cycle counter: a doStep that sees a new value ends the cycle (cost, learning, new gains) and restarts the reference" causality="input" variability="discrete">
@@ -306,7 +306,7 @@
     </ScalarVariable>
     <!-- index 61 -->
     <ScalarVariable name="learner" valueReference="60" description="Learning law: 1 the paper&apos;s MES with its amplitude schedule (default); 2 per-cycle extremum seeking in normalised coordinates theta = ln(K/K_nominal) on ln(Q/Q(1)); 3 window least squares with orthogonal +-1 dithers and a trust-region step" causality="parameter" variability="fixed" initial="exact">
-      <Integer start="1"/>
+      <Integer min="1" max="3" start="1"/>
     </ScalarVariable>
     <!-- index 62 -->
     <ScalarVariable name="theta_max_K1" valueReference="61" description="Learners 2, 3: upper bound of ln(K1/K1_nominal)" causality="parameter" variability="fixed" initial="exact">
@@ -366,7 +366,7 @@
     </ScalarVariable>
     <!-- index 76 -->
     <ScalarVariable name="ls_window" valueReference="75" description="Learner 3: number of past cycles in the least-squares gradient (5..64)" causality="parameter" variability="fixed" initial="exact">
-      <Integer start="8"/>
+      <Integer min="5" max="64" start="8"/>
     </ScalarVariable>
     <!-- index 77 -->
     <ScalarVariable name="ls_step" valueReference="76" description="Learner 3: initial trust radius in ln(gain)" causality="parameter" variability="fixed" initial="exact">

@@ -339,12 +339,6 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         status
     }
 
-    fn event(&self, message: impl FnOnce() -> String) {
-        if self.log_events {
-            self.sink.log(Status::Ok, "logEvents", &message());
-        }
-    }
-
     /// The state-machine check at the top of every call.
     pub fn check(&self, call: Call) -> Result<()> {
         self.check_named(call, call.name())
@@ -925,9 +919,6 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         self.fail(Status::Error, format!("{}: {what}", call.name()))
     }
 
-    pub fn log_event(&self, message: impl FnOnce() -> String) {
-        self.event(message)
-    }
 }
 
 /// The per-value-reference bits of [`Instance::flags`].

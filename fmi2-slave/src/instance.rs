@@ -431,10 +431,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         if self.dirty && self.snapshot.state == InitializationMode {
             let s = &mut self.snapshot;
             if let Err(e) = s.model.initialize(&mut s.values, s.start_time) {
-                return Err(self.fail(
-                    Status::Error,
-                    format!("{call}: initialization failed: {e}"),
-                ));
+                return Err(self.fail(Status::Error, format!("{call}: initialization failed: {e}")));
             }
             self.dirty = false;
         }
@@ -918,7 +915,6 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         }
         self.fail(Status::Error, format!("{}: {what}", call.name()))
     }
-
 }
 
 /// The per-value-reference bits of [`Instance::flags`].

@@ -57,9 +57,7 @@ pub fn package(info: &ModelInfo, library: &Path, out_dir: &Path) -> Result<PathB
         std::fs::read(library).map_err(|e| format!("reading {}: {e}", library.display()))?;
     std::fs::create_dir_all(out_dir).map_err(|e| format!("creating {}: {e}", out_dir.display()))?;
     let path = out_dir.join(format!("{}.fmu", info.model_identifier));
-    let file =
-        std::fs::File::create(&path).map_err(|e| format!("creating {}: {e}", path.display()))?;
-    let mut zip = zip::ZipWriter::new(file);
+    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
     let deflate = zip::write::SimpleFileOptions::default()
         .compression_method(zip::CompressionMethod::Deflated);
     let entries: [(String, Vec<u8>); 3] = [
@@ -87,7 +85,22 @@ pub fn package(info: &ModelInfo, library: &Path, out_dir: &Path) -> Result<PathB
         zip.write_all(&data)
             .map_err(|e| format!("{}: {name}: {e}", path.display()))?;
     }
-    zip.finish()
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+    let bytes = zip
+        .finish()
+        .map_err(|e| format!("{}: {e}", path.display()))?
+        .into_inner();
+    // Replace the file atomically (write aside, then rename): a reader that has the old FMU
+    // open keeps reading the old file, and an unchanged FMU is not rewritten at all.
+    if std::fs::read(&path).is_ok_and(|old| old == bytes) {
+        return Ok(path);
+    }
+    let tmp = out_dir.join(format!(
+        ".{}.fmu.{}.tmp",
+        info.model_identifier,
+        std::process::id()
+    ));
+    std::fs::write(&tmp, &bytes).map_err(|e| format!("writing {}: {e}", tmp.display()))?;
+    std::fs::rename(&tmp, &path)
+        .map_err(|e| format!("renaming {} to {}: {e}", tmp.display(), path.display()))?;
     Ok(path)
 }

@@ -263,7 +263,7 @@ pub fn documentation_html(info: &ModelInfo) -> String {
     );
     out.push_str(
         "<h2>Variables</h2>\n<table>\n<tr><th>name</th><th>value reference</th><th>causality</th>\
-         <th>variability</th><th>type</th><th>unit</th><th>start</th><th>description</th></tr>\n",
+         <th>variability</th><th>type</th><th>unit</th><th>start</th><th>range</th><th>description</th></tr>\n",
     );
     for v in info.variables {
         let start = match v.start {
@@ -273,9 +273,20 @@ pub fn documentation_html(info: &ModelInfo) -> String {
             Some(Start::String(x)) => escape(x),
             None => "(calculated)".to_string(),
         };
+        let bound = |x: Option<f64>| match (x, v.ty) {
+            (Some(x), VarType::Integer) => format!("{}", x as i64),
+            (Some(x), _) => num(x),
+            (None, _) => String::new(),
+        };
+        let range = match (v.min, v.max) {
+            (None, None) => String::new(),
+            (min, max) => format!("[{}, {}]", bound(min), bound(max))
+                .replace("[, ", "(-inf, ")
+                .replace(", ]", ", inf)"),
+        };
         let _ = writeln!(
             out,
-            "<tr><td><code>{}</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+            "<tr><td><code>{}</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
             escape(v.name),
             v.vr,
             v.causality.xml_name(),
@@ -283,6 +294,7 @@ pub fn documentation_html(info: &ModelInfo) -> String {
             v.ty.xml_name(),
             escape(v.unit.unwrap_or("")),
             start,
+            range,
             escape(v.description)
         );
     }

@@ -355,7 +355,24 @@ at the cycle boundary.</p>
 extrapolation. By default (<code>u_derivative</code> = 1) they are the coefficients of the
 quadratic through the voltage the controller predicts along its nominal closed loop at the
 start, middle and end of the next step (assumed as long as the last one). They are computed
-from the new cycle's state after a reset, so there is no spike across a reset.</p>
+from the new cycle's state after a reset, so there is no spike across a reset. If the
+prediction leaves the model's domain, the tangent derivative is used for that step.</p>
+<h2>Other learners and external gains</h2>
+<p><code>learner</code> = 1 is the paper's law (default). <code>learner</code> = 2 is a per-cycle
+extremum seeking designed in cycles (dither frequencies in rad per cycle, checked for aliases,
+sums and differences that collide; washout on Q; demodulation with the dither of the same cycle;
+an amplitude that decays with Q) and <code>learner</code> = 3 a windowed least-squares gradient with
+orthogonal +-1 dithers and a trust-region step; both work on theta = ln(K/K_nominal) inside a box
+and on ln(Q/Q(1)), and report the dither-free centre in <code>K1_centre</code>..<code>k_centre</code>.
+With <code>external_gains</code> true, the tunable parameters <code>K1_external</code>..
+<code>k_external</code>, set between cycles, are the next cycle's gains (still through the
+safeguard), so an external tuner can drive the FMU.</p>
+<h2>Errors</h2>
+<p>A non-finite input, an out-of-range parameter or an illegal call is refused with fmi2Error and a
+logged reason; the instance is then in the Error state (fmi2SetFMUstate to an earlier state,
+fmi2Reset or fmi2FreeInstance). If the control law is undefined at the inputs (coil current 0,
+closed gap) or a cycle's cost is not finite, fmi2DoStep returns fmi2Discard, keeps the state of
+the step start and reports fmi2Terminated.</p>
 "#;
 
 /// Horizon [s] of the prediction that gives the Taylor derivatives of u at initialization.

@@ -1,6 +1,11 @@
 """Benchmark of the gain learners on the same FMUs and cycle budget (issue 6).
 
     .venv/bin/python tools/learner_bench.py --draws 5 --cycles 100 --out results/learner_bench
+    .venv/bin/python tools/learner_bench.py --draws 6 --cycles 100 --jobs 2 --out results/learner_bench_draws
+
+Each (scenario, learner) run is a separate process (--jobs of them at a time, each ended after
+--timeout s); the FMUs are copied from dist/ once at the start, so a rebuild during the
+benchmark does not mix versions (their sha256 are written to runs.json).
 
 Scenarios: the README's (scenarios/paper.json: dk = +158 N/m, deta = +0.0753 kg/s, bounds twice
 that) plus random draws of the model uncertainty (dk = +U(0.05, 0.2) % of k; a weaker spring fails the nominal first cycle, deta =
@@ -24,7 +29,11 @@ worst case over the draws.
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
+import multiprocessing as mp
+import shutil
+import tempfile
 import math
 import random
 import statistics
@@ -57,6 +66,14 @@ def scenarios(draws: int, seed: int):
         out.append((f"draw{i}", {"delta_stiffness": dk, "delta_damping": de},
                     {"delta_stiffness_max": 2 * abs(dk), "delta_damping_max": 2 * abs(de)}))
     return out
+
+
+def set_box(extra):
+    """The peers search the same box as learners 2 and 3 (theta_min, theta_max_* overrides)."""
+    global THETA_LO, THETA_HI
+    extra = extra or {}
+    THETA_LO = np.array([float(extra.get("theta_min", -2.0))] * 4)
+    THETA_HI = np.array([float(extra.get(f"theta_max_{n}", d)) for n, d in zip(("K1", "K2", "K3", "k"), (6.0, 4.0, 2.0, 11.0))])
 
 
 def gains(theta):
@@ -100,16 +117,21 @@ class Peer:
         return np.array(self.opt.ask())
 
 
-def run(learner: str, plant: dict, bounds: dict, cycles: int, h: float, seed: int) -> dict:
+def run(learner: str, plant: dict, bounds: dict, cycles: int, h: float, seed: int, fmus=None,
+        extra=None) -> dict:
     ctrl = dict(bounds)
+    if extra:
+        ctrl.update(extra)
+    set_box(extra)
     peer = None
     if learner in ("paper", "cycle_es", "window_ls"):
         ctrl.update(learning=True, learner={"paper": 1, "cycle_es": 2, "window_ls": 3}[learner])
     else:
         ctrl.update(learning=False, external_gains=True)
         peer = Peer(learner, seed)
-    loop = CycleLoop(plant, ctrl, h, initial_gains=list(NOMINAL) if peer else None)
-    qs, z2, refused = [], [], 0
+    kw = {} if fmus is None else {"plant_fmu": fmus[0], "controller_fmu": fmus[1]}
+    loop = CycleLoop(plant, ctrl, h, initial_gains=list(NOMINAL) if peer else None, **kw)
+    qs, z2, refused, applied_bad = [], [], 0, 0
     state = {"theta": np.zeros(4), "q1": None}
 
     def decide(q, z):
@@ -130,17 +152,20 @@ def run(learner: str, plant: dict, bounds: dict, cycles: int, h: float, seed: in
             info = loop.run_cycle(decide if peer else None)
             qs.append(info["Q"])
             z2.append(info["z_end"][1] * 1e3)
+            applied_bad += not admissible(info["gains"])  # the gains this cycle ran with
             if peer and state.get("refused") and len(qs) < cycles:
                 refused += 1
         if not peer:
             refused = int(loop.controller.get("rejections"))
     except Exception as e:  # a diverging cycle: the run ends there
         failed = str(e)[:200]
+        if "Discard" in failed:  # admissible by Routh-Hurwitz, yet the co-simulated loop diverged
+            applied_bad += 1
     finally:
         loop.close()
     if not qs:
         return {"learner": learner, "J": [], "Q1": None, "c50": None, "c10": None, "J40": None, "J100": None,
-                "v_land": None, "refused": refused, "failed": failed or "no cycle", "seconds": time.perf_counter() - t0}
+                "v_land": None, "refused": refused, "applied_bad": applied_bad, "failed": failed or "no cycle", "seconds": time.perf_counter() - t0}
     q1 = qs[0]
     j = [q / q1 for q in qs]
 
@@ -150,7 +175,7 @@ def run(learner: str, plant: dict, bounds: dict, cycles: int, h: float, seed: in
     return {
         "learner": learner, "J": j, "Q1": q1, "c50": first(0.5), "c10": first(0.1),
         "J40": j[39] if len(j) >= 40 else None, "J100": j[99] if len(j) >= 100 else None,
-        "v_land": abs(z2[-1]) if z2 else None, "refused": refused, "failed": failed,
+        "v_land": abs(z2[-1]) if z2 else None, "refused": refused, "applied_bad": applied_bad, "failed": failed,
         "seconds": time.perf_counter() - t0,
     }
 
@@ -166,8 +191,8 @@ def summary(rows, cycles):
         f = (lambda x: "never" if x == math.inf else (f"{x:.3g}" if isinstance(x, float) else str(x)))
         return f"{f(med)} / {f(w)}"
 
-    lines = ["| learner | cycles to 0.5 Q(1) | cycles to 0.1 Q(1) | Q/Q(1) at 40 | Q/Q(1) at 100 | landing |z2| [mm/s] | refused (inadmissible) cycles | failed runs |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| learner | cycles to 0.5 Q(1) | cycles to 0.1 Q(1) | Q/Q(1) at 40 | Q/Q(1) at 100 | landing \\|z2\\| [mm/s] | refused proposals | cycles run with destabilising gains | failed runs |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for name in LEARNERS:
         r = [x for x in rows if x["learner"] == name]
         if not r:
@@ -176,9 +201,16 @@ def summary(rows, cycles):
             name, agg([x["c50"] for x in r], max), agg([x["c10"] for x in r], max),
             agg([x["J40"] for x in r], max), agg([x["J100"] for x in r], max) if cycles >= 100 else "-",
             agg([x["v_land"] for x in r], max), agg([x["refused"] for x in r], max),
-            str(sum(1 for x in r if x["failed"])),
+            agg([x.get("applied_bad") for x in r], max), str(sum(1 for x in r if x["failed"])),
         ]) + " |")
-    return "\n".join(lines) + "\n\nEach cell: median / worst over the scenarios (\"never\": not reached within the budget).\n"
+    return "\n".join(lines) + (
+        "\n\nEach cell: median / worst over the scenarios (\"never\": not reached within the budget; a run"
+        " that stopped early counts as never). Cycles counted from 1. \"refused proposals\": cycles whose"
+        " proposed gains failed Routh-Hurwitz and were refused by the safeguard (the controller's"
+        " `rejections` for learners 1-3, the tuner's proposals for the peers); \"cycles run with"
+        " destabilising gains\": cycles whose applied gains failed Routh-Hurwitz, plus the cycle in which"
+        " gains that pass it made the co-simulated loop diverge (the plant's air gap closed, fmi2Discard);"
+        " that ends the run (\"failed runs\"), and its landing |z2| is the last completed cycle's.\n")
 
 
 def main(argv=None):
@@ -189,20 +221,101 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=6)
     ap.add_argument("--learners", default=",".join(LEARNERS))
     ap.add_argument("--out", default=str(ROOT / "results" / "learner_bench"))
+    ap.add_argument("--jobs", type=int, default=1, help="runs in parallel (one process each)")
+    ap.add_argument("--timeout", type=float, default=1800.0, help="seconds before a run is ended")
+    ap.add_argument("--controller", default="", help="JSON of extra controller parameters for every run")
+    ap.add_argument("--from-json", default="", help="only rebuild table.md and the figure from this runs.json")
+    ap.add_argument("--figure-copy", default="", help="also copy the figure there (e.g. docs/learners.png)")
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = []
-    for si, (name, plant, bounds) in enumerate(scenarios(a.draws, a.seed)):
-        for learner in a.learners.split(","):
-            r = run(learner, plant, bounds, a.cycles, a.step, a.seed + si)
-            r.update(scenario=name, plant=plant)
-            rows.append(r)
+    if a.from_json:
+        d = json.loads(Path(a.from_json).read_text())
+        for k_, v_ in d["args"].items():
+            if k_ not in ("from_json", "out", "figure_copy"):
+                setattr(a, k_, v_)
+        rows, wall = d["runs"], d.get("wall", float("nan"))
+        for r in rows:  # runs recorded before diverging cycles were counted
+            if r.get("failed") and "Discard" in r["failed"] and not r.get("bad_counted"):
+                r["applied_bad"] = (r.get("applied_bad") or 0) + 1
+                r["bad_counted"] = True
+        learners = a.learners.split(",")
+        report(a, out, rows, wall, learners)
+        return
+    snap = Path(tempfile.mkdtemp(prefix="learner_bench_"))
+    fmus = []
+    for src in (ROOT / "dist" / "em_actuator.fmu", ROOT / "dist" / "mes_controller.fmu"):
+        shutil.copy2(src, snap / src.name)
+        fmus.append(str(snap / src.name))
+    sha = {Path(f).name: hashlib.sha256(Path(f).read_bytes()).hexdigest() for f in fmus}
+    extra = json.loads(a.controller) if a.controller else None
+    learners = a.learners.split(",")
+    tasks = [(si, name, plant, bounds, learner)
+             for si, (name, plant, bounds) in enumerate(scenarios(a.draws, a.seed)) for learner in learners]
+    rows = [None] * len(tasks)
+    ctx = mp.get_context("fork")
+
+    def child(conn, si, plant, bounds, learner):
+        try:
+            conn.send(run(learner, plant, bounds, a.cycles, a.step, a.seed + si, fmus, extra))
+        except BaseException as e:  # noqa: BLE001
+            conn.send({"learner": learner, "J": [], "failed": f"{type(e).__name__}: {e}"[:200]})
+        conn.close()
+
+    def save():
+        done = [r for r in rows if r is not None]
+        (out / "runs.json").write_text(json.dumps({"args": vars(a), "fmu_sha256": sha, "runs": done}, indent=1))
+
+    # the GP runs are the slowest (their fit grows with the cycles): start them first
+    pending = sorted(range(len(tasks)), key=lambda i: (tasks[i][4] != "gp_minimize", i))
+    running, t_all = {}, time.perf_counter()
+    while pending or running:
+        while pending and len(running) < max(1, a.jobs):
+            i = pending.pop(0)
+            si, name, plant, bounds, learner = tasks[i]
+            rx, tx = ctx.Pipe(duplex=False)
+            pr = ctx.Process(target=child, args=(tx, si, plant, bounds, learner), daemon=True)
+            pr.start()
+            tx.close()
+            running[i] = (pr, rx, time.perf_counter())
+        mp.connection.wait([rx for _, rx, _ in running.values()], timeout=1.0)
+        for i, (pr, rx, t0) in list(running.items()):
+            si, name, plant, bounds, learner = tasks[i]
+            r = None
+            if rx.poll():
+                try:
+                    r = rx.recv()
+                except EOFError:
+                    r = {"learner": learner, "J": [], "failed": f"worker died (exit {pr.exitcode})"}
+            elif time.perf_counter() - t0 > a.timeout:
+                pr.terminate()
+                r = {"learner": learner, "J": [], "failed": f"timeout after {a.timeout:.0f} s"}
+            if r is None:
+                continue
+            pr.join(5)
+            rx.close()
+            del running[i]
+            for key in ("c50", "c10", "J40", "J100", "v_land", "Q1", "applied_bad"):
+                r.setdefault(key, None)
+            r.setdefault("refused", None)
+            r.setdefault("seconds", time.perf_counter() - t0)
+            r.update(scenario=name, plant=plant, bounds=bounds, bad_counted=True)
+            rows[i] = r
             print(f"{name:7s} {learner:12s} c50 {r['c50']} c10 {r['c10']} J40 {r['J40']} refused {r['refused']}"
-                  f" failed {bool(r['failed'])} ({r['seconds']:.0f} s)", flush=True)
-            (out / "runs.json").write_text(json.dumps(rows, indent=1))
+                  f" bad {r['applied_bad']} failed {r['failed']} ({r['seconds']:.0f} s)", flush=True)
+            save()
+    shutil.rmtree(snap, ignore_errors=True)
+    wall = time.perf_counter() - t_all
+    rows = [r for r in rows if r is not None]
+    (out / "runs.json").write_text(json.dumps({"args": vars(a), "fmu_sha256": sha, "wall": wall, "runs": rows}, indent=1))
+    report(a, out, rows, wall, learners)
+
+
+def report(a, out, rows, wall, learners):
     table = summary(rows, a.cycles)
-    (out / "table.md").write_text(f"h = {a.step} s, {a.cycles} cycles, {a.draws} scenarios (seed {a.seed})\n\n" + table)
+    (out / "table.md").write_text(
+        f"h = {a.step} s, {a.cycles} cycles, {a.draws} scenarios (seed {a.seed}), {a.jobs} jobs, wall {wall:.0f} s"
+        + (f", controller overrides {a.controller}" if a.controller else "") + "\n\n" + table)
     print(table)
     try:
         import matplotlib
@@ -210,20 +323,36 @@ def main(argv=None):
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        fig, ax = plt.subplots(figsize=(7, 4))
-        for name in a.learners.split(","):
+        names = [n for n in learners if any(x["J"] for x in rows if x["learner"] == n)]
+        fig, axes = plt.subplots(1, len(names), figsize=(3.0 * len(names), 3.4), sharey=True, squeeze=False)
+
+        def curves(name):
             js = [x["J"] for x in rows if x["learner"] == name and x["J"]]
-            if not js:
-                continue
-            n = min(len(j) for j in js)
-            med = np.median(np.array([j[:n] for j in js]), axis=0)
-            ax.semilogy(range(1, n + 1), med, label=name)
-        ax.axhline(0.1, color="grey", ls=":")
-        ax.set_xlabel("cycle")
-        ax.set_ylabel("median Q/Q(1) over scenarios")
-        ax.legend()
+            m = np.full((len(js), a.cycles), np.nan)
+            for r_, j in enumerate(js):
+                m[r_, :len(j)] = j
+            return m
+
+        ref = np.nanmedian(curves("paper"), axis=0) if "paper" in names else None
+        for ax, name in zip(axes[0], names):
+            m = curves(name)
+            c = np.arange(1, a.cycles + 1)
+            med, worst = np.nanmedian(m, axis=0), np.nanmax(m, axis=0)
+            if ref is not None and name != "paper":
+                ax.semilogy(c, ref, color="grey", lw=0.8, label="paper law (median)")
+            ax.fill_between(c, med, worst, color="C0", alpha=0.25, label="median to worst")
+            ax.semilogy(c, med, color="C0", label="median")
+            ax.axhline(0.1, color="k", ls=":", lw=0.8)
+            ax.axhline(0.5, color="k", ls=":", lw=0.5)
+            early = sum(1 for x in rows if x["learner"] == name and x.get("failed"))
+            ax.set_title(name + (f" ({early} ended early)" if early else ""), fontsize=10)
+            ax.set_xlabel("cycle")
+        axes[0][0].set_ylabel(f"Q/Q(1) over {a.draws} scenarios")
+        axes[0][-1].legend(fontsize=7, loc="lower left")
         fig.tight_layout()
         fig.savefig(out / "learners.png", dpi=120)
+        if a.figure_copy:
+            shutil.copy2(out / "learners.png", a.figure_copy)
     except ImportError:
         pass
 

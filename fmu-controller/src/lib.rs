@@ -261,7 +261,13 @@ pub const VARIABLES: &[Variable] = &[
     Variable::parameter(vr::THETA_MAX_K1, "theta_max_K1", 6.0, "1", "Learners 2, 3: upper bound of ln(K1/K1_nominal)"),
     Variable::parameter(vr::THETA_MAX_K2, "theta_max_K2", 4.0, "1", "Learners 2, 3: upper bound of ln(K2/K2_nominal)"),
     Variable::parameter(vr::THETA_MAX_K3, "theta_max_K3", 2.0, "1", "Learners 2, 3: upper bound of ln(K3/K3_nominal)"),
-    Variable::parameter(vr::THETA_MAX_K, "theta_max_k", 11.0, "1", "Learners 2, 3: upper bound of ln(k/k_nominal)"),
+    Variable::parameter(
+        vr::THETA_MAX_K,
+        "theta_max_k",
+        4.0,
+        "1",
+        "Learners 2, 3: upper bound of ln(k/k_nominal); 4 (k up to 55): larger robust gains made the sampled loop diverge at h = 1e-4 s in the benchmark",
+    ),
     Variable::parameter(vr::THETA_MIN, "theta_min", -2.0, "1", "Learners 2, 3: lower bound of every ln(gain/nominal)")
         .with_max(0.0),
     Variable::parameter(vr::ES_W_K1, "es_w_K1", 0.35, "1", "Learner 2 (rad per cycle): dither frequency of ln K1, per cycle"),

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="mes_controller" guid="{ac1ae6bc-02e4-c406-01d6-922207c2bdbb}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="mes_controller" guid="{e733ea4e-9f88-ec3a-4b32-d0b92b5a90b1}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="mes_controller" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="2" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="1">
@@ -321,8 +321,8 @@
       <Real unit="1" start="2.0"/>
     </ScalarVariable>
     <!-- index 65 -->
-    <ScalarVariable name="theta_max_k" valueReference="64" description="Learners 2, 3: upper bound of ln(k/k_nominal)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="11.0"/>
+    <ScalarVariable name="theta_max_k" valueReference="64" description="Learners 2, 3: upper bound of ln(k/k_nominal); 4 (k up to 55): larger robust gains made the sampled loop diverge at h = 1e-4 s in the benchmark" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="4.0"/>
     </ScalarVariable>
     <!-- index 66 -->
     <ScalarVariable name="theta_min" valueReference="65" description="Learners 2, 3: lower bound of every ln(gain/nominal)" causality="parameter" variability="fixed" initial="exact">

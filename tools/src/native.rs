@@ -493,6 +493,33 @@ impl Drop for Instance<'_> {
     }
 }
 
+/// fmi2GetXXX / fmi2SetXXX for one C type: one call, the status checked with the names.
+macro_rules! get_set {
+    ($get:ident, $set:ident, $t:ty, $fget:ident, $fset:ident) => {
+        #[inline]
+        pub fn $get(&mut self, v: &Vrs, out: &mut [$t]) -> Result<()> {
+            assert_eq!(v.vrs.len(), out.len());
+            let st = unsafe {
+                self.lib
+                    .binding
+                    .$fget(self.c, v.vrs.as_ptr(), v.vrs.len(), out.as_mut_ptr())
+            };
+            self.check(st, stringify!($fget), &v.names)
+        }
+
+        #[inline]
+        pub fn $set(&mut self, v: &Vrs, values: &[$t]) -> Result<()> {
+            assert_eq!(v.vrs.len(), values.len());
+            let st = unsafe {
+                self.lib
+                    .binding
+                    .$fset(self.c, v.vrs.as_ptr(), v.vrs.len(), values.as_ptr())
+            };
+            self.check(st, stringify!($fset), &v.names)
+        }
+    };
+}
+
 impl Instance<'_> {
     pub fn lib(&self) -> &FmuLib {
         self.lib
@@ -550,49 +577,14 @@ impl Instance<'_> {
         Ok(())
     }
 
-    #[inline]
-    pub fn get_real(&mut self, v: &Vrs, out: &mut [f64]) -> Result<()> {
-        assert_eq!(v.vrs.len(), out.len());
-        let st = unsafe {
-            self.lib
-                .binding
-                .fmi2GetReal(self.c, v.vrs.as_ptr(), v.vrs.len(), out.as_mut_ptr())
-        };
-        self.check(st, "fmi2GetReal", &v.names)
-    }
-
-    #[inline]
-    pub fn set_real(&mut self, v: &Vrs, values: &[f64]) -> Result<()> {
-        assert_eq!(v.vrs.len(), values.len());
-        let st = unsafe {
-            self.lib
-                .binding
-                .fmi2SetReal(self.c, v.vrs.as_ptr(), v.vrs.len(), values.as_ptr())
-        };
-        self.check(st, "fmi2SetReal", &v.names)
-    }
-
-    #[inline]
-    pub fn get_integer(&mut self, v: &Vrs, out: &mut [i32]) -> Result<()> {
-        assert_eq!(v.vrs.len(), out.len());
-        let st = unsafe {
-            self.lib
-                .binding
-                .fmi2GetInteger(self.c, v.vrs.as_ptr(), v.vrs.len(), out.as_mut_ptr())
-        };
-        self.check(st, "fmi2GetInteger", &v.names)
-    }
-
-    #[inline]
-    pub fn set_integer(&mut self, v: &Vrs, values: &[i32]) -> Result<()> {
-        assert_eq!(v.vrs.len(), values.len());
-        let st = unsafe {
-            self.lib
-                .binding
-                .fmi2SetInteger(self.c, v.vrs.as_ptr(), v.vrs.len(), values.as_ptr())
-        };
-        self.check(st, "fmi2SetInteger", &v.names)
-    }
+    get_set!(get_real, set_real, f64, fmi2GetReal, fmi2SetReal);
+    get_set!(
+        get_integer,
+        set_integer,
+        i32,
+        fmi2GetInteger,
+        fmi2SetInteger
+    );
 
     pub fn get_boolean(&mut self, v: &Vrs, out: &mut [bool]) -> Result<()> {
         assert_eq!(v.vrs.len(), out.len());

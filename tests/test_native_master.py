@@ -11,7 +11,6 @@ unbranched run, and FMU errors reach the user with the FMU's reason.
 from __future__ import annotations
 
 import json
-import math
 import subprocess
 import sys
 import warnings

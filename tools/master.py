@@ -417,7 +417,6 @@ def _run(scenario: Scenario, h: float, plant: Fmu, controller: Fmu, progress: bo
     steps = round(cycle_time / h)
     if not math.isclose(steps * h, cycle_time, rel_tol=1e-9):
         raise ValueError(f"step_size {h} s does not divide cycle_time {cycle_time} s")
-    stop = scenario.cycles * cycle_time
     for fmu, params in ((plant, scenario.plant), (controller, scenario.controller)):
         fmu.setup(0.0, None)
         fmu.set_parameters(params)

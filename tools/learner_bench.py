@@ -18,11 +18,13 @@ Learners:
   cernml_es   cernml-extremum-seeking (PyPI) driving K1_external..k_external each cycle
   gp_minimize scikit-optimize's GP Bayesian optimisation (ask/tell), same driving
 The external tuners search the same box of theta = ln(K / K_nominal) as learners 2 and 3 and
-see ln(Q/Q(1)); gains they propose that the safeguard refuses are counted and told a penalty.
+see ln(Q/Q(1)); gains they propose that the controller's safeguard refuses (its verdict is read
+from the FMU's `rejections`) are counted and told a penalty.
 
 Figures of merit: cycles to Q <= 0.5 Q(1) and <= 0.1 Q(1), Q/Q(1) after 40 and 100 cycles,
 landing velocity error |z2| at the end of the last cycle [mm/s], cycles whose proposed gains
-were not admissible (refused by the safeguard: the paper law's and the peers' count); median and
+the controller's safeguard refused (Routh-Hurwitz or its sampled-data limit: the paper law's and
+the peers' count); median and
 worst case over the draws.
 """
 
@@ -48,8 +50,8 @@ from external_tuner import CycleLoop, admissible  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 NOMINAL = np.array([-500.0, -125.0, -26.0, 1.0])
-THETA_LO = np.array([-2.0] * 4)  # the controller's defaults theta_min, theta_max_*
-THETA_HI = np.array([6.0, 4.0, 2.0, 11.0])
+BOX = ("theta_max_K1", "theta_max_K2", "theta_max_K3", "theta_max_k")
+THETA_LO = THETA_HI = None  # set by set_box from the controller FMU's defaults and overrides
 K0, ETA0 = 1.58e5, 7.53
 LEARNERS = ("paper", "cycle_es", "window_ls", "cernml_es", "gp_minimize")
 
@@ -68,12 +70,17 @@ def scenarios(draws: int, seed: int):
     return out
 
 
-def set_box(extra):
-    """The peers search the same box as learners 2 and 3 (theta_min, theta_max_* overrides)."""
+def set_box(controller_fmu, extra):
+    """The peers search the same box as learners 2 and 3: the controller's theta_min and
+    theta_max_* (start values in its modelDescription, or the overrides in `extra`)."""
     global THETA_LO, THETA_HI
-    extra = extra or {}
-    THETA_LO = np.array([float(extra.get("theta_min", -2.0))] * 4)
-    THETA_HI = np.array([float(extra.get(f"theta_max_{n}", d)) for n, d in zip(("K1", "K2", "K3", "k"), (6.0, 4.0, 2.0, 11.0))])
+    from fmpy import read_model_description
+
+    start = {v.name: float(v.start) for v in read_model_description(controller_fmu).modelVariables
+             if v.name in BOX + ("theta_min",)}
+    start.update({k: float(v) for k, v in (extra or {}).items() if k in start})
+    THETA_LO = np.array([start["theta_min"]] * 4)
+    THETA_HI = np.array([start[n] for n in BOX])
 
 
 def gains(theta):
@@ -119,10 +126,12 @@ class Peer:
 
 def run(learner: str, plant: dict, bounds: dict, cycles: int, h: float, seed: int, fmus=None,
         extra=None) -> dict:
+    from master import CONTROLLER_FMU
+
     ctrl = dict(bounds)
     if extra:
         ctrl.update(extra)
-    set_box(extra)
+    set_box(fmus[1] if fmus else CONTROLLER_FMU, extra)
     peer = None
     if learner in ("paper", "cycle_es", "window_ls"):
         ctrl.update(learning=True, learner={"paper": 1, "cycle_es": 2, "window_ls": 3}[learner])
@@ -141,19 +150,22 @@ def run(learner: str, plant: dict, bounds: dict, cycles: int, h: float, seed: in
             y = max(peer.ys) + 1.0  # what a user would tell a tuner for an infeasible point
         theta = np.clip(peer.tell_ask(state["theta"], y), THETA_LO, THETA_HI)
         state["theta"] = theta
-        g = gains(theta)
-        state["refused"] = not admissible(g)
-        return g
+        return gains(theta)
 
     failed = None
     t0 = time.perf_counter()
+    rejections = 0
     try:
         for _ in range(cycles):
             info = loop.run_cycle(decide if peer else None)
             qs.append(info["Q"])
             z2.append(info["z_end"][1] * 1e3)
             applied_bad += not admissible(info["gains"])  # the gains this cycle ran with
-            if peer and state.get("refused") and len(qs) < cycles:
+            # The controller's safeguard (Routh-Hurwitz and the sampled-data limit) decided on
+            # the proposal made at this cycle's end: the next decide() tells the tuner.
+            state["refused"] = info["rejections"] > rejections
+            rejections = info["rejections"]
+            if peer and state["refused"] and len(qs) < cycles:
                 refused += 1
         if not peer:
             refused = int(loop.controller.get("rejections"))
@@ -206,7 +218,8 @@ def summary(rows, cycles):
     return "\n".join(lines) + (
         "\n\nEach cell: median / worst over the scenarios (\"never\": not reached within the budget; a run"
         " that stopped early counts as never). Cycles counted from 1. \"refused proposals\": cycles whose"
-        " proposed gains failed Routh-Hurwitz and were refused by the safeguard (the controller's"
+        " proposed gains the controller's safeguard refused (Routh-Hurwitz, or the fastest error pole times h"
+        " above sampled_margin; the controller's"
         " `rejections` for learners 1-3, the tuner's proposals for the peers); \"cycles run with"
         " destabilising gains\": cycles whose applied gains failed Routh-Hurwitz, plus the cycle in which"
         " gains that pass it made the co-simulated loop diverge (the plant's air gap closed, fmi2Discard);"

@@ -4,8 +4,9 @@
 //! - [`Coords`]: the normalised coordinates θ_j = ln(K_j / K_j,nominal) (every K_j keeps the
 //!   sign of its nominal value, so K1..K3 stay negative and k positive; scale-free, and k's
 //!   useful range spans decades), a box lo ≤ θ ≤ hi, and the admissible backtracking
-//!   ([`Coords::backtrack`]): a proposal that is not admissible (non-Hurwitz, k ≤ 0) is pulled
-//!   toward a known admissible point until it is.
+//!   ([`Coords::backtrack`]): a proposal that is not admissible (non-Hurwitz, k ≤ 0, or beyond
+//!   the sampled-data limit [`SampledLimit`]) is pulled toward a known admissible point until
+//!   it is.
 //! - [`check_frequencies`]: dither frequencies in rad per cycle; refuses sets in which an
 //!   aliased frequency, or the sum or difference of two, comes within a margin of a third.
 //! - [`Washout`]: the high-pass filter on the normalised cost.
@@ -18,7 +19,7 @@
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
-use crate::gains::Gains;
+use crate::gains::{Gains, SampledLimit};
 
 /// Normalised gain coordinates and the box the learners stay in.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -26,6 +27,8 @@ pub struct Coords {
     pub nominal: [f64; 4],
     pub lo: [f64; 4],
     pub hi: [f64; 4],
+    /// The sampled-data part of the safeguard (the learner sets its step every cycle).
+    pub limit: SampledLimit,
 }
 
 impl Coords {
@@ -44,7 +47,12 @@ impl Coords {
                 ));
             }
         }
-        Ok(Coords { nominal: n, lo, hi })
+        Ok(Coords {
+            nominal: n,
+            lo,
+            hi,
+            limit: SampledLimit::OFF,
+        })
     }
 
     /// K_j = K_j,nominal · exp(θ_j).
@@ -65,8 +73,9 @@ impl Coords {
         std::array::from_fn(|j| theta[j].clamp(self.lo[j], self.hi[j]))
     }
 
+    /// May the gains at θ be applied (Theorem 1 and the sampled-data limit)?
     pub fn admissible(&self, theta: &[f64; 4]) -> bool {
-        self.gains(theta).is_admissible()
+        self.gains(theta).why_not_applicable(&self.limit).is_none()
     }
 
     /// The point of the segment from the admissible `safe` toward `target` (clipped to the

@@ -72,6 +72,78 @@ impl Gains {
     }
 }
 
+/// The sampled-data part of the safeguard. Under the law of eq. `example_u` the tracking
+/// error obeys ż = Ã_r(t)·z, Ã_r = Ã − e₃·2k·d2(t)·(P row 3) (the robust term ∂V/∂z3·k·d2 is
+/// linear in z at a given d2). Routh–Hurwitz and Theorem 1 make this continuous loop stable
+/// for every k > 0, but the controller is sampled every communication step h: once h·ρ(Ã_r)
+/// approaches the stability limit of the one-step prediction (≈ 2.8 for RK4) the sampled
+/// loop degrades and then diverges (measured at h = 1e-4 s: Q grows 15-fold at h·ρ = 1.9 and
+/// the gap closes at 3.2). Gains are applicable only if h·ρ(Ã_r) ≤ `margin` with d2 at its
+/// largest value along the reference.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SampledLimit {
+    /// Largest allowed h·ρ(Ã_r); 0 switches the check off.
+    pub margin: f64,
+    /// The largest uncertainty bound d2 along the reference [m/s³].
+    pub bound: f64,
+    /// The communication step h [s], once known (the first doStep); None skips the check.
+    pub step: Option<f64>,
+}
+
+impl SampledLimit {
+    /// No sampled-data check (continuous time, or switched off).
+    pub const OFF: SampledLimit = SampledLimit {
+        margin: 0.0,
+        bound: 0.0,
+        step: None,
+    };
+
+    /// Why `gains` (admissible in continuous time) are not applicable at the step `h`.
+    pub fn why_not(&self, gains: &Gains) -> Option<String> {
+        let h = self.step.filter(|_| self.margin > 0.0)?;
+        let Some(rate) = gains.robust_rate(self.bound) else {
+            return Some("no Lyapunov matrix P for these gains".into());
+        };
+        (!(rate * h <= self.margin)).then(|| {
+            format!(
+                "the fastest error pole with the robust term at its bound, {rate:.4e} 1/s, times the step h = {h:e} s is {:.3}, above sampled_margin = {}: the sampled loop would not resolve it",
+                rate * h,
+                self.margin
+            )
+        })
+    }
+}
+
+impl Gains {
+    /// Ã_r = Ã − e₃·2k·d2·(P row 3): the error dynamics under eq. `example_u` with the
+    /// uncertainty bound at `d2` (see [`SampledLimit`]); None if P does not exist.
+    pub fn robust_error_matrix(&self, d2: f64) -> Option<Matrix3<f64>> {
+        let p = lyapunov_p(self)?;
+        let mut a = self.tilde_a();
+        for j in 0..3 {
+            a[(2, j)] -= 2.0 * self.k * d2 * p[(2, j)];
+        }
+        Some(a)
+    }
+
+    /// The spectral radius ρ(Ã_r) [1/s] at the bound `d2`.
+    pub fn robust_rate(&self, d2: f64) -> Option<f64> {
+        let r = self
+            .robust_error_matrix(d2)?
+            .complex_eigenvalues()
+            .iter()
+            .map(|c| c.norm())
+            .fold(0.0, f64::max);
+        r.is_finite().then_some(r)
+    }
+
+    /// The reason the gains may not be applied: not admissible (Theorem 1) or beyond the
+    /// sampled-data limit.
+    pub fn why_not_applicable(&self, limit: &SampledLimit) -> Option<String> {
+        self.why_not_admissible().or_else(|| limit.why_not(self))
+    }
+}
+
 /// P solving P·Ã + Ãᵀ·P = −I (Theorem 1), by the Kronecker form (I⊗Ãᵀ + Ãᵀ⊗I) vec P = −vec I
 /// with one step of iterative refinement. P is positive definite exactly when Ã is Hurwitz;
 /// for other gains (a paper-exact run without the safeguard) the unique solution is returned
@@ -205,5 +277,38 @@ mod tests {
         let p = lyapunov_p(&g).unwrap();
         assert!(lyapunov_residual(&g, &p) < 1e-12);
         assert!(p.symmetric_eigenvalues().iter().any(|&l| l <= 0.0));
+    }
+
+    #[test]
+    fn robust_rate_is_the_fastest_pole() {
+        // Without the robust term the radius is the largest |root| of s³ − K3 s² − K2 s − K1.
+        let g = Gains::PAPER_NOMINAL;
+        let r0 = g.robust_rate(0.0).unwrap();
+        let roots = g.tilde_a().complex_eigenvalues();
+        let largest = roots.iter().map(|c| c.norm()).fold(0.0, f64::max);
+        assert!((r0 - largest).abs() < 1e-9 * largest && (r0 - 21.2).abs() < 0.05, "{r0}");
+        // The robust term at a large bound adds a fast real pole ≈ 2k·d2·P33 (P33 = 0.0229
+        // for the nominal gains) and leaves the error dynamics stable (Theorem 1).
+        let big = Gains { k: 1e4, ..g };
+        let a = big.robust_error_matrix(1.1).unwrap();
+        assert!(a.complex_eigenvalues().iter().all(|c| c.re < 0.0));
+        let p33 = lyapunov_p(&g).unwrap()[(2, 2)];
+        let r = big.robust_rate(1.1).unwrap();
+        assert!((r / (2e4 * 1.1 * p33) - 1.0).abs() < 0.05, "{r} vs {}", 2e4 * 1.1 * p33);
+    }
+
+    #[test]
+    fn sampled_limit_refuses_only_what_the_step_cannot_resolve() {
+        let g = Gains { k: 1e4, ..Gains::PAPER_NOMINAL };
+        let rate = g.robust_rate(1.1).unwrap();
+        let at = |h: f64, margin: f64| SampledLimit { margin, bound: 1.1, step: Some(h) };
+        assert!(g.why_not_applicable(&at(0.4 / rate, 0.5)).is_none());
+        let why = g.why_not_applicable(&at(0.6 / rate, 0.5)).unwrap();
+        assert!(why.contains("sampled_margin = 0.5"), "{why}");
+        // Off, or step not known yet: Routh–Hurwitz alone.
+        assert!(g.why_not_applicable(&at(1.0, 0.0)).is_none());
+        assert!(g.why_not_applicable(&SampledLimit { step: None, ..at(1.0, 0.5) }).is_none());
+        let bad = Gains { k1: -300.0, k2: -5.0, k3: -6.0, k: 1.2 };
+        assert!(bad.why_not_applicable(&SampledLimit::OFF).unwrap().contains("not Hurwitz"));
     }
 }

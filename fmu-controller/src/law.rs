@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use fmu_plant::physics::{Params, State};
 
 use crate::gains::Gains;
-use crate::reference::RefPoint;
+use crate::reference::{RefPoint, Reference};
 
 /// The controller's model of the plant: the plant's equations with the nominal parameters
 /// (eq. `nonlin_model`, shared with the plant FMU) and the uncertainty bounds.
@@ -49,6 +49,23 @@ impl NominalModel {
     pub fn uncertainty_bound(&self, y: &Measurement) -> f64 {
         (self.delta_stiffness_max * y.v.abs() + self.delta_damping_max * y.acc.abs())
             / self.plant.mass
+    }
+
+    /// The largest d2 along the reference (ẋ = ẋ_ref, ẍ = ẍ_ref) over a cycle, sampled on
+    /// 4097 points of [0, t_f] (d2 is smooth there and 0 after t_f): the bound the
+    /// sampled-data safeguard assumes.
+    pub fn largest_bound(&self, reference: &Reference) -> f64 {
+        const N: usize = 4096;
+        (0..=N)
+            .map(|n| {
+                let r = reference.at(reference.cycle_time * n as f64 / N as f64);
+                self.uncertainty_bound(&Measurement {
+                    v: r.v,
+                    acc: r.a,
+                    ..Measurement::default()
+                })
+            })
+            .fold(0.0, f64::max)
     }
 
     /// The nominal x⁽³⁾ under voltage u (eq. `linearization_equation` with Δb = 0).
@@ -148,6 +165,28 @@ mod tests {
             "{jerk} vs {}",
             v_s - robust
         );
+    }
+
+    #[test]
+    fn largest_bound_is_at_the_closed_form_extrema() {
+        // |ẋ_ref| peaks at 1.875 x_f/t_f (s = 1/2), |ẍ_ref| at (10/√3) x_f/t_f² (s = (3 ∓ √3)/6);
+        // with δη_max = 0 the bound is δk_max/m·1.875 x_f/t_f.
+        let r = Reference {
+            stroke: 5e-4,
+            cycle_time: 1.0,
+        };
+        let model = NominalModel {
+            delta_damping_max: 0.0,
+            ..paper()
+        };
+        let exact = 316.0 / 0.27 * 1.875 * 5e-4;
+        assert!((model.largest_bound(&r) / exact - 1.0).abs() < 1e-6);
+        let model = NominalModel {
+            delta_stiffness_max: 0.0,
+            ..paper()
+        };
+        let exact = 0.15 / 0.27 * 10.0 / 3f64.sqrt() * 5e-4;
+        assert!((model.largest_bound(&r) / exact - 1.0).abs() < 1e-6);
     }
 
     #[test]

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::cost::Cost;
 use crate::cycle_es::{Coords, CycleEs, CycleEsParams};
-use crate::gains::{lyapunov_p, Gains};
+use crate::gains::{lyapunov_p, Gains, SampledLimit};
 use crate::law::NominalModel;
 use crate::mes::{Mes, MesParams};
 use crate::reference::Reference;
@@ -24,6 +24,9 @@ pub struct Settings {
     /// Never apply gains that are not admissible (non-Hurwitz or k ≤ 0): keep the last
     /// applied ones instead.
     pub safeguard: bool,
+    /// The safeguard also refuses gains whose fastest error pole (robust term at its bound)
+    /// times the communication step exceeds this ([`SampledLimit`]); 0: Routh–Hurwitz only.
+    pub sampled_margin: f64,
     /// Which learner tunes the gains, and the external-gains mode (issue 6).
     pub tuner: TunerSettings,
 }
@@ -94,6 +97,8 @@ pub struct Learner {
     /// P for the applied gains, column-major.
     p: [f64; 9],
     tuner: Option<Tuner>,
+    /// The sampled-data limit, with the step of the last finished cycle.
+    limit: SampledLimit,
 }
 
 impl Learner {
@@ -105,6 +110,11 @@ impl Learner {
         }
         let p = lyapunov_p(&settings.nominal).ok_or("no Lyapunov matrix for the nominal gains")?;
         let t = settings.tuner;
+        let limit = SampledLimit {
+            margin: settings.sampled_margin,
+            bound: settings.model.largest_bound(&settings.reference),
+            step: None,
+        };
         let tuner = match t.kind {
             _ if !settings.learning || t.external => None,
             LearnerKind::Paper => None,
@@ -128,6 +138,7 @@ impl Learner {
             q_first: None,
             p: p.as_slice().try_into().expect("3x3"),
             tuner,
+            limit,
         };
         if settings.learning && !t.external && t.kind == LearnerKind::Paper {
             let delta = learner.mes.estimate(t0);
@@ -149,7 +160,7 @@ impl Learner {
     /// Apply `candidate` unless the safeguard refuses it; returns the refusal reason.
     fn install(&mut self, candidate: Gains) -> Option<String> {
         self.candidate = candidate;
-        let why = candidate.why_not_admissible();
+        let why = candidate.why_not_applicable(&self.limit);
         let refuse = self.settings.safeguard && why.is_some();
         self.rejected = refuse;
         if refuse {
@@ -168,13 +179,23 @@ impl Learner {
     }
 
     /// The cycle that ends at FMU time `t` cost `q`: advance the MES and choose the gains of
-    /// the next cycle. A cost that is not a finite non-negative number is refused and changes
-    /// nothing (checked here, before any state changes: the MES refuses negative costs too).
-    pub fn finish_cycle(&mut self, t: f64, q: f64) -> Result<CycleOutcome, String> {
+    /// the next cycle. `step` is the communication step the controller is sampled with (None
+    /// in continuous time): the safeguard's sampled-data limit uses it. A cost that is not a
+    /// finite non-negative number is refused and changes nothing (checked here, before any
+    /// state changes: the MES refuses negative costs too).
+    pub fn finish_cycle(
+        &mut self,
+        t: f64,
+        q: f64,
+        step: Option<f64>,
+    ) -> Result<CycleOutcome, String> {
         if !(q.is_finite() && q >= 0.0) {
             return Err(format!(
                 "cycle cost Q = {q} is not a finite non-negative number; gains and learner unchanged"
             ));
+        }
+        if self.settings.safeguard {
+            self.limit.step = step;
         }
         self.iterations += 1;
         self.q_last = Some(q);
@@ -182,8 +203,14 @@ impl Learner {
         let mut rejected = None;
         if let Some(tuner) = self.tuner.as_mut() {
             let (theta, coords) = match tuner {
-                Tuner::CycleEs(es) => (es.finish_cycle(q), es.coords),
-                Tuner::WindowLs(ls) => (ls.finish_cycle(q), ls.coords),
+                Tuner::CycleEs(es) => {
+                    es.coords.limit = self.limit;
+                    (es.finish_cycle(q), es.coords)
+                }
+                Tuner::WindowLs(ls) => {
+                    ls.coords.limit = self.limit;
+                    (ls.finish_cycle(q), ls.coords)
+                }
             };
             rejected = self.install(coords.gains(&theta));
         } else if self.settings.learning && !self.settings.tuner.external {

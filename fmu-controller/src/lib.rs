@@ -126,6 +126,7 @@ pub mod vr {
     pub const K2_CENTRE: Vr = 89;
     pub const K3_CENTRE: Vr = 90;
     pub const K_CENTRE: Vr = 91;
+    pub const SAMPLED_MARGIN: Vr = 92;
 }
 
 /// The plant's reset state with the default parameters (x_start, v_start, the true
@@ -259,14 +260,14 @@ pub const VARIABLES: &[Variable] = &[
     .with_min(1.0)
     .with_max(3.0),
     Variable::parameter(vr::THETA_MAX_K1, "theta_max_K1", 6.0, "1", "Learners 2, 3: upper bound of ln(K1/K1_nominal)"),
-    Variable::parameter(vr::THETA_MAX_K2, "theta_max_K2", 4.0, "1", "Learners 2, 3: upper bound of ln(K2/K2_nominal)"),
-    Variable::parameter(vr::THETA_MAX_K3, "theta_max_K3", 2.0, "1", "Learners 2, 3: upper bound of ln(K3/K3_nominal)"),
+    Variable::parameter(vr::THETA_MAX_K2, "theta_max_K2", 7.0, "1", "Learners 2, 3: upper bound of ln(K2/K2_nominal)"),
+    Variable::parameter(vr::THETA_MAX_K3, "theta_max_K3", 5.0, "1", "Learners 2, 3: upper bound of ln(K3/K3_nominal)"),
     Variable::parameter(
         vr::THETA_MAX_K,
         "theta_max_k",
         4.0,
         "1",
-        "Learners 2, 3: upper bound of ln(k/k_nominal); 4 (k up to 55): larger robust gains made the sampled loop diverge at h = 1e-4 s in the benchmark",
+        "Learners 2, 3: upper bound of ln(k/k_nominal) (k up to 55; the robust term needs no more for these bounds)",
     ),
     Variable::parameter(vr::THETA_MIN, "theta_min", -2.0, "1", "Learners 2, 3: lower bound of every ln(gain/nominal)")
         .with_max(0.0),
@@ -297,11 +298,23 @@ pub const VARIABLES: &[Variable] = &[
     Variable::parameter_integer(vr::LS_WINDOW, "ls_window", 8, "Learner 3: number of past cycles in the least-squares gradient (5..64)")
         .with_min(5.0)
         .with_max(64.0),
-    Variable::parameter(vr::LS_STEP, "ls_step", 1.0, "1", "Learner 3: initial trust radius in ln(gain)"),
-    Variable::parameter(vr::LS_STEP_MAX, "ls_step_max", 3.0, "1", "Learner 3: largest trust radius in ln(gain)"),
+    Variable::parameter(vr::LS_STEP, "ls_step", 2.0, "1", "Learner 3: initial trust radius in ln(gain)"),
+    Variable::parameter(vr::LS_STEP_MAX, "ls_step_max", 4.0, "1", "Learner 3: largest trust radius in ln(gain)"),
     Variable::parameter(vr::LS_STEP_MIN, "ls_step_min", 0.02, "1", "Learner 3: smallest trust radius in ln(gain)"),
-    Variable::parameter(vr::LS_GROW, "ls_grow", 2.0, "1", "Learner 3: trust radius factor after a step that improved Q"),
-    Variable::parameter(vr::LS_SHRINK, "ls_shrink", 0.5, "1", "Learner 3: trust radius factor after a step that did not"),
+    Variable::parameter(
+        vr::LS_GROW,
+        "ls_grow",
+        2.0,
+        "1",
+        "Learner 3: trust radius factor after a step that achieved at least half the decrease of ln Q its linear model predicted",
+    ),
+    Variable::parameter(
+        vr::LS_SHRINK,
+        "ls_shrink",
+        0.5,
+        "1",
+        "Learner 3: trust radius factor after a step that achieved less than a tenth of the predicted decrease",
+    ),
     Variable::parameter(vr::LS_DITHER, "ls_dither", 0.3, "1", "Learner 3: amplitude of the orthogonal +-1 dither in ln(gain)"),
     Variable::parameter(
         vr::LS_DITHER_FLOOR,
@@ -325,6 +338,16 @@ pub const VARIABLES: &[Variable] = &[
     Variable::output(vr::K2_CENTRE, "K2_centre", "1/s2", "Learners 2, 3: dither-free centre of K2; else K2"),
     Variable::output(vr::K3_CENTRE, "K3_centre", "1/s", "Learners 2, 3: dither-free centre of K3; else K3"),
     Variable::output(vr::K_CENTRE, "k_centre", "1", "Learners 2, 3: dither-free centre of k; else k"),
+    Variable::parameter(
+        vr::SAMPLED_MARGIN,
+        "sampled_margin",
+        0.5,
+        "1",
+        "Safeguard, sampled-data part: refuse gains whose fastest error pole (the robust term at its largest bound \
+         along the reference) times the communication step h exceeds this; 0: Routh-Hurwitz only. Measured at \
+         h = 1e-4 s: Q 15x worse at 1.9, the gap closes at 3.2",
+    )
+    .with_min(0.0),
 ];
 
 const DOCUMENTATION: &str = r#"
@@ -471,6 +494,7 @@ pub fn settings_from(values: &Values) -> Result<Settings, String> {
             integration,
         },
         safeguard: values.b(vr::SAFEGUARD),
+        sampled_margin: r(vr::SAMPLED_MARGIN),
         tuner: tuner_settings(values)?,
     })
 }
@@ -656,7 +680,7 @@ impl Controller {
                 CostKind::Integral => integral,
             };
             let outcome = l
-                .finish_cycle(t_end, q)
+                .finish_cycle(t_end, q, Some(h))
                 .map_err(|e| StepError::Discard(format!("cycle {cycle}: {e}")))?;
             if log.events_enabled() {
                 log.event(&format!(

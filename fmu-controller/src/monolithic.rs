@@ -213,7 +213,7 @@ pub fn run(
             trace,
             steps,
         });
-        learner.finish_cycle((cycle + 1) as f64 * tf, q)?;
+        learner.finish_cycle((cycle + 1) as f64 * tf, q, None)?;
     }
     Ok(results)
 }

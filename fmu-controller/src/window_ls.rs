@@ -8,8 +8,12 @@
 //! over 8 cycles and the columns mutually orthogonal). After each cycle:
 //! 1. y = ln(Q/Q(1)) joins the window of the last W points (θ, y); the best point so far is
 //!    kept.
-//! 2. If the cycle tested a step and improved on the best, the trust radius ρ grows
-//!    (×grow, up to ρ_max), otherwise it shrinks (×shrink, down to ρ_min).
+//! 2. If the cycle tested a step, the trust radius ρ follows the ratio r of the achieved to
+//!    the predicted decrease of y below the best (the prediction is the linear model's at the
+//!    point run, dither included): r ≥ 1/2 grows ρ (×grow, up to ρ_max), r < 1/10 shrinks it
+//!    (×shrink, down to ρ_min), in between ρ stays. A step judged only by "better than the
+//!    best" loses to its own dither; the ratio test does not (measured on the benchmark:
+//!    median cycles to 0.1·Q(1) 7 → 4 together with ρ0 = 2).
 //! 3. Once the window holds at least 2 points, a least-squares fit y ≈ α + gᵀ(θ − θ_best)
 //!    (small ridge) gives the gradient g, and the next centre is θ_best − ρ·g/|g| (clipped
 //!    to the box and pulled back toward θ_best until admissible). Before that the centre
@@ -106,7 +110,13 @@ pub struct WindowLs {
     pub q_first: Option<f64>,
     /// The last gradient estimate (in ln J per θ unit).
     pub gradient: Option<[f64; 4]>,
+    /// The linear model's prediction of y at the running cycle's θ, if it tests a step.
+    predicted: Option<f64>,
 }
+
+/// Trust-region ratio thresholds: grow at or above, shrink below.
+const RATIO_GROW: f64 = 0.5;
+const RATIO_SHRINK: f64 = 0.1;
 
 /// Least-squares slope of y ≈ α + gᵀ(θ − θ_ref) over `points`, with a small ridge on g:
 /// with 5 or more points in general position the least-squares gradient, with 2 to 4 the
@@ -152,6 +162,7 @@ impl WindowLs {
             best: None,
             q_first: None,
             gradient: None,
+            predicted: None,
         })
     }
 
@@ -165,21 +176,31 @@ impl WindowLs {
         if self.window.len() > p.window as usize {
             self.window.remove(0);
         }
-        let improved = self.best.is_none_or(|(_, yb)| y < yb);
-        if improved {
+        let before = self.best.map(|(_, yb)| yb);
+        if before.is_none_or(|yb| y < yb) {
             self.best = Some((self.applied, y));
         }
-        if self.stepped {
-            self.rho = if improved {
-                (self.rho * p.grow).min(p.step_max)
+        if let (true, Some(yb), Some(pred)) = (self.stepped, before, self.predicted) {
+            let (want, got) = (yb - pred, yb - y);
+            let ratio = if want > 1e-12 {
+                got / want
+            } else if got > 0.0 {
+                1.0
             } else {
-                (self.rho * p.shrink).max(p.step_min)
+                0.0
             };
+            if ratio >= RATIO_GROW {
+                self.rho = (self.rho * p.grow).min(p.step_max);
+            } else if ratio < RATIO_SHRINK {
+                self.rho = (self.rho * p.shrink).max(p.step_min);
+            }
         }
         let (best, y_best) = self.best.expect("set above");
         self.gradient = ls_gradient(&self.window, &best);
         self.stepped = false;
+        self.predicted = None;
         self.centre = best;
+        let mut slope = None;
         if let Some(mut g) = self.gradient {
             // Project onto the box: no push against an active bound.
             for j in 0..4 {
@@ -194,12 +215,16 @@ impl WindowLs {
                 self.centre = self.coords.backtrack(&best, &target);
                 self.stepped = self.centre != best;
             }
+            slope = Some(g);
         }
         let delta = (p.dither * (y_best.exp().sqrt().min(1.0)).max(p.dither_floor)).min(self.rho);
         self.i += 1;
         let h = design_row(self.i - 1);
         let target: [f64; 4] = std::array::from_fn(|j| self.centre[j] + delta * h[j]);
         self.applied = self.coords.backtrack(&self.centre, &target);
+        if let (true, Some(g)) = (self.stepped, slope) {
+            self.predicted = Some(y_best + (0..4).map(|j| g[j] * (self.applied[j] - best[j])).sum::<f64>());
+        }
         self.applied
     }
 }
@@ -275,6 +300,35 @@ mod tests {
             assert!(c.admissible(&th) && c.admissible(&ls.centre));
         }
         assert!(reached.unwrap() <= 12, "{reached:?}");
+    }
+
+    #[test]
+    fn trust_radius_follows_achieved_over_predicted_decrease() {
+        let c = coords();
+        // ln J linear in θ: every step achieves what the linear model predicts and ρ grows to
+        // its largest value, until the box stops the descent (there, steps along the flat
+        // directions predict nothing and ρ shrinks again).
+        let mut ls = WindowLs::new(params(), c).unwrap();
+        let mut th = ls.applied;
+        let mut largest: f64 = 0.0;
+        for _ in 0..12 {
+            let y: f64 = -(0.8 * th[1] + 0.3 * th[2]);
+            th = ls.finish_cycle(74.0 * y.exp());
+            largest = largest.max(ls.rho);
+        }
+        assert_eq!(largest, params().step_max);
+        assert!(ls.rho < params().step_max);
+        // A bowl with its minimum at 0.2 from the start: steps of ρ ≥ 0.5 overshoot, achieve
+        // less than a tenth of the predicted decrease, and ρ shrinks below its start.
+        let mut ls = WindowLs::new(params(), c).unwrap();
+        let mut th = ls.applied;
+        let mut smallest = f64::INFINITY;
+        for _ in 0..16 {
+            let y: f64 = 10.0 * (th[1] - 0.2).powi(2) + th.iter().map(|x| x * x).sum::<f64>();
+            th = ls.finish_cycle(74.0 * y.exp());
+            smallest = smallest.min(ls.rho);
+        }
+        assert!(smallest < params().step, "{smallest}");
     }
 
     #[test]

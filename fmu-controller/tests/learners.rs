@@ -4,6 +4,7 @@
 mod common;
 use common::*;
 use fmi2_slave::{Instance, Model};
+use fmu_controller::gains::Gains;
 use fmu_controller::{vr, Controller};
 
 const H: f64 = 1e-4;
@@ -89,6 +90,13 @@ fn bad_learning_parameters_are_refused_at_initialization() {
     }
 }
 
+/// h·ρ(Ã_r) of gains `g` in the paper's uncertainty scenario (robust term at its bound).
+fn sampled_rate(g: &[f64; 4]) -> f64 {
+    let s = controller_settings(&uncertain_bounds());
+    let bound = s.model.largest_bound(&s.reference);
+    H * Gains::from_array(*g).robust_rate(bound).unwrap()
+}
+
 #[test]
 fn normalised_learners_never_apply_inadmissible_gains_and_report_the_centre() {
     for kind in [2, 3] {
@@ -96,6 +104,8 @@ fn normalised_learners_never_apply_inadmissible_gains_and_report_the_centre() {
         assert_eq!(rejections, 0, "learner {kind} proposed inadmissible gains");
         for g in &applied {
             assert!(admissible(g), "learner {kind} applied {g:?}");
+            let r = sampled_rate(g);
+            assert!(r <= 0.5, "learner {kind} applied {g:?}: h rho = {r}");
         }
         assert!(j.iter().all(|x| x.is_finite()));
     }
@@ -175,17 +185,84 @@ fn external_gains_apply_at_the_next_cycle_through_the_safeguard() {
     assert!(l.controller.set_real(&[vr::K1_NOMINAL], &[-1.0]).is_err());
 }
 
+/// Gains with θ = ln(K/K_nominal) = (0, 4, −2, θ_k): Hurwitz for every θ_k, with a robust
+/// pole that grows like k.
+fn fast_robust(theta_k: f64) -> [f64; 4] {
+    [-500.0, -125.0 * 4f64.exp(), -26.0 * (-2f64).exp(), theta_k.exp()]
+}
+
+/// One cycle at the nominal gains, then `g` through external_gains; Q of the second cycle
+/// relative to the first, or the status of the step that failed.
+fn external_cycle(g: [f64; 4], margin: f64) -> (Result<f64, fmi2_slave::Status>, Loop) {
+    let params = with(
+        uncertain_bounds(),
+        vec![
+            P::B("learning", false),
+            P::B("external_gains", true),
+            P::R("sampled_margin", margin),
+        ],
+    );
+    let mut l = Loop::new(H, UNCERTAIN_PLANT, &params);
+    for k in 0..l.steps_per_cycle {
+        if k + 1 == l.steps_per_cycle {
+            l.controller
+                .set_real(
+                    &[
+                        vr::K1_EXTERNAL,
+                        vr::K2_EXTERNAL,
+                        vr::K3_EXTERNAL,
+                        vr::K_EXTERNAL,
+                    ],
+                    &g,
+                )
+                .unwrap();
+        }
+        l.step(k + 1 == l.steps_per_cycle).unwrap();
+    }
+    let q1 = l.controller_real(vr::Q);
+    let r = l.cycle(0).map(|_| l.controller_real(vr::Q) / q1);
+    (r, l)
+}
+
+#[test]
+fn the_sampled_data_safeguard_refuses_what_diverges_at_this_step() {
+    // The measurements behind sampled_margin's default (h = 1e-4 s): Hurwitz gains whose
+    // robust pole times h is 0.43 run well, 1.9 makes Q an order of magnitude worse, 3.2
+    // closes the plant's gap within the cycle.
+    let rates: Vec<f64> = [9.5, 11.0, 11.5].iter().map(|t| sampled_rate(&fast_robust(*t))).collect();
+    assert!(
+        (rates[0] - 0.43).abs() < 0.02 && (rates[1] - 1.9).abs() < 0.05 && (rates[2] - 3.2).abs() < 0.1,
+        "{rates:?}"
+    );
+    let (good, _) = external_cycle(fast_robust(9.5), 0.0);
+    let (poor, _) = external_cycle(fast_robust(11.0), 0.0);
+    let (good, poor) = (good.unwrap(), poor.unwrap());
+    assert!(poor > 10.0 * good, "Q/Q(1) {poor} at h rho 1.9 vs {good} at 0.43");
+    let (crash, _) = external_cycle(fast_robust(11.5), 0.0);
+    assert!(crash.is_err(), "the gap should close with h rho = 3.2 unchecked");
+    // With the default margin (0.5) the controller refuses them and keeps the last gains.
+    let (kept, l) = external_cycle(fast_robust(11.5), 0.5);
+    // (Cycle 1's first step uses the initialization's Taylor derivatives: 2.5e-8 apart.)
+    let kept = kept.unwrap();
+    assert!((kept - 1.0).abs() < 1e-6, "Q/Q(1) = {kept}, gains {:?}", l.gains());
+    let v = l.controller.values();
+    assert!(v.b(vr::GAINS_REJECTED) || v.i(vr::REJECTIONS) == 2);
+    assert_eq!(l.gains(), [-500.0, -125.0, -26.0, 1.0]);
+    assert_eq!(l.candidate(), fast_robust(11.5));
+}
+
 #[test]
 fn short_benchmark_orders_the_learners() {
     // 20 cycles on the paper's scenario: the window least-squares learner reaches 0.1 Q(1)
-    // well before the paper-exact law, with no refused gains; the paper law has refusals.
+    // in at most 5 cycles and at least 3x sooner than the paper-exact law (measured: 4 vs 12),
+    // with no refused gains; the paper law has refusals.
     let (paper, _, paper_refused) = run(vec![], 20);
     let (ls, _, ls_refused) = run(vec![P::I("learner", 3)], 20);
     let (es, _, es_refused) = run(vec![P::I("learner", 2)], 20);
     let c_paper = first_below(&paper, 0.1).unwrap_or(usize::MAX);
     let c_ls = first_below(&ls, 0.1).expect("window LS reaches 0.1 Q(1) within 20 cycles");
     assert!(
-        c_ls <= 10 && c_ls < c_paper,
+        c_ls <= 5 && 3 * c_ls <= c_paper,
         "window LS {c_ls} vs paper {c_paper}"
     );
     assert!(

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="mes_controller" guid="{e733ea4e-9f88-ec3a-4b32-d0b92b5a90b1}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="mes_controller" guid="{a00e554d-0dd8-d792-dcb1-d5180edbae6f}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="mes_controller" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="2" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="1">
@@ -314,14 +314,14 @@
     </ScalarVariable>
     <!-- index 63 -->
     <ScalarVariable name="theta_max_K2" valueReference="62" description="Learners 2, 3: upper bound of ln(K2/K2_nominal)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="4.0"/>
+      <Real unit="1" start="7.0"/>
     </ScalarVariable>
     <!-- index 64 -->
     <ScalarVariable name="theta_max_K3" valueReference="63" description="Learners 2, 3: upper bound of ln(K3/K3_nominal)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="2.0"/>
+      <Real unit="1" start="5.0"/>
     </ScalarVariable>
     <!-- index 65 -->
-    <ScalarVariable name="theta_max_k" valueReference="64" description="Learners 2, 3: upper bound of ln(k/k_nominal); 4 (k up to 55): larger robust gains made the sampled loop diverge at h = 1e-4 s in the benchmark" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="theta_max_k" valueReference="64" description="Learners 2, 3: upper bound of ln(k/k_nominal) (k up to 55; the robust term needs no more for these bounds)" causality="parameter" variability="fixed" initial="exact">
       <Real unit="1" start="4.0"/>
     </ScalarVariable>
     <!-- index 66 -->
@@ -370,22 +370,22 @@
     </ScalarVariable>
     <!-- index 77 -->
     <ScalarVariable name="ls_step" valueReference="76" description="Learner 3: initial trust radius in ln(gain)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="1.0"/>
+      <Real unit="1" start="2.0"/>
     </ScalarVariable>
     <!-- index 78 -->
     <ScalarVariable name="ls_step_max" valueReference="77" description="Learner 3: largest trust radius in ln(gain)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="3.0"/>
+      <Real unit="1" start="4.0"/>
     </ScalarVariable>
     <!-- index 79 -->
     <ScalarVariable name="ls_step_min" valueReference="78" description="Learner 3: smallest trust radius in ln(gain)" causality="parameter" variability="fixed" initial="exact">
       <Real unit="1" start="0.02"/>
     </ScalarVariable>
     <!-- index 80 -->
-    <ScalarVariable name="ls_grow" valueReference="79" description="Learner 3: trust radius factor after a step that improved Q" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="ls_grow" valueReference="79" description="Learner 3: trust radius factor after a step that achieved at least half the decrease of ln Q its linear model predicted" causality="parameter" variability="fixed" initial="exact">
       <Real unit="1" start="2.0"/>
     </ScalarVariable>
     <!-- index 81 -->
-    <ScalarVariable name="ls_shrink" valueReference="80" description="Learner 3: trust radius factor after a step that did not" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="ls_shrink" valueReference="80" description="Learner 3: trust radius factor after a step that achieved less than a tenth of the predicted decrease" causality="parameter" variability="fixed" initial="exact">
       <Real unit="1" start="0.5"/>
     </ScalarVariable>
     <!-- index 82 -->
@@ -431,6 +431,10 @@
     <!-- index 92 -->
     <ScalarVariable name="k_centre" valueReference="91" description="Learners 2, 3: dither-free centre of k; else k" causality="output" variability="continuous" initial="calculated">
       <Real unit="1"/>
+    </ScalarVariable>
+    <!-- index 93 -->
+    <ScalarVariable name="sampled_margin" valueReference="92" description="Safeguard, sampled-data part: refuse gains whose fastest error pole (the robust term at its largest bound along the reference) times the communication step h exceeds this; 0: Routh-Hurwitz only. Measured at h = 1e-4 s: Q 15x worse at 1.9, the gap closes at 3.2" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" min="0.0" start="0.5"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>

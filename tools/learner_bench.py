@@ -231,7 +231,9 @@ def main(argv=None):
     ap.add_argument("--draws", type=int, default=5, help="scenarios: the README's plus draws-1 random ones")
     ap.add_argument("--cycles", type=int, default=100)
     ap.add_argument("--step", type=float, default=1e-4)
-    ap.add_argument("--seed", type=int, default=6)
+    ap.add_argument("--seed", type=int, default=6, help="seed of the draws; scenario i's peers get seed + i")
+    ap.add_argument("--peer-seed", type=int, default=0,
+                    help="added to the peers' random seeds only (same scenarios, other runs of the random tuners)")
     ap.add_argument("--learners", default=",".join(LEARNERS))
     ap.add_argument("--out", default=str(ROOT / "results" / "learner_bench"))
     ap.add_argument("--jobs", type=int, default=1, help="runs in parallel (one process each)")
@@ -270,7 +272,7 @@ def main(argv=None):
 
     def child(conn, si, plant, bounds, learner):
         try:
-            conn.send(run(learner, plant, bounds, a.cycles, a.step, a.seed + si, fmus, extra))
+            conn.send(run(learner, plant, bounds, a.cycles, a.step, a.seed + si + a.peer_seed, fmus, extra))
         except BaseException as e:  # noqa: BLE001
             conn.send({"learner": learner, "J": [], "failed": f"{type(e).__name__}: {e}"[:200]})
         conn.close()

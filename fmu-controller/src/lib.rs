@@ -127,6 +127,7 @@ pub mod vr {
     pub const K3_CENTRE: Vr = 90;
     pub const K_CENTRE: Vr = 91;
     pub const SAMPLED_MARGIN: Vr = 92;
+    pub const LS_PROBE: Vr = 93;
 }
 
 /// The plant's reset state with the default parameters (x_start, v_start, the true
@@ -275,7 +276,7 @@ pub const VARIABLES: &[Variable] = &[
     Variable::parameter(vr::ES_W_K2, "es_w_K2", 1.15, "1", "Learner 2 (rad per cycle): dither frequency of ln K2, per cycle"),
     Variable::parameter(vr::ES_W_K3, "es_w_K3", 1.95, "1", "Learner 2 (rad per cycle): dither frequency of ln K3, per cycle"),
     Variable::parameter(vr::ES_W_K, "es_w_k", 2.75, "1", "Learner 2 (rad per cycle): dither frequency of ln k, per cycle"),
-    Variable::parameter(vr::ES_AMPLITUDE, "es_amplitude", 0.3, "1", "Learner 2: dither amplitude a0 in ln(gain)")
+    Variable::parameter(vr::ES_AMPLITUDE, "es_amplitude", 0.8, "1", "Learner 2: dither amplitude a0 in ln(gain)")
         .with_min(0.0),
     Variable::parameter(
         vr::ES_AMPLITUDE_FLOOR,
@@ -285,7 +286,7 @@ pub const VARIABLES: &[Variable] = &[
         "Learner 2: the amplitude is a0 max(floor, min(1, sqrt(J))), J the low-passed Q/Q(1)",
     )
     .with_min(0.0),
-    Variable::parameter(vr::ES_GAIN, "es_gain", 0.5, "1", "Learner 2: centre step per unit of demodulated high-passed ln(Q/Q(1))")
+    Variable::parameter(vr::ES_GAIN, "es_gain", 4.0, "1", "Learner 2: centre step per unit of demodulated high-passed ln(Q/Q(1))")
         .with_min(0.0),
     Variable::parameter(vr::ES_WASHOUT, "es_washout", 0.3, "1", "Learner 2: coefficient beta in (0, 1] of the washout high-pass filter on ln(Q/Q(1))"),
     Variable::parameter(
@@ -348,6 +349,12 @@ pub const VARIABLES: &[Variable] = &[
          h = 1e-4 s: Q 15x worse at 1.9, the gap closes at 3.2",
     )
     .with_min(0.0),
+    Variable::parameter_boolean(
+        vr::LS_PROBE,
+        "ls_probe",
+        true,
+        "Learner 3: run the second cycle at the centre of the theta box (one space-filling point) before the local search",
+    ),
 ];
 
 const DOCUMENTATION: &str = r#"
@@ -369,7 +376,12 @@ dhat_j = x_j + a_j sin(w_j t + pi/2), runs in FMU time with the sine integrated 
 gains of the next cycle are nominal + dhat sampled at the cycle start (eq. gains_update). With
 <code>safeguard</code> on, gains that make s^3 - K3 s^2 - K2 s - K1 non-Hurwitz or k &lt;= 0 are
 never applied: the last applied gains are kept, the output <code>gains_rejected</code> says so and
-the candidate is in <code>K1_candidate</code>..<code>k_candidate</code>.</p>
+the candidate is in <code>K1_candidate</code>..<code>k_candidate</code>. Routh-Hurwitz is a
+continuous-time test; the controller is sampled once per communication step h, so the safeguard
+also refuses gains whose fastest error pole, with the robust term at its largest bound along the
+reference (dz/dt = (A~ - e3 2 k d2 P_3) z), times h exceeds <code>sampled_margin</code> (default
+0.5; at h = 1e-4 s Q is 15 times worse at 1.9 and the air gap closes at 3.2). This part applies
+from the first cycle end, when h is known.</p>
 <h2>Cycle events</h2>
 <p>Run the loop plant first, then controller (Gauss-Seidel): at each communication point the
 controller's doStep maps the plant outputs at the end of the step to the voltage at the end of
@@ -391,7 +403,8 @@ prediction leaves the model's domain, the tangent derivative is used for that st
 extremum seeking designed in cycles (dither frequencies in rad per cycle, checked for aliases,
 sums and differences that collide; washout on Q; demodulation with the dither of the same cycle;
 an amplitude that decays with Q) and <code>learner</code> = 3 a windowed least-squares gradient with
-orthogonal +-1 dithers and a trust-region step; both work on theta = ln(K/K_nominal) inside a box
+orthogonal +-1 dithers and a trust-region step (the radius follows the ratio of the achieved to
+the predicted decrease of ln Q); both work on theta = ln(K/K_nominal) inside a box
 and on ln(Q/Q(1)), and report the dither-free centre in <code>K1_centre</code>..<code>k_centre</code>.
 With <code>external_gains</code> true, the tunable parameters <code>K1_external</code>..
 <code>k_external</code>, set between cycles, are the next cycle's gains (still through the
@@ -540,6 +553,7 @@ fn tuner_settings(values: &Values) -> Result<TunerSettings, String> {
             shrink: r(vr::LS_SHRINK),
             dither: r(vr::LS_DITHER),
             dither_floor: r(vr::LS_DITHER_FLOOR),
+            probe: values.b(vr::LS_PROBE),
         },
         external: values.b(vr::EXTERNAL_GAINS),
     };

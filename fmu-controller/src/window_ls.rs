@@ -3,6 +3,13 @@
 //! state, so each cycle is one evaluation of a static map θ ↦ ln J; a model-based step
 //! uses every cycle, not only the dither's fundamental.
 //!
+//! With `probe`, the second cycle runs at the centre of the box (pulled back toward the nominal
+//! point until admissible): one space-filling point before the local search, the same prior a
+//! sampler uniform in the box starts from. The box the user gives says where the gains may be;
+//! with the default box, which reaches further above the nominal gains than below, the centre
+//! is a 10-fold better Q in the benchmark's scenarios. The probe is not dithered and does not
+//! move the reported centre unless it is the best point.
+//!
 //! Cycle i runs at θ(i) = c(i) + δ(i)·h(i), where h(i) is a row of the two-level factorial
 //! design [H4; −H4] (H4 the 4×4 Hadamard matrix, the fold-over makes every column zero-mean
 //! over 8 cycles and the columns mutually orthogonal). After each cycle:
@@ -58,6 +65,8 @@ pub struct WindowLsParams {
     pub dither: f64,
     /// floor of the dither factor min(1, √J_best)
     pub dither_floor: f64,
+    /// Probe the centre of the box in the second cycle.
+    pub probe: bool,
 }
 
 impl WindowLsParams {
@@ -196,6 +205,15 @@ impl WindowLs {
             }
         }
         let (best, y_best) = self.best.expect("set above");
+        if p.probe && self.window.len() == 1 {
+            let c = &self.coords;
+            let mid: [f64; 4] = std::array::from_fn(|j| 0.5 * (c.lo[j] + c.hi[j]));
+            let probe = c.backtrack(&best, &mid);
+            if probe != best {
+                self.applied = probe;
+                return probe;
+            }
+        }
         self.gradient = ls_gradient(&self.window, &best);
         self.stepped = false;
         self.predicted = None;
@@ -244,6 +262,7 @@ mod tests {
             shrink: 0.5,
             dither: 0.2,
             dither_floor: 0.1,
+            probe: false,
         }
     }
 
@@ -329,6 +348,27 @@ mod tests {
             smallest = smallest.min(ls.rho);
         }
         assert!(smallest < params().step, "{smallest}");
+    }
+
+    #[test]
+    fn the_probe_runs_the_box_centre_once_without_moving_the_reported_centre() {
+        let c = coords();
+        let mut ls = WindowLs::new(WindowLsParams { probe: true, ..params() }, c).unwrap();
+        let th = ls.finish_cycle(74.0);
+        // The centre of the box (2, 1, 0, 4.5) is admissible: run as it is, undithered.
+        assert_eq!(th, [2.0, 1.0, 0.0, 4.5]);
+        assert_eq!(ls.centre, [0.0; 4]);
+        // It was better: the search continues from it, with the design's dither.
+        let th = ls.finish_cycle(7.4);
+        assert_eq!(ls.best.unwrap().0, [2.0, 1.0, 0.0, 4.5]);
+        assert!(th != [2.0, 1.0, 0.0, 4.5] && c.admissible(&th));
+        // A box whose centre is not admissible (K1 far up, K2 and K3 down): pulled back toward
+        // the nominal point until it is.
+        let skew = Coords::new(&Gains::PAPER_NOMINAL, [-2.0, -2.0, -2.0, 0.0], [8.0, 0.0, 0.0, 0.0]).unwrap();
+        assert!(!skew.admissible(&[3.0, -1.0, -1.0, 0.0]));
+        let mut ls = WindowLs::new(WindowLsParams { probe: true, ..params() }, skew).unwrap();
+        let th = ls.finish_cycle(74.0);
+        assert!(skew.admissible(&th) && th != [0.0; 4] && th[0] < 3.0, "{th:?}");
     }
 
     #[test]

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="mes_controller" guid="{a00e554d-0dd8-d792-dcb1-d5180edbae6f}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="mes_controller" guid="{d08606fd-d4dc-c431-6a31-8c19a011b594}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="mes_controller" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="2" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="1">
@@ -346,7 +346,7 @@
     </ScalarVariable>
     <!-- index 71 -->
     <ScalarVariable name="es_amplitude" valueReference="70" description="Learner 2: dither amplitude a0 in ln(gain)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" min="0.0" start="0.3"/>
+      <Real unit="1" min="0.0" start="0.8"/>
     </ScalarVariable>
     <!-- index 72 -->
     <ScalarVariable name="es_amplitude_floor" valueReference="71" description="Learner 2: the amplitude is a0 max(floor, min(1, sqrt(J))), J the low-passed Q/Q(1)" causality="parameter" variability="fixed" initial="exact">
@@ -354,7 +354,7 @@
     </ScalarVariable>
     <!-- index 73 -->
     <ScalarVariable name="es_gain" valueReference="72" description="Learner 2: centre step per unit of demodulated high-passed ln(Q/Q(1))" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" min="0.0" start="0.5"/>
+      <Real unit="1" min="0.0" start="4.0"/>
     </ScalarVariable>
     <!-- index 74 -->
     <ScalarVariable name="es_washout" valueReference="73" description="Learner 2: coefficient beta in (0, 1] of the washout high-pass filter on ln(Q/Q(1))" causality="parameter" variability="fixed" initial="exact">
@@ -435,6 +435,10 @@
     <!-- index 93 -->
     <ScalarVariable name="sampled_margin" valueReference="92" description="Safeguard, sampled-data part: refuse gains whose fastest error pole (the robust term at its largest bound along the reference) times the communication step h exceeds this; 0: Routh-Hurwitz only. Measured at h = 1e-4 s: Q 15x worse at 1.9, the gap closes at 3.2" causality="parameter" variability="fixed" initial="exact">
       <Real unit="1" min="0.0" start="0.5"/>
+    </ScalarVariable>
+    <!-- index 94 -->
+    <ScalarVariable name="ls_probe" valueReference="93" description="Learner 3: run the second cycle at the centre of the theta box (one space-filling point) before the local search" causality="parameter" variability="fixed" initial="exact">
+      <Boolean start="true"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>

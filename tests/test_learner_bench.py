@@ -1,0 +1,97 @@
+"""Issue 6 through fmpy: the external-gains loop, the peers of tools/learner_bench.py and a short
+benchmark that asserts the ordering of the learners it measures (README scenario, h = 1e-4 s).
+
+The long benchmark (7 scenarios x 100 cycles, about 10 minutes) is in the README; this one runs
+8 cycles per learner on the README's scenario and checks what must hold on any budget: the
+project's learner 3 reaches 0.1 Q(1) within 3 cycles, at least 3x sooner than the paper's law,
+never applies gains its safeguard refuses, and ends below the untuned cernml seeker; the GP
+tuner's refused proposals are the controller's verdicts.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tools"))
+
+import learner_bench as lb  # noqa: E402
+from external_tuner import CycleLoop, admissible  # noqa: E402
+
+H = 1e-4
+NOMINAL = [-500.0, -125.0, -26.0, 1.0]
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    name, plant, bounds = lb.scenarios(1, 6)[0]
+    assert name == "paper"
+    return plant, bounds
+
+
+@pytest.fixture(scope="module")
+def runs(scenario, plant_fmu, controller_fmu):
+    plant, bounds = scenario
+    fmus = (str(plant_fmu), str(controller_fmu))
+    return {name: lb.run(name, plant, bounds, 8, H, 6, fmus)
+            for name in ("paper", "window_ls", "cernml_es", "gp_minimize")}
+
+
+def test_the_box_is_the_controllers(controller_fmu):
+    lb.set_box(str(controller_fmu), {"theta_max_K2": 3.0})
+    assert list(lb.THETA_LO) == [-2.0] * 4
+    assert list(lb.THETA_HI) == [6.0, 3.0, 5.0, 4.0]
+
+
+def test_short_benchmark_orders_the_learners(runs):
+    paper, ls, cern, gp = (runs[n] for n in ("paper", "window_ls", "cernml_es", "gp_minimize"))
+    for r in runs.values():
+        assert r["failed"] is None and len(r["J"]) == 8 and r["J"][0] == 1.0
+        assert all(math.isfinite(j) and j >= 0 for j in r["J"])
+    # Learner 3: 0.1 Q(1) within 3 cycles (measured 3); the paper law not within 8 (it needs 12).
+    assert ls["c10"] is not None and ls["c10"] <= 3, ls["J"]
+    assert paper["c10"] is None or paper["c10"] >= 3 * ls["c10"], paper["J"]
+    assert ls["J"][-1] < min(paper["J"][-1], cern["J"][-1]), (ls["J"], paper["J"], cern["J"])
+    # Safety: no refused proposal and no destabilising cycle for the project's learner; the
+    # paper law's printed amplitudes are refused from the first cycle on.
+    assert ls["refused"] == 0 and ls["applied_bad"] == 0
+    assert paper["refused"] > 0
+    # The GP tuner is told about refusals (its proposals' verdicts come from the FMU).
+    assert gp["refused"] >= 0 and gp["applied_bad"] == 0
+
+
+def test_summary_reports_median_and_worst(runs):
+    table = lb.summary(list(runs.values()), 8)
+    row = next(line for line in table.splitlines() if line.startswith("| window_ls"))
+    c10 = runs["window_ls"]["c10"]
+    assert f"| {c10} / {c10} |" in row
+    assert "| cernml_es | never" in table or "| cernml_es |" in table
+
+
+def test_external_gains_take_effect_in_the_next_cycle(scenario, plant_fmu, controller_fmu):
+    """The master's hook sets K*_external at the cycle's last step; the event step applies them
+    (or the safeguard refuses them, and the FMU's rejections count says so)."""
+    plant, bounds = scenario
+    ctrl = dict(bounds, learning=False, external_gains=True)
+    loop = CycleLoop(plant, ctrl, H, initial_gains=NOMINAL, plant_fmu=str(plant_fmu),
+                     controller_fmu=str(controller_fmu))
+    try:
+        good = [-2000.0, -2000.0, -60.0, 2.0]
+        fast = [-500.0, -125.0 * math.exp(4), -26.0 * math.exp(-2), math.exp(11.5)]  # h rho = 3.2
+        assert admissible(good) and admissible(fast)  # both pass Routh-Hurwitz
+        plan = iter([good, fast])
+        first = loop.run_cycle(lambda q, z: next(plan))
+        assert first["gains"] == NOMINAL and first["next_gains"] == good and first["rejections"] == 0
+        second = loop.run_cycle(lambda q, z: next(plan))
+        assert second["gains"] == good and second["Q"] < 0.5 * first["Q"]
+        # Refused by the sampled-data part of the safeguard: the last gains stay.
+        assert second["next_gains"] == good and second["rejections"] == 1
+        third = loop.run_cycle()
+        assert third["gains"] == good and np.isclose(third["Q"], second["Q"], rtol=1e-12)
+    finally:
+        loop.close()

@@ -65,6 +65,13 @@ def test_short_benchmark_orders_the_learners(runs):
     assert gp["refused"] >= 0 and gp["applied_bad"] == 0
 
 
+def test_uniform_draws_count_refusals_as_misses(scenario, plant_fmu, controller_fmu):
+    plant, bounds = scenario
+    r = lb.uniform_hits(plant, bounds, 6, H, 1, (str(plant_fmu), str(controller_fmu)))
+    assert r["draws"] == 6 and 0 <= r["refused"] <= 6
+    assert 0.0 <= r["p10"] <= r["p50"] <= 1.0 - r["refused"] / 6 + 1e-12
+
+
 def test_summary_reports_median_and_worst(runs):
     table = lb.summary(list(runs.values()), 8)
     row = next(line for line in table.splitlines() if line.startswith("| window_ls"))

@@ -192,6 +192,32 @@ def run(learner: str, plant: dict, bounds: dict, cycles: int, h: float, seed: in
     }
 
 
+def uniform_hits(plant: dict, bounds: dict, n: int, h: float, seed: int, fmus=None, extra=None) -> dict:
+    """How lucky is a random initial design? n cycles, each at gains drawn uniformly in the box
+    (through the controller's safeguard: a refused draw runs the last gains and counts as a
+    miss); the fractions of draws with Q <= 0.5 Q(1) and <= 0.1 Q(1), Q(1) at the nominal gains."""
+    from master import CONTROLLER_FMU
+
+    ctrl = dict(bounds, learning=False, external_gains=True, **(extra or {}))
+    set_box(fmus[1] if fmus else CONTROLLER_FMU, extra)
+    rng = np.random.default_rng(seed)
+    draws = [rng.uniform(THETA_LO, THETA_HI) for _ in range(n)]
+    kw = {} if fmus is None else {"plant_fmu": fmus[0], "controller_fmu": fmus[1]}
+    loop = CycleLoop(plant, ctrl, h, initial_gains=list(NOMINAL), **kw)
+    plan = iter(draws)
+    try:
+        infos = [loop.run_cycle(lambda q, z: gains(next(plan, np.zeros(4)))) for _ in range(n + 1)]
+    finally:
+        loop.close()
+    q1 = infos[0]["Q"]
+    # Draw c is proposed at the end of cycle c (0-based) and runs in cycle c + 1 unless refused.
+    refused = [infos[c]["rejections"] > (infos[c - 1]["rejections"] if c else 0) for c in range(n)]
+    j = [None if refused[c] else infos[c + 1]["Q"] / q1 for c in range(n)]
+    return {"draws": n, "refused": sum(refused),
+            "p50": sum(1 for x in j if x is not None and x <= 0.5) / n,
+            "p10": sum(1 for x in j if x is not None and x <= 0.1) / n}
+
+
 def summary(rows, cycles):
     def agg(vals, worst):
         miss = [v for v in vals if v is None]
@@ -241,7 +267,17 @@ def main(argv=None):
     ap.add_argument("--controller", default="", help="JSON of extra controller parameters for every run")
     ap.add_argument("--from-json", default="", help="only rebuild table.md and the figure from this runs.json")
     ap.add_argument("--figure-copy", default="", help="also copy the figure there (e.g. docs/learners.png)")
+    ap.add_argument("--uniform", type=int, default=0, metavar="N",
+                    help="instead of the benchmark: per scenario, the fraction of N gains drawn uniformly in the"
+                         " box that reach 0.5 Q(1) and 0.1 Q(1) (what a random initial design can count on)")
     a = ap.parse_args(argv)
+    if a.uniform:
+        extra = json.loads(a.controller) if a.controller else None
+        print(f"| scenario | draws | refused by the safeguard | P(Q <= 0.5 Q(1)) | P(Q <= 0.1 Q(1)) |\n|---|---|---|---|---|")
+        for si, (name, plant, bounds) in enumerate(scenarios(a.draws, a.seed)):
+            r = uniform_hits(plant, bounds, a.uniform, a.step, a.seed + si + a.peer_seed, extra=extra)
+            print(f"| {name} | {r['draws']} | {r['refused']} | {r['p50']:.2f} | {r['p10']:.2f} |", flush=True)
+        return
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     if a.from_json:

@@ -286,7 +286,10 @@ mod tests {
         let r0 = g.robust_rate(0.0).unwrap();
         let roots = g.tilde_a().complex_eigenvalues();
         let largest = roots.iter().map(|c| c.norm()).fold(0.0, f64::max);
-        assert!((r0 - largest).abs() < 1e-9 * largest && (r0 - 21.2).abs() < 0.05, "{r0}");
+        assert!(
+            (r0 - largest).abs() < 1e-9 * largest && (r0 - 21.2).abs() < 0.05,
+            "{r0}"
+        );
         // The robust term at a large bound adds a fast real pole ≈ 2k·d2·P33 (P33 = 0.0229
         // for the nominal gains) and leaves the error dynamics stable (Theorem 1).
         let big = Gains { k: 1e4, ..g };
@@ -294,21 +297,45 @@ mod tests {
         assert!(a.complex_eigenvalues().iter().all(|c| c.re < 0.0));
         let p33 = lyapunov_p(&g).unwrap()[(2, 2)];
         let r = big.robust_rate(1.1).unwrap();
-        assert!((r / (2e4 * 1.1 * p33) - 1.0).abs() < 0.05, "{r} vs {}", 2e4 * 1.1 * p33);
+        assert!(
+            (r / (2e4 * 1.1 * p33) - 1.0).abs() < 0.05,
+            "{r} vs {}",
+            2e4 * 1.1 * p33
+        );
     }
 
     #[test]
     fn sampled_limit_refuses_only_what_the_step_cannot_resolve() {
-        let g = Gains { k: 1e4, ..Gains::PAPER_NOMINAL };
+        let g = Gains {
+            k: 1e4,
+            ..Gains::PAPER_NOMINAL
+        };
         let rate = g.robust_rate(1.1).unwrap();
-        let at = |h: f64, margin: f64| SampledLimit { margin, bound: 1.1, step: Some(h) };
+        let at = |h: f64, margin: f64| SampledLimit {
+            margin,
+            bound: 1.1,
+            step: Some(h),
+        };
         assert!(g.why_not_applicable(&at(0.4 / rate, 0.5)).is_none());
         let why = g.why_not_applicable(&at(0.6 / rate, 0.5)).unwrap();
         assert!(why.contains("sampled_margin = 0.5"), "{why}");
         // Off, or step not known yet: Routh–Hurwitz alone.
         assert!(g.why_not_applicable(&at(1.0, 0.0)).is_none());
-        assert!(g.why_not_applicable(&SampledLimit { step: None, ..at(1.0, 0.5) }).is_none());
-        let bad = Gains { k1: -300.0, k2: -5.0, k3: -6.0, k: 1.2 };
-        assert!(bad.why_not_applicable(&SampledLimit::OFF).unwrap().contains("not Hurwitz"));
+        assert!(g
+            .why_not_applicable(&SampledLimit {
+                step: None,
+                ..at(1.0, 0.5)
+            })
+            .is_none());
+        let bad = Gains {
+            k1: -300.0,
+            k2: -5.0,
+            k3: -6.0,
+            k: 1.2,
+        };
+        assert!(bad
+            .why_not_applicable(&SampledLimit::OFF)
+            .unwrap()
+            .contains("not Hurwitz"));
     }
 }

@@ -241,7 +241,12 @@ impl WindowLs {
         let target: [f64; 4] = std::array::from_fn(|j| self.centre[j] + delta * h[j]);
         self.applied = self.coords.backtrack(&self.centre, &target);
         if let (true, Some(g)) = (self.stepped, slope) {
-            self.predicted = Some(y_best + (0..4).map(|j| g[j] * (self.applied[j] - best[j])).sum::<f64>());
+            self.predicted = Some(
+                y_best
+                    + (0..4)
+                        .map(|j| g[j] * (self.applied[j] - best[j]))
+                        .sum::<f64>(),
+            );
         }
         self.applied
     }
@@ -353,7 +358,14 @@ mod tests {
     #[test]
     fn the_probe_runs_the_box_centre_once_without_moving_the_reported_centre() {
         let c = coords();
-        let mut ls = WindowLs::new(WindowLsParams { probe: true, ..params() }, c).unwrap();
+        let mut ls = WindowLs::new(
+            WindowLsParams {
+                probe: true,
+                ..params()
+            },
+            c,
+        )
+        .unwrap();
         let th = ls.finish_cycle(74.0);
         // The centre of the box (2, 1, 0, 4.5) is admissible: run as it is, undithered.
         assert_eq!(th, [2.0, 1.0, 0.0, 4.5]);
@@ -364,11 +376,26 @@ mod tests {
         assert!(th != [2.0, 1.0, 0.0, 4.5] && c.admissible(&th));
         // A box whose centre is not admissible (K1 far up, K2 and K3 down): pulled back toward
         // the nominal point until it is.
-        let skew = Coords::new(&Gains::PAPER_NOMINAL, [-2.0, -2.0, -2.0, 0.0], [8.0, 0.0, 0.0, 0.0]).unwrap();
+        let skew = Coords::new(
+            &Gains::PAPER_NOMINAL,
+            [-2.0, -2.0, -2.0, 0.0],
+            [8.0, 0.0, 0.0, 0.0],
+        )
+        .unwrap();
         assert!(!skew.admissible(&[3.0, -1.0, -1.0, 0.0]));
-        let mut ls = WindowLs::new(WindowLsParams { probe: true, ..params() }, skew).unwrap();
+        let mut ls = WindowLs::new(
+            WindowLsParams {
+                probe: true,
+                ..params()
+            },
+            skew,
+        )
+        .unwrap();
         let th = ls.finish_cycle(74.0);
-        assert!(skew.admissible(&th) && th != [0.0; 4] && th[0] < 3.0, "{th:?}");
+        assert!(
+            skew.admissible(&th) && th != [0.0; 4] && th[0] < 3.0,
+            "{th:?}"
+        );
     }
 
     #[test]

@@ -188,7 +188,12 @@ fn external_gains_apply_at_the_next_cycle_through_the_safeguard() {
 /// Gains with θ = ln(K/K_nominal) = (0, 4, −2, θ_k): Hurwitz for every θ_k, with a robust
 /// pole that grows like k.
 fn fast_robust(theta_k: f64) -> [f64; 4] {
-    [-500.0, -125.0 * 4f64.exp(), -26.0 * (-2f64).exp(), theta_k.exp()]
+    [
+        -500.0,
+        -125.0 * 4f64.exp(),
+        -26.0 * (-2f64).exp(),
+        theta_k.exp(),
+    ]
 }
 
 /// One cycle at the nominal gains, then `g` through external_gains; Q of the second cycle
@@ -229,22 +234,37 @@ fn the_sampled_data_safeguard_refuses_what_diverges_at_this_step() {
     // The measurements behind sampled_margin's default (h = 1e-4 s): Hurwitz gains whose
     // robust pole times h is 0.43 run well, 1.9 makes Q an order of magnitude worse, 3.2
     // closes the plant's gap within the cycle.
-    let rates: Vec<f64> = [9.5, 11.0, 11.5].iter().map(|t| sampled_rate(&fast_robust(*t))).collect();
+    let rates: Vec<f64> = [9.5, 11.0, 11.5]
+        .iter()
+        .map(|t| sampled_rate(&fast_robust(*t)))
+        .collect();
     assert!(
-        (rates[0] - 0.43).abs() < 0.02 && (rates[1] - 1.9).abs() < 0.05 && (rates[2] - 3.2).abs() < 0.1,
+        (rates[0] - 0.43).abs() < 0.02
+            && (rates[1] - 1.9).abs() < 0.05
+            && (rates[2] - 3.2).abs() < 0.1,
         "{rates:?}"
     );
     let (good, _) = external_cycle(fast_robust(9.5), 0.0);
     let (poor, _) = external_cycle(fast_robust(11.0), 0.0);
     let (good, poor) = (good.unwrap(), poor.unwrap());
-    assert!(poor > 10.0 * good, "Q/Q(1) {poor} at h rho 1.9 vs {good} at 0.43");
+    assert!(
+        poor > 10.0 * good,
+        "Q/Q(1) {poor} at h rho 1.9 vs {good} at 0.43"
+    );
     let (crash, _) = external_cycle(fast_robust(11.5), 0.0);
-    assert!(crash.is_err(), "the gap should close with h rho = 3.2 unchecked");
+    assert!(
+        crash.is_err(),
+        "the gap should close with h rho = 3.2 unchecked"
+    );
     // With the default margin (0.5) the controller refuses them and keeps the last gains.
     let (kept, l) = external_cycle(fast_robust(11.5), 0.5);
     // (Cycle 1's first step uses the initialization's Taylor derivatives: 2.5e-8 apart.)
     let kept = kept.unwrap();
-    assert!((kept - 1.0).abs() < 1e-6, "Q/Q(1) = {kept}, gains {:?}", l.gains());
+    assert!(
+        (kept - 1.0).abs() < 1e-6,
+        "Q/Q(1) = {kept}, gains {:?}",
+        l.gains()
+    );
     let v = l.controller.values();
     assert!(v.b(vr::GAINS_REJECTED) || v.i(vr::REJECTIONS) == 2);
     assert_eq!(l.gains(), [-500.0, -125.0, -26.0, 1.0]);
@@ -274,4 +294,55 @@ fn short_benchmark_orders_the_learners() {
     );
     assert_eq!((ls_refused, es_refused), (0, 0));
     assert!(paper_refused > 0);
+}
+
+#[test]
+fn learned_centre_is_a_real_optimum_not_a_sampling_artefact() {
+    // 40 cycles of learner 3 at h = 1e-4 s, then its dither-free centre run as external gains
+    // at h = 1e-4 and 1e-5 s: Q/Q(1) is the same to within 20 % (measured 7.8e-8 and 6.9e-8),
+    // so the learner did not exploit the coarse step's error.
+    let mut l = Loop::new(
+        H,
+        UNCERTAIN_PLANT,
+        &with(uncertain_bounds(), vec![P::I("learner", 3)]),
+    );
+    for _ in 0..40 {
+        l.cycle(0).unwrap();
+    }
+    let v = l.controller.values();
+    let centre = [
+        v.r(vr::K1_CENTRE),
+        v.r(vr::K2_CENTRE),
+        v.r(vr::K3_CENTRE),
+        v.r(vr::K_CENTRE),
+    ];
+    let j_at = |h: f64| {
+        let params = with(
+            uncertain_bounds(),
+            vec![P::B("learning", false), P::B("external_gains", true)],
+        );
+        let mut l = Loop::new(h, UNCERTAIN_PLANT, &params);
+        l.cycle(0).unwrap();
+        let q1 = l.controller_real(vr::Q);
+        l.controller
+            .set_real(
+                &[
+                    vr::K1_EXTERNAL,
+                    vr::K2_EXTERNAL,
+                    vr::K3_EXTERNAL,
+                    vr::K_EXTERNAL,
+                ],
+                &centre,
+            )
+            .unwrap();
+        l.cycle(0).unwrap(); // the event at its end applies the centre
+        l.cycle(0).unwrap();
+        l.controller_real(vr::Q) / q1
+    };
+    let (coarse, fine) = (j_at(H), j_at(1e-5));
+    assert!(coarse < 1e-6 && fine < 1e-6, "{coarse} {fine}");
+    assert!(
+        (coarse / fine - 1.0).abs() < 0.2,
+        "h = 1e-4: {coarse}, h = 1e-5: {fine}"
+    );
 }

@@ -185,7 +185,10 @@ fn a_cost_the_learner_cannot_use_leaves_it_unchanged() {
     learner.finish_cycle(1.0, 0.5, None).unwrap();
     let before = learner.clone();
     for q in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -1.0] {
-        assert!(learner.finish_cycle(2.0, q, None).is_err(), "Q = {q} accepted");
+        assert!(
+            learner.finish_cycle(2.0, q, None).is_err(),
+            "Q = {q} accepted"
+        );
         assert_eq!(learner, before, "Q = {q} changed the learner");
     }
     learner.finish_cycle(2.0, 0.25, None).unwrap();

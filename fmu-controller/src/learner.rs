@@ -229,6 +229,18 @@ impl Learner {
         &self.applied
     }
 
+    /// The communication step, seen at a doStep. The first one makes the sampled-data limit
+    /// known before any cycle ends: returns why the gains in force (applied at
+    /// initialization) would not pass it, if so. They stay until the cycle ends (a cycle's
+    /// gains never change within it); the caller logs the reason.
+    pub fn observe_step(&mut self, h: f64) -> Option<String> {
+        if !self.settings.safeguard || self.limit.step.is_some() {
+            return None;
+        }
+        self.limit.step = Some(h);
+        self.limit.why_not(&self.applied)
+    }
+
     /// Gains set from outside for the next cycle (external-gains mode), through the
     /// safeguard; returns the refusal reason if they are not applied.
     pub fn apply_external(&mut self, gains: Gains) -> Option<String> {

@@ -380,8 +380,9 @@ the candidate is in <code>K1_candidate</code>..<code>k_candidate</code>. Routh-H
 continuous-time test; the controller is sampled once per communication step h, so the safeguard
 also refuses gains whose fastest error pole, with the robust term at its largest bound along the
 reference (dz/dt = (A~ - e3 2 k d2 P_3) z), times h exceeds <code>sampled_margin</code> (default
-0.5; at h = 1e-4 s Q is 15 times worse at 1.9 and the air gap closes at 3.2). This part applies
-from the first cycle end, when h is known.</p>
+0.5; at h = 1e-4 s Q is 15 times worse at 1.9 and the air gap closes at 3.2). This part needs h:
+gains applied at initialization pass Routh-Hurwitz only, the first doStep logs (logEvents) if
+they fail the sampled-data limit, and from the first cycle end on such gains are refused.</p>
 <h2>Cycle events</h2>
 <p>Run the loop plant first, then controller (Gauss-Seidel): at each communication point the
 controller's doStep maps the plant outputs at the end of the step to the voltage at the end of
@@ -732,6 +733,15 @@ impl Controller {
             )));
         }
         // Nothing can fail from here on.
+        let l = self.learner.as_mut().expect("initialized");
+        if let Some(why) = l.observe_step(h) {
+            if log.events_enabled() {
+                log.event(&format!(
+                    "the gains applied at initialization {:?} fail the safeguard's sampled-data limit at h = {h}: {why}; they stay for the first cycle",
+                    l.gains()
+                ));
+            }
+        }
         self.integral = if new_cycle {
             0.0
         } else {

@@ -346,3 +346,35 @@ fn learned_centre_is_a_real_optimum_not_a_sampling_artefact() {
         "h = 1e-4: {coarse}, h = 1e-5: {fine}"
     );
 }
+
+#[test]
+fn gains_applied_at_initialization_are_checked_at_the_first_step() {
+    // At initialization the step is not known; the first doStep makes the sampled-data limit
+    // known and logs that the gains in force fail it (they stay for the first cycle).
+    let g = fast_robust(11.5);
+    let params = with(
+        uncertain_bounds(),
+        vec![
+            P::B("learning", false),
+            P::B("external_gains", true),
+            P::R("K1_external", g[0]),
+            P::R("K2_external", g[1]),
+            P::R("K3_external", g[2]),
+            P::R("k_external", g[3]),
+        ],
+    );
+    let mut l = Loop::new(H, UNCERTAIN_PLANT, &params);
+    assert_eq!(l.gains(), g, "Routh-Hurwitz alone at initialization");
+    l.controller
+        .set_debug_logging(true, &["logEvents"])
+        .unwrap();
+    l.step(false).unwrap();
+    let said = l.messages();
+    assert!(
+        said.iter()
+            .any(|m| m.contains("applied at initialization") && m.contains("sampled_margin")),
+        "{said:?}"
+    );
+    l.step(false).unwrap();
+    assert_eq!(l.messages().len(), said.len(), "said once");
+}

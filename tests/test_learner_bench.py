@@ -61,8 +61,11 @@ def test_short_benchmark_orders_the_learners(runs):
     # paper law's printed amplitudes are refused from the first cycle on.
     assert ls["refused"] == 0 and ls["applied_bad"] == 0
     assert paper["refused"] > 0
-    # The GP tuner is told about refusals (its proposals' verdicts come from the FMU).
-    assert gp["refused"] >= 0 and gp["applied_bad"] == 0
+    # The GP tuner is told about every refusal of a proposal that would have run (the verdicts
+    # come from the FMU's rejections; a refusal of the last proposal has no next cycle).
+    assert gp["applied_bad"] == 0
+    assert gp["penalised"] <= gp["refused"] <= gp["penalised"] + 1
+    assert gp["refused"] > 0, "this seed's random initial design has proposals the safeguard refuses"
 
 
 def test_uniform_draws_count_refusals_as_misses(scenario, plant_fmu, controller_fmu):
@@ -77,7 +80,10 @@ def test_summary_reports_median_and_worst(runs):
     row = next(line for line in table.splitlines() if line.startswith("| window_ls"))
     c10 = runs["window_ls"]["c10"]
     assert f"| {c10} / {c10} |" in row
-    assert "| cernml_es | never" in table or "| cernml_es |" in table
+    # cernml-extremum-seeking does not reach 0.5 Q(1) in 8 cycles: "never" in its first cells.
+    assert runs["cernml_es"]["c50"] is None
+    assert next(line for line in table.splitlines() if line.startswith("| cernml_es")).startswith(
+        "| cernml_es | never | never |")
 
 
 def test_external_gains_take_effect_in_the_next_cycle(scenario, plant_fmu, controller_fmu):

@@ -140,7 +140,7 @@ def run(learner: str, plant: dict, bounds: dict, cycles: int, h: float, seed: in
         peer = Peer(learner, seed)
     kw = {} if fmus is None else {"plant_fmu": fmus[0], "controller_fmu": fmus[1]}
     loop = CycleLoop(plant, ctrl, h, initial_gains=list(NOMINAL) if peer else None, **kw)
-    qs, z2, refused, applied_bad = [], [], 0, 0
+    qs, z2, penalised, applied_bad = [], [], 0, 0
     state = {"theta": np.zeros(4), "q1": None}
 
     def decide(q, z):
@@ -166,18 +166,17 @@ def run(learner: str, plant: dict, bounds: dict, cycles: int, h: float, seed: in
             state["refused"] = info["rejections"] > rejections
             rejections = info["rejections"]
             if peer and state["refused"] and len(qs) < cycles:
-                refused += 1
-        if not peer:
-            refused = int(loop.controller.get("rejections"))
+                penalised += 1
     except Exception as e:  # a diverging cycle: the run ends there
         failed = str(e)[:200]
         if "Discard" in failed:  # admissible by Routh-Hurwitz, yet the co-simulated loop diverged
             applied_bad += 1
     finally:
+        refused = int(loop.controller.get("rejections"))  # every refusal, as for learners 1-3
         loop.close()
     if not qs:
         return {"learner": learner, "J": [], "Q1": None, "c50": None, "c10": None, "J40": None, "J100": None,
-                "v_land": None, "refused": refused, "applied_bad": applied_bad, "failed": failed or "no cycle", "seconds": time.perf_counter() - t0}
+                "v_land": None, "refused": refused, "penalised": penalised, "applied_bad": applied_bad, "failed": failed or "no cycle", "seconds": time.perf_counter() - t0}
     q1 = qs[0]
     j = [q / q1 for q in qs]
 
@@ -187,7 +186,7 @@ def run(learner: str, plant: dict, bounds: dict, cycles: int, h: float, seed: in
     return {
         "learner": learner, "J": j, "Q1": q1, "c50": first(0.5), "c10": first(0.1),
         "J40": j[39] if len(j) >= 40 else None, "J100": j[99] if len(j) >= 100 else None,
-        "v_land": abs(z2[-1]) if z2 else None, "refused": refused, "applied_bad": applied_bad, "failed": failed,
+        "v_land": abs(z2[-1]) if z2 else None, "refused": refused, "penalised": penalised, "applied_bad": applied_bad, "failed": failed,
         "seconds": time.perf_counter() - t0,
     }
 
@@ -198,24 +197,36 @@ def uniform_hits(plant: dict, bounds: dict, n: int, h: float, seed: int, fmus=No
     miss); the fractions of draws with Q <= 0.5 Q(1) and <= 0.1 Q(1), Q(1) at the nominal gains."""
     from master import CONTROLLER_FMU
 
-    ctrl = dict(bounds, learning=False, external_gains=True, **(extra or {}))
+    ctrl = dict(bounds)
+    ctrl.update(extra or {})
+    ctrl.update(learning=False, external_gains=True)
     set_box(fmus[1] if fmus else CONTROLLER_FMU, extra)
     rng = np.random.default_rng(seed)
     draws = [rng.uniform(THETA_LO, THETA_HI) for _ in range(n)]
     kw = {} if fmus is None else {"plant_fmu": fmus[0], "controller_fmu": fmus[1]}
     loop = CycleLoop(plant, ctrl, h, initial_gains=list(NOMINAL), **kw)
     plan = iter(draws)
+    infos, failed = [], None
     try:
-        infos = [loop.run_cycle(lambda q, z: gains(next(plan, np.zeros(4)))) for _ in range(n + 1)]
+        for _ in range(n + 1):
+            infos.append(loop.run_cycle(lambda q, z: gains(next(plan, np.zeros(4)))))
+    except Exception as e:  # a draw that diverged (cannot pass the safeguard, but say so if it does)
+        failed = str(e)[:200]
     finally:
         loop.close()
+    if not infos:
+        raise RuntimeError(f"the nominal first cycle failed: {failed}")
     q1 = infos[0]["Q"]
+    n = len(infos) - 1  # draws that ran to the end of their cycle
+    if failed:
+        print(f"  draw {n + 1} ended the loop: {failed}", flush=True)
     # Draw c is proposed at the end of cycle c (0-based) and runs in cycle c + 1 unless refused.
     refused = [infos[c]["rejections"] > (infos[c - 1]["rejections"] if c else 0) for c in range(n)]
     j = [None if refused[c] else infos[c + 1]["Q"] / q1 for c in range(n)]
-    return {"draws": n, "refused": sum(refused),
-            "p50": sum(1 for x in j if x is not None and x <= 0.5) / n,
-            "p10": sum(1 for x in j if x is not None and x <= 0.1) / n}
+    total = n + (1 if failed else 0)  # the diverging draw is a miss
+    return {"draws": total, "refused": sum(refused), "diverged": int(bool(failed)),
+            "p50": sum(1 for x in j if x is not None and x <= 0.5) / total,
+            "p10": sum(1 for x in j if x is not None and x <= 0.1) / total}
 
 
 def summary(rows, cycles):

@@ -21,6 +21,9 @@ use std::f64::consts::PI;
 
 use crate::gains::{Gains, SampledLimit};
 
+/// The largest |θ| a box may reach.
+pub const THETA_LIMIT: f64 = 50.0;
+
 /// Normalised gain coordinates and the box the learners stay in.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Coords {
@@ -43,6 +46,13 @@ impl Coords {
             if !(lo[j].is_finite() && hi[j].is_finite() && lo[j] <= 0.0 && 0.0 <= hi[j]) {
                 return Err(format!(
                     "box of ln(gain {j} / nominal) must contain 0: [{}, {}]",
+                    lo[j], hi[j]
+                ));
+            }
+            // Gains stay representable and far from overflow in Ã_r and P (e^50 ≈ 5e21).
+            if lo[j] < -THETA_LIMIT || hi[j] > THETA_LIMIT {
+                return Err(format!(
+                    "box of ln(gain {j} / nominal) [{}, {}] must lie within +-{THETA_LIMIT}",
                     lo[j], hi[j]
                 ));
             }

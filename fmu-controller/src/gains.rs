@@ -102,7 +102,9 @@ impl SampledLimit {
     pub fn why_not(&self, gains: &Gains) -> Option<String> {
         let h = self.step.filter(|_| self.margin > 0.0)?;
         let Some(rate) = gains.robust_rate(self.bound) else {
-            return Some("no Lyapunov matrix P for these gains".into());
+            return Some(
+                "the error dynamics with the robust term have no finite spectral radius (no Lyapunov matrix P, or the gains overflow)".into(),
+            );
         };
         (!(rate * h <= self.margin)).then(|| {
             format!(
@@ -116,24 +118,35 @@ impl SampledLimit {
 
 impl Gains {
     /// Ã_r = Ã − e₃·2k·d2·(P row 3): the error dynamics under eq. `example_u` with the
-    /// uncertainty bound at `d2` (see [`SampledLimit`]); None if P does not exist.
+    /// uncertainty bound at `d2` (see [`SampledLimit`]); None if P does not exist or an
+    /// entry is not finite (huge gains or bound).
     pub fn robust_error_matrix(&self, d2: f64) -> Option<Matrix3<f64>> {
         let p = lyapunov_p(self)?;
         let mut a = self.tilde_a();
         for j in 0..3 {
             a[(2, j)] -= 2.0 * self.k * d2 * p[(2, j)];
         }
-        Some(a)
+        a.iter().all(|x| x.is_finite()).then_some(a)
     }
 
-    /// The spectral radius ρ(Ã_r) [1/s] at the bound `d2`.
+    /// The spectral radius ρ(Ã_r) [1/s] at the bound `d2`; None if it cannot be computed
+    /// (the Schur iteration is bounded: nalgebra's unbounded one never ends on NaN).
     pub fn robust_rate(&self, d2: f64) -> Option<f64> {
-        let r = self
+        let eig = self
             .robust_error_matrix(d2)?
-            .complex_eigenvalues()
-            .iter()
-            .map(|c| c.norm())
-            .fold(0.0, f64::max);
+            .try_schur(f64::EPSILON, 1000)?
+            .complex_eigenvalues();
+        let r =
+            eig.iter().map(|c| c.norm()).fold(
+                0.0,
+                |m: f64, x| {
+                    if x.is_nan() {
+                        f64::NAN
+                    } else {
+                        m.max(x)
+                    }
+                },
+            );
         r.is_finite().then_some(r)
     }
 
@@ -327,6 +340,18 @@ mod tests {
                 ..at(1.0, 0.5)
             })
             .is_none());
+        // Gains or a bound so large that Ã_r overflows: refused with a reason, no hang.
+        let huge = Gains {
+            k: 1e308,
+            ..Gains::PAPER_NOMINAL
+        };
+        assert_eq!(huge.robust_rate(1.1), None);
+        assert!(huge
+            .why_not_applicable(&at(1e-4, 0.5))
+            .unwrap()
+            .contains("no finite spectral radius"));
+        assert_eq!(g.robust_rate(f64::INFINITY), None);
+        assert_eq!(g.robust_rate(f64::NAN), None);
         let bad = Gains {
             k1: -300.0,
             k2: -5.0,

@@ -65,7 +65,10 @@ impl NominalModel {
                     ..Measurement::default()
                 })
             })
-            .fold(0.0, f64::max)
+            .fold(
+                0.0,
+                |m: f64, x| if x.is_nan() { f64::NAN } else { m.max(x) },
+            )
     }
 
     /// The nominal x⁽³⁾ under voltage u (eq. `linearization_equation` with Δb = 0).

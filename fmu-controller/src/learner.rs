@@ -115,6 +115,18 @@ impl Learner {
             bound: settings.model.largest_bound(&settings.reference),
             step: None,
         };
+        if !limit.bound.is_finite() {
+            return Err(format!(
+                "the uncertainty bound along the reference, (delta_stiffness_max |v_ref| + delta_damping_max |a_ref|)/m, is {}: check delta_*_max, stroke and cycle_time",
+                limit.bound
+            ));
+        }
+        if !(settings.sampled_margin >= 0.0 && settings.sampled_margin.is_finite()) {
+            return Err(format!(
+                "sampled_margin = {} must be finite and >= 0",
+                settings.sampled_margin
+            ));
+        }
         let tuner = match t.kind {
             _ if !settings.learning || t.external => None,
             LearnerKind::Paper => None,

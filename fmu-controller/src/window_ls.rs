@@ -18,7 +18,8 @@
 //! 2. If the cycle tested a step, the trust radius ρ follows the ratio r of the achieved to
 //!    the predicted decrease of y below the best (the prediction is the linear model's at the
 //!    point run, dither included): r ≥ 1/2 grows ρ (×grow, up to ρ_max), r < 1/10 shrinks it
-//!    (×shrink, down to ρ_min), in between ρ stays. A step judged only by "better than the
+//!    (×shrink, down to ρ_min), in between ρ stays; if the model predicted no decrease, an
+//!    improvement keeps ρ and a loss shrinks it. A step judged only by "better than the
 //!    best" loses to its own dither; the ratio test does not (measured on the benchmark:
 //!    median cycles to 0.1·Q(1) 7 → 4 together with ρ0 = 2).
 //! 3. Once the window holds at least 2 points, a least-squares fit y ≈ α + gᵀ(θ − θ_best)
@@ -191,10 +192,12 @@ impl WindowLs {
         }
         if let (true, Some(yb), Some(pred)) = (self.stepped, before, self.predicted) {
             let (want, got) = (yb - pred, yb - y);
+            // The model predicted no decrease (the dither can outweigh the step): a lucky
+            // improvement says nothing about the radius, keep it; a loss shrinks it.
             let ratio = if want > 1e-12 {
                 got / want
             } else if got > 0.0 {
-                1.0
+                (RATIO_GROW + RATIO_SHRINK) / 2.0
             } else {
                 0.0
             };
@@ -353,6 +356,29 @@ mod tests {
             smallest = smallest.min(ls.rho);
         }
         assert!(smallest < params().step, "{smallest}");
+    }
+
+    #[test]
+    fn the_ratio_not_the_improvement_decides_the_radius() {
+        // A stepped cycle whose model predicted a decrease of 1 below the best (y = 0):
+        // achieving 0.05 of it (an improvement all the same) shrinks ρ, 0.3 keeps it, 0.8
+        // grows it; with no predicted decrease, an improvement keeps ρ.
+        let run = |predicted: f64, achieved: f64| {
+            let mut ls = WindowLs::new(params(), coords()).unwrap();
+            ls.finish_cycle(1.0); // Q(1) = 1: y = ln Q
+            ls.best = Some(([0.0; 4], 0.0));
+            ls.applied = [0.5, 0.5, 0.0, 0.0];
+            ls.stepped = true;
+            ls.predicted = Some(-predicted);
+            ls.rho = 1.0;
+            ls.finish_cycle((-achieved).exp());
+            ls.rho
+        };
+        assert_eq!(run(1.0, 0.05), 0.5);
+        assert_eq!(run(1.0, 0.3), 1.0);
+        assert_eq!(run(1.0, 0.8), 2.0);
+        assert_eq!(run(-0.2, 0.3), 1.0);
+        assert_eq!(run(-0.2, -0.3), 0.5);
     }
 
     #[test]

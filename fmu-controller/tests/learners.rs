@@ -266,7 +266,8 @@ fn the_sampled_data_safeguard_refuses_what_diverges_at_this_step() {
         l.gains()
     );
     let v = l.controller.values();
-    assert!(v.b(vr::GAINS_REJECTED) || v.i(vr::REJECTIONS) == 2);
+    // Refused at the end of cycle 1 and again at the end of cycle 2 (still set).
+    assert!(v.b(vr::GAINS_REJECTED) && v.i(vr::REJECTIONS) == 2);
     assert_eq!(l.gains(), [-500.0, -125.0, -26.0, 1.0]);
     assert_eq!(l.candidate(), fast_robust(11.5));
 }

@@ -29,7 +29,7 @@ NOMINAL = [-500.0, -125.0, -26.0, 1.0]
 
 @pytest.fixture(scope="module")
 def scenario():
-    name, plant, bounds = lb.scenarios(1, 6)[0]
+    name, plant, bounds = lb.scenarios(1)[0]
     assert name == "paper"
     return plant, bounds
 
@@ -40,6 +40,17 @@ def runs(scenario, plant_fmu, controller_fmu):
     fmus = (str(plant_fmu), str(controller_fmu))
     return {name: lb.run(name, plant, bounds, 8, H, 6, fmus)
             for name in ("paper", "window_ls", "cernml_es", "gp_minimize")}
+
+
+def test_the_draws_are_the_robustness_campaigns(plant_fmu):
+    import campaign_dask
+
+    sc = lb.scenarios(4, 1, plant_fmu)
+    assert [s[0] for s in sc] == ["paper", "draw0", "draw1", "draw2"]
+    ds = campaign_dask.draws(3, 1, 158.0, 0.0753)
+    for (_, plant, bounds), d in zip(sc[1:], ds):
+        assert plant == {"delta_stiffness": d["delta_stiffness"], "delta_damping": d["delta_damping"]}
+        assert bounds == {"delta_stiffness_max": 158.0, "delta_damping_max": 0.0753}
 
 
 def test_the_box_is_the_controllers(controller_fmu):

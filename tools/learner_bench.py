@@ -8,8 +8,9 @@ Each (scenario, learner) run is a separate process (--jobs of them at a time, ea
 benchmark does not mix versions (their sha256 are written to runs.json).
 
 Scenarios: the README's (scenarios/paper.json: dk = +158 N/m, deta = +0.0753 kg/s, bounds twice
-that) plus random draws of the model uncertainty (dk = +U(0.05, 0.2) % of k; a weaker spring fails the nominal first cycle, deta =
-+-U(0.5, 2) % of eta, bounds twice |d|), at the coarse step h = 1e-4 s.
+that) plus the robustness campaign's draws of the model uncertainty (tools/campaign_dask.py, the
+same as `native-master campaign`: |dk| <= 1e-3 k, |deta| <= 1e-2 eta uniform from seed 1,
+bounds = those limits), at the coarse step h = 1e-4 s.
 
 Learners:
   paper       the paper-exact MES law with its amplitude schedule and the safeguard (learner = 1)
@@ -37,7 +38,6 @@ import multiprocessing as mp
 import shutil
 import tempfile
 import math
-import random
 import statistics
 import sys
 import time
@@ -56,17 +56,25 @@ K0, ETA0 = 1.58e5, 7.53
 LEARNERS = ("paper", "cycle_es", "window_ls", "cernml_es", "gp_minimize")
 
 
-def scenarios(draws: int, seed: int):
+def scenarios(draws: int, campaign_seed: int = 1, plant_fmu=None):
+    """The README's scenario, then the first draws - 1 draws of the robustness campaign
+    (`native-master campaign` / tools/campaign_dask.py with their defaults: the same SplitMix64
+    stream from `campaign_seed`, |dk| <= 1e-3 k, |deta| <= 1e-2 eta, the controller's bounds
+    delta_*_max set to those bounds)."""
+    import master
+    from campaign_dask import draws as campaign_draws, nominal
+
     paper = json.loads((ROOT / "scenarios" / "paper.json").read_text())
     out = [("paper", paper["plant"], {k: paper["controller"][k] for k in ("delta_stiffness_max", "delta_damping_max")})]
-    rng = random.Random(seed)
-    for i in range(1, draws):
-        # A weaker true spring (dk < 0) makes the nominal first cycle fail (Discard at t ~ 0.5 s):
-        # the draws keep the sign of the paper's dk.
-        dk = rng.uniform(0.05e-2, 0.2e-2) * K0
-        de = rng.choice((-1, 1)) * rng.uniform(0.5e-2, 2e-2) * ETA0
-        out.append((f"draw{i}", {"delta_stiffness": dk, "delta_damping": de},
-                    {"delta_stiffness_max": 2 * abs(dk), "delta_damping_max": 2 * abs(de)}))
+    if draws <= 1:
+        return out
+    base = master.Scenario.load(ROOT / "scenarios" / "paper.json")
+    plant_fmu = str(plant_fmu or master.PLANT_FMU)
+    bk = 1e-3 * nominal(base, "spring_stiffness", plant_fmu)
+    beta = 1e-2 * nominal(base, "damping", plant_fmu)
+    for d in campaign_draws(draws - 1, campaign_seed, bk, beta):
+        out.append((f"draw{d['index']}", {"delta_stiffness": d["delta_stiffness"], "delta_damping": d["delta_damping"]},
+                    {"delta_stiffness_max": bk, "delta_damping_max": beta}))
     return out
 
 
@@ -267,7 +275,8 @@ def main(argv=None):
     ap.add_argument("--draws", type=int, default=5, help="scenarios: the README's plus draws-1 random ones")
     ap.add_argument("--cycles", type=int, default=100)
     ap.add_argument("--step", type=float, default=1e-4)
-    ap.add_argument("--seed", type=int, default=6, help="seed of the draws; scenario i's peers get seed + i")
+    ap.add_argument("--seed", type=int, default=6, help="scenario i's random tuners get seed + i")
+    ap.add_argument("--campaign-seed", type=int, default=1, help="seed of the robustness campaign's draws")
     ap.add_argument("--peer-seed", type=int, default=0,
                     help="added to the peers' random seeds only (same scenarios, other runs of the random tuners)")
     ap.add_argument("--learners", default=",".join(LEARNERS))
@@ -283,8 +292,8 @@ def main(argv=None):
     a = ap.parse_args(argv)
     if a.uniform:
         extra = json.loads(a.controller) if a.controller else None
-        print(f"| scenario | draws | refused by the safeguard | P(Q <= 0.5 Q(1)) | P(Q <= 0.1 Q(1)) |\n|---|---|---|---|---|")
-        for si, (name, plant, bounds) in enumerate(scenarios(a.draws, a.seed)):
+        print("| scenario | draws | refused by the safeguard | P(Q <= 0.5 Q(1)) | P(Q <= 0.1 Q(1)) |\n|---|---|---|---|---|")
+        for si, (name, plant, bounds) in enumerate(scenarios(a.draws, a.campaign_seed)):
             r = uniform_hits(plant, bounds, a.uniform, a.step, a.seed + si + a.peer_seed, extra=extra)
             print(f"| {name} | {r['draws']} | {r['refused']} | {r['p50']:.2f} | {r['p10']:.2f} |", flush=True)
         return
@@ -312,7 +321,7 @@ def main(argv=None):
     extra = json.loads(a.controller) if a.controller else None
     learners = a.learners.split(",")
     tasks = [(si, name, plant, bounds, learner)
-             for si, (name, plant, bounds) in enumerate(scenarios(a.draws, a.seed)) for learner in learners]
+             for si, (name, plant, bounds) in enumerate(scenarios(a.draws, a.campaign_seed)) for learner in learners]
     rows = [None] * len(tasks)
     ctx = mp.get_context("fork")
 
@@ -375,7 +384,8 @@ def main(argv=None):
 def report(a, out, rows, wall, learners):
     table = summary(rows, a.cycles)
     (out / "table.md").write_text(
-        f"h = {a.step} s, {a.cycles} cycles, {a.draws} scenarios (seed {a.seed}), {a.jobs} jobs, wall {wall:.0f} s"
+        f"h = {a.step} s, {a.cycles} cycles, {a.draws} scenarios (the README's and the campaign's draws, seed"
+        f" {getattr(a, 'campaign_seed', 1)}; tuner seeds {a.seed} + i + {getattr(a, 'peer_seed', 0)}), {a.jobs} jobs, wall {wall:.0f} s"
         + (f", controller overrides {a.controller}" if a.controller else "") + "\n\n" + table)
     print(table)
     try:

@@ -268,7 +268,7 @@ pub const VARIABLES: &[Variable] = &[
         "theta_max_k",
         4.0,
         "1",
-        "Learners 2, 3: upper bound of ln(k/k_nominal) (k up to 55; the robust term needs no more for these bounds)",
+        "Learners 2, 3: upper bound of ln(k/k_nominal) (k up to 55; alone, k = 55 changes Q by 0.8 % in the paper's scenario, and sampled_margin limits it anyway)",
     ),
     Variable::parameter(vr::THETA_MIN, "theta_min", -2.0, "1", "Learners 2, 3: lower bound of every ln(gain/nominal)")
         .with_max(0.0),
@@ -405,7 +405,8 @@ extremum seeking designed in cycles (dither frequencies in rad per cycle, checke
 sums and differences that collide; washout on Q; demodulation with the dither of the same cycle;
 an amplitude that decays with Q) and <code>learner</code> = 3 a windowed least-squares gradient with
 orthogonal +-1 dithers and a trust-region step (the radius follows the ratio of the achieved to
-the predicted decrease of ln Q); both work on theta = ln(K/K_nominal) inside a box
+the predicted decrease of ln Q), after one probe of the centre of the box in its second cycle
+(<code>ls_probe</code>); both work on theta = ln(K/K_nominal) inside a box
 and on ln(Q/Q(1)), and report the dither-free centre in <code>K1_centre</code>..<code>k_centre</code>.
 With <code>external_gains</code> true, the tunable parameters <code>K1_external</code>..
 <code>k_external</code>, set between cycles, are the next cycle's gains (still through the

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="mes_controller" guid="{d08606fd-d4dc-c431-6a31-8c19a011b594}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="mes_controller" guid="{1976983a-0cab-b2bd-e00e-d019ea8f4280}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="mes_controller" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="2" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="1">
@@ -321,7 +321,7 @@
       <Real unit="1" start="5.0"/>
     </ScalarVariable>
     <!-- index 65 -->
-    <ScalarVariable name="theta_max_k" valueReference="64" description="Learners 2, 3: upper bound of ln(k/k_nominal) (k up to 55; the robust term needs no more for these bounds)" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="theta_max_k" valueReference="64" description="Learners 2, 3: upper bound of ln(k/k_nominal) (k up to 55; alone, k = 55 changes Q by 0.8 % in the paper&apos;s scenario, and sampled_margin limits it anyway)" causality="parameter" variability="fixed" initial="exact">
       <Real unit="1" start="4.0"/>
     </ScalarVariable>
     <!-- index 66 -->

@@ -91,6 +91,13 @@ def set_box(controller_fmu, extra):
     THETA_HI = np.array([start[n] for n in BOX])
 
 
+def cycle_loop(plant: dict, ctrl: dict, h: float, fmus=None, external=False) -> CycleLoop:
+    """The benchmark's loop on the FMUs `fmus` (plant, controller; default dist/), starting from the
+    nominal gains through K*_external when an external tuner drives it."""
+    kw = {} if fmus is None else {"plant_fmu": fmus[0], "controller_fmu": fmus[1]}
+    return CycleLoop(plant, ctrl, h, initial_gains=list(NOMINAL) if external else None, **kw)
+
+
 def gains(theta):
     return NOMINAL * np.exp(np.asarray(theta))
 
@@ -146,8 +153,7 @@ def run(learner: str, plant: dict, bounds: dict, cycles: int, h: float, seed: in
     else:
         ctrl.update(learning=False, external_gains=True)
         peer = Peer(learner, seed)
-    kw = {} if fmus is None else {"plant_fmu": fmus[0], "controller_fmu": fmus[1]}
-    loop = CycleLoop(plant, ctrl, h, initial_gains=list(NOMINAL) if peer else None, **kw)
+    loop = cycle_loop(plant, ctrl, h, fmus, external=peer is not None)
     qs, z2, penalised, applied_bad = [], [], 0, 0
     state = {"theta": np.zeros(4), "q1": None}
 
@@ -211,8 +217,7 @@ def uniform_hits(plant: dict, bounds: dict, n: int, h: float, seed: int, fmus=No
     set_box(fmus[1] if fmus else CONTROLLER_FMU, extra)
     rng = np.random.default_rng(seed)
     draws = [rng.uniform(THETA_LO, THETA_HI) for _ in range(n)]
-    kw = {} if fmus is None else {"plant_fmu": fmus[0], "controller_fmu": fmus[1]}
-    loop = CycleLoop(plant, ctrl, h, initial_gains=list(NOMINAL), **kw)
+    loop = cycle_loop(plant, ctrl, h, fmus, external=True)
     plan = iter(draws)
     infos, failed = [], None
     try:

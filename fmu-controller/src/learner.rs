@@ -214,15 +214,15 @@ impl Learner {
         self.q_first.get_or_insert(q);
         let mut rejected = None;
         if let Some(tuner) = self.tuner.as_mut() {
-            let (theta, coords) = match tuner {
-                Tuner::CycleEs(es) => {
-                    es.coords.limit = self.limit;
-                    (es.finish_cycle(q), es.coords)
-                }
-                Tuner::WindowLs(ls) => {
-                    ls.coords.limit = self.limit;
-                    (ls.finish_cycle(q), ls.coords)
-                }
+            let coords = match tuner {
+                Tuner::CycleEs(es) => &mut es.coords,
+                Tuner::WindowLs(ls) => &mut ls.coords,
+            };
+            coords.limit = self.limit;
+            let coords = *coords;
+            let theta = match tuner {
+                Tuner::CycleEs(es) => es.finish_cycle(q),
+                Tuner::WindowLs(ls) => ls.finish_cycle(q),
             };
             rejected = self.install(coords.gains(&theta));
         } else if self.settings.learning && !self.settings.tuner.external {

@@ -117,13 +117,7 @@ fn normalised_learners_never_apply_inadmissible_gains_and_report_the_centre() {
     for _ in 0..6 {
         l.cycle(0).unwrap();
     }
-    let v = l.controller.values();
-    let centre = [
-        v.r(vr::K1_CENTRE),
-        v.r(vr::K2_CENTRE),
-        v.r(vr::K3_CENTRE),
-        v.r(vr::K_CENTRE),
-    ];
+    let centre = l.centre();
     assert!(admissible(&centre));
     assert_ne!(
         centre,
@@ -148,19 +142,7 @@ fn external_gains_apply_at_the_next_cycle_through_the_safeguard() {
         [-600.0, -125.0, -26.0, 1.0],
         "applied at initialization"
     );
-    let set = |l: &mut Loop, g: [f64; 4]| {
-        l.controller
-            .set_real(
-                &[
-                    vr::K1_EXTERNAL,
-                    vr::K2_EXTERNAL,
-                    vr::K3_EXTERNAL,
-                    vr::K_EXTERNAL,
-                ],
-                &g,
-            )
-            .expect("tunable in Step Mode")
-    };
+    let set = |l: &mut Loop, g: [f64; 4]| l.set_external(g).expect("tunable in Step Mode");
     for _ in 0..l.steps_per_cycle / 2 {
         l.step(false).unwrap();
     }
@@ -210,17 +192,7 @@ fn external_cycle(g: [f64; 4], margin: f64) -> (Result<f64, fmi2_slave::Status>,
     let mut l = Loop::new(H, UNCERTAIN_PLANT, &params);
     for k in 0..l.steps_per_cycle {
         if k + 1 == l.steps_per_cycle {
-            l.controller
-                .set_real(
-                    &[
-                        vr::K1_EXTERNAL,
-                        vr::K2_EXTERNAL,
-                        vr::K3_EXTERNAL,
-                        vr::K_EXTERNAL,
-                    ],
-                    &g,
-                )
-                .unwrap();
+            l.set_external(g).unwrap();
         }
         l.step(k + 1 == l.steps_per_cycle).unwrap();
     }
@@ -310,13 +282,7 @@ fn learned_centre_is_a_real_optimum_not_a_sampling_artefact() {
     for _ in 0..40 {
         l.cycle(0).unwrap();
     }
-    let v = l.controller.values();
-    let centre = [
-        v.r(vr::K1_CENTRE),
-        v.r(vr::K2_CENTRE),
-        v.r(vr::K3_CENTRE),
-        v.r(vr::K_CENTRE),
-    ];
+    let centre = l.centre();
     let j_at = |h: f64| {
         let params = with(
             uncertain_bounds(),
@@ -325,17 +291,7 @@ fn learned_centre_is_a_real_optimum_not_a_sampling_artefact() {
         let mut l = Loop::new(h, UNCERTAIN_PLANT, &params);
         l.cycle(0).unwrap();
         let q1 = l.controller_real(vr::Q);
-        l.controller
-            .set_real(
-                &[
-                    vr::K1_EXTERNAL,
-                    vr::K2_EXTERNAL,
-                    vr::K3_EXTERNAL,
-                    vr::K_EXTERNAL,
-                ],
-                &centre,
-            )
-            .unwrap();
+        l.set_external(centre).unwrap();
         l.cycle(0).unwrap(); // the event at its end applies the centre
         l.cycle(0).unwrap();
         l.controller_real(vr::Q) / q1

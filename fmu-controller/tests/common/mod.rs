@@ -306,6 +306,30 @@ impl Loop {
         ]
     }
 
+    /// The dither-free centre K1_centre..k_centre.
+    pub fn centre(&self) -> [f64; 4] {
+        let v = self.controller.values();
+        [
+            v.r(cvr::K1_CENTRE),
+            v.r(cvr::K2_CENTRE),
+            v.r(cvr::K3_CENTRE),
+            v.r(cvr::K_CENTRE),
+        ]
+    }
+
+    /// Set K1_external..k_external (tunable: the next cycle start applies them).
+    pub fn set_external(&mut self, g: [f64; 4]) -> Result<(), Status> {
+        self.controller.set_real(
+            &[
+                cvr::K1_EXTERNAL,
+                cvr::K2_EXTERNAL,
+                cvr::K3_EXTERNAL,
+                cvr::K_EXTERNAL,
+            ],
+            &g,
+        )
+    }
+
     /// The messages logged by either FMU.
     pub fn messages(&self) -> Vec<String> {
         let p = self.plant.sink().0.borrow();

@@ -5,8 +5,9 @@
 use std::ffi::{c_char, c_int, c_uint, c_void, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
-use crate::instance::{Call, Instance, LogSink, Snapshot, State, Status};
+use crate::instance::{Instance, LogSink, Snapshot};
 use crate::model::Model;
+use crate::state::{Call, Refused, Status, StatusKind};
 use crate::variables::Vr;
 
 pub type Fmi2Status = c_int;
@@ -102,10 +103,12 @@ unsafe fn component<'a, M: Model>(c: Fmi2Component) -> Option<&'a mut Component<
     (comp.magic == magic::<M>()).then_some(comp)
 }
 
-/// Run `f` on the component with panics caught: the common frame of every entry point.
+/// Run `f` on the component with panics caught: the common frame of every entry point. The
+/// instance has already applied the state machine's consequence of a refusal; a panic poisons
+/// it.
 fn with<M: Model>(
     c: Fmi2Component,
-    f: impl FnOnce(&mut Component<M>) -> Result<(), Status>,
+    f: impl FnOnce(&mut Component<M>) -> Result<(), Refused>,
 ) -> Fmi2Status {
     let Some(comp) = (unsafe { component::<M>(c) }) else {
         return ERROR;
@@ -113,15 +116,7 @@ fn with<M: Model>(
     let comp_ptr: *mut Component<M> = comp;
     match catch_unwind(AssertUnwindSafe(|| f(unsafe { &mut *comp_ptr }))) {
         Ok(Ok(())) => OK,
-        Ok(Err(status)) => {
-            // FMI 2.0 §2.1.3: after fmi2Error "the simulation cannot be continued with this FMU
-            // instance": only fmi2SetFMUstate, fmi2Reset, fmi2FreeInstance (and gets) remain.
-            let comp = unsafe { &mut *comp_ptr };
-            if status >= Status::Error {
-                comp.instance.enter_error_state(status == Status::Fatal);
-            }
-            status as c_int
-        }
+        Ok(Err(refused)) => refused.status() as c_int,
         Err(panic) => {
             let comp = unsafe { &mut *comp_ptr };
             let what = panic
@@ -129,52 +124,60 @@ fn with<M: Model>(
                 .map(|s| s.to_string())
                 .or_else(|| panic.downcast_ref::<String>().cloned())
                 .unwrap_or_default();
-            comp.instance.poison();
-            let _ = catch_unwind(AssertUnwindSafe(|| {
-                comp.instance
-                    .fail(Status::Error, format!("internal error (panic): {what}"))
-            }));
+            let _ = catch_unwind(AssertUnwindSafe(|| comp.instance.poison(&what)));
             ERROR
         }
     }
 }
 
-/// Borrow a C array of `n` items; `None` (with an error logged) if the pointer is null.
+/// Check a C array argument of `n` items: `Err` (logged) if the pointer is null or `n` items
+/// cannot exist in the address space.
+fn check_array<T, M: Model>(
+    comp: &mut Component<M>,
+    call: &str,
+    what: &str,
+    null: bool,
+    n: usize,
+) -> Result<(), Refused> {
+    if null {
+        return Err(comp
+            .instance
+            .error(format!("{call}: {what} is a null pointer (n = {n})")));
+    }
+    if n > isize::MAX as usize / std::mem::size_of::<T>().max(1) {
+        return Err(comp.instance.error(format!(
+            "{call}: {what} of n = {n} items cannot exist (more bytes than the address space)"
+        )));
+    }
+    Ok(())
+}
+
+/// Borrow a C array of `n` items.
 unsafe fn slice<'a, T, M: Model>(
-    comp: &Component<M>,
+    comp: &mut Component<M>,
     call: &str,
     what: &str,
     p: *const T,
     n: usize,
-) -> Result<&'a [T], Status> {
+) -> Result<&'a [T], Refused> {
     if n == 0 {
         return Ok(&[]);
     }
-    if p.is_null() {
-        return Err(comp.instance.fail(
-            Status::Error,
-            format!("{call}: {what} is a null pointer (n = {n})"),
-        ));
-    }
+    check_array::<T, M>(comp, call, what, p.is_null(), n)?;
     Ok(std::slice::from_raw_parts(p, n))
 }
 
 unsafe fn slice_mut<'a, T, M: Model>(
-    comp: &Component<M>,
+    comp: &mut Component<M>,
     call: &str,
     what: &str,
     p: *mut T,
     n: usize,
-) -> Result<&'a mut [T], Status> {
+) -> Result<&'a mut [T], Refused> {
     if n == 0 {
         return Ok(&mut []);
     }
-    if p.is_null() {
-        return Err(comp.instance.fail(
-            Status::Error,
-            format!("{call}: {what} is a null pointer (n = {n})"),
-        ));
-    }
+    check_array::<T, M>(comp, call, what, p.is_null(), n)?;
     Ok(std::slice::from_raw_parts_mut(p, n))
 }
 
@@ -275,10 +278,9 @@ pub unsafe fn set_debug_logging<M: Model>(
             match str_arg(p) {
                 Some(s) => names.push(s),
                 None => {
-                    return Err(comp.instance.fail(
-                        Status::Error,
-                        "fmi2SetDebugLogging: a category is a null pointer",
-                    ))
+                    return Err(comp
+                        .instance
+                        .error("fmi2SetDebugLogging: a category is a null pointer"))
                 }
             }
         }
@@ -331,9 +333,10 @@ pub unsafe fn reset<M: Model>(c: Fmi2Component) -> Fmi2Status {
 }
 
 macro_rules! get_set {
-    ($get:ident, $set:ident, $cty:ty, $getname:literal, $setname:literal, $iget:ident, $iset:ident, $to:expr, $from:expr, $rty:ty) => {
+    ($get:ident, $set:ident, $cty:ty, $getname:literal, $setname:literal) => {
         /// # Safety
-        /// See [`set_debug_logging`].
+        /// See [`set_debug_logging`]. The caller's arrays are used in place: nothing is copied
+        /// or allocated in proportion to `n`.
         pub unsafe fn $get<M: Model>(
             c: Fmi2Component,
             vr: *const c_uint,
@@ -343,26 +346,12 @@ macro_rules! get_set {
             with::<M>(c, |comp| {
                 let vrs = slice(comp, $getname, "vr", vr, n)?;
                 let out = slice_mut(comp, $getname, "value", value, n)?;
-                let mut tmp: [$rty; 16] = [Default::default(); 16];
-                // Small requests need no allocation (the hot path of a master).
-                if n <= tmp.len() {
-                    comp.instance.$iget(vrs, &mut tmp[..n])?;
-                    for (o, t) in out.iter_mut().zip(&tmp[..n]) {
-                        *o = $to(*t);
-                    }
-                } else {
-                    let mut buf = vec![<$rty>::default(); n];
-                    comp.instance.$iget(vrs, &mut buf)?;
-                    for (o, t) in out.iter_mut().zip(&buf) {
-                        *o = $to(*t);
-                    }
-                }
-                Ok(())
+                comp.instance.$get(vrs, out)
             })
         }
 
         /// # Safety
-        /// See [`set_debug_logging`].
+        /// See [`set_debug_logging`] and the getter.
         pub unsafe fn $set<M: Model>(
             c: Fmi2Component,
             vr: *const c_uint,
@@ -372,56 +361,26 @@ macro_rules! get_set {
             with::<M>(c, |comp| {
                 let vrs = slice(comp, $setname, "vr", vr, n)?;
                 let vals = slice(comp, $setname, "value", value, n)?;
-                let mut tmp: [$rty; 16] = [Default::default(); 16];
-                if n <= tmp.len() {
-                    for (t, v) in tmp.iter_mut().zip(vals) {
-                        *t = $from(*v);
-                    }
-                    comp.instance.$iset(vrs, &tmp[..n])
-                } else {
-                    let buf: Vec<$rty> = vals.iter().map(|v| $from(*v)).collect();
-                    comp.instance.$iset(vrs, &buf)
-                }
+                comp.instance.$set(vrs, vals)
             })
         }
     };
 }
 
-get_set!(
-    get_real,
-    set_real,
-    f64,
-    "fmi2GetReal",
-    "fmi2SetReal",
-    get_real,
-    set_real,
-    |x| x,
-    |x| x,
-    f64
-);
+get_set!(get_real, set_real, f64, "fmi2GetReal", "fmi2SetReal");
 get_set!(
     get_integer,
     set_integer,
     c_int,
     "fmi2GetInteger",
-    "fmi2SetInteger",
-    get_integer,
-    set_integer,
-    |x| x,
-    |x| x,
-    i32
+    "fmi2SetInteger"
 );
 get_set!(
     get_boolean,
     set_boolean,
     Fmi2Boolean,
     "fmi2GetBoolean",
-    "fmi2SetBoolean",
-    get_boolean,
-    set_boolean,
-    |x: bool| x as c_int,
-    |x: c_int| x != 0,
-    bool
+    "fmi2SetBoolean"
 );
 
 /// # Safety
@@ -461,7 +420,7 @@ pub unsafe fn set_string<M: Model>(
                 None => {
                     return Err(comp
                         .instance
-                        .fail(Status::Error, "fmi2SetString: a value is a null pointer"))
+                        .error("fmi2SetString: a value is a null pointer"))
                 }
             }
         }
@@ -470,21 +429,20 @@ pub unsafe fn set_string<M: Model>(
 }
 
 unsafe fn state_box<'a, M: Model>(
-    comp: &Component<M>,
+    comp: &mut Component<M>,
     call: &str,
     s: Fmi2FmuState,
-) -> Result<&'a mut StateBox<M>, Status> {
+) -> Result<&'a mut StateBox<M>, Refused> {
     if s.is_null() {
         return Err(comp
             .instance
-            .fail(Status::Error, format!("{call}: FMUstate is a null pointer")));
+            .error(format!("{call}: FMUstate is a null pointer")));
     }
     let b = &mut *(s as *mut StateBox<M>);
     if b.magic != magic::<M>() {
-        return Err(comp.instance.fail(
-            Status::Error,
-            format!("{call}: FMUstate was not created by this FMU (or was freed)"),
-        ));
+        return Err(comp.instance.error(format!(
+            "{call}: FMUstate was not created by this FMU (or was freed)"
+        )));
     }
     Ok(b)
 }
@@ -496,7 +454,7 @@ pub unsafe fn get_fmu_state<M: Model>(c: Fmi2Component, state: *mut Fmi2FmuState
         if state.is_null() {
             return Err(comp
                 .instance
-                .fail(Status::Error, "fmi2GetFMUstate: FMUstate is a null pointer"));
+                .error("fmi2GetFMUstate: FMUstate is a null pointer"));
         }
         let snapshot = comp.instance.snapshot()?;
         if (*state).is_null() {
@@ -550,10 +508,9 @@ pub unsafe fn serialized_fmu_state_size<M: Model>(
             .check_named(Call::FmuState, "fmi2SerializedFMUstateSize")?;
         let b = state_box(comp, "fmi2SerializedFMUstateSize", state)?;
         if size.is_null() {
-            return Err(comp.instance.fail(
-                Status::Error,
-                "fmi2SerializedFMUstateSize: size is a null pointer",
-            ));
+            return Err(comp
+                .instance
+                .error("fmi2SerializedFMUstateSize: size is a null pointer"));
         }
         *size = comp.instance.serialize_snapshot(&b.snapshot)?.len();
         Ok(())
@@ -574,10 +531,10 @@ pub unsafe fn serialize_fmu_state<M: Model>(
         let b = state_box(comp, "fmi2SerializeFMUstate", state)?;
         let data = comp.instance.serialize_snapshot(&b.snapshot)?;
         if data.len() > size {
-            return Err(comp.instance.fail(
-                Status::Error,
-                format!("fmi2SerializeFMUstate: buffer of {size} bytes is smaller than the {} bytes needed", data.len()),
-            ));
+            return Err(comp.instance.error(format!(
+                "fmi2SerializeFMUstate: buffer of {size} bytes is smaller than the {} bytes needed",
+                data.len()
+            )));
         }
         let out = slice_mut(
             comp,
@@ -601,10 +558,9 @@ pub unsafe fn deserialize_fmu_state<M: Model>(
 ) -> Fmi2Status {
     with::<M>(c, |comp| {
         if state.is_null() {
-            return Err(comp.instance.fail(
-                Status::Error,
-                "fmi2DeSerializeFMUstate: FMUstate is a null pointer",
-            ));
+            return Err(comp
+                .instance
+                .error("fmi2DeSerializeFMUstate: FMUstate is a null pointer"));
         }
         let data = slice(
             comp,
@@ -694,63 +650,32 @@ pub unsafe fn cancel_step<M: Model>(c: Fmi2Component) -> Fmi2Status {
     })
 }
 
-/// The fmi2StatusKind values.
-const DO_STEP_STATUS: c_int = 0;
-const PENDING_STATUS: c_int = 1;
-const LAST_SUCCESSFUL_TIME: c_int = 2;
-const TERMINATED: c_int = 3;
-
-fn status_kind_name(kind: c_int) -> String {
-    match kind {
-        DO_STEP_STATUS => "fmi2DoStepStatus".into(),
-        PENDING_STATUS => "fmi2PendingStatus".into(),
-        LAST_SUCCESSFUL_TIME => "fmi2LastSuccessfulTime".into(),
-        TERMINATED => "fmi2Terminated".into(),
-        k => format!("status kind {k}"),
-    }
-}
-
+/// The frame of the status getters: the pointer check, then the instance's answer.
 unsafe fn status_query<M: Model, T>(
     c: Fmi2Component,
     call: &'static str,
-    kind: c_int,
     value: *mut T,
-    answer: impl FnOnce(&Instance<M, CLogger>, c_int) -> Option<T>,
+    answer: impl FnOnce(&mut Instance<M, CLogger>) -> Result<T, Refused>,
 ) -> Fmi2Status {
     with::<M>(c, |comp| {
-        comp.instance.check_named(Call::GetStatus, call)?;
         if value.is_null() {
+            comp.instance.check_named(Call::GetStatus, call)?;
             return Err(comp
                 .instance
-                .fail(Status::Error, format!("{call}: value is a null pointer")));
+                .error(format!("{call}: value is a null pointer")));
         }
-        match answer(&comp.instance, kind) {
-            Some(v) => {
-                *value = v;
-                Ok(())
-            }
-            // "fmi2Discard is returned also if the slave is not able to return the required
-            // status information" (FMI 2.0 §2.1.3).
-            None => Err(comp.instance.fail(
-                Status::Discard,
-                format!(
-                    "{call}: {} is not available from this function{}",
-                    status_kind_name(kind),
-                    if matches!(kind, DO_STEP_STATUS | PENDING_STATUS) {
-                        " (fmi2DoStep is synchronous and never returns fmi2Pending)"
-                    } else {
-                        ""
-                    }
-                ),
-            )),
-        }
+        *value = answer(&mut comp.instance)?;
+        Ok(())
     })
 }
 
 /// # Safety
 /// `value` is writable.
 pub unsafe fn get_status<M: Model>(c: Fmi2Component, kind: c_int, value: *mut c_int) -> Fmi2Status {
-    status_query::<M, c_int>(c, "fmi2GetStatus", kind, value, |_, _| None)
+    status_query::<M, c_int>(c, "fmi2GetStatus", value, |i| {
+        i.status("fmi2GetStatus", StatusKind::from_code(kind))
+            .map(|s| s as c_int)
+    })
 }
 
 /// # Safety
@@ -760,8 +685,8 @@ pub unsafe fn get_real_status<M: Model>(
     kind: c_int,
     value: *mut f64,
 ) -> Fmi2Status {
-    status_query::<M, f64>(c, "fmi2GetRealStatus", kind, value, |i, k| {
-        (k == LAST_SUCCESSFUL_TIME).then(|| i.time())
+    status_query::<M, f64>(c, "fmi2GetRealStatus", value, |i| {
+        i.real_status(StatusKind::from_code(kind))
     })
 }
 
@@ -772,7 +697,9 @@ pub unsafe fn get_integer_status<M: Model>(
     kind: c_int,
     value: *mut c_int,
 ) -> Fmi2Status {
-    status_query::<M, c_int>(c, "fmi2GetIntegerStatus", kind, value, |_, _| None)
+    status_query::<M, c_int>(c, "fmi2GetIntegerStatus", value, |i| {
+        i.integer_status(StatusKind::from_code(kind))
+    })
 }
 
 /// # Safety
@@ -782,8 +709,9 @@ pub unsafe fn get_boolean_status<M: Model>(
     kind: c_int,
     value: *mut Fmi2Boolean,
 ) -> Fmi2Status {
-    status_query::<M, c_int>(c, "fmi2GetBooleanStatus", kind, value, |i, k| {
-        (k == TERMINATED).then(|| i.terminated() as c_int)
+    status_query::<M, c_int>(c, "fmi2GetBooleanStatus", value, |i| {
+        i.boolean_status(StatusKind::from_code(kind))
+            .map(|b| b as c_int)
     })
 }
 
@@ -794,21 +722,10 @@ pub unsafe fn get_string_status<M: Model>(
     kind: c_int,
     value: *mut Fmi2String,
 ) -> Fmi2Status {
-    status_query::<M, Fmi2String>(c, "fmi2GetStringStatus", kind, value, |_, _| None)
-}
-
-impl<M: Model, L: LogSink> Instance<M, L> {
-    /// After a panic the instance is in an unknown condition: only reset or free make sense.
-    pub fn poison(&mut self) {
-        self.force_state(State::Error);
-    }
-
-    /// The state after a call returned fmi2Error (or fmi2Fatal).
-    pub fn enter_error_state(&mut self, fatal: bool) {
-        if self.state() != State::Fatal {
-            self.force_state(if fatal { State::Fatal } else { State::Error });
-        }
-    }
+    status_query::<M, Fmi2String>(c, "fmi2GetStringStatus", value, |i| {
+        i.string_status(StatusKind::from_code(kind))
+            .map(|()| std::ptr::null())
+    })
 }
 
 /// Export the 34 FMI 2.0 Co-Simulation functions for one model type. Use once, in the

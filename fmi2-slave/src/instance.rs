@@ -1,142 +1,18 @@
-//! One FMU instance: the FMI 2.0 Co-Simulation state machine, the value store and the model,
-//! in safe Rust. The C ABI in [`crate::ffi`] only converts arguments and calls these methods.
+//! One FMU instance: the value store, the model and the state machine of [`crate::state`], in
+//! safe Rust. Every rule of the standard lives here, the Error state included: the C ABI in
+//! [`crate::ffi`] only converts arguments, catches panics and calls these methods, so a master
+//! driving an `Instance` directly sees exactly what a master of the shared library sees.
+
+use std::any::TypeId;
+use std::collections::HashMap;
+use std::sync::{Mutex, OnceLock};
 
 use serde::{Deserialize, Serialize};
 
 use crate::model::{EventLog, InputPolynomial, Model, StepError, Values};
+pub use crate::state::{Call, CallResult, Refused, State, Status, StatusKind};
 use crate::variables::{Causality, VarType, Vr};
-
-/// fmi2Status.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
-#[repr(i32)]
-pub enum Status {
-    Ok = 0,
-    Warning = 1,
-    Discard = 2,
-    Error = 3,
-    Fatal = 4,
-    Pending = 5,
-}
-
-/// The states of the FMI 2.0 Co-Simulation state machine (FMI 2.0.5 §4.2.4).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum State {
-    Instantiated,
-    InitializationMode,
-    StepComplete,
-    StepInProgress,
-    StepFailed,
-    StepCanceled,
-    Terminated,
-    Error,
-    Fatal,
-}
-
-impl State {
-    const fn bit(self) -> u16 {
-        1 << (self as u16)
-    }
-}
-
-/// The FMI functions whose legality depends on the state.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Call {
-    SetDebugLogging,
-    FreeInstance,
-    SetupExperiment,
-    EnterInitializationMode,
-    ExitInitializationMode,
-    Terminate,
-    Reset,
-    Get,
-    Set,
-    FmuState,
-    GetDirectionalDerivative,
-    SetRealInputDerivatives,
-    GetRealOutputDerivatives,
-    DoStep,
-    CancelStep,
-    GetStatus,
-}
-
 use State::*;
-
-const fn mask(states: &[State]) -> u16 {
-    let mut m = 0;
-    let mut i = 0;
-    while i < states.len() {
-        m |= states[i].bit();
-        i += 1;
-    }
-    m
-}
-
-const ALL_BUT_FATAL_AND_PROGRESS: u16 = mask(&[
-    Instantiated,
-    InitializationMode,
-    StepComplete,
-    StepFailed,
-    StepCanceled,
-    Terminated,
-    Error,
-]);
-
-impl Call {
-    pub fn name(self) -> &'static str {
-        match self {
-            Call::SetDebugLogging => "fmi2SetDebugLogging",
-            Call::FreeInstance => "fmi2FreeInstance",
-            Call::SetupExperiment => "fmi2SetupExperiment",
-            Call::EnterInitializationMode => "fmi2EnterInitializationMode",
-            Call::ExitInitializationMode => "fmi2ExitInitializationMode",
-            Call::Terminate => "fmi2Terminate",
-            Call::Reset => "fmi2Reset",
-            Call::Get => "fmi2GetXXX",
-            Call::Set => "fmi2SetXXX",
-            Call::FmuState => "fmi2Get/Set/Free/SerializeFMUstate",
-            Call::GetDirectionalDerivative => "fmi2GetDirectionalDerivative",
-            Call::SetRealInputDerivatives => "fmi2SetRealInputDerivatives",
-            Call::GetRealOutputDerivatives => "fmi2GetRealOutputDerivatives",
-            Call::DoStep => "fmi2DoStep",
-            Call::CancelStep => "fmi2CancelStep",
-            Call::GetStatus => "fmi2GetXXXStatus",
-        }
-    }
-
-    /// The states in which the call is allowed (the state table of FMI 2.0.5 §4.2.4).
-    pub fn allowed(self) -> u16 {
-        match self {
-            Call::SetDebugLogging => ALL_BUT_FATAL_AND_PROGRESS | StepInProgress.bit(),
-            Call::FreeInstance | Call::Reset | Call::FmuState => ALL_BUT_FATAL_AND_PROGRESS,
-            Call::SetupExperiment | Call::EnterInitializationMode => Instantiated.bit(),
-            Call::ExitInitializationMode => InitializationMode.bit(),
-            Call::Terminate => mask(&[StepComplete, StepFailed, StepCanceled]),
-            Call::Get | Call::GetDirectionalDerivative => mask(&[
-                InitializationMode,
-                StepComplete,
-                StepFailed,
-                StepCanceled,
-                Terminated,
-                Error,
-            ]),
-            Call::Set | Call::SetRealInputDerivatives => {
-                mask(&[Instantiated, InitializationMode, StepComplete])
-            }
-            Call::GetRealOutputDerivatives => {
-                mask(&[StepComplete, StepFailed, StepCanceled, Terminated, Error])
-            }
-            Call::DoStep => StepComplete.bit(),
-            Call::CancelStep => StepInProgress.bit(),
-            Call::GetStatus => mask(&[
-                StepComplete,
-                StepInProgress,
-                StepFailed,
-                StepCanceled,
-                Terminated,
-            ]),
-        }
-    }
-}
 
 /// Messages go to a sink: the C logger callback in an FMU, a vector in tests.
 pub trait LogSink {
@@ -170,6 +46,9 @@ pub struct Snapshot<M> {
     pub start_time: f64,
     pub stop_time: Option<f64>,
     pub terminated: bool,
+    /// An input was set at this communication point (Step Complete) since the last step.
+    #[serde(default)]
+    pub set_since_step: bool,
     pub values: Values,
     pub inputs: Vec<InputPolynomial>,
     pub model: M,
@@ -203,10 +82,37 @@ pub struct Instance<M: Model, L: LogSink> {
     log_events: bool,
     /// Per value reference: type and settability bits, so that the hot get/set path does not
     /// read the variable table (see [`flags`]).
-    flags: Vec<u8>,
+    flags: &'static [u8],
     dirty: bool,
-    set_since_step: bool,
     snapshot: Snapshot<M>,
+}
+
+/// What the layer derives from a model's constant description: computed once per model type
+/// and process (the GUID renders the whole modelDescription; the table check is quadratic).
+struct Derived {
+    guid: String,
+    table: Result<(), String>,
+    flags: Vec<u8>,
+}
+
+fn derived<M: Model>() -> &'static Derived {
+    static CACHE: OnceLock<Mutex<HashMap<TypeId, &'static Derived>>> = OnceLock::new();
+    let mut cache = CACHE
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    cache.entry(TypeId::of::<M>()).or_insert_with(|| {
+        Box::leak(Box::new(Derived {
+            guid: crate::xml::guid(&M::INFO),
+            table: crate::variables::check_table(M::INFO.variables),
+            flags: flags::table(M::INFO.variables),
+        }))
+    })
+}
+
+/// The GUID of a model's modelDescription.xml (computed once per process).
+pub fn guid_of<M: Model>() -> &'static str {
+    &derived::<M>().guid
 }
 
 struct Events<'a, L: LogSink> {
@@ -225,8 +131,6 @@ impl<L: LogSink> EventLog for Events<'_, L> {
     }
 }
 
-pub type Result<T> = std::result::Result<T, Status>;
-
 impl<M: Model, L: LogSink> Instance<M, L> {
     /// fmi2Instantiate, after the C layer has checked the type and the pointers.
     pub fn new(
@@ -235,7 +139,8 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         sink: L,
         logging_on: bool,
     ) -> std::result::Result<Self, (L, String)> {
-        let expected = crate::xml::guid(&M::INFO);
+        let derived = derived::<M>();
+        let expected = derived.guid.as_str();
         if guid != expected {
             return Err((
                 sink,
@@ -245,7 +150,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                 ),
             ));
         }
-        if let Err(e) = crate::variables::check_table(M::INFO.variables) {
+        if let Err(e) = &derived.table {
             return Err((
                 sink,
                 format!("fmi2Instantiate: invalid variable table: {e}"),
@@ -265,9 +170,8 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             enabled,
             log_events: logging_on,
             categories,
-            flags: flags::table(M::INFO.variables),
+            flags: &derived.flags,
             dirty: true,
-            set_since_step: false,
             snapshot: Self::fresh_snapshot(),
         })
     }
@@ -288,6 +192,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             start_time: 0.0,
             stop_time: None,
             terminated: false,
+            set_since_step: false,
             model: M::new(&values),
             values,
             inputs,
@@ -323,8 +228,8 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                 .any(|(c, &e)| e && (*c == category || *c == "logAll"))
     }
 
-    /// Log an error (always delivered: errors are never silent) and return `status`.
-    pub fn fail(&self, status: Status, message: impl AsRef<str>) -> Status {
+    /// Log a message of a status other than OK (always delivered: refusals are never silent).
+    fn log_status(&self, status: Status, message: &str) {
         let category = match status {
             Status::Warning => "logStatusWarning",
             Status::Discard => "logStatusDiscard",
@@ -334,42 +239,67 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         self.sink.log(
             status,
             category,
-            &format!("[{}] {}", M::INFO.model_identifier, message.as_ref()),
+            &format!("[{}] {message}", M::INFO.model_identifier),
         );
-        status
+    }
+
+    /// Refuse the call: log the reason and apply the state machine's consequence. After
+    /// fmi2Error "the simulation cannot be continued with this FMU instance" (FMI 2.0 §2.1.3):
+    /// the instance enters the Error state, where only fmi2SetFMUstate, fmi2Reset,
+    /// fmi2FreeInstance, the getters and the FMU-state functions remain; after fmi2Fatal,
+    /// nothing. fmi2Discard changes no state here (a discarded step moves to StepFailed in
+    /// [`Instance::do_step`]).
+    pub fn refuse(&mut self, kind: Refused, message: impl AsRef<str>) -> Refused {
+        self.log_status(kind.status(), message.as_ref());
+        match kind {
+            Refused::Error if self.snapshot.state != Fatal => self.snapshot.state = Error,
+            Refused::Fatal => self.snapshot.state = Fatal,
+            _ => {}
+        }
+        kind
+    }
+
+    /// [`Instance::refuse`] with fmi2Error.
+    pub fn error(&mut self, message: impl AsRef<str>) -> Refused {
+        self.refuse(Refused::Error, message)
+    }
+
+    /// Log a warning (the call goes on and returns fmi2OK or fmi2Warning as the caller says).
+    pub fn warn(&self, message: impl AsRef<str>) {
+        self.log_status(Status::Warning, message.as_ref());
+    }
+
+    /// After a panic inside a call the instance is in an unknown condition: the Error state
+    /// (only reset, restore or free make sense), with the panic's message logged.
+    pub fn poison(&mut self, what: &str) {
+        self.error(format!("internal error (panic): {what}"));
     }
 
     /// The state-machine check at the top of every call.
-    pub fn check(&self, call: Call) -> Result<()> {
+    pub fn check(&mut self, call: Call) -> CallResult {
         self.check_named(call, call.name())
     }
 
     /// The state-machine check, naming the exact function (`fmi2GetReal`, not `fmi2GetXXX`).
-    pub fn check_named(&self, call: Call, name: &str) -> Result<()> {
-        if call.allowed() & self.snapshot.state.bit() != 0 {
+    pub fn check_named(&mut self, call: Call, name: &str) -> CallResult {
+        if call.allowed_in(self.snapshot.state) {
             Ok(())
         } else {
-            Err(self.fail(
-                Status::Error,
-                format!(
-                    "{name} is not allowed in state {:?} (FMI 2.0 Co-Simulation state machine)",
-                    self.snapshot.state
-                ),
-            ))
+            let state = self.snapshot.state;
+            Err(self.error(format!(
+                "{name} is not allowed in state {state:?} (FMI 2.0 Co-Simulation state machine)"
+            )))
         }
     }
 
-    pub fn set_debug_logging(&mut self, on: bool, categories: &[&str]) -> Result<()> {
+    pub fn set_debug_logging(&mut self, on: bool, categories: &[&str]) -> CallResult {
         self.check(Call::SetDebugLogging)?;
         for c in categories {
             if !self.categories.contains(c) {
-                return Err(self.fail(
-                    Status::Error,
-                    format!(
-                        "fmi2SetDebugLogging: unknown log category '{c}' (declared: {})",
-                        self.categories.join(", ")
-                    ),
-                ));
+                return Err(self.error(format!(
+                    "fmi2SetDebugLogging: unknown log category '{c}' (declared: {})",
+                    self.categories.join(", ")
+                )));
             }
         }
         self.logging_on = on;
@@ -385,28 +315,25 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         tolerance: Option<f64>,
         start_time: f64,
         stop_time: Option<f64>,
-    ) -> Result<()> {
+    ) -> CallResult {
         self.check(Call::SetupExperiment)?;
         if !start_time.is_finite() {
-            return Err(self.fail(
-                Status::Error,
-                format!("fmi2SetupExperiment: startTime {start_time} is not finite"),
-            ));
+            return Err(self.error(format!(
+                "fmi2SetupExperiment: startTime {start_time} is not finite"
+            )));
         }
         if let Some(stop) = stop_time {
             if !(stop.is_finite() && stop >= start_time) {
-                return Err(self.fail(
-                    Status::Error,
+                return Err(self.error(
                     format!("fmi2SetupExperiment: stopTime {stop} is not a finite time at or after startTime {start_time}"),
                 ));
             }
         }
         if let Some(tol) = tolerance {
             if !(tol.is_finite() && tol > 0.0) {
-                return Err(self.fail(
-                    Status::Error,
-                    format!("fmi2SetupExperiment: tolerance {tol} is not positive"),
-                ));
+                return Err(self.error(format!(
+                    "fmi2SetupExperiment: tolerance {tol} is not positive"
+                )));
             }
         }
         self.snapshot.start_time = start_time;
@@ -418,7 +345,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         Ok(())
     }
 
-    pub fn enter_initialization_mode(&mut self) -> Result<()> {
+    pub fn enter_initialization_mode(&mut self) -> CallResult {
         self.check(Call::EnterInitializationMode)?;
         self.snapshot.state = InitializationMode;
         self.dirty = true;
@@ -427,18 +354,18 @@ impl<M: Model, L: LogSink> Instance<M, L> {
 
     /// Recompute the initial values in Initialization Mode if a set made them stale; `call`
     /// is the function that needs them (named in the error).
-    fn refresh(&mut self, call: &str) -> Result<()> {
+    fn refresh(&mut self, call: &str) -> CallResult {
         if self.dirty && self.snapshot.state == InitializationMode {
             let s = &mut self.snapshot;
             if let Err(e) = s.model.initialize(&mut s.values, s.start_time) {
-                return Err(self.fail(Status::Error, format!("{call}: initialization failed: {e}")));
+                return Err(self.error(format!("{call}: initialization failed: {e}")));
             }
             self.dirty = false;
         }
         Ok(())
     }
 
-    pub fn exit_initialization_mode(&mut self) -> Result<()> {
+    pub fn exit_initialization_mode(&mut self) -> CallResult {
         self.check(Call::ExitInitializationMode)?;
         self.dirty = true;
         if let Err(st) = self.refresh("fmi2ExitInitializationMode") {
@@ -446,30 +373,30 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             return Err(st);
         }
         self.snapshot.state = StepComplete;
-        self.set_since_step = false;
+        self.snapshot.set_since_step = false;
         Ok(())
     }
 
-    pub fn terminate(&mut self) -> Result<()> {
+    pub fn terminate(&mut self) -> CallResult {
         self.check(Call::Terminate)?;
         self.snapshot.state = Terminated;
         Ok(())
     }
 
-    pub fn reset(&mut self) -> Result<()> {
+    pub fn reset(&mut self) -> CallResult {
         self.check(Call::Reset)?;
         self.snapshot = Self::fresh_snapshot();
         self.dirty = true;
-        self.set_since_step = false;
+        self.snapshot.set_since_step = false;
         Ok(())
     }
 
     fn lookup(
-        &self,
+        &mut self,
         call: &str,
         vr: Vr,
         ty: VarType,
-    ) -> Result<&'static crate::variables::Variable> {
+    ) -> CallResult<&'static crate::variables::Variable> {
         if self
             .flags
             .get(vr as usize)
@@ -479,30 +406,23 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         }
         match M::INFO.variable(vr) {
             Some(v) if v.ty == ty => Ok(v),
-            Some(v) => Err(self.fail(
-                Status::Error,
-                format!(
-                    "{call}: value reference {vr} is '{}', a {} variable, not {}",
-                    v.name,
-                    v.ty.xml_name(),
-                    ty.xml_name()
-                ),
-            )),
-            None => Err(self.fail(
-                Status::Error,
-                format!(
-                    "{call}: unknown value reference {vr} (this FMU has {} variables)",
-                    M::INFO.variables.len()
-                ),
-            )),
+            Some(v) => Err(self.error(format!(
+                "{call}: value reference {vr} is '{}', a {} variable, not {}",
+                v.name,
+                v.ty.xml_name(),
+                ty.xml_name()
+            ))),
+            None => Err(self.error(format!(
+                "{call}: unknown value reference {vr} (this FMU has {} variables)",
+                M::INFO.variables.len()
+            ))),
         }
     }
 
-    fn check_get(&mut self, call: &str) -> Result<()> {
+    fn check_get(&mut self, call: &str) -> CallResult {
         self.check_named(Call::Get, call)?;
-        if self.set_since_step && self.snapshot.state == StepComplete {
-            return Err(self.fail(
-                Status::Error,
+        if self.snapshot.set_since_step && self.snapshot.state == StepComplete {
+            return Err(self.error(
                 format!("{call} after fmi2SetXXX without fmi2DoStep in between is not allowed (FMI 2.0 §4.2.1)"),
             ));
         }
@@ -514,8 +434,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         call: &str,
         vr: Vr,
         ty: VarType,
-    ) -> Result<&'static crate::variables::Variable> {
-        self.check_named(Call::Set, call)?;
+    ) -> CallResult<&'static crate::variables::Variable> {
         let v = self.lookup(call, vr, ty)?;
         let f = self.flags[vr as usize];
         let ok = match self.snapshot.state {
@@ -523,28 +442,30 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             _ => f & flags::BEFORE_INIT != 0,
         };
         if !ok {
-            return Err(self.fail(
-                Status::Error,
-                format!(
-                    "{call}: variable '{}' ({}, {}) cannot be set in state {:?}",
-                    v.name,
-                    v.causality.xml_name(),
-                    v.variability.xml_name(),
-                    self.snapshot.state
-                ),
-            ));
+            return Err(self.error(format!(
+                "{call}: variable '{}' ({}, {}) cannot be set in state {:?}",
+                v.name,
+                v.causality.xml_name(),
+                v.variability.xml_name(),
+                self.snapshot.state
+            )));
         }
         Ok(v)
     }
 
-    fn mark_set(&mut self) {
+    /// A setter changed `n` values: outputs are stale until the next step (or, in
+    /// Initialization Mode, the next refresh).
+    fn mark_set(&mut self, n: usize) {
+        if n == 0 {
+            return;
+        }
         self.dirty = true;
         if self.snapshot.state == StepComplete {
-            self.set_since_step = true;
+            self.snapshot.set_since_step = true;
         }
     }
 
-    pub fn get_real(&mut self, vrs: &[Vr], out: &mut [f64]) -> Result<()> {
+    pub fn get_real(&mut self, vrs: &[Vr], out: &mut [f64]) -> CallResult {
         self.check_get("fmi2GetReal")?;
         for (&vr, o) in vrs.iter().zip(out.iter_mut()) {
             self.lookup("fmi2GetReal", vr, VarType::Real)?;
@@ -553,7 +474,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         Ok(())
     }
 
-    pub fn get_integer(&mut self, vrs: &[Vr], out: &mut [i32]) -> Result<()> {
+    pub fn get_integer(&mut self, vrs: &[Vr], out: &mut [i32]) -> CallResult {
         self.check_get("fmi2GetInteger")?;
         for (&vr, o) in vrs.iter().zip(out.iter_mut()) {
             self.lookup("fmi2GetInteger", vr, VarType::Integer)?;
@@ -562,17 +483,18 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         Ok(())
     }
 
-    pub fn get_boolean(&mut self, vrs: &[Vr], out: &mut [bool]) -> Result<()> {
+    /// Boolean values as `bool` or as the C ABI's fmi2Boolean (written in place).
+    pub fn get_boolean<B: AsBool>(&mut self, vrs: &[Vr], out: &mut [B]) -> CallResult {
         self.check_get("fmi2GetBoolean")?;
         for (&vr, o) in vrs.iter().zip(out.iter_mut()) {
             self.lookup("fmi2GetBoolean", vr, VarType::Boolean)?;
-            *o = self.snapshot.values.boolean[vr as usize];
+            *o = B::from_bool(self.snapshot.values.boolean[vr as usize]);
         }
         Ok(())
     }
 
     /// String values by value reference (the C layer keeps the returned strings alive).
-    pub fn get_string(&mut self, vrs: &[Vr]) -> Result<Vec<String>> {
+    pub fn get_string(&mut self, vrs: &[Vr]) -> CallResult<Vec<String>> {
         self.check_get("fmi2GetString")?;
         let mut out = Vec::with_capacity(vrs.len());
         for &vr in vrs {
@@ -582,29 +504,28 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         Ok(out)
     }
 
-    pub fn set_real(&mut self, vrs: &[Vr], vals: &[f64]) -> Result<()> {
-        // Validate everything first so that a rejected call changes nothing.
+    pub fn set_real(&mut self, vrs: &[Vr], vals: &[f64]) -> CallResult {
+        // The state first (a setter of any length is refused where setters are not allowed),
+        // then every value, so that a rejected call changes nothing.
+        self.check_named(Call::Set, "fmi2SetReal")?;
         for (&vr, &x) in vrs.iter().zip(vals) {
             let v = self.check_set("fmi2SetReal", vr, VarType::Real)?;
             if !x.is_finite() {
-                return Err(self.fail(
-                    Status::Error,
-                    format!("fmi2SetReal: value {x} for '{}' is not finite", v.name),
-                ));
+                return Err(self.error(format!(
+                    "fmi2SetReal: value {x} for '{}' is not finite",
+                    v.name
+                )));
             }
             if self.flags[vr as usize] & flags::BOUNDED != 0
                 && (v.min.is_some_and(|m| x < m) || v.max.is_some_and(|m| x > m))
             {
-                return Err(self.fail(
-                    Status::Error,
-                    format!(
-                        "fmi2SetReal: value {x} for '{}' is outside [{}, {}] [{}]",
-                        v.name,
-                        v.min.unwrap_or(f64::NEG_INFINITY),
-                        v.max.unwrap_or(f64::INFINITY),
-                        v.unit.unwrap_or("1")
-                    ),
-                ));
+                return Err(self.error(format!(
+                    "fmi2SetReal: value {x} for '{}' is outside [{}, {}] [{}]",
+                    v.name,
+                    v.min.unwrap_or(f64::NEG_INFINITY),
+                    v.max.unwrap_or(f64::INFINITY),
+                    v.unit.unwrap_or("1")
+                )));
             }
         }
         let t = self.snapshot.time;
@@ -618,54 +539,55 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                 d2: 0.0,
             };
         }
-        self.mark_set();
+        self.mark_set(vrs.len());
         Ok(())
     }
 
-    pub fn set_integer(&mut self, vrs: &[Vr], vals: &[i32]) -> Result<()> {
+    pub fn set_integer(&mut self, vrs: &[Vr], vals: &[i32]) -> CallResult {
+        self.check_named(Call::Set, "fmi2SetInteger")?;
         for (&vr, &x) in vrs.iter().zip(vals) {
             let v = self.check_set("fmi2SetInteger", vr, VarType::Integer)?;
             let x = x as f64;
             if self.flags[vr as usize] & flags::BOUNDED != 0
                 && (v.min.is_some_and(|m| x < m) || v.max.is_some_and(|m| x > m))
             {
-                return Err(self.fail(
-                    Status::Error,
-                    format!(
-                        "fmi2SetInteger: value {x} for '{}' is outside [{}, {}]",
-                        v.name,
-                        v.min.unwrap_or(f64::NEG_INFINITY),
-                        v.max.unwrap_or(f64::INFINITY)
-                    ),
-                ));
+                return Err(self.error(format!(
+                    "fmi2SetInteger: value {x} for '{}' is outside [{}, {}]",
+                    v.name,
+                    v.min.unwrap_or(f64::NEG_INFINITY),
+                    v.max.unwrap_or(f64::INFINITY)
+                )));
             }
         }
         for (&vr, &x) in vrs.iter().zip(vals) {
             self.snapshot.values.integer[vr as usize] = x;
         }
-        self.mark_set();
+        self.mark_set(vrs.len());
         Ok(())
     }
 
-    pub fn set_boolean(&mut self, vrs: &[Vr], vals: &[bool]) -> Result<()> {
+    /// Boolean values as `bool` or as the C ABI's fmi2Boolean (no copy of the caller's array).
+    pub fn set_boolean<B: Copy + AsBool>(&mut self, vrs: &[Vr], vals: &[B]) -> CallResult {
+        self.check_named(Call::Set, "fmi2SetBoolean")?;
         for &vr in vrs {
             self.check_set("fmi2SetBoolean", vr, VarType::Boolean)?;
         }
         for (&vr, &x) in vrs.iter().zip(vals) {
-            self.snapshot.values.boolean[vr as usize] = x;
+            self.snapshot.values.boolean[vr as usize] = x.as_bool();
         }
-        self.mark_set();
+        self.mark_set(vrs.len());
         Ok(())
     }
 
-    pub fn set_string(&mut self, vrs: &[Vr], vals: &[String]) -> Result<()> {
+    pub fn set_string(&mut self, vrs: &[Vr], vals: &[String]) -> CallResult {
+        self.check_named(Call::Set, "fmi2SetString")?;
         for &vr in vrs {
             self.check_set("fmi2SetString", vr, VarType::String)?;
         }
         for (&vr, x) in vrs.iter().zip(vals) {
             self.snapshot.values.string[vr as usize] = x.clone();
         }
-        self.mark_set();
+        self.mark_set(vrs.len());
         Ok(())
     }
 
@@ -674,39 +596,35 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         vrs: &[Vr],
         orders: &[i32],
         vals: &[f64],
-    ) -> Result<()> {
+    ) -> CallResult {
         const CALL: &str = "fmi2SetRealInputDerivatives";
         self.check(Call::SetRealInputDerivatives)?;
         if !M::INFO.capabilities.can_interpolate_inputs {
-            return Err(self.fail(
-                Status::Error,
-                format!("{CALL}: this FMU declares canInterpolateInputs=\"false\""),
-            ));
+            return Err(self.error(format!(
+                "{CALL}: this FMU declares canInterpolateInputs=\"false\""
+            )));
         }
         for ((&vr, &order), &x) in vrs.iter().zip(orders).zip(vals) {
             let v = self.lookup(CALL, vr, VarType::Real)?;
             if v.causality != Causality::Input
                 || v.variability != crate::variables::Variability::Continuous
             {
-                return Err(self.fail(
-                    Status::Error,
-                    format!("{CALL}: '{}' is not a continuous Real input", v.name),
-                ));
+                return Err(self.error(format!(
+                    "{CALL}: '{}' is not a continuous Real input",
+                    v.name
+                )));
             }
             if !(1..=2).contains(&order) {
-                return Err(self.fail(
-                    Status::Error,
-                    format!("{CALL}: order {order} for '{}' is not 1 or 2", v.name),
-                ));
+                return Err(self.error(format!(
+                    "{CALL}: order {order} for '{}' is not 1 or 2",
+                    v.name
+                )));
             }
             if !x.is_finite() {
-                return Err(self.fail(
-                    Status::Error,
-                    format!(
-                        "{CALL}: derivative {x} of order {order} for '{}' is not finite",
-                        v.name
-                    ),
-                ));
+                return Err(self.error(format!(
+                    "{CALL}: derivative {x} of order {order} for '{}' is not finite",
+                    v.name
+                )));
             }
         }
         let t = self.snapshot.time;
@@ -727,7 +645,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                 p.d2 = x;
             }
         }
-        self.mark_set();
+        self.mark_set(vrs.len());
         Ok(())
     }
 
@@ -736,27 +654,22 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         vrs: &[Vr],
         orders: &[i32],
         out: &mut [f64],
-    ) -> Result<()> {
+    ) -> CallResult {
         const CALL: &str = "fmi2GetRealOutputDerivatives";
         self.check(Call::GetRealOutputDerivatives)?;
-        if self.set_since_step && self.snapshot.state == StepComplete {
-            return Err(self.fail(
-                Status::Error,
-                format!("{CALL} after fmi2SetXXX without fmi2DoStep in between is not allowed"),
-            ));
+        if self.snapshot.set_since_step && self.snapshot.state == StepComplete {
+            return Err(self.error(format!(
+                "{CALL} after fmi2SetXXX without fmi2DoStep in between is not allowed"
+            )));
         }
         let max = M::INFO.capabilities.max_output_derivative_order as i32;
         for ((&vr, &order), o) in vrs.iter().zip(orders).zip(out.iter_mut()) {
             let v = self.lookup(CALL, vr, VarType::Real)?;
             if v.causality != Causality::Output {
-                return Err(self.fail(
-                    Status::Error,
-                    format!("{CALL}: '{}' is not an output", v.name),
-                ));
+                return Err(self.error(format!("{CALL}: '{}' is not an output", v.name)));
             }
             if order < 1 || order > max {
-                return Err(self.fail(
-                    Status::Error,
+                return Err(self.error(
                     format!("{CALL}: order {order} for '{}' is outside 1..={max} (maxOutputDerivativeOrder)", v.name),
                 ));
             }
@@ -767,33 +680,26 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             {
                 Ok(d) if d.is_finite() => *o = d,
                 Ok(d) => {
-                    return Err(self.fail(
-                        Status::Error,
-                        format!("{CALL}: derivative of '{}' is {d}", v.name),
-                    ))
+                    return Err(self.error(format!("{CALL}: derivative of '{}' is {d}", v.name)))
                 }
-                Err(e) => {
-                    return Err(self.fail(Status::Error, format!("{CALL}: '{}': {e}", v.name)))
-                }
+                Err(e) => return Err(self.error(format!("{CALL}: '{}': {e}", v.name))),
             }
         }
         Ok(())
     }
 
-    pub fn do_step(&mut self, tc: f64, h: f64) -> Result<()> {
+    pub fn do_step(&mut self, tc: f64, h: f64) -> CallResult {
         const CALL: &str = "fmi2DoStep";
         self.check(Call::DoStep)?;
         let s = &self.snapshot;
         let tol = TIME_TOLERANCE * s.time.abs().max(1.0);
         if !(h > 0.0 && h.is_finite()) {
-            return Err(self.fail(
-                Status::Error,
-                format!("{CALL}: communicationStepSize {h} must be positive and finite"),
-            ));
+            return Err(self.error(format!(
+                "{CALL}: communicationStepSize {h} must be positive and finite"
+            )));
         }
         if !tc.is_finite() || (tc - s.time).abs() > tol {
-            return Err(self.fail(
-                Status::Error,
+            return Err(self.error(
                 format!(
                     "{CALL}: currentCommunicationPoint {tc} does not continue the last step, which ended at {} \
                      (use fmi2SetFMUstate to go back in time)",
@@ -803,10 +709,10 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         }
         if let Some(stop) = s.stop_time {
             if tc + h > stop + tol {
-                return Err(self.fail(
-                    Status::Error,
-                    format!("{CALL}: step to {} goes past stopTime {stop}", tc + h),
-                ));
+                return Err(self.error(format!(
+                    "{CALL}: step to {} goes past stopTime {stop}",
+                    tc + h
+                )));
             }
         }
         let events = Events {
@@ -822,45 +728,42 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         match s.model.do_step(&mut s.values, &s.inputs, t, h, &events) {
             Ok(()) => {
                 s.time = t + h;
-                self.set_since_step = false;
+                self.snapshot.set_since_step = false;
                 Ok(())
             }
             Err(err) => match err {
                 StepError::Discard(msg) => {
                     s.state = StepFailed;
                     s.terminated = true;
-                    Err(self.fail(Status::Discard, format!("{CALL} at t = {tc}: {msg}; the simulation cannot continue (fmi2Terminated = true)")))
+                    Err(self.refuse(Refused::Discard, format!("{CALL} at t = {tc}: {msg}; the simulation cannot continue (fmi2Terminated = true)")))
                 }
                 StepError::Error(msg) => {
                     s.state = Error;
-                    Err(self.fail(Status::Error, format!("{CALL} at t = {tc}: {msg}")))
+                    Err(self.error(format!("{CALL} at t = {tc}: {msg}")))
                 }
             },
         }
     }
 
-    pub fn snapshot(&self) -> Result<Snapshot<M>> {
+    pub fn snapshot(&mut self) -> CallResult<Snapshot<M>> {
         self.check_named(Call::FmuState, "fmi2GetFMUstate")?;
         Ok(self.snapshot.clone())
     }
 
-    pub fn restore(&mut self, snap: &Snapshot<M>) -> Result<()> {
+    pub fn restore(&mut self, snap: &Snapshot<M>) -> CallResult {
         self.check_named(Call::FmuState, "fmi2SetFMUstate")?;
         if snap.values.real.len() != M::INFO.variables.len()
             || snap.inputs.len() != M::INFO.variables.len()
         {
-            return Err(self.fail(
-                Status::Error,
-                "fmi2SetFMUstate: the FMU state does not belong to this model",
-            ));
+            return Err(self.error("fmi2SetFMUstate: the FMU state does not belong to this model"));
         }
+        // The whole state comes back, including whether inputs were set since the last step.
         self.snapshot = snap.clone();
         self.dirty = true;
-        self.set_since_step = false;
         Ok(())
     }
 
-    pub fn serialize_snapshot(&self, snap: &Snapshot<M>) -> Result<Vec<u8>> {
+    pub fn serialize_snapshot(&mut self, snap: &Snapshot<M>) -> CallResult<Vec<u8>> {
         self.check_named(Call::FmuState, "fmi2SerializeFMUstate")?;
         let env = SerializedState {
             format: STATE_FORMAT.to_string(),
@@ -869,39 +772,27 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             guid: self.guid.clone(),
             snapshot: snap.clone(),
         };
-        serde_json::to_vec(&env)
-            .map_err(|e| self.fail(Status::Error, format!("fmi2SerializeFMUstate: {e}")))
+        serde_json::to_vec(&env).map_err(|e| self.error(format!("fmi2SerializeFMUstate: {e}")))
     }
 
-    pub fn deserialize_snapshot(&self, bytes: &[u8]) -> Result<Snapshot<M>> {
+    pub fn deserialize_snapshot(&mut self, bytes: &[u8]) -> CallResult<Snapshot<M>> {
         const CALL: &str = "fmi2DeSerializeFMUstate";
         self.check_named(Call::FmuState, CALL)?;
-        let env: SerializedState<M> = serde_json::from_slice(bytes).map_err(|e| {
-            self.fail(
-                Status::Error,
-                format!("{CALL}: not a serialized state of this FMU: {e}"),
-            )
-        })?;
+        let env: SerializedState<M> = serde_json::from_slice(bytes)
+            .map_err(|e| self.error(format!("{CALL}: not a serialized state of this FMU: {e}")))?;
         if env.format != STATE_FORMAT || env.version != STATE_VERSION {
-            return Err(self.fail(
-                Status::Error,
-                format!("{CALL}: format '{}' version {} is not '{STATE_FORMAT}' version {STATE_VERSION}", env.format, env.version),
-            ));
+            return Err(self.error(format!(
+                "{CALL}: format '{}' version {} is not '{STATE_FORMAT}' version {STATE_VERSION}",
+                env.format, env.version
+            )));
         }
         if env.model_identifier != M::INFO.model_identifier || env.guid != self.guid {
-            return Err(self.fail(
-                Status::Error,
-                format!(
-                    "{CALL}: the state was saved by '{}' {} , not by this FMU",
-                    env.model_identifier, env.guid
-                ),
-            ));
+            return Err(self.error(format!(
+                "{CALL}: the state was saved by '{}' {} , not by this FMU",
+                env.model_identifier, env.guid
+            )));
         }
         Ok(env.snapshot)
-    }
-
-    pub(crate) fn force_state(&mut self, state: State) {
-        self.snapshot.state = state;
     }
 
     pub fn terminated(&self) -> bool {
@@ -909,11 +800,83 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     }
 
     /// fmi2GetDirectionalDerivative and the asynchronous-step functions are not provided.
-    pub fn unsupported(&self, call: Call, what: &str) -> Status {
-        if let Err(st) = self.check(call) {
-            return st;
+    pub fn unsupported(&mut self, call: Call, what: &str) -> Refused {
+        if let Err(r) = self.check(call) {
+            return r;
         }
-        self.fail(Status::Error, format!("{}: {what}", call.name()))
+        self.error(format!("{}: {what}", call.name()))
+    }
+
+    /// The frame of the status getters: the state check, then `value` or, for a kind this
+    /// function cannot report, fmi2Discard ("fmi2Discard is returned also if the slave is not
+    /// able to return the required status information", FMI 2.0 §2.1.3).
+    fn status_query<T>(&mut self, call: &str, kind: StatusKind, value: Option<T>) -> CallResult<T> {
+        self.check_named(Call::GetStatus, call)?;
+        value.ok_or_else(|| {
+            let why = if matches!(kind, StatusKind::DoStepStatus | StatusKind::PendingStatus) {
+                " (fmi2DoStep is synchronous and never returns fmi2Pending)"
+            } else {
+                ""
+            };
+            self.refuse(
+                Refused::Discard,
+                format!(
+                    "{call}: {} is not available from this function{why}",
+                    kind.name()
+                ),
+            )
+        })
+    }
+
+    /// fmi2GetStatus: nothing to report for a synchronous FMU.
+    pub fn status(&mut self, call: &str, kind: StatusKind) -> CallResult<Status> {
+        self.status_query(call, kind, None)
+    }
+
+    /// fmi2GetRealStatus: fmi2LastSuccessfulTime.
+    pub fn real_status(&mut self, kind: StatusKind) -> CallResult<f64> {
+        let value = (kind == StatusKind::LastSuccessfulTime).then_some(self.snapshot.time);
+        self.status_query("fmi2GetRealStatus", kind, value)
+    }
+
+    /// fmi2GetIntegerStatus: no integer status kinds exist.
+    pub fn integer_status(&mut self, kind: StatusKind) -> CallResult<i32> {
+        self.status_query("fmi2GetIntegerStatus", kind, None)
+    }
+
+    /// fmi2GetBooleanStatus: fmi2Terminated.
+    pub fn boolean_status(&mut self, kind: StatusKind) -> CallResult<bool> {
+        let value = (kind == StatusKind::Terminated).then_some(self.snapshot.terminated);
+        self.status_query("fmi2GetBooleanStatus", kind, value)
+    }
+
+    /// fmi2GetStringStatus: fmi2PendingStatus only, which a synchronous FMU never has.
+    pub fn string_status(&mut self, kind: StatusKind) -> CallResult<()> {
+        self.status_query("fmi2GetStringStatus", kind, None)
+    }
+}
+
+/// A Boolean as Rust's `bool` or as the C ABI's fmi2Boolean (an int, nonzero = true).
+pub trait AsBool {
+    fn as_bool(self) -> bool;
+    fn from_bool(b: bool) -> Self;
+}
+
+impl AsBool for bool {
+    fn as_bool(self) -> bool {
+        self
+    }
+    fn from_bool(b: bool) -> Self {
+        b
+    }
+}
+
+impl AsBool for i32 {
+    fn as_bool(self) -> bool {
+        self != 0
+    }
+    fn from_bool(b: bool) -> Self {
+        b as i32
     }
 }
 

@@ -10,12 +10,14 @@
 pub mod ffi;
 pub mod instance;
 pub mod model;
+pub mod state;
 pub mod units;
 pub mod variables;
 pub mod xml;
 
-pub use instance::{Instance, LogSink, Snapshot, State, Status};
+pub use instance::{Instance, LogSink, Snapshot};
 pub use model::{
     Capabilities, DefaultExperiment, EventLog, InputPolynomial, Model, ModelInfo, StepError, Values,
 };
+pub use state::{Call, CallResult, Refused, State, Status, StatusKind};
 pub use variables::{Causality, Dependencies, Initial, Start, VarType, Variability, Variable, Vr};

@@ -841,3 +841,119 @@ fn foreign_components_and_states_are_refused() {
         ffi::free_instance::<M>(c);
     }
 }
+
+/// The state machine lives in `Instance`: the same sequence of calls, legal and illegal,
+/// through the safe `Instance` and through the C ABI returns the same statuses and leaves
+/// both in the same state after every call (the Error state after a refusal included).
+#[test]
+fn the_safe_instance_and_the_c_abi_follow_the_same_state_machine() {
+    use fmi2_slave::{Refused, State};
+    let rec = Record::default();
+    let c = instantiate(&rec);
+    let mut safe = new_instance();
+    let state_c = |c: Fmi2Component| unsafe {
+        // The component behind the pointer (the layout is the layer's own).
+        (*(c as *mut ffi::Component<M>)).instance.state()
+    };
+    let code = |r: fmi2_slave::CallResult| match r {
+        Ok(()) => OK,
+        Err(Refused::Discard) => DISCARD,
+        Err(Refused::Error) => ERROR,
+        Err(Refused::Fatal) => 4,
+    };
+    type Step<'a> = (
+        &'a str,
+        Box<dyn Fn(&mut Inst) -> c_int>,
+        Box<dyn Fn(Fmi2Component) -> c_int>,
+    );
+    let steps: Vec<Step> = vec![
+        (
+            "doStep before initialization",
+            Box::new(move |i| code(i.do_step(0.0, 1e-3))),
+            Box::new(|c| unsafe { ffi::do_step::<M>(c, 0.0, 1e-3, 1) }),
+        ),
+        (
+            "reset from Error",
+            Box::new(move |i| code(i.reset())),
+            Box::new(|c| unsafe { ffi::reset::<M>(c) }),
+        ),
+        (
+            "setup",
+            Box::new(move |i| code(i.setup_experiment(None, 0.0, None))),
+            Box::new(|c| unsafe { ffi::setup_experiment::<M>(c, 0, 0.0, 0.0, 0, 0.0) }),
+        ),
+        (
+            "enter",
+            Box::new(move |i| code(i.enter_initialization_mode())),
+            Box::new(|c| unsafe { ffi::enter_initialization_mode::<M>(c) }),
+        ),
+        (
+            "exit",
+            Box::new(move |i| code(i.exit_initialization_mode())),
+            Box::new(|c| unsafe { ffi::exit_initialization_mode::<M>(c) }),
+        ),
+        (
+            "set a fixed parameter in Step Mode",
+            Box::new(move |i| code(i.set_real(&[GAIN], &[1.0]))),
+            Box::new(|c| unsafe { set_real(c, GAIN, 1.0) }),
+        ),
+        (
+            "empty set in the Error state",
+            Box::new(move |i| code(i.set_real(&[], &[]))),
+            Box::new(|c| unsafe { ffi::set_real::<M>(c, null(), 0, null()) }),
+        ),
+        (
+            "get in the Error state",
+            Box::new(move |i| {
+                let mut o = [0.0];
+                code(i.get_real(&[Y], &mut o))
+            }),
+            Box::new(|c| unsafe {
+                let mut o = 0.0;
+                ffi::get_real::<M>(c, &Y, 1, &mut o)
+            }),
+        ),
+        (
+            "status getter in the Error state",
+            Box::new(move |i| {
+                code(
+                    i.boolean_status(fmi2_slave::StatusKind::Terminated)
+                        .map(|_| ()),
+                )
+            }),
+            Box::new(|c| unsafe {
+                let mut b = 0;
+                ffi::get_boolean_status::<M>(c, 3, &mut b)
+            }),
+        ),
+        (
+            "unsupported status kind in the Error state",
+            Box::new(move |i| {
+                code(
+                    i.real_status(fmi2_slave::StatusKind::DoStepStatus)
+                        .map(|_| ()),
+                )
+            }),
+            Box::new(|c| unsafe {
+                let mut x = 0.0;
+                ffi::get_real_status::<M>(c, 0, &mut x)
+            }),
+        ),
+        (
+            "doStep in the Error state",
+            Box::new(move |i| code(i.do_step(0.0, 1e-3))),
+            Box::new(|c| unsafe { ffi::do_step::<M>(c, 0.0, 1e-3, 1) }),
+        ),
+    ];
+    let mut saw_error = false;
+    for (what, safe_call, c_call) in &steps {
+        let a = safe_call(&mut safe);
+        let b = c_call(c);
+        assert_eq!(a, b, "{what}: status");
+        assert_eq!(safe.state(), state_c(c), "{what}: state");
+        saw_error |= safe.state() == State::Error;
+    }
+    assert!(saw_error);
+    assert_eq!(safe.state(), State::Error);
+    unsafe { ffi::free_instance::<M>(c) };
+}

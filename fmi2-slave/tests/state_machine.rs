@@ -5,7 +5,7 @@ mod common;
 
 use common::*;
 use fmi2_slave::instance::Call;
-use fmi2_slave::{Instance, Model, State, Status, Values};
+use fmi2_slave::{Instance, Model, Refused, State, Status, Values};
 
 const ALL_STATES: [State; 9] = [
     State::Instantiated,
@@ -89,7 +89,9 @@ fn spec_allows(call: Call, s: State) -> bool {
             Terminated,
         ],
     };
-    set.contains(&s)
+    // The one documented leniency (see `Call::allowed`): the status getters are read-only
+    // and answer in the Error state too, like every other getter.
+    set.contains(&s) || (call == Call::GetStatus && s == Error)
 }
 
 #[test]
@@ -122,7 +124,7 @@ fn in_state(s: State) -> Inst {
         State::StepFailed => {
             i = stepping(0.0);
             i.set_real(&[U], &[DISCARD_U]).unwrap();
-            assert_eq!(i.do_step(0.0, 1e-3), Err(Status::Discard));
+            assert_eq!(i.do_step(0.0, 1e-3), Err(Refused::Discard));
         }
         State::Terminated => {
             i = stepping(0.0);
@@ -131,7 +133,7 @@ fn in_state(s: State) -> Inst {
         State::Error => {
             i = stepping(0.0);
             i.set_real(&[U], &[ERROR_U]).unwrap();
-            assert_eq!(i.do_step(0.0, 1e-3), Err(Status::Error));
+            assert_eq!(i.do_step(0.0, 1e-3), Err(Refused::Error));
         }
         State::StepInProgress | State::StepCanceled | State::Fatal => {
             i = stepping(0.0);
@@ -145,10 +147,10 @@ fn in_state(s: State) -> Inst {
     i
 }
 
-type Op = fn(&mut Inst) -> Result<(), Status>;
+type Op = fn(&mut Inst) -> Result<(), Refused>;
 
 fn stepping_snapshot_bytes() -> (fmi2_slave::Snapshot<TestModel>, Vec<u8>) {
-    let i = stepping(0.0);
+    let mut i = stepping(0.0);
     let s = i.snapshot().unwrap();
     let b = i.serialize_snapshot(&s).unwrap();
     (s, b)
@@ -328,7 +330,7 @@ fn every_call_in_every_state() {
             let _family = call.name();
             if spec_allows(call, s) {
                 if unsupported {
-                    assert_eq!(r, Err(Status::Error), "{what} in {s:?}");
+                    assert_eq!(r, Err(Refused::Error), "{what} in {s:?}");
                     assert!(
                         !i.sink().last().contains("is not allowed in state"),
                         "{what} in {s:?}: {}",
@@ -343,8 +345,14 @@ fn every_call_in_every_state() {
                     );
                 }
             } else {
-                assert_eq!(r, Err(Status::Error), "{what} in {s:?} should be refused");
-                assert_eq!(i.state(), s, "a refused {what} changed the state");
+                assert_eq!(r, Err(Refused::Error), "{what} in {s:?} should be refused");
+                // FMI 2.0 §2.1.3: after fmi2Error the instance is in the Error state (Fatal stays).
+                let expected = if s == State::Fatal {
+                    State::Fatal
+                } else {
+                    State::Error
+                };
+                assert_eq!(i.state(), expected, "a refused {what} in {s:?}");
                 let msgs = i.sink().messages.borrow();
                 assert_eq!(msgs.len(), 1, "{what} in {s:?}: {msgs:?}");
                 assert_eq!(msgs[0].0, Status::Error);
@@ -383,49 +391,43 @@ fn transitions_follow_the_state_machine() {
 fn unknown_value_references_and_wrong_types() {
     let mut i = stepping(0.0);
     let mut r = [0.0; 2];
-    assert_eq!(i.get_real(&[Y, 99], &mut r), Err(Status::Error));
-    assert!(
-        i.sink().last().contains("unknown value reference 99"),
-        "{}",
-        i.sink().last()
-    );
-    assert!(i.sink().last().contains("fmi2GetReal"));
+    let m = refused(&mut i, |i| i.get_real(&[Y, 99], &mut r));
+    assert!(m.contains("unknown value reference 99"), "{}", m);
+    assert!(m.contains("fmi2GetReal"));
 
-    assert_eq!(i.get_real(&[COUNT], &mut r[..1]), Err(Status::Error));
-    let m = i.sink().last();
+    let m = refused(&mut i, |i| i.get_real(&[COUNT], &mut r[..1]));
     assert!(
         m.contains("'count'") && m.contains("Integer") && m.contains("not Real"),
         "{m}"
     );
 
     let mut n = [0];
-    assert_eq!(i.get_integer(&[U], &mut n), Err(Status::Error));
-    assert!(i.sink().last().contains("'u'"), "{}", i.sink().last());
+    let m = refused(&mut i, |i| i.get_integer(&[U], &mut n));
+    assert!(m.contains("'u'"), "{}", m);
     let mut b = [false];
-    assert_eq!(i.get_boolean(&[LABEL], &mut b), Err(Status::Error));
-    assert!(i.sink().last().contains("'label'"));
-    assert_eq!(i.get_string(&[FLAG]).err(), Some(Status::Error));
-    assert!(i.sink().last().contains("'flag'"));
-    assert_eq!(i.get_string(&[1000]).err(), Some(Status::Error));
-    assert!(i.sink().last().contains("unknown value reference 1000"));
+    let m = refused(&mut i, |i| i.get_boolean(&[LABEL], &mut b));
+    assert!(m.contains("'label'"));
+    let m = refused(&mut i, |i| i.get_string(&[FLAG]).map(|_| ()));
+    assert!(m.contains("'flag'"));
+    let m = refused(&mut i, |i| i.get_string(&[1000]).map(|_| ()));
+    assert!(m.contains("unknown value reference 1000"));
 
-    assert_eq!(i.set_real(&[1000], &[1.0]), Err(Status::Error));
-    assert!(i.sink().last().contains("fmi2SetReal") && i.sink().last().contains("1000"));
-    assert_eq!(i.set_real(&[N], &[1.0]), Err(Status::Error));
-    assert!(i.sink().last().contains("'n'"));
-    assert_eq!(i.set_integer(&[U], &[1]), Err(Status::Error));
-    assert!(i.sink().last().contains("fmi2SetInteger") && i.sink().last().contains("'u'"));
-    assert_eq!(i.set_boolean(&[N], &[true]), Err(Status::Error));
-    assert_eq!(i.set_string(&[FLAG], &["x".into()]), Err(Status::Error));
-    assert_eq!(
-        i.set_real_input_derivatives(&[N], &[1], &[1.0]),
-        Err(Status::Error)
-    );
-    assert_eq!(
-        i.set_real_input_derivatives(&[77], &[1], &[1.0]),
-        Err(Status::Error)
-    );
-    assert!(i.sink().last().contains("unknown value reference 77"));
+    let m = refused(&mut i, |i| i.set_real(&[1000], &[1.0]));
+    assert!(m.contains("fmi2SetReal") && m.contains("1000"));
+    let m = refused(&mut i, |i| i.set_real(&[N], &[1.0]));
+    assert!(m.contains("'n'"));
+    let m = refused(&mut i, |i| i.set_integer(&[U], &[1]));
+    assert!(m.contains("fmi2SetInteger") && m.contains("'u'"));
+    let m = refused(&mut i, |i| i.set_boolean(&[N], &[true]));
+    assert!(m.contains("'n'"), "{m}");
+    let m = refused(&mut i, |i| i.set_string(&[FLAG], &["x".into()]));
+    assert!(m.contains("'flag'"), "{m}");
+    let m = refused(&mut i, |i| i.set_real_input_derivatives(&[N], &[1], &[1.0]));
+    assert!(m.contains("'n'"), "{m}");
+    let m = refused(&mut i, |i| {
+        i.set_real_input_derivatives(&[77], &[1], &[1.0])
+    });
+    assert!(m.contains("unknown value reference 77"));
 
     // None of the refused sets counts as a set: a get is still allowed and nothing changed.
     assert_eq!(get_i(&mut i, N), 3);
@@ -443,8 +445,8 @@ fn causality_rules() {
         (TWICE_GAIN, "twice_gain"),
     ] {
         let before = i.values().r(vr);
-        assert_eq!(i.set_real(&[vr], &[1.0]), Err(Status::Error), "{name}");
-        let m = i.sink().last();
+        let m = refused(&mut i, |i| i.set_real(&[vr], &[1.0]));
+        let m = m;
         assert!(
             m.contains(&format!("'{name}'")) && m.contains("cannot be set in state StepComplete"),
             "{m}"
@@ -455,8 +457,8 @@ fn causality_rules() {
             "{name} changed"
         );
     }
-    assert_eq!(i.set_integer(&[COUNT], &[1]), Err(Status::Error));
-    assert!(i.sink().last().contains("'count'"));
+    let m = refused(&mut i, |i| i.set_integer(&[COUNT], &[1]));
+    assert!(m.contains("'count'"));
     i.set_real(&[OFFSET], &[1.5]).unwrap();
     i.set_boolean(&[FLAG], &[true]).unwrap();
     i.set_string(&[LABEL], &["tuned".into()]).unwrap();
@@ -470,16 +472,16 @@ fn causality_rules() {
     // Before initialization: outputs and calculated parameters are not settable, fixed
     // parameters and inputs are.
     let mut i = new_instance();
-    assert_eq!(i.set_real(&[Y], &[1.0]), Err(Status::Error));
-    assert!(i.sink().last().contains("'y'") && i.sink().last().contains("Instantiated"));
-    assert_eq!(i.set_real(&[TWICE_GAIN], &[1.0]), Err(Status::Error));
-    assert!(i.sink().last().contains("'twice_gain'"));
+    let m = refused(&mut i, |i| i.set_real(&[Y], &[1.0]));
+    assert!(m.contains("'y'") && m.contains("Instantiated"));
+    let m = refused(&mut i, |i| i.set_real(&[TWICE_GAIN], &[1.0]));
+    assert!(m.contains("'twice_gain'"));
     i.set_real(&[GAIN], &[3.0]).unwrap();
     i.set_real(&[U], &[2.0]).unwrap();
     i.setup_experiment(None, 0.0, None).unwrap();
     i.enter_initialization_mode().unwrap();
-    assert_eq!(i.set_real(&[X], &[1.0]), Err(Status::Error));
-    assert!(i.sink().last().contains("InitializationMode"));
+    let m = refused(&mut i, |i| i.set_real(&[X], &[1.0]));
+    assert!(m.contains("InitializationMode"));
     i.set_real(&[GAIN], &[4.0]).unwrap();
     // In Initialization Mode set and get interleave, and calculated values follow.
     assert_eq!(get_r(&mut i, TWICE_GAIN), 8.0);
@@ -493,16 +495,12 @@ fn causality_rules() {
 #[test]
 fn min_and_max_are_enforced() {
     let mut i = new_instance();
-    assert_eq!(i.set_real(&[GAIN], &[-1.0]), Err(Status::Error));
-    assert!(
-        i.sink().last().contains("'gain'") && i.sink().last().contains("outside"),
-        "{}",
-        i.sink().last()
-    );
+    let m = refused(&mut i, |i| i.set_real(&[GAIN], &[-1.0]));
+    assert!(m.contains("'gain'") && m.contains("outside"), "{}", m);
     assert_eq!(i.values().r(GAIN), 2.0);
     i.set_real(&[GAIN], &[0.0]).unwrap();
-    assert_eq!(i.set_real(&[OFFSET], &[10.5]), Err(Status::Error));
-    assert!(i.sink().last().contains("'offset'"));
+    let m = refused(&mut i, |i| i.set_real(&[OFFSET], &[10.5]));
+    assert!(m.contains("'offset'"));
     i.set_real(&[OFFSET], &[10.0]).unwrap();
 }
 
@@ -519,13 +517,12 @@ fn non_finite_values_are_refused_and_not_stored() {
             i.set_real(&[U], &[4.0]).unwrap();
             i.sink().clear();
             // A rejected call changes nothing, also for the values before the bad one.
-            assert_eq!(i.set_real(&[U, OFFSET], &[5.0, bad]), Err(Status::Error));
-            let m = i.sink().last();
+            let m = refused(&mut i, |i| i.set_real(&[U, OFFSET], &[5.0, bad]));
             assert!(m.contains("'offset'") && m.contains("not finite"), "{m}");
             assert_eq!(i.values().r(U), 4.0);
             assert_eq!(i.values().r(OFFSET), 0.5);
-            assert_eq!(i.set_real(&[U], &[bad]), Err(Status::Error));
-            assert!(i.sink().last().contains("'u'"));
+            let m = refused(&mut i, |i| i.set_real(&[U], &[bad]));
+            assert!(m.contains("'u'"), "{m}");
             assert_eq!(i.values().r(U), 4.0);
             let snap = i.snapshot().unwrap();
             assert_eq!(snap.inputs[U as usize].value, 4.0);
@@ -533,11 +530,9 @@ fn non_finite_values_are_refused_and_not_stored() {
             // Input derivatives.
             i.set_real_input_derivatives(&[U], &[1], &[0.25]).unwrap();
             i.sink().clear();
-            assert_eq!(
-                i.set_real_input_derivatives(&[U, U], &[2, 1], &[1.0, bad]),
-                Err(Status::Error)
-            );
-            let m = i.sink().last();
+            let m = refused(&mut i, |i| {
+                i.set_real_input_derivatives(&[U, U], &[2, 1], &[1.0, bad])
+            });
             assert!(
                 m.contains("'u'") && m.contains("not finite") && m.contains("order 1"),
                 "{m}"
@@ -556,28 +551,17 @@ fn non_finite_values_are_refused_and_not_stored() {
 fn input_derivative_arguments_are_checked() {
     let mut i = stepping(0.0);
     for order in [0, 3, -1] {
-        assert_eq!(
-            i.set_real_input_derivatives(&[U], &[order], &[1.0]),
-            Err(Status::Error)
-        );
-        assert!(
-            i.sink().last().contains(&format!("order {order}")),
-            "{}",
-            i.sink().last()
-        );
+        let m = refused(&mut i, |i| {
+            i.set_real_input_derivatives(&[U], &[order], &[1.0])
+        });
+        assert!(m.contains(&format!("order {order}")), "{}", m);
     }
-    assert_eq!(
-        i.set_real_input_derivatives(&[OFFSET], &[1], &[1.0]),
-        Err(Status::Error)
-    );
-    assert!(i
-        .sink()
-        .last()
-        .contains("'offset' is not a continuous Real input"));
-    assert_eq!(
-        i.set_real_input_derivatives(&[Y], &[1], &[1.0]),
-        Err(Status::Error)
-    );
+    let m = refused(&mut i, |i| {
+        i.set_real_input_derivatives(&[OFFSET], &[1], &[1.0])
+    });
+    assert!(m.contains("'offset' is not a continuous Real input"), "{m}");
+    let m = refused(&mut i, |i| i.set_real_input_derivatives(&[Y], &[1], &[1.0]));
+    assert!(m.contains("'y' is not a continuous Real input"), "{m}");
     let p = i.snapshot().unwrap().inputs[U as usize];
     assert_eq!((p.d1, p.d2), (0.0, 0.0));
 }
@@ -589,32 +573,25 @@ fn do_step_arguments_are_checked() {
     i.enter_initialization_mode().unwrap();
     i.exit_initialization_mode().unwrap();
     for h in [0.0, -1e-3, f64::NAN, f64::INFINITY, -0.0] {
-        assert_eq!(i.do_step(1.0, h), Err(Status::Error), "h = {h}");
-        assert!(
-            i.sink().last().contains("communicationStepSize"),
-            "{}",
-            i.sink().last()
-        );
+        let m = refused(&mut i, |i| i.do_step(1.0, h));
+        assert!(m.contains("communicationStepSize"), "{}", m);
     }
     // The first step must start at startTime.
     for tc in [0.0, 1.1, 0.999, f64::NAN] {
-        assert_eq!(i.do_step(tc, 0.1), Err(Status::Error), "tc = {tc}");
-        assert!(
-            i.sink().last().contains("does not continue the last step"),
-            "{}",
-            i.sink().last()
-        );
+        let m = refused(&mut i, |i| i.do_step(tc, 0.1));
+        assert!(m.contains("does not continue the last step"), "{}", m);
     }
     i.do_step(1.0, 0.25).unwrap();
     assert_eq!(i.time(), 1.25);
     // Each next step starts where the last ended.
-    assert_eq!(i.do_step(1.0, 0.1), Err(Status::Error));
-    assert_eq!(i.do_step(1.3, 0.1), Err(Status::Error));
-    assert!(i.sink().last().contains("1.25"));
+    let m = refused(&mut i, |i| i.do_step(1.0, 0.1));
+    assert!(m.contains("1.25"), "{m}");
+    let m = refused(&mut i, |i| i.do_step(1.3, 0.1));
+    assert!(m.contains("1.25"), "{m}");
     // Past stopTime.
-    assert_eq!(i.do_step(1.25, 0.26), Err(Status::Error));
-    assert!(i.sink().last().contains("stopTime"), "{}", i.sink().last());
-    // A refused step changes nothing.
+    let m = refused(&mut i, |i| i.do_step(1.25, 0.26));
+    assert!(m.contains("stopTime"), "{}", m);
+    // A refused step changes nothing but the state (checked by `refused`).
     assert_eq!(i.time(), 1.25);
     assert_eq!(get_i(&mut i, COUNT), 1 + 3);
     assert_eq!(i.state(), State::StepComplete);
@@ -626,14 +603,12 @@ fn do_step_arguments_are_checked() {
 #[test]
 fn setup_experiment_arguments_are_checked() {
     let mut i = new_instance();
-    assert_eq!(i.setup_experiment(None, f64::NAN, None), Err(Status::Error));
-    assert_eq!(i.setup_experiment(None, 1.0, Some(0.5)), Err(Status::Error));
-    assert!(i.sink().last().contains("stopTime"));
-    assert_eq!(
-        i.setup_experiment(Some(-1.0), 0.0, None),
-        Err(Status::Error)
-    );
-    assert!(i.sink().last().contains("tolerance"));
+    let m = refused(&mut i, |i| i.setup_experiment(None, f64::NAN, None));
+    assert!(m.contains("startTime NaN is not finite"), "{m}");
+    let m = refused(&mut i, |i| i.setup_experiment(None, 1.0, Some(0.5)));
+    assert!(m.contains("stopTime"));
+    let m = refused(&mut i, |i| i.setup_experiment(Some(-1.0), 0.0, None));
+    assert!(m.contains("tolerance"));
     i.setup_experiment(Some(1e-8), 0.0, Some(0.0)).unwrap();
 }
 
@@ -643,31 +618,33 @@ fn get_after_set_without_do_step_is_refused() {
     assert_eq!(get_r(&mut i, Y), 0.5 + 2.0);
     i.set_real(&[U], &[2.0]).unwrap();
     let mut o = [0.0];
-    assert_eq!(i.get_real(&[Y], &mut o), Err(Status::Error));
-    assert!(
-        i.sink().last().contains("fmi2GetReal after fmi2SetXXX"),
-        "{}",
-        i.sink().last()
-    );
+    let m = refused(&mut i, |i| i.get_real(&[Y], &mut o));
+    assert!(m.contains("fmi2GetReal after fmi2SetXXX"), "{m}");
+    // The restored state still has the set: every getter of outputs is refused.
     let mut n = [0];
-    assert_eq!(i.get_integer(&[COUNT], &mut n), Err(Status::Error));
-    assert_eq!(
-        i.get_real_output_derivatives(&[X], &[1], &mut o),
-        Err(Status::Error)
+    let m = refused(&mut i, |i| i.get_integer(&[COUNT], &mut n));
+    assert!(m.contains("fmi2GetInteger after fmi2SetXXX"), "{m}");
+    let m = refused(&mut i, |i| {
+        i.get_real_output_derivatives(&[X], &[1], &mut o)
+    });
+    assert!(
+        m.contains("fmi2GetRealOutputDerivatives after fmi2SetXXX"),
+        "{m}"
     );
     // Other sets (integer, derivatives) count too.
     i.do_step(0.0, 0.1).unwrap();
     assert_eq!(get_r(&mut i, Y), 0.5 + 2.0 * 2.0);
     i.set_integer(&[N], &[1]).unwrap();
-    assert_eq!(i.get_integer(&[COUNT], &mut n), Err(Status::Error));
+    refused(&mut i, |i| i.get_integer(&[COUNT], &mut n));
     i.do_step(0.1, 0.1).unwrap();
     assert_eq!(get_i(&mut i, COUNT), 2 + 1);
     i.set_real_input_derivatives(&[U], &[1], &[1.0]).unwrap();
-    assert_eq!(i.get_real(&[Y], &mut o), Err(Status::Error));
+    refused(&mut i, |i| i.get_real(&[Y], &mut o));
     i.do_step(0.2, 0.1).unwrap();
     get_r(&mut i, Y);
-    // A refused set does not count.
-    assert_eq!(i.set_real(&[GAIN], &[1.0]), Err(Status::Error));
+    // A refused set does not count, and an empty one neither.
+    refused(&mut i, |i| i.set_real(&[GAIN], &[1.0]));
+    i.set_real(&[], &[]).unwrap();
     get_r(&mut i, Y);
 }
 
@@ -743,21 +720,21 @@ fn output_derivative_orders() {
     let mut o = [0.0];
     assert_eq!(
         i.get_real_output_derivatives(&[X], &[2], &mut o),
-        Err(Status::Error)
+        Err(Refused::Error)
     );
     assert!(i.sink().last().contains("maxOutputDerivativeOrder"));
     assert_eq!(
         i.get_real_output_derivatives(&[X], &[0], &mut o),
-        Err(Status::Error)
+        Err(Refused::Error)
     );
     assert_eq!(
         i.get_real_output_derivatives(&[U], &[1], &mut o),
-        Err(Status::Error)
+        Err(Refused::Error)
     );
     assert!(i.sink().last().contains("'u' is not an output"));
     assert_eq!(
         i.get_real_output_derivatives(&[COUNT], &[1], &mut o),
-        Err(Status::Error)
+        Err(Refused::Error)
     );
     i.get_real_output_derivatives(&[X], &[1], &mut o).unwrap();
     assert_eq!(o[0], 2.0 * 1.0);
@@ -852,7 +829,7 @@ fn snapshot_after_set_keeps_the_set_values() {
 
 #[test]
 fn serialized_state_with_a_wrong_envelope_is_refused() {
-    let a = stepping(0.0);
+    let mut a = stepping(0.0);
     let snap = a.snapshot().unwrap();
     let bytes = a.serialize_snapshot(&snap).unwrap();
     let good: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
@@ -879,10 +856,10 @@ fn serialized_state_with_a_wrong_envelope_is_refused() {
         assert!(v.get(field).is_some(), "the envelope has no field {field}");
         v[field] = value;
         let bad = serde_json::to_vec(&v).unwrap();
-        let b = new_instance();
+        let mut b = new_instance();
         assert_eq!(
             b.deserialize_snapshot(&bad).err(),
-            Some(Status::Error),
+            Some(Refused::Error),
             "{field}"
         );
         let m = b.sink().last();
@@ -891,12 +868,12 @@ fn serialized_state_with_a_wrong_envelope_is_refused() {
             "{field}: {m}"
         );
     }
-    let b = new_instance();
+    let mut b = new_instance();
     assert_eq!(
         b.deserialize_snapshot(&bytes[..bytes.len() / 2]).err(),
-        Some(Status::Error)
+        Some(Refused::Error)
     );
-    assert_eq!(b.deserialize_snapshot(b"").err(), Some(Status::Error));
+    assert_eq!(b.deserialize_snapshot(b"").err(), Some(Refused::Error));
     // The untouched bytes are accepted.
     b.deserialize_snapshot(&serde_json::to_vec(&good).unwrap())
         .unwrap();
@@ -905,7 +882,7 @@ fn serialized_state_with_a_wrong_envelope_is_refused() {
     let mut wrong = snap.clone();
     wrong.values.real.pop();
     let mut c = stepping(0.0);
-    assert_eq!(c.restore(&wrong), Err(Status::Error));
+    assert_eq!(c.restore(&wrong), Err(Refused::Error));
     assert!(c.sink().last().contains("does not belong"));
 }
 
@@ -961,7 +938,7 @@ fn model_errors_and_discards() {
     let before = i.snapshot().unwrap();
     i.set_real(&[U], &[DISCARD_U]).unwrap();
     i.sink().clear();
-    assert_eq!(i.do_step(0.1, 0.1), Err(Status::Discard));
+    assert_eq!(i.do_step(0.1, 0.1), Err(Refused::Discard));
     assert_eq!(i.state(), State::StepFailed);
     assert!(i.terminated());
     assert_eq!(i.time(), 0.1);
@@ -978,7 +955,7 @@ fn model_errors_and_discards() {
         msgs[0].2
     );
     // A retry needs the state from before the step.
-    assert_eq!(i.do_step(0.1, 0.1), Err(Status::Error));
+    assert_eq!(i.do_step(0.1, 0.1), Err(Refused::Error));
     i.restore(&before).unwrap();
     assert_eq!(i.state(), State::StepComplete);
     assert!(!i.terminated());
@@ -987,7 +964,7 @@ fn model_errors_and_discards() {
     // Error from the model: state Error, only reset/free/get/state calls remain.
     let mut i = stepping(0.0);
     i.set_real(&[U], &[ERROR_U]).unwrap();
-    assert_eq!(i.do_step(0.0, 0.1), Err(Status::Error));
+    assert_eq!(i.do_step(0.0, 0.1), Err(Refused::Error));
     assert_eq!(i.state(), State::Error);
     assert!(i.sink().last().contains("magic value 777"));
     assert_eq!(get_r(&mut i, U), ERROR_U);
@@ -999,9 +976,9 @@ fn model_errors_and_discards() {
     i.setup_experiment(None, 0.0, None).unwrap();
     i.enter_initialization_mode().unwrap();
     let mut o = [0.0];
-    assert_eq!(i.get_real(&[TWICE_GAIN], &mut o), Err(Status::Error));
+    assert_eq!(i.get_real(&[TWICE_GAIN], &mut o), Err(Refused::Error));
     assert!(i.sink().last().contains("gain = 6"), "{}", i.sink().last());
-    assert_eq!(i.exit_initialization_mode(), Err(Status::Error));
+    assert_eq!(i.exit_initialization_mode(), Err(Refused::Error));
     assert_eq!(i.state(), State::Error);
 }
 
@@ -1016,22 +993,13 @@ fn debug_logging_and_events() {
     i.do_step(0.0, 0.1).unwrap();
     assert_eq!(i.sink().count(), 0, "events logged with logging off");
     // Errors are delivered even with logging off.
-    assert_eq!(i.do_step(5.0, 0.1), Err(Status::Error));
+    refused(&mut i, |i| i.do_step(5.0, 0.1));
     assert_eq!(i.sink().count(), 1);
     i.sink().clear();
 
-    assert_eq!(
-        i.set_debug_logging(true, &["logNothing"]),
-        Err(Status::Error)
-    );
-    assert!(i
-        .sink()
-        .last()
-        .contains("unknown log category 'logNothing'"));
-    assert!(
-        i.sink().last().contains("logTest"),
-        "declared categories are listed"
-    );
+    let m = refused(&mut i, |i| i.set_debug_logging(true, &["logNothing"]));
+    assert!(m.contains("unknown log category 'logNothing'"), "{m}");
+    assert!(m.contains("logTest"), "declared categories are listed");
     i.sink().clear();
     i.set_debug_logging(true, &["logStatusError"]).unwrap();
     i.do_step(0.1, 0.1).unwrap();

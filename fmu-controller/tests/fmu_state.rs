@@ -68,10 +68,9 @@ struct In {
 }
 
 struct Reference {
-    /// At the snapshot, mid-cycle 2.
-    t: f64,
-    cycle: i32,
-    u_prev: f64,
+    /// The loop's clock and cycle count at the snapshot, mid-cycle 2.
+    clock: cosim::Clock,
+    cycle: usize,
     first_step: usize,
     controller: fmi2_slave::Snapshot<Controller>,
     controller_bytes: Vec<u8>,
@@ -90,7 +89,7 @@ fn new_loop() -> Loop {
 /// The uninterrupted run, with the states taken mid-cycle 2.
 fn reference_run() -> (Loop, Reference) {
     let mut lp = new_loop();
-    let n = lp.steps_per_cycle;
+    let n = lp.steps_per_cycle();
     let first_step = n + n / 2;
     for k in 0..first_step {
         lp.step((k + 1) % n == 0).unwrap();
@@ -98,9 +97,8 @@ fn reference_run() -> (Loop, Reference) {
     let controller = lp.controller.snapshot().unwrap();
     let plant = lp.plant.snapshot().unwrap();
     let mut r = Reference {
-        t: lp.t,
+        clock: lp.clock,
         cycle: lp.cycle,
-        u_prev: lp.u_prev,
         first_step,
         controller_bytes: lp.controller.serialize_snapshot(&controller).unwrap(),
         plant_bytes: lp.plant.serialize_snapshot(&plant).unwrap(),
@@ -132,8 +130,8 @@ fn reference_run() -> (Loop, Reference) {
 
 /// Feed the recorded inputs to a controller restored to the snapshot; compare every output.
 fn replay_controller(c: &mut Instance<Controller, Log>, r: &Reference, label: &str) {
-    let mut t = r.t;
-    let mut cycle = r.cycle;
+    let mut t = r.controller.time;
+    let mut cycle = r.cycle as i32;
     for (k, (input, expected)) in r.inputs.iter().zip(&r.outputs).enumerate() {
         if input.cycle != cycle {
             cycle = input.cycle;
@@ -162,7 +160,7 @@ fn controller_state_mid_learning_continues_bit_identically() {
     let (mut lp, r) = reference_run();
     // The same instance, back in time.
     lp.controller.restore(&r.controller).unwrap();
-    assert_eq!(lp.controller.time(), r.t);
+    assert_eq!(lp.controller.time(), r.controller.time);
     replay_controller(&mut lp.controller, &r, "restored in the same instance");
     // A fresh instance from the serialized state.
     let mut fresh = Instance::<Controller, Log>::new(
@@ -185,10 +183,9 @@ fn controller_state_mid_learning_continues_bit_identically() {
 
 /// Continue a loop from the reference states and compare both FMUs' outputs at every step.
 fn continue_loop(lp: &mut Loop, r: &Reference, label: &str) {
-    lp.t = r.t;
+    lp.clock = r.clock;
     lp.cycle = r.cycle;
-    lp.u_prev = r.u_prev;
-    let n = lp.steps_per_cycle;
+    let n = lp.steps_per_cycle();
     for (j, k) in (r.first_step..CYCLES * n).enumerate() {
         lp.step((k + 1) % n == 0).unwrap();
         assert_eq!(

@@ -65,7 +65,7 @@ fn bad_learning_parameters_are_refused_at_initialization() {
                             .0
                             .borrow()
                             .last()
-                            .map(|m| m.1.clone())
+                            .map(|m| m.2.clone())
                             .unwrap_or_default();
                         assert!(
                             last.contains(&format!("'{n}'")) && last.contains("outside"),
@@ -85,7 +85,7 @@ fn bad_learning_parameters_are_refused_at_initialization() {
             continue;
         }
         assert!(c.enter_initialization_mode().is_err() || c.exit_initialization_mode().is_err());
-        let log: Vec<String> = c.sink().0.borrow().iter().map(|m| m.1.clone()).collect();
+        let log: Vec<String> = c.sink().0.borrow().iter().map(|m| m.2.clone()).collect();
         assert!(log.iter().any(|m| m.contains(needle)), "{needle}: {log:?}");
     }
 }
@@ -143,7 +143,7 @@ fn external_gains_apply_at_the_next_cycle_through_the_safeguard() {
         "applied at initialization"
     );
     let set = |l: &mut Loop, g: [f64; 4]| l.set_external(g).expect("tunable in Step Mode");
-    for _ in 0..l.steps_per_cycle / 2 {
+    for _ in 0..l.steps_per_cycle() / 2 {
         l.step(false).unwrap();
     }
     let good = [-2000.0, -300.0, -40.0, 2.0];
@@ -153,8 +153,8 @@ fn external_gains_apply_at_the_next_cycle_through_the_safeguard() {
         [-600.0, -125.0, -26.0, 1.0],
         "not before the cycle boundary"
     );
-    for k in l.steps_per_cycle / 2..l.steps_per_cycle {
-        l.step(k + 1 == l.steps_per_cycle).unwrap();
+    for k in l.steps_per_cycle() / 2..l.steps_per_cycle() {
+        l.step(k + 1 == l.steps_per_cycle()).unwrap();
     }
     assert_eq!(l.gains(), good);
     // Not Hurwitz: refused, the last applied gains stay.
@@ -190,11 +190,11 @@ fn external_cycle(g: [f64; 4], margin: f64) -> (Result<f64, fmi2_slave::Status>,
         ],
     );
     let mut l = Loop::new(H, UNCERTAIN_PLANT, &params);
-    for k in 0..l.steps_per_cycle {
-        if k + 1 == l.steps_per_cycle {
+    for k in 0..l.steps_per_cycle() {
+        if k + 1 == l.steps_per_cycle() {
             l.set_external(g).unwrap();
         }
-        l.step(k + 1 == l.steps_per_cycle).unwrap();
+        l.step(k + 1 == l.steps_per_cycle()).unwrap();
     }
     let q1 = l.controller_real(vr::Q);
     let r = l.cycle(0).map(|_| l.controller_real(vr::Q) / q1);

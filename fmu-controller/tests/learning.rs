@@ -147,12 +147,12 @@ fn a_divergent_run_ends_with_discard_and_a_message() {
             .iter()
             .all(|&vr| p.r(vr).is_finite())
     };
-    let n = lp.steps_per_cycle;
+    let n = lp.steps_per_cycle();
     let mut failure = None;
     'cycles: for _ in 0..3 {
         for k in 0..n {
             match lp.step(k + 1 == n) {
-                Ok(()) => assert!(finite(&lp), "non-finite output at t = {}", lp.t),
+                Ok(()) => assert!(finite(&lp), "non-finite output at t = {}", lp.time()),
                 Err(st) => {
                     failure = Some(st);
                     break 'cycles;
@@ -168,8 +168,11 @@ fn a_divergent_run_ends_with_discard_and_a_message() {
     let failed = lp.plant.terminated() || lp.controller.terminated();
     assert!(failed, "fmi2Terminated should be reported");
     let messages = lp.messages();
-    println!("failed at t = {}: {messages:?}", lp.t);
-    assert!(lp.t < 1.0, "measured: the failure is in the first cycle");
+    println!("failed at t = {}: {messages:?}", lp.time());
+    assert!(
+        lp.time() < 1.0,
+        "measured: the failure is in the first cycle"
+    );
     assert!(
         messages
             .iter()
@@ -209,13 +212,13 @@ fn a_non_finite_cycle_cost_is_refused_by_the_fmu() {
     assert!(c.values().r(cvr::U).is_finite());
     c.set_integer(&[cvr::CYCLE], &[1]).unwrap();
     let before = c.values().clone();
-    assert_eq!(c.do_step(h, h), Err(Status::Discard));
+    assert_eq!(c.do_step(h, h), Err(fmi2_slave::Refused::Discard));
     assert_eq!(*c.values(), before, "a refused step changed outputs");
     assert_eq!(c.values().i(cvr::ITERATION), 0);
     let log = c.sink().0.borrow();
     assert!(
         log.iter()
-            .any(|(s, m)| *s == Status::Discard && m.contains("Q = inf")),
+            .any(|(s, _, m)| *s == Status::Discard && m.contains("Q = inf")),
         "{log:?}"
     );
 }
@@ -310,7 +313,7 @@ fn the_closed_loop_learns_by_the_law_and_reaches_the_schedule() {
         }
         lp.cycle(0).unwrap();
         qs.push(lp.controller_real(cvr::Q));
-        ends.push(lp.t);
+        ends.push(lp.controller.time());
     }
     panic!("the schedule never reached level 2 in 16 cycles: Q = {qs:?}");
 }

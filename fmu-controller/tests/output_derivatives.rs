@@ -29,7 +29,7 @@ fn du_has_no_spike_across_a_cycle_reset() {
             &[],
             &[P::B("learning", false), P::I("u_derivative", method)],
         );
-        let n = lp.steps_per_cycle;
+        let n = lp.steps_per_cycle();
         let mut rows = vec![];
         for k in 0..n + 5 {
             lp.step(k + 1 == n).unwrap();
@@ -99,7 +99,7 @@ fn the_quadratic_goes_through_the_predicted_voltage() {
             &[],
             &[P::B("learning", false), P::I("u_derivative", method)],
         );
-        let n = lp.steps_per_cycle;
+        let n = lp.steps_per_cycle();
         let mut previous: Option<(f64, [f64; 2])> = None;
         for k in 0..n - 1 {
             lp.step(false).unwrap();
@@ -126,7 +126,7 @@ fn the_quadratic_goes_through_the_predicted_voltage() {
                 acc: v.r(cvr::ACC),
                 i: v.r(cvr::I),
             };
-            let tau = lp.t;
+            let tau = lp.time();
             assert_eq!(
                 law.u(tau, &y).unwrap().to_bits(),
                 u.to_bits(),

@@ -35,7 +35,7 @@ fn learn(h: f64, mes_integration: i32) -> Run {
     for _ in 0..CYCLES {
         lp.cycle(0).unwrap();
         run.q.push(lp.controller_real(cvr::Q));
-        run.ends.push(lp.t);
+        run.ends.push(lp.controller.time());
         run.gains.push(lp.gains());
         run.candidates.push(lp.candidate());
         run.rejected.push(lp.rejected());

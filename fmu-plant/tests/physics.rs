@@ -7,7 +7,7 @@
 
 use std::cell::RefCell;
 
-use fmi2_slave::{Instance, LogSink, Model, State as FmiState, Status, Vr};
+use fmi2_slave::{Instance, LogSink, Model, Refused, State as FmiState, Status, Vr};
 use fmu_plant::physics::{self, Params};
 use fmu_plant::{vr, Plant};
 use nalgebra::Matrix3;
@@ -582,12 +582,15 @@ fn equilibrium_current_balances_the_true_spring() {
     // must leave a gap. Both are initialization errors naming the cause.
     let mut p = in_init_mode(&[(vr::X_START, 9e-3)]);
     let mut o = [0.0];
-    assert_eq!(p.get_real(&[vr::I_START], &mut o), Err(Status::Error));
+    assert_eq!(p.get_real(&[vr::I_START], &mut o), Err(Refused::Error));
     assert!(p.sink().last().contains("i_start"), "{}", p.sink().last());
-    assert_eq!(p.exit_initialization_mode(), Err(Status::Error));
+    assert_eq!(p.state(), FmiState::Error);
+    let mut p = in_init_mode(&[(vr::X_START, 9e-3)]);
+    assert_eq!(p.exit_initialization_mode(), Err(Refused::Error));
+    assert!(p.sink().last().contains("i_start"), "{}", p.sink().last());
     assert_eq!(p.state(), FmiState::Error);
     let mut p = in_init_mode(&[(vr::X_START, -5e-5)]);
-    assert_eq!(p.exit_initialization_mode(), Err(Status::Error));
+    assert_eq!(p.exit_initialization_mode(), Err(Refused::Error));
     assert!(p.sink().last().contains("x_start"), "{}", p.sink().last());
 }
 
@@ -718,7 +721,7 @@ fn gap_closing_is_a_discard() {
         before_state.x, before_state.v
     );
     assert!(k > 10, "the gap closed too early to be a meaningful test");
-    assert_eq!(status, Status::Discard);
+    assert_eq!(status, Refused::Discard);
     assert_eq!(p.state(), FmiState::StepFailed);
     assert!(p.terminated());
     assert_eq!(t_fail, before_snap.time);
@@ -743,13 +746,13 @@ fn gap_closing_is_a_discard() {
         (Status::Discard, "logStatusDiscard")
     );
     // No further steps; going back with fmi2SetFMUstate and a lower voltage works.
-    assert_eq!(p.do_step(t_fail, H), Err(Status::Error));
+    assert_eq!(p.do_step(t_fail, H), Err(Refused::Error));
     assert!(p.sink().last().contains("not allowed in state StepFailed"));
     // The step that failed fails again from the restored state: Discard is deterministic.
     p.restore(&before_snap).unwrap();
     assert!(!p.terminated());
     assert_eq!(p.state(), FmiState::StepComplete);
-    assert_eq!(p.do_step(t_fail, H), Err(Status::Discard));
+    assert_eq!(p.do_step(t_fail, H), Err(Refused::Discard));
     // Going back further with fmi2SetFMUstate, the first step works again.
     p.restore(&first_snap).unwrap();
     p.do_step(0.0, H).unwrap();
@@ -761,7 +764,7 @@ fn non_finite_state_is_a_discard() {
     let (mut p, _) = started(&[], |_| 1e300);
     let state = *p.model().state();
     let values = p.values().clone();
-    assert_eq!(p.do_step(0.0, H), Err(Status::Discard));
+    assert_eq!(p.do_step(0.0, H), Err(Refused::Discard));
     assert_eq!(p.state(), FmiState::StepFailed);
     assert!(p.terminated());
     assert_eq!(*p.model().state(), state);
@@ -776,17 +779,26 @@ fn non_finite_state_is_a_discard() {
 
 #[test]
 fn inputs_and_parameters_are_guarded() {
+    // Each refusal puts the instance in the Error state; fmi2SetFMUstate brings it back.
+    let refused = |p: &mut P, vr: Vr, x: f64| {
+        let before = p.snapshot().unwrap();
+        assert_eq!(p.set_real(&[vr], &[x]), Err(Refused::Error));
+        assert_eq!(p.state(), FmiState::Error);
+        let m = p.sink().last();
+        p.restore(&before).unwrap();
+        m
+    };
     let (mut p, _) = started(&[], |i| PAPER.r * i);
-    assert_eq!(p.set_real(&[vr::U], &[f64::NAN]), Err(Status::Error));
-    assert!(p.sink().last().contains("'u'"));
-    assert_eq!(p.set_real(&[vr::X_START], &[0.0]), Err(Status::Error));
-    assert!(p.sink().last().contains("'x_start'"));
-    assert_eq!(p.set_real(&[vr::I_START], &[1.0]), Err(Status::Error));
-    assert_eq!(p.set_real(&[vr::X], &[0.0]), Err(Status::Error));
-    assert_eq!(p.set_real(&[vr::MASS], &[1.0]), Err(Status::Error));
+    assert!(refused(&mut p, vr::U, f64::NAN).contains("'u'"));
+    assert!(refused(&mut p, vr::X_START, 0.0).contains("'x_start'"));
+    assert!(refused(&mut p, vr::I_START, 1.0).contains("'i_start'"));
+    assert!(refused(&mut p, vr::X, 0.0).contains("'x'"));
+    assert!(refused(&mut p, vr::MASS, 1.0).contains("'mass'"));
     let mut q = instantiate();
-    assert_eq!(q.set_real(&[vr::MASS], &[-1.0]), Err(Status::Error));
-    assert_eq!(q.set_real(&[vr::MAX_SUBSTEP], &[0.0]), Err(Status::Error));
+    let m = refused(&mut q, vr::MASS, -1.0);
+    assert!(m.contains("'mass'") && m.contains("outside"), "{m}");
+    let m = refused(&mut q, vr::MAX_SUBSTEP, 0.0);
+    assert!(m.contains("'max_substep'") && m.contains("outside"), "{m}");
 }
 
 #[test]

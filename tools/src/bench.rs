@@ -1,16 +1,15 @@
-//! Benchmark phases: the same scenario stepped by
+//! Benchmark phases: the same scenario, through the same loop ([`cosim::Loop`]), with the
+//! FMUs reached three ways, plus the continuous-time reference:
 //!
-//! - `model`: the monolithic floor. The plant's and the controller's model structs
-//!   (`fmu_plant::Plant`, `fmu_controller::Controller`) called through `fmi2_slave::Model`
-//!   directly in one Rust loop: the same RK4 and the same control/learning code as the FMUs, the
-//!   same sequence of `do_step` calls and the same input polynomials, but no FMI at all (no
+//! - `model`: the monolithic floor. The plant's and the controller's model structs driven as
+//!   [`cosim::bare::Bare`] slaves: the same RK4 and the same control and learning code as the
+//!   FMUs, the same sequence of calls and the same input polynomials, but no FMI at all (no
 //!   state machine, no value-reference checks, no C ABI). What is left is the models' work.
-//! - `instance`: the same through `fmi2_slave::Instance` (the FMUs' safe-Rust FMI layer, as in
-//!   fmu-controller/tests/common/mod.rs): adds the layer's bookkeeping but no C ABI, no
-//!   dynamic loading.
-//! - `native`: the native master through the FMUs' C ABI (`native::run_loaded`).
-//! - `reference`: the adaptive continuous-time reference `monolithic::run` (Dop853, rtol 1e-11),
-//!   for information: it does not sample at h.
+//! - `instance`: through the FMI layer in safe Rust ([`cosim::Safe`]): adds the layer's
+//!   bookkeeping but no C ABI, no dynamic loading.
+//! - `native`: the native master through the FMUs' C ABI ([`crate::native`]).
+//! - `reference`: the adaptive continuous-time reference `monolithic::run` (Dop853, rtol
+//!   1e-11), for information: it does not sample at h.
 //!
 //! Each phase reports the wall time of its loop only (setup excluded), the cost Q per cycle
 //! (so the phases can be checked to compute the same thing) and the peak resident memory of
@@ -19,13 +18,14 @@
 
 use std::time::Instant;
 
-use fmi2_slave::{EventLog, InputPolynomial, Instance, LogSink, Model, Status, Values};
-use fmu_controller::{monolithic, settings_from, vr as cvr, Controller};
-use fmu_plant::{params_from, physics::State, vr as pvr, Plant};
+use cosim::bare::Bare;
+use cosim::{Group, Hooks, Loop, Result, Safe, Scenario, Silent, Slave};
+use fmi2_slave::VarType;
+use fmu_controller::{monolithic, Controller};
+use fmu_plant::Plant;
 use serde::{Deserialize, Serialize};
 
-use crate::native::{self, steps_per_cycle, vm_hwm_kib, FmuLib, Options};
-use crate::scenario::{apply, Scenario};
+use crate::native::{vm_hwm_kib, FmuLib};
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct PhaseResult {
@@ -54,249 +54,78 @@ fn result(phase: &str, sc: &Scenario, steps: u64, loop_s: f64, q: Vec<f64>) -> P
     }
 }
 
-struct NoEvents;
-
-impl EventLog for NoEvents {
-    fn events_enabled(&self) -> bool {
-        false
-    }
-    fn event(&self, _: &str) {}
+/// The one hook of a benchmark phase: the controller's Q after every cycle.
+struct Costs {
+    q: Group,
+    values: Vec<f64>,
 }
 
-fn inputs_of(values: &Values) -> Vec<InputPolynomial> {
-    values
-        .real
-        .iter()
-        .map(|&value| InputPolynomial {
-            value,
-            ..Default::default()
-        })
-        .collect()
+impl<P: Slave, C: Slave> Hooks<P, C> for Costs {
+    fn cycle_finished(&mut self, lp: &mut Loop<P, C>, _cycle: usize) -> Result<()> {
+        let mut q = [0.0];
+        lp.controller.get_real(&self.q, &mut q)?;
+        self.values.push(q[0]);
+        Ok(())
+    }
 }
 
-const Y_PLANT: [u32; 4] = [pvr::X, pvr::V, pvr::ACC, pvr::I];
-const Y_CONTROLLER: [u32; 4] = [cvr::X, cvr::V, cvr::ACC, cvr::I];
-
-/// The monolithic floor: the model structs in one loop, no FMI. Mirrors what the FMI layer
-/// does with the values and input polynomials, so Q is bit-identical to the FMUs'.
-pub fn model(sc: &Scenario) -> Result<PhaseResult, String> {
-    let mut pv = apply(&Plant::INFO, &sc.plant)?;
-    let mut cv = apply(&Controller::INFO, &sc.controller)?;
-    let h = sc.step_size;
-    let steps = steps_per_cycle(cv.r(cvr::CYCLE_TIME), h).map_err(|e| e.to_string())?;
-    // The layer creates the models from the start values and initializes them from the set
-    // parameters; in Initialization Mode at the first get (plant, then controller after its
-    // inputs are set) and again at fmi2ExitInitializationMode.
-    let mut plant = Plant::new(&Values::from_start(Plant::INFO.variables));
-    let mut controller = Controller::new(&Values::from_start(Controller::INFO.variables));
-    let mut pin = inputs_of(&pv);
-    let cin = inputs_of(&cv);
-    plant.initialize(&mut pv, 0.0)?;
-    for (p, c) in Y_PLANT.iter().zip(Y_CONTROLLER) {
-        cv.set_r(c, pv.r(*p));
-    }
-    controller.initialize(&mut cv, 0.0)?;
-    let u = cv.r(cvr::U);
-    pv.set_r(pvr::U, u);
-    let set_u = |pin: &mut [InputPolynomial], u: f64, t0: f64, d1: f64, d2: f64| {
-        pin[pvr::U as usize] = InputPolynomial {
-            value: u,
-            t0,
-            d1,
-            d2,
-        };
+/// Initialize the loop on `plant` and `controller` and time the scenario's cycles.
+fn time_loop<P: Slave, C: Slave>(
+    phase: &str,
+    sc: &Scenario,
+    plant: P,
+    controller: C,
+) -> Result<PhaseResult> {
+    let mut lp = Loop::initialize(
+        plant,
+        controller,
+        sc.plant_parameters(),
+        sc.controller_parameters(),
+        sc.step_size,
+    )?;
+    let mut costs = Costs {
+        q: lp.controller.group(&["Q"], VarType::Real)?,
+        values: Vec::with_capacity(sc.cycles),
     };
-    plant.initialize(&mut pv, 0.0)?;
-    controller.initialize(&mut cv, 0.0)?;
-    let d1 = controller.output_derivative(&cv, cvr::U, 1)?;
-    let d2 = controller.output_derivative(&cv, cvr::U, 2)?;
-    set_u(&mut pin, u, 0.0, d1, d2);
-    let log = NoEvents;
-    let step_err = |e: fmi2_slave::StepError| format!("{e:?}");
-    let mut q = Vec::with_capacity(sc.cycles);
-    let t_loop = Instant::now();
-    let mut k_total: u64 = 0;
-    // The FMI layer steps its model on the FMU's own clock (the sum of the steps, which the
-    // master's t = k*h matches to rounding); both FMUs' clocks are the same sum.
-    let mut t: f64 = 0.0;
-    for cycle in 1..=sc.cycles {
-        for k in 0..steps {
-            if k == steps - 1 {
-                pv.set_i(pvr::CYCLE, cycle as i32);
-                cv.set_i(cvr::CYCLE, cycle as i32);
-            }
-            plant.do_step(&mut pv, &pin, t, h, &log).map_err(step_err)?;
-            for (p, c) in Y_PLANT.iter().zip(Y_CONTROLLER) {
-                cv.set_r(c, pv.r(*p));
-            }
-            controller
-                .do_step(&mut cv, &cin, t, h, &log)
-                .map_err(step_err)?;
-            t += h;
-            let u = cv.r(cvr::U);
-            pv.set_r(pvr::U, u);
-            let d1 = controller.output_derivative(&cv, cvr::U, 1)?;
-            let d2 = controller.output_derivative(&cv, cvr::U, 2)?;
-            set_u(&mut pin, u, t, d1, d2);
-            k_total += 1;
-        }
-        q.push(cv.r(cvr::Q));
-    }
-    let loop_s = t_loop.elapsed().as_secs_f64();
-    Ok(result("model", sc, k_total, loop_s, q))
+    let t = Instant::now();
+    lp.run_cycles(sc.cycles, &mut costs)?;
+    let loop_s = t.elapsed().as_secs_f64();
+    Ok(result(phase, sc, lp.clock.k, loop_s, costs.values))
 }
 
-struct NoSink;
-
-impl LogSink for NoSink {
-    fn log(&self, _: Status, _: &str, _: &str) {}
-}
-
-/// The same through `fmi2_slave::Instance` (the safe-Rust FMI layer, no C ABI).
-pub fn instance(sc: &Scenario) -> Result<PhaseResult, String> {
-    let st = |what: &'static str| move |s: Status| format!("{what}: {s:?}");
-    let mut plant = Instance::<Plant, NoSink>::new(
-        "plant",
-        &fmi2_slave::xml::guid(&Plant::INFO),
-        NoSink,
-        false,
+/// The monolithic floor: the model structs, no FMI.
+pub fn model(sc: &Scenario) -> Result<PhaseResult> {
+    time_loop(
+        "model",
+        sc,
+        Bare::<Plant>::new("plant"),
+        Bare::<Controller>::new("controller"),
     )
-    .map_err(|e| e.1)?;
-    let mut controller = Instance::<Controller, NoSink>::new(
-        "controller",
-        &fmi2_slave::xml::guid(&Controller::INFO),
-        NoSink,
-        false,
-    )
-    .map_err(|e| e.1)?;
-    let pv = apply(&Plant::INFO, &sc.plant)?;
-    let cv = apply(&Controller::INFO, &sc.controller)?;
-    let h = sc.step_size;
-    let steps = steps_per_cycle(cv.r(cvr::CYCLE_TIME), h).map_err(|e| e.to_string())?;
-    plant
-        .setup_experiment(None, 0.0, None)
-        .map_err(st("setup"))?;
-    controller
-        .setup_experiment(None, 0.0, None)
-        .map_err(st("setup"))?;
-    // The scenario's parameters (only those it names, as the masters do).
-    for (name, _) in &sc.plant {
-        let v = Plant::INFO
-            .by_name(name)
-            .ok_or(format!("plant: no {name}"))?;
-        plant
-            .set_real(&[v.vr], &[pv.r(v.vr)])
-            .map_err(st("plant parameter"))?;
-    }
-    for (name, _) in &sc.controller {
-        let v = Controller::INFO
-            .by_name(name)
-            .ok_or(format!("controller: no {name}"))?;
-        let r = match v.ty {
-            fmi2_slave::VarType::Real => controller.set_real(&[v.vr], &[cv.r(v.vr)]),
-            fmi2_slave::VarType::Integer => controller.set_integer(&[v.vr], &[cv.i(v.vr)]),
-            fmi2_slave::VarType::Boolean => controller.set_boolean(&[v.vr], &[cv.b(v.vr)]),
-            fmi2_slave::VarType::String => Err(Status::Error),
-        };
-        r.map_err(st("controller parameter"))?;
-    }
-    plant.enter_initialization_mode().map_err(st("init"))?;
-    controller.enter_initialization_mode().map_err(st("init"))?;
-    let mut y = [0.0; 4];
-    plant.get_real(&Y_PLANT, &mut y).map_err(st("get y"))?;
-    controller
-        .set_real(&Y_CONTROLLER, &y)
-        .map_err(st("set y"))?;
-    let mut u = [0.0];
-    controller
-        .get_real(&[cvr::U], &mut u)
-        .map_err(st("get u"))?;
-    plant.set_real(&[pvr::U], &u).map_err(st("set u"))?;
-    plant.exit_initialization_mode().map_err(st("exit"))?;
-    controller.exit_initialization_mode().map_err(st("exit"))?;
-    let mut du = [0.0; 2];
-    controller
-        .get_real_output_derivatives(&[cvr::U, cvr::U], &[1, 2], &mut du)
-        .map_err(st("get du"))?;
-    plant
-        .set_real_input_derivatives(&[pvr::U, pvr::U], &[1, 2], &du)
-        .map_err(st("set du"))?;
-    let mut q = Vec::with_capacity(sc.cycles);
-    let t_loop = Instant::now();
-    let mut k_total: u64 = 0;
-    for cycle in 1..=sc.cycles {
-        for k in 0..steps {
-            let t = k_total as f64 * h;
-            if k == steps - 1 {
-                plant
-                    .set_integer(&[pvr::CYCLE], &[cycle as i32])
-                    .map_err(st("cycle"))?;
-                controller
-                    .set_integer(&[cvr::CYCLE], &[cycle as i32])
-                    .map_err(st("cycle"))?;
-            }
-            plant.do_step(t, h).map_err(st("plant doStep"))?;
-            plant.get_real(&Y_PLANT, &mut y).map_err(st("get y"))?;
-            controller
-                .set_real(&Y_CONTROLLER, &y)
-                .map_err(st("set y"))?;
-            controller.do_step(t, h).map_err(st("controller doStep"))?;
-            controller
-                .get_real(&[cvr::U], &mut u)
-                .map_err(st("get u"))?;
-            plant.set_real(&[pvr::U], &u).map_err(st("set u"))?;
-            controller
-                .get_real_output_derivatives(&[cvr::U, cvr::U], &[1, 2], &mut du)
-                .map_err(st("get du"))?;
-            plant
-                .set_real_input_derivatives(&[pvr::U, pvr::U], &[1, 2], &du)
-                .map_err(st("set du"))?;
-            k_total += 1;
-        }
-        q.push(controller.values().r(cvr::Q));
-    }
-    let loop_s = t_loop.elapsed().as_secs_f64();
-    Ok(result("instance", sc, k_total, loop_s, q))
 }
 
-/// The native master through the FMUs (loop time as the master reports it).
+/// The same through the FMI layer in safe Rust (no C ABI).
+pub fn instance(sc: &Scenario) -> Result<PhaseResult> {
+    let plant = Safe::<Plant, Silent>::instantiate("plant", Silent, false)?;
+    let controller = Safe::<Controller, Silent>::instantiate("controller", Silent, false)?;
+    time_loop("instance", sc, plant, controller)
+}
+
+/// The native master's slaves: the FMUs' shared libraries through their C ABI.
 pub fn native(
     sc: &Scenario,
     plant_fmu: &std::path::Path,
     controller_fmu: &std::path::Path,
-) -> Result<PhaseResult, String> {
-    let plant = FmuLib::load(plant_fmu).map_err(|e| e.to_string())?;
-    let controller = FmuLib::load(controller_fmu).map_err(|e| e.to_string())?;
-    let opts = Options {
-        progress: false,
-        ..Options::default()
-    };
-    let out = native::run_loaded(&plant, &controller, sc, &opts).map_err(|e| e.to_string())?;
-    let mut r = result(
-        "native",
-        sc,
-        out.timing.macro_steps,
-        out.timing.loop_seconds,
-        out.q(),
-    );
-    r.peak_rss_kib = vm_hwm_kib();
-    Ok(r)
+) -> Result<PhaseResult> {
+    let plant = FmuLib::load(plant_fmu)?;
+    let controller = FmuLib::load(controller_fmu)?;
+    let p = plant.instantiate("plant", false)?;
+    let c = controller.instantiate("controller", false)?;
+    time_loop("native", sc, p, c)
 }
 
 /// The adaptive continuous-time reference (no sampling at h).
-pub fn reference(sc: &Scenario) -> Result<PhaseResult, String> {
-    let pv = apply(&Plant::INFO, &sc.plant)?;
-    let cv = apply(&Controller::INFO, &sc.controller)?;
-    let params = params_from(&pv);
-    let x0 = pv.r(pvr::X_START);
-    let start = State {
-        x: x0,
-        v: pv.r(pvr::V_START),
-        i: params
-            .holding_current(x0)
-            .ok_or("no holding current at x_start")?,
-    };
-    let settings = settings_from(&cv)?;
+pub fn reference(sc: &Scenario) -> Result<PhaseResult> {
+    let (params, start, settings) = crate::reference_setup(sc)?;
     let opts = monolithic::Options::default();
     let t = Instant::now();
     let cycles = monolithic::run(&params, &start, &settings, sc.cycles, &opts)?;
@@ -309,4 +138,99 @@ pub fn reference(sc: &Scenario) -> Result<PhaseResult, String> {
         loop_s,
         cycles.iter().map(|c| c.q).collect(),
     ))
+}
+
+fn mib(kib: Option<u64>) -> String {
+    kib.map_or("-".into(), |k| format!("{:.1}", k as f64 / 1024.0))
+}
+
+/// The benchmark's table (Markdown) and its data (JSON) from the phases of one run.
+pub fn report(
+    scenario: &std::path::Path,
+    h: f64,
+    phases: &[PhaseResult],
+) -> (String, serde_json::Value) {
+    use cosim::fmt_g;
+    let get = |name: &str| phases.iter().find(|p| p.phase == name);
+    let per = |name: &str| get(name).map(|p| p.seconds_per_cycle);
+    let ratio = |a: &str, b: &str| match (per(a), per(b)) {
+        (Some(x), Some(y)) => Some(x / y),
+        _ => None,
+    };
+    let native_over_model = ratio("native", "model");
+    let native_over_instance = ratio("native", "instance");
+    let instance_over_model = ratio("instance", "model");
+    let fmpy_over_native = ratio("fmpy", "native");
+    // The same cycles in the same order: the cost per cycle must agree bit for bit between the
+    // floor, the FMI layer, the native master and the fmpy master.
+    let q_native = get("native").map(|p| p.q.clone()).unwrap_or_default();
+    let q_agree: Vec<(String, bool)> = phases
+        .iter()
+        .filter(|p| p.phase != "reference" && p.phase != "native")
+        .map(|p| {
+            let k = p.q.len().min(q_native.len());
+            (p.phase.clone(), p.q[..k] == q_native[..k])
+        })
+        .collect();
+    let mut md = format!(
+        "# Benchmark: wall time per cycle at h = {} s\n\nScenario `{}` ({} macro steps per cycle), \
+         learning on; each phase in its own process, loop time only (setup excluded), no trace \
+         recorded. Machine: {} cores.\n\n\
+         | phase | what runs | cycles | s per cycle | µs per macro step | peak RSS [MiB] | Q(1) |\n\
+         |---|---|---|---|---|---|---|\n",
+        fmt_g(h, 6),
+        scenario.display(),
+        phases
+            .first()
+            .map_or(0, |p| p.macro_steps / p.cycles.max(1) as u64),
+        std::thread::available_parallelism().map_or(1, |n| n.get()),
+    );
+    let what = |p: &str| match p {
+        "model" => "monolithic floor: Plant/Controller model structs in one Rust loop, no FMI",
+        "instance" => "fmi2_slave::Instance (FMI layer in safe Rust), no C ABI",
+        "native" => "native master through the FMUs' C ABI (fmi crate import, raw binding)",
+        "fmpy" => "fmpy master (em_mes.master, ctypes, preallocated arrays)",
+        "reference" => "adaptive continuous-time reference monolithic::run (Dop853, rtol 1e-11)",
+        _ => "",
+    };
+    for p in phases {
+        md += &format!(
+            "| {} | {} | {} | {:.4} | {} | {} | {} |\n",
+            p.phase,
+            what(&p.phase),
+            p.cycles,
+            p.seconds_per_cycle,
+            if p.phase == "reference" {
+                "-".to_string()
+            } else {
+                format!("{:.3}", p.us_per_macro_step)
+            },
+            mib(p.peak_rss_kib),
+            p.q.first().map_or("-".into(), |q| fmt_g(*q, 8)),
+        );
+    }
+    let r = |x: Option<f64>| x.map_or("-".into(), |x| format!("{x:.2}"));
+    md += &format!(
+        "\nRatios (per cycle): native / monolithic floor = {} (target ≤ 2), native / FMI layer = {}, \
+         FMI layer / floor = {}, fmpy / native = {} (target ≥ 20).\n\n\
+         Q per cycle bit-identical to the native master's: {}.\n",
+        r(native_over_model),
+        r(native_over_instance),
+        r(instance_over_model),
+        r(fmpy_over_native),
+        q_agree
+            .iter()
+            .map(|(p, ok)| format!("{p} {}", if *ok { "yes" } else { "NO" }))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let json = serde_json::json!({
+        "scenario": scenario.display().to_string(), "step_size": h, "phases": phases,
+        "ratios": {
+            "native_over_model": native_over_model, "native_over_instance": native_over_instance,
+            "instance_over_model": instance_over_model, "fmpy_over_native": fmpy_over_native,
+        },
+        "q_bit_identical_to_native": q_agree.iter().map(|(p, ok)| (p.clone(), *ok)).collect::<std::collections::BTreeMap<_, _>>(),
+    });
+    (md, json)
 }

@@ -16,8 +16,9 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::native::{self, py_repr, FmuLib, Options, RunOutput};
-use crate::scenario::{Scenario, Value};
+use cosim::{fmt_g, py_repr, Scenario, Value};
+
+use crate::native::{self, FmuLib, Options, RunOutput};
 
 /// SplitMix64 (Steele, Lea, Flood 2014): small, fast, and good enough to place a few hundred
 /// points in a rectangle reproducibly.
@@ -103,8 +104,8 @@ impl RunSummary {
             q_final: *q.last().unwrap(),
             q_ratio: q.last().unwrap() / q[0],
             q_min: q.iter().copied().fold(f64::INFINITY, f64::min),
-            z1_end_mm: 1e3 * last.z_end[0],
-            z2_end_mm_s: 1e3 * last.z_end[1],
+            z1_end_mm: 1e3 * last.z1_end,
+            z2_end_mm_s: 1e3 * last.z2_end,
             cycles_refused: out.cycles.iter().filter(|c| c.gains_rejected).count(),
             seconds: out.timing.total_seconds,
             error: None,
@@ -237,9 +238,10 @@ pub fn run(cfg: &Config) -> Result<Campaign, String> {
                                 if let Some(dir) = &cfg.runs_dir {
                                     let path = dir.join(&sc.name);
                                     let _ = std::fs::create_dir_all(&path);
-                                    if let Err(e) =
-                                        native::write_cycles(&path.join("cycles.csv"), &out.cycles)
-                                    {
+                                    if let Err(e) = cosim::records::write_cycles(
+                                        &path.join("cycles.csv"),
+                                        &out.cycles,
+                                    ) {
                                         eprintln!("campaign: {e}");
                                     }
                                 }
@@ -261,8 +263,8 @@ pub fn run(cfg: &Config) -> Result<Campaign, String> {
                 bar.set_message(format!(
                     "draw {i} {}: Q {} -> {}",
                     if learning { "learning" } else { "passive" },
-                    native::fmt_g(summary.q_first, 4),
-                    native::fmt_g(summary.q_final, 4)
+                    fmt_g(summary.q_first, 4),
+                    fmt_g(summary.q_final, 4)
                 ));
                 bar.inc(1);
             }
@@ -407,7 +409,7 @@ pub fn aggregate(c: &Campaign) -> Aggregate {
 }
 
 fn g(x: f64, p: usize) -> String {
-    native::fmt_g(x, p)
+    fmt_g(x, p)
 }
 
 /// campaign.md: the table, the aggregates and how the campaign scales out.

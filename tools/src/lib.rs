@@ -4,7 +4,6 @@
 pub mod bench;
 pub mod campaign;
 pub mod native;
-pub mod scenario;
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -28,6 +27,36 @@ pub const FMUS: &[Fmu] = &[
         package: "mes-controller",
     },
 ];
+
+/// The true plant, its start state and the controller's settings of a scenario: what the
+/// monolithic continuous-time reference runs (no FMI).
+pub fn reference_setup(
+    sc: &cosim::Scenario,
+) -> Result<
+    (
+        fmu_plant::physics::Params,
+        fmu_plant::physics::State,
+        fmu_controller::learner::Settings,
+    ),
+    String,
+> {
+    use fmu_plant::{params_from, physics::State, vr as pvr, Plant};
+    let pv = cosim::scenario::apply(&Plant::INFO, &sc.plant)?;
+    let cv = cosim::scenario::apply(&fmu_controller::Controller::INFO, &sc.controller)?;
+    let params = params_from(&pv);
+    params.validate()?;
+    let x0 = pv.r(pvr::X_START);
+    let i0 = params
+        .holding_current(x0)
+        .ok_or("no holding current at x_start")?;
+    let start = State {
+        x: x0,
+        v: pv.r(pvr::V_START),
+        i: i0,
+    };
+    let settings = fmu_controller::settings_from(&cv)?;
+    Ok((params, start, settings))
+}
 
 /// The workspace root (this crate lives in `tools/`).
 pub fn workspace_root() -> PathBuf {

@@ -238,3 +238,28 @@ pub fn get_i(i: &mut Inst, vr: Vr) -> i32 {
     i.get_integer(&[vr], &mut out).unwrap();
     out[0]
 }
+
+/// `op` must be refused with fmi2Error: the instance is then in the Error state with the
+/// reason logged, exactly as an instance behind the C ABI. Returns the reason and puts the
+/// instance back where it was (fmi2SetFMUstate to a state saved just before), so that a test
+/// can go on with the same instance.
+pub fn refused(i: &mut Inst, op: impl FnOnce(&mut Inst) -> fmi2_slave::CallResult) -> String {
+    let before = i
+        .snapshot()
+        .expect("the state can be saved before the refused call");
+    let was = i.state();
+    let r = op(i);
+    assert_eq!(
+        r,
+        Err(fmi2_slave::Refused::Error),
+        "expected fmi2Error in {was:?}"
+    );
+    assert_eq!(
+        i.state(),
+        fmi2_slave::State::Error,
+        "a refused call leaves the Error state"
+    );
+    let message = i.sink().last();
+    i.restore(&before).unwrap();
+    message
+}

@@ -1,21 +1,15 @@
-//! A co-simulation of plant and controller through the FMI layer's `Instance` (no C ABI):
-//! the Gauss–Seidel loop of the project's masters, for the controller's tests.
+//! A co-simulation of plant and controller through the FMI layer's `Instance` (no C ABI), on
+//! the project's one loop (`cosim::Loop`), for the controller's tests.
 #![allow(dead_code)]
 
-use fmi2_slave::{Instance, LogSink, Model, Status};
+use std::ops::{Deref, DerefMut};
+
+pub use cosim::Log;
+use cosim::{Hooks, Safe, Value};
+use fmi2_slave::{Model, Status};
 
 use fmu_controller::{vr as cvr, Controller};
 use fmu_plant::{vr as pvr, Plant};
-use std::cell::RefCell;
-
-#[derive(Default)]
-pub struct Log(pub RefCell<Vec<(Status, String)>>);
-
-impl LogSink for Log {
-    fn log(&self, status: Status, _category: &str, message: &str) {
-        self.0.borrow_mut().push((status, message.to_string()));
-    }
-}
 
 /// A controller parameter by name.
 pub enum P {
@@ -24,15 +18,33 @@ pub enum P {
     B(&'static str, bool),
 }
 
-pub struct Loop {
-    pub plant: Instance<Plant, Log>,
-    pub controller: Instance<Controller, Log>,
-    pub h: f64,
-    pub steps_per_cycle: usize,
-    pub t: f64,
-    pub cycle: i32,
-    pub u_prev: f64,
-    pub use_derivative: bool,
+impl P {
+    fn entry(&self) -> (&'static str, Value) {
+        match *self {
+            P::R(n, x) => (n, Value::Number(x)),
+            P::I(n, x) => (n, Value::Number(x as f64)),
+            P::B(n, x) => (n, Value::Bool(x)),
+        }
+    }
+}
+
+pub type Inner = cosim::Loop<Safe<Plant, Log>, Safe<Controller, Log>>;
+
+/// The loop with the tests' conveniences; `lp.plant` and `lp.controller` reach the FMI
+/// layer's instances (`Safe` dereferences to `Instance`).
+pub struct Loop(pub Inner);
+
+impl Deref for Loop {
+    type Target = Inner;
+    fn deref(&self) -> &Inner {
+        &self.0
+    }
+}
+
+impl DerefMut for Loop {
+    fn deref_mut(&mut self) -> &mut Inner {
+        &mut self.0
+    }
 }
 
 /// Samples of one cycle at the communication points `t` (the values before the step from
@@ -47,128 +59,96 @@ pub struct Record {
     pub u: Vec<f64>,
 }
 
+impl Record {
+    fn sample(&mut self, lp: &Inner) {
+        let p = lp.plant.values();
+        self.t.push(lp.clock.now());
+        self.x.push(p.r(pvr::X));
+        self.v.push(p.r(pvr::V));
+        self.acc.push(p.r(pvr::ACC));
+        self.i.push(p.r(pvr::I));
+        self.u.push(p.r(pvr::U));
+    }
+}
+
+/// Records every `every` steps of a cycle (none if 0).
+struct Sampler {
+    every: usize,
+    record: Record,
+}
+
+impl Hooks<Safe<Plant, Log>, Safe<Controller, Log>> for Sampler {
+    fn step_finished(&mut self, lp: &mut Inner, _cycle: usize, k: usize) -> cosim::Result<()> {
+        if self.every > 0 && (k + 1) % self.every == 0 && k + 1 < lp.clock.steps {
+            self.record.sample(lp);
+        }
+        Ok(())
+    }
+}
+
+/// The status a failed call returned (fmi2Error for a master-side error).
+pub fn status(e: cosim::Error) -> Status {
+    match e.status {
+        Some(1) => Status::Warning,
+        Some(2) => Status::Discard,
+        Some(4) => Status::Fatal,
+        _ => Status::Error,
+    }
+}
+
 impl Loop {
     /// Instantiate and initialize both FMUs with the given parameters.
     pub fn new(h: f64, plant_params: &[(&str, f64)], controller_params: &[P]) -> Loop {
-        let mut plant = Instance::<Plant, Log>::new(
-            "plant",
-            &fmi2_slave::xml::guid(&Plant::INFO),
-            Log::default(),
-            false,
-        )
-        .map_err(|e| e.1)
-        .unwrap();
-        let mut controller = Instance::<Controller, Log>::new(
-            "controller",
-            &fmi2_slave::xml::guid(&Controller::INFO),
-            Log::default(),
-            false,
-        )
-        .map_err(|e| e.1)
-        .unwrap();
-        plant.setup_experiment(None, 0.0, None).unwrap();
-        controller.setup_experiment(None, 0.0, None).unwrap();
-        for (name, value) in plant_params {
-            let v = Plant::INFO
-                .by_name(name)
-                .unwrap_or_else(|| panic!("plant has no {name}"));
-            plant.set_real(&[v.vr], &[*value]).unwrap();
-        }
-        for p in controller_params {
-            let name = match p {
-                P::R(n, _) | P::I(n, _) | P::B(n, _) => *n,
-            };
-            let vr = Controller::INFO
-                .by_name(name)
-                .unwrap_or_else(|| panic!("controller has no {name}"))
-                .vr;
-            match p {
-                P::R(_, x) => controller.set_real(&[vr], &[*x]).unwrap(),
-                P::I(_, x) => controller.set_integer(&[vr], &[*x]).unwrap(),
-                P::B(_, x) => controller.set_boolean(&[vr], &[*x]).unwrap(),
-            }
-        }
-        plant.enter_initialization_mode().unwrap();
-        controller.enter_initialization_mode().unwrap();
-        let mut y = [0.0; 4];
-        plant
-            .get_real(&[pvr::X, pvr::V, pvr::ACC, pvr::I], &mut y)
-            .unwrap();
-        controller
-            .set_real(&[cvr::X, cvr::V, cvr::ACC, cvr::I], &y)
-            .unwrap();
-        let mut u = [0.0];
-        controller.get_real(&[cvr::U], &mut u).unwrap();
-        plant.set_real(&[pvr::U], &u).unwrap();
-        plant.exit_initialization_mode().unwrap();
-        controller.exit_initialization_mode().unwrap();
-        let mut du = [0.0; 2];
-        controller
-            .get_real_output_derivatives(&[cvr::U, cvr::U], &[1, 2], &mut du)
-            .unwrap();
-        plant
-            .set_real_input_derivatives(&[pvr::U, pvr::U], &[1, 2], &du)
-            .unwrap();
-        let tf = controller.values().r(cvr::CYCLE_TIME);
-        let steps_per_cycle = (tf / h).round() as usize;
-        Loop {
+        let plant = Safe::instantiate("plant", Log::default(), false).unwrap();
+        let controller = Safe::instantiate("controller", Log::default(), false).unwrap();
+        let plant_values: Vec<(&str, Value)> = plant_params
+            .iter()
+            .map(|(n, x)| (*n, Value::Number(*x)))
+            .collect();
+        let controller_values: Vec<(&str, Value)> =
+            controller_params.iter().map(P::entry).collect();
+        let inner = Inner::initialize(
             plant,
             controller,
+            plant_values.iter().map(|(n, v)| (*n, v)),
+            controller_values.iter().map(|(n, v)| (*n, v)),
             h,
-            steps_per_cycle,
-            t: 0.0,
-            cycle: 0,
-            u_prev: u[0],
-            use_derivative: true,
-        }
+        )
+        .unwrap_or_else(|e| panic!("initialization: {e}"));
+        Loop(inner)
+    }
+
+    /// The steps of a cycle.
+    pub fn steps_per_cycle(&self) -> usize {
+        self.clock.steps
+    }
+
+    /// The current communication point.
+    pub fn time(&self) -> f64 {
+        self.clock.now()
     }
 
     /// One macro step; `event` raises the cycle input of both FMUs for this step.
     pub fn step(&mut self, event: bool) -> Result<(), Status> {
         if event {
-            self.cycle += 1;
-            self.plant.set_integer(&[pvr::CYCLE], &[self.cycle])?;
-            self.controller.set_integer(&[cvr::CYCLE], &[self.cycle])?;
+            self.0.cycle += 1;
         }
-        self.plant.do_step(self.t, self.h)?;
-        let mut y = [0.0; 4];
-        self.plant
-            .get_real(&[pvr::X, pvr::V, pvr::ACC, pvr::I], &mut y)?;
-        self.controller
-            .set_real(&[cvr::X, cvr::V, cvr::ACC, cvr::I], &y)?;
-        self.controller.do_step(self.t, self.h)?;
-        let mut u = [0.0];
-        self.controller.get_real(&[cvr::U], &mut u)?;
-        self.plant.set_real(&[pvr::U], &u)?;
-        if self.use_derivative {
-            let mut du = [0.0; 2];
-            self.controller
-                .get_real_output_derivatives(&[cvr::U, cvr::U], &[1, 2], &mut du)?;
-            self.plant
-                .set_real_input_derivatives(&[pvr::U, pvr::U], &[1, 2], &du)?;
-        }
-        self.t = (self.t + self.h).max(0.0);
-        self.u_prev = u[0];
-        Ok(())
+        let cycle = self.0.cycle as i32;
+        self.0.step(event.then_some(cycle)).map_err(status)
     }
 
-    /// Run one cycle; the last step of the cycle carries the event. Returns the trace.
+    /// Run one cycle; the last step of the cycle carries the event. Returns the samples every
+    /// `record_every` steps from the cycle start.
     pub fn cycle(&mut self, record_every: usize) -> Result<Record, Status> {
-        let mut rec = Record::default();
-        for k in 0..self.steps_per_cycle {
-            if record_every > 0 && k % record_every == 0 {
-                let p = self.plant.values();
-                rec.t.push(self.t);
-                rec.x.push(p.r(pvr::X));
-                rec.v.push(p.r(pvr::V));
-                rec.acc.push(p.r(pvr::ACC));
-                rec.i.push(p.r(pvr::I));
-                rec.u.push(p.r(pvr::U));
-            }
-            let event = k + 1 == self.steps_per_cycle;
-            self.step(event)?;
+        let mut s = Sampler {
+            every: record_every,
+            record: Record::default(),
+        };
+        if record_every > 0 {
+            s.record.sample(&self.0);
         }
-        Ok(rec)
+        self.0.run_cycle(&mut s).map_err(status)?;
+        Ok(s.record)
     }
 
     pub fn controller_real(&self, vr: u32) -> f64 {
@@ -319,22 +299,26 @@ impl Loop {
 
     /// Set K1_external..k_external (tunable: the next cycle start applies them).
     pub fn set_external(&mut self, g: [f64; 4]) -> Result<(), Status> {
-        self.controller.set_real(
-            &[
-                cvr::K1_EXTERNAL,
-                cvr::K2_EXTERNAL,
-                cvr::K3_EXTERNAL,
-                cvr::K_EXTERNAL,
-            ],
-            &g,
-        )
+        self.0
+            .controller
+            .instance
+            .set_real(
+                &[
+                    cvr::K1_EXTERNAL,
+                    cvr::K2_EXTERNAL,
+                    cvr::K3_EXTERNAL,
+                    cvr::K_EXTERNAL,
+                ],
+                &g,
+            )
+            .map_err(|r| r.status())
     }
 
     /// The messages logged by either FMU.
     pub fn messages(&self) -> Vec<String> {
-        let p = self.plant.sink().0.borrow();
-        let c = self.controller.sink().0.borrow();
-        p.iter().chain(c.iter()).map(|(_, m)| m.clone()).collect()
+        let mut all = self.plant.sink().texts();
+        all.extend(self.controller.sink().texts());
+        all
     }
 }
 

@@ -7,51 +7,40 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use fmi2_slave::Model;
-use fmu_controller::{monolithic, settings_from, Controller};
-use fmu_plant::{params_from, physics::State, vr as pvr, Plant};
-use tools::scenario::{apply, Scenario};
+use clap::Parser;
+use cosim::Scenario;
+use fmu_controller::monolithic;
 
-fn run(args: &[String]) -> Result<(), String> {
-    let [scenario, out, rest @ ..] = args else {
-        return Err(
-            "usage: reference SCENARIO.json OUT_DIR [--output-dt SECONDS] [--rtol R]".into(),
-        );
-    };
-    let mut output_dt = None;
+/// The monolithic continuous-time loop (no FMI) for a scenario file, written in the fmpy
+/// master's formats so the two can be compared.
+#[derive(Parser)]
+#[command(name = "reference")]
+struct Args {
+    /// The scenario file.
+    scenario: PathBuf,
+    /// Where cycles.csv (and trace.csv with --output-dt) go.
+    out: PathBuf,
+    /// Record the trajectory every SECONDS.
+    #[arg(long, value_name = "SECONDS")]
+    output_dt: Option<f64>,
+    /// Relative tolerance of the Dop853 integration.
+    #[arg(long)]
+    rtol: Option<f64>,
+}
+
+fn run(args: &Args) -> Result<(), String> {
     let mut opts = monolithic::Options::default();
-    let mut it = rest.iter();
-    while let Some(flag) = it.next() {
-        let value = it.next().ok_or(format!("{flag} needs a value"))?;
-        let x: f64 = value
-            .parse()
-            .map_err(|_| format!("{flag}: '{value}' is not a number"))?;
-        match flag.as_str() {
-            "--output-dt" => output_dt = Some(x),
-            "--rtol" => opts.rtol = x,
-            _ => return Err(format!("unknown option {flag}")),
-        }
+    if let Some(r) = args.rtol {
+        opts.rtol = r;
     }
+    let output_dt = args.output_dt;
     opts.output_dt = output_dt;
-    let sc = Scenario::load(&PathBuf::from(scenario))?;
-    let pv = apply(&Plant::INFO, &sc.plant)?;
-    let cv = apply(&Controller::INFO, &sc.controller)?;
-    let params = params_from(&pv);
-    params.validate()?;
-    let x0 = pv.r(pvr::X_START);
-    let i0 = params
-        .holding_current(x0)
-        .ok_or("no holding current at x_start")?;
-    let start = State {
-        x: x0,
-        v: pv.r(pvr::V_START),
-        i: i0,
-    };
-    let settings = settings_from(&cv)?;
+    let sc = Scenario::load(&args.scenario)?;
+    let (params, start, settings) = tools::reference_setup(&sc)?;
     let t0 = std::time::Instant::now();
     let cycles = monolithic::run(&params, &start, &settings, sc.cycles, &opts)?;
     let elapsed = t0.elapsed().as_secs_f64();
-    let out = PathBuf::from(out);
+    let out = &args.out;
     std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
     let mut f = std::fs::File::create(out.join("cycles.csv")).map_err(|e| e.to_string())?;
     writeln!(f, "cycle,K1,K2,K3,k,Q,z1_end,z2_end,z3_end,steps").map_err(|e| e.to_string())?;
@@ -105,8 +94,7 @@ fn run(args: &[String]) -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
-    let args: Vec<String> = std::env::args().skip(1).collect();
-    match run(&args) {
+    match run(&Args::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("reference: {e}");

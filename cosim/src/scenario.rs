@@ -1,4 +1,4 @@
-//! Scenario files: one JSON file drives the fmpy master (tools/master.py), the native master
+//! Scenario files: one JSON file drives the fmpy master, the native master
 //! and the monolithic reference. Parameters are given by FMU variable name.
 
 use std::collections::BTreeMap;
@@ -53,6 +53,32 @@ impl Scenario {
     pub fn load(path: &Path) -> Result<Scenario, String> {
         let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
         serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+    }
+
+    /// Load and apply a command line's overrides of the cycles and the step.
+    pub fn load_with(
+        path: &Path,
+        cycles: Option<usize>,
+        step: Option<f64>,
+    ) -> Result<Scenario, String> {
+        let mut sc = Scenario::load(path)?;
+        if let Some(n) = cycles {
+            sc.cycles = n;
+        }
+        if let Some(h) = step {
+            sc.step_size = h;
+        }
+        Ok(sc)
+    }
+
+    /// The plant's parameters as (name, value), in name order.
+    pub fn plant_parameters(&self) -> impl Iterator<Item = (&str, &Value)> {
+        self.plant.iter().map(|(k, v)| (k.as_str(), v))
+    }
+
+    /// The controller's parameters as (name, value), in name order.
+    pub fn controller_parameters(&self) -> impl Iterator<Item = (&str, &Value)> {
+        self.controller.iter().map(|(k, v)| (k.as_str(), v))
     }
 }
 

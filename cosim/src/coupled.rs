@@ -1,0 +1,262 @@
+//! The loop: the plant and the controller exchanging their signals at every communication
+//! point, with the cycle event on the step that ends at each cycle boundary.
+//!
+//! Per macro step from t (Gauss–Seidel, plant first; no call outside the FMI 2.0 state
+//! machine):
+//!
+//! ```text
+//! [event step only] plant.cycle = controller.cycle = I      (the step that ends at I·t_f)
+//! plant.doStep(t, h)                       -> x, v, acc, i at t + h
+//! controller.setReal(x, v, acc, i); controller.doStep(t, h)
+//!                                          -> u, u', u'' at t + h
+//! plant.setReal(u); plant.setRealInputDerivatives(u', u'')
+//! ```
+//!
+//! Why the reset is raised for the step that ends at the boundary and why the derivatives
+//! are forwarded: docs/design.md. Everything a caller wants beyond the exchange (recording,
+//! an external tuner deciding the next gains) is a [`Hooks`] implementation.
+
+use fmi2_slave::VarType;
+
+use crate::slave::{Error, Group, Result, Slave};
+use crate::{CYCLE, CYCLE_TIME, MEASURED, U};
+
+/// The value references of the exchanged signals, resolved once.
+#[derive(Clone, Debug)]
+pub struct Signals {
+    pub y_plant: Group,
+    pub y_controller: Group,
+    pub u_controller: Group,
+    pub u_plant: Group,
+    /// `u` twice: orders 1 and 2 of the derivatives.
+    pub du_controller: Group,
+    pub du_plant: Group,
+    pub cycle_plant: Group,
+    pub cycle_controller: Group,
+}
+
+const ORDERS: [i32; 2] = [1, 2];
+
+impl Signals {
+    fn resolve(plant: &impl Slave, controller: &impl Slave) -> Result<Signals> {
+        use VarType::*;
+        Ok(Signals {
+            y_plant: plant.group(&MEASURED, Real)?,
+            y_controller: controller.group(&MEASURED, Real)?,
+            u_controller: controller.group(&[U], Real)?,
+            u_plant: plant.group(&[U], Real)?,
+            du_controller: controller.group(&[U, U], Real)?,
+            du_plant: plant.group(&[U, U], Real)?,
+            cycle_plant: plant.group(&[CYCLE], Integer)?,
+            cycle_controller: controller.group(&[CYCLE], Integer)?,
+        })
+    }
+}
+
+/// The number of steps of h in a cycle (round half to even, as Python's `round`), and the
+/// check that h divides the cycle.
+pub fn steps_per_cycle(cycle_time: f64, h: f64) -> Result<usize> {
+    if !(h > 0.0 && h.is_finite()) {
+        return Err(Error::master(format!("step_size {h} s must be positive")));
+    }
+    let steps = (cycle_time / h).round_ties_even();
+    let a = steps * h;
+    if steps < 1.0 || (a - cycle_time).abs() > 1e-9 * a.abs().max(cycle_time.abs()) {
+        return Err(Error::master(format!(
+            "step_size {} s does not divide cycle_time {} s",
+            crate::py_repr(h),
+            crate::py_repr(cycle_time)
+        )));
+    }
+    Ok(steps as usize)
+}
+
+/// Communication points: t = t0 + (k − k0)·h for the k-th macro step since initialization
+/// (one product, not a running sum, so both masters compute the same times).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Clock {
+    pub h: f64,
+    /// Macro steps per cycle.
+    pub steps: usize,
+    pub t0: f64,
+    pub k0: u64,
+    /// Macro steps done since initialization.
+    pub k: u64,
+}
+
+impl Clock {
+    pub fn now(&self) -> f64 {
+        self.t0 + (self.k - self.k0) as f64 * self.h
+    }
+}
+
+/// What the loop does between two communication points besides the exchange. Every method
+/// has a default that does nothing.
+pub trait Hooks<P: Slave, C: Slave> {
+    /// Before the step that carries cycle `cycle`'s event: the last communication point
+    /// before the reset, where an external tuner sets the next cycle's gains.
+    fn before_event(&mut self, _lp: &mut Loop<P, C>, _cycle: usize) -> Result<()> {
+        Ok(())
+    }
+
+    /// After macro step `k` (0-based within cycle `cycle`), which ended at `lp.clock.now()`;
+    /// `lp.y` holds the plant outputs exchanged there.
+    fn step_finished(&mut self, _lp: &mut Loop<P, C>, _cycle: usize, _k: usize) -> Result<()> {
+        Ok(())
+    }
+
+    /// After the event step of cycle `cycle` (the controller has finished it: Q, new gains).
+    fn cycle_finished(&mut self, _lp: &mut Loop<P, C>, _cycle: usize) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// No hooks: the bare exchange.
+pub struct NoHooks;
+
+impl<P: Slave, C: Slave> Hooks<P, C> for NoHooks {}
+
+/// Plant and controller, initialized, exchanging their signals.
+pub struct Loop<P: Slave, C: Slave> {
+    pub plant: P,
+    pub controller: C,
+    pub signals: Signals,
+    pub cycle_time: f64,
+    pub clock: Clock,
+    /// Cycles completed.
+    pub cycle: usize,
+    /// Forward the controller's output derivatives to the plant's input derivatives (the
+    /// default; off only to measure what happens without them).
+    pub forward_derivatives: bool,
+    /// The plant outputs at the last communication point.
+    pub y: [f64; 4],
+    /// The voltage the plant is driven with from the last communication point on.
+    pub u: f64,
+    /// Where the last macro step started; it ended at `step_start + clock.h` (the sum, as
+    /// the masters have always dated their samples, not `clock.now()`).
+    pub step_start: f64,
+}
+
+impl<P: Slave, C: Slave> Loop<P, C> {
+    /// Set up both instances (just instantiated), set their parameters, and initialize them
+    /// with the initial exchange in Initialization Mode (plant outputs → controller inputs →
+    /// controller u → plant u), where interleaving set and get is legal.
+    pub fn initialize<'a>(
+        mut plant: P,
+        mut controller: C,
+        plant_parameters: impl IntoIterator<Item = (&'a str, &'a crate::Value)>,
+        controller_parameters: impl IntoIterator<Item = (&'a str, &'a crate::Value)>,
+        h: f64,
+    ) -> Result<Loop<P, C>> {
+        let signals = Signals::resolve(&plant, &controller)?;
+        plant.setup_experiment(0.0, None)?;
+        for (name, value) in plant_parameters {
+            plant.set_parameter(name, value)?;
+        }
+        plant.enter_initialization_mode()?;
+        controller.setup_experiment(0.0, None)?;
+        for (name, value) in controller_parameters {
+            controller.set_parameter(name, value)?;
+        }
+        controller.enter_initialization_mode()?;
+        let s = &signals;
+        let mut y = [0.0; 4];
+        plant.get_real(&s.y_plant, &mut y)?;
+        controller.set_real(&s.y_controller, &y)?;
+        let mut u = [0.0];
+        controller.get_real(&s.u_controller, &mut u)?;
+        plant.set_real(&s.u_plant, &u)?;
+        plant.exit_initialization_mode()?;
+        controller.exit_initialization_mode()?;
+        let cycle_time = controller.real(CYCLE_TIME)?;
+        let mut du = [0.0; 2];
+        controller.get_real_output_derivatives(&s.du_controller, &ORDERS, &mut du)?;
+        plant.set_real_input_derivatives(&s.du_plant, &ORDERS, &du)?;
+        let steps = steps_per_cycle(cycle_time, h)?;
+        Ok(Loop {
+            plant,
+            controller,
+            signals,
+            cycle_time,
+            clock: Clock {
+                h,
+                steps,
+                t0: 0.0,
+                k0: 0,
+                k: 0,
+            },
+            cycle: 0,
+            forward_derivatives: true,
+            y,
+            u: u[0],
+            step_start: 0.0,
+        })
+    }
+
+    /// Continue with communication step `h` from the current time.
+    pub fn set_step_size(&mut self, h: f64) -> Result<()> {
+        let steps = steps_per_cycle(self.cycle_time, h)?;
+        let c = &mut self.clock;
+        if h != c.h {
+            c.t0 = c.now();
+            c.k0 = c.k;
+            c.h = h;
+            c.steps = steps;
+        }
+        Ok(())
+    }
+
+    /// One macro step from the current communication point; `event` is the new value of
+    /// both FMUs' `cycle` input when this step ends at a cycle boundary.
+    #[inline]
+    pub fn step(&mut self, event: Option<i32>) -> Result<()> {
+        let s = &self.signals;
+        let (t, h) = (self.clock.now(), self.clock.h);
+        if let Some(cycle) = event {
+            self.plant.set_integer(&s.cycle_plant, &[cycle])?;
+            self.controller.set_integer(&s.cycle_controller, &[cycle])?;
+        }
+        self.plant.do_step(t, h)?;
+        self.plant.get_real(&s.y_plant, &mut self.y)?;
+        self.controller.set_real(&s.y_controller, &self.y)?;
+        self.controller.do_step(t, h)?;
+        let mut u = [0.0];
+        self.controller.get_real(&s.u_controller, &mut u)?;
+        self.plant.set_real(&s.u_plant, &u)?;
+        if self.forward_derivatives {
+            let mut du = [0.0; 2];
+            self.controller
+                .get_real_output_derivatives(&s.du_controller, &ORDERS, &mut du)?;
+            self.plant
+                .set_real_input_derivatives(&s.du_plant, &ORDERS, &du)?;
+        }
+        self.u = u[0];
+        self.step_start = t;
+        self.clock.k += 1;
+        Ok(())
+    }
+
+    /// One whole cycle: its steps, the last one carrying the event.
+    pub fn run_cycle(&mut self, hooks: &mut impl Hooks<P, C>) -> Result<()> {
+        let cycle = self.cycle + 1;
+        let steps = self.clock.steps;
+        for k in 0..steps {
+            let event = k + 1 == steps;
+            if event {
+                hooks.before_event(self, cycle)?;
+            }
+            self.step(event.then_some(cycle as i32))?;
+            hooks.step_finished(self, cycle, k)?;
+        }
+        self.cycle = cycle;
+        hooks.cycle_finished(self, cycle)
+    }
+
+    /// `n` cycles.
+    pub fn run_cycles(&mut self, n: usize, hooks: &mut impl Hooks<P, C>) -> Result<()> {
+        for _ in 0..n {
+            self.run_cycle(hooks)?;
+        }
+        Ok(())
+    }
+}

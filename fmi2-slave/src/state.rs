@@ -1,0 +1,203 @@
+//! The FMI 2.0 Co-Simulation state machine: the statuses, the states, and for every call the
+//! states in which it is allowed (one bit mask per call, FMI 2.0.5 §4.2.4). [`crate::Instance`]
+//! checks the mask at the top of every call and moves to [`State::Error`] when a call is
+//! refused with fmi2Error; nothing else in the crate decides about states.
+
+use serde::{Deserialize, Serialize};
+
+/// fmi2Status.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
+#[repr(i32)]
+pub enum Status {
+    Ok = 0,
+    Warning = 1,
+    Discard = 2,
+    Error = 3,
+    Fatal = 4,
+    Pending = 5,
+}
+
+/// A call that did not succeed: the status it returns. The reason has been logged by then.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Refused {
+    /// fmi2Discard: the step (or the query) could not be done; the instance is usable.
+    Discard,
+    /// fmi2Error: an illegal call or a bad argument; the instance is in [`State::Error`].
+    Error,
+    /// fmi2Fatal: the instance is in [`State::Fatal`].
+    Fatal,
+}
+
+impl Refused {
+    pub fn status(self) -> Status {
+        match self {
+            Refused::Discard => Status::Discard,
+            Refused::Error => Status::Error,
+            Refused::Fatal => Status::Fatal,
+        }
+    }
+}
+
+/// The result of an FMI call in safe Rust.
+pub type CallResult<T = ()> = std::result::Result<T, Refused>;
+
+/// The states of the FMI 2.0 Co-Simulation state machine (FMI 2.0.5 §4.2.4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum State {
+    Instantiated,
+    InitializationMode,
+    StepComplete,
+    StepInProgress,
+    StepFailed,
+    StepCanceled,
+    Terminated,
+    Error,
+    Fatal,
+}
+
+impl State {
+    pub const fn bit(self) -> u16 {
+        1 << (self as u16)
+    }
+}
+
+/// The FMI functions whose legality depends on the state.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Call {
+    SetDebugLogging,
+    FreeInstance,
+    SetupExperiment,
+    EnterInitializationMode,
+    ExitInitializationMode,
+    Terminate,
+    Reset,
+    Get,
+    Set,
+    FmuState,
+    GetDirectionalDerivative,
+    SetRealInputDerivatives,
+    GetRealOutputDerivatives,
+    DoStep,
+    CancelStep,
+    GetStatus,
+}
+
+use State::*;
+
+const fn mask(states: &[State]) -> u16 {
+    let mut m = 0;
+    let mut i = 0;
+    while i < states.len() {
+        m |= states[i].bit();
+        i += 1;
+    }
+    m
+}
+
+const ALL_BUT_FATAL_AND_PROGRESS: u16 = mask(&[
+    Instantiated,
+    InitializationMode,
+    StepComplete,
+    StepFailed,
+    StepCanceled,
+    Terminated,
+    Error,
+]);
+
+impl Call {
+    pub fn name(self) -> &'static str {
+        match self {
+            Call::SetDebugLogging => "fmi2SetDebugLogging",
+            Call::FreeInstance => "fmi2FreeInstance",
+            Call::SetupExperiment => "fmi2SetupExperiment",
+            Call::EnterInitializationMode => "fmi2EnterInitializationMode",
+            Call::ExitInitializationMode => "fmi2ExitInitializationMode",
+            Call::Terminate => "fmi2Terminate",
+            Call::Reset => "fmi2Reset",
+            Call::Get => "fmi2GetXXX",
+            Call::Set => "fmi2SetXXX",
+            Call::FmuState => "fmi2Get/Set/Free/SerializeFMUstate",
+            Call::GetDirectionalDerivative => "fmi2GetDirectionalDerivative",
+            Call::SetRealInputDerivatives => "fmi2SetRealInputDerivatives",
+            Call::GetRealOutputDerivatives => "fmi2GetRealOutputDerivatives",
+            Call::DoStep => "fmi2DoStep",
+            Call::CancelStep => "fmi2CancelStep",
+            Call::GetStatus => "fmi2GetXXXStatus",
+        }
+    }
+
+    /// The states in which the call is allowed: the state table of FMI 2.0.5 §4.2.4, with one
+    /// documented leniency: the status getters are read-only and also answer in the Error
+    /// state (where the table lists every other getter), so that a master can still ask
+    /// whether the FMU terminated and when its last step succeeded.
+    pub fn allowed(self) -> u16 {
+        match self {
+            Call::SetDebugLogging => ALL_BUT_FATAL_AND_PROGRESS | StepInProgress.bit(),
+            Call::FreeInstance | Call::Reset | Call::FmuState => ALL_BUT_FATAL_AND_PROGRESS,
+            Call::SetupExperiment | Call::EnterInitializationMode => Instantiated.bit(),
+            Call::ExitInitializationMode => InitializationMode.bit(),
+            Call::Terminate => mask(&[StepComplete, StepFailed, StepCanceled]),
+            Call::Get | Call::GetDirectionalDerivative => mask(&[
+                InitializationMode,
+                StepComplete,
+                StepFailed,
+                StepCanceled,
+                Terminated,
+                Error,
+            ]),
+            Call::Set | Call::SetRealInputDerivatives => {
+                mask(&[Instantiated, InitializationMode, StepComplete])
+            }
+            Call::GetRealOutputDerivatives => {
+                mask(&[StepComplete, StepFailed, StepCanceled, Terminated, Error])
+            }
+            Call::DoStep => StepComplete.bit(),
+            Call::CancelStep => StepInProgress.bit(),
+            Call::GetStatus => mask(&[
+                StepComplete,
+                StepInProgress,
+                StepFailed,
+                StepCanceled,
+                Terminated,
+                Error,
+            ]),
+        }
+    }
+
+    pub fn allowed_in(self, state: State) -> bool {
+        self.allowed() & state.bit() != 0
+    }
+}
+
+/// The fmi2StatusKind values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StatusKind {
+    DoStepStatus,
+    PendingStatus,
+    LastSuccessfulTime,
+    Terminated,
+    /// A value outside the enumeration.
+    Unknown(i32),
+}
+
+impl StatusKind {
+    pub fn from_code(code: i32) -> StatusKind {
+        match code {
+            0 => StatusKind::DoStepStatus,
+            1 => StatusKind::PendingStatus,
+            2 => StatusKind::LastSuccessfulTime,
+            3 => StatusKind::Terminated,
+            k => StatusKind::Unknown(k),
+        }
+    }
+
+    pub fn name(self) -> String {
+        match self {
+            StatusKind::DoStepStatus => "fmi2DoStepStatus".into(),
+            StatusKind::PendingStatus => "fmi2PendingStatus".into(),
+            StatusKind::LastSuccessfulTime => "fmi2LastSuccessfulTime".into(),
+            StatusKind::Terminated => "fmi2Terminated".into(),
+            StatusKind::Unknown(k) => format!("status kind {k}"),
+        }
+    }
+}

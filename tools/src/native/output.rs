@@ -1,0 +1,69 @@
+//! The output files of a run, as the fmpy master writes them: trace.csv, cycles.csv (the rows
+//! and their formatting are `cosim::records`'), and run.json with the scenario, the FMUs and
+//! the timing.
+
+use std::path::Path;
+
+use cosim::records::{write_cycles, write_trace};
+use cosim::{Error, Result};
+use serde_json::json;
+
+use super::library::FmuLib;
+use super::run::RunOutput;
+
+/// Where an FMU came from, for run.json.
+#[derive(Clone, Debug)]
+pub struct FmuInfo {
+    /// (name, path relative to the workspace, guid, generationTool)
+    pub entries: Vec<(String, String, String, String)>,
+}
+
+impl FmuInfo {
+    pub fn of(plant: &FmuLib, controller: &FmuLib) -> FmuInfo {
+        let root = crate::workspace_root();
+        let rel = |p: &Path| {
+            let abs = std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
+            abs.strip_prefix(&root)
+                .map(|r| r.display().to_string())
+                .unwrap_or_else(|_| abs.display().to_string())
+        };
+        FmuInfo {
+            entries: [("plant", plant), ("controller", controller)]
+                .iter()
+                .map(|(n, l)| {
+                    (
+                        n.to_string(),
+                        rel(&l.path),
+                        l.guid.clone(),
+                        l.generation_tool.clone(),
+                    )
+                })
+                .collect(),
+        }
+    }
+}
+
+/// trace.csv, cycles.csv and run.json in `out`.
+pub fn write(out: &Path, result: &RunOutput, fmus: Option<&FmuInfo>) -> Result<()> {
+    std::fs::create_dir_all(out).map_err(|e| Error::master(format!("{}: {e}", out.display())))?;
+    write_trace(&out.join("trace.csv"), &result.trace)?;
+    write_cycles(&out.join("cycles.csv"), &result.cycles)?;
+    let mut fm = serde_json::Map::new();
+    if let Some(info) = fmus {
+        for (name, path, guid, tool) in &info.entries {
+            fm.insert(
+                name.clone(),
+                json!({"path": path, "guid": guid, "generationTool": tool}),
+            );
+        }
+    }
+    let info = json!({
+        "scenario": result.scenario,
+        "timing": result.timing,
+        "fmus": fm,
+        "master": "native (tools/src/native)",
+    });
+    let path = out.join("run.json");
+    let text = serde_json::to_string_pretty(&info).map_err(|e| e.to_string())? + "\n";
+    std::fs::write(&path, text).map_err(|e| Error::master(format!("{}: {e}", path.display())))
+}

@@ -1,0 +1,208 @@
+//! A whole run of a scenario through the FMUs' shared libraries, as the fmpy master's `run`:
+//! instantiate, initialize, the cycles with the [`Recorder`], the timing.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use cosim::{Loop, Recorder, Result, Scenario};
+
+use super::imported::Imported;
+use super::library::FmuLib;
+use super::output::FmuInfo;
+
+/// Options of a run that are not in the scenario.
+#[derive(Clone, Debug)]
+pub struct Options {
+    pub progress: bool,
+    /// loggingOn at fmi2Instantiate (the FMUs then also log events).
+    pub fmu_logging: bool,
+    /// The noSetFMUStatePriorToCurrentPoint argument of fmi2DoStep (true, as the fmpy
+    /// master, unless states are restored later: branch mode).
+    pub no_set_prior: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            progress: true,
+            fmu_logging: false,
+            no_set_prior: true,
+        }
+    }
+}
+
+/// The loop of the native master.
+pub type NativeLoop<'a> = Loop<Imported<'a>, Imported<'a>>;
+
+/// Instantiate both FMUs ("plant", "controller"), set the scenario's parameters and
+/// initialize the loop.
+pub fn initialize<'a>(
+    plant: &'a FmuLib,
+    controller: &'a FmuLib,
+    scenario: &'a Scenario,
+    opts: &Options,
+) -> Result<NativeLoop<'a>> {
+    let mut p = plant.instantiate("plant", opts.fmu_logging)?;
+    let mut c = controller.instantiate("controller", opts.fmu_logging)?;
+    p.no_set_prior = opts.no_set_prior;
+    c.no_set_prior = opts.no_set_prior;
+    Loop::initialize(
+        p,
+        c,
+        scenario.plant_parameters(),
+        scenario.controller_parameters(),
+        scenario.step_size,
+    )
+}
+
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Timing {
+    pub macro_steps: u64,
+    pub loop_seconds: f64,
+    pub us_per_macro_step: f64,
+    pub seconds_per_cycle: f64,
+    pub total_seconds: f64,
+    pub strict: bool,
+    /// Peak resident memory of the process so far (VmHWM) [KiB].
+    pub peak_rss_kib: Option<u64>,
+}
+
+impl Timing {
+    pub fn of(cycles: usize, macro_steps: u64, loop_seconds: f64, total_seconds: f64) -> Timing {
+        Timing {
+            macro_steps,
+            loop_seconds,
+            us_per_macro_step: 1e6 * loop_seconds / macro_steps.max(1) as f64,
+            seconds_per_cycle: loop_seconds / cycles.max(1) as f64,
+            total_seconds,
+            strict: false,
+            peak_rss_kib: vm_hwm_kib(),
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct RunOutput {
+    pub scenario: Scenario,
+    pub cycles: Vec<cosim::CycleRow>,
+    pub trace: Vec<cosim::TraceRow>,
+    pub timing: Timing,
+}
+
+impl RunOutput {
+    pub fn q(&self) -> Vec<f64> {
+        self.cycles.iter().map(|c| c.q).collect()
+    }
+}
+
+/// A progress bar over cycles (hidden when stderr is not a terminal).
+pub fn progress_bar(total: u64, name: &str, enabled: bool) -> Option<indicatif::ProgressBar> {
+    if !enabled {
+        return None;
+    }
+    let bar = indicatif::ProgressBar::new(total);
+    let style = indicatif::ProgressStyle::with_template(
+        "{prefix} {bar:30} {pos}/{len} cycles [{elapsed_precise}<{eta_precise}] {msg}",
+    )
+    .expect("valid template");
+    bar.set_style(style);
+    bar.set_prefix(name.to_string());
+    Some(bar)
+}
+
+/// Show the cost and the first gain of every finished cycle on `bar`.
+pub fn show_progress(recorder: &mut Recorder, bar: &Option<indicatif::ProgressBar>) {
+    if let Some(bar) = bar.clone() {
+        recorder.on_cycle = Some(Box::new(move |row| {
+            bar.set_message(format!(
+                "Q={}, K1={}",
+                cosim::fmt_g(row.q, 4),
+                cosim::fmt_g(row.k1, 4)
+            ));
+            bar.inc(1);
+        }));
+    }
+}
+
+/// Peak resident set size of this process [KiB] (VmHWM in /proc/self/status).
+pub fn vm_hwm_kib() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|rest| rest.trim().trim_end_matches("kB").trim().parse().ok())
+}
+
+/// Run `cycles` cycles of `lp` with `recorder`, with a progress bar named `name`.
+pub fn run_recorded(
+    lp: &mut NativeLoop,
+    recorder: &mut Recorder,
+    cycles: usize,
+    name: &str,
+    progress: bool,
+) -> Result<f64> {
+    let bar = progress_bar(cycles as u64, name, progress);
+    show_progress(recorder, &bar);
+    let t = Instant::now();
+    let r = lp.run_cycles(cycles, recorder);
+    let loop_s = t.elapsed().as_secs_f64();
+    if let Some(bar) = bar {
+        bar.finish();
+    }
+    recorder.on_cycle = None;
+    r.map(|()| loop_s)
+}
+
+/// Run the scenario on already loaded FMUs.
+pub fn run_loaded(
+    plant: &FmuLib,
+    controller: &FmuLib,
+    scenario: &Scenario,
+    opts: &Options,
+) -> Result<RunOutput> {
+    let t_wall = Instant::now();
+    let mut lp = initialize(plant, controller, scenario, opts)?;
+    let mut rec = Recorder::new(&mut lp, scenario.record_every, &scenario.record_cycles)?;
+    let loop_s = run_recorded(
+        &mut lp,
+        &mut rec,
+        scenario.cycles,
+        &scenario.name,
+        opts.progress,
+    )?;
+    let n_steps = (scenario.cycles * lp.clock.steps) as u64;
+    drop(lp);
+    Ok(RunOutput {
+        scenario: scenario.clone(),
+        cycles: rec.cycles,
+        trace: rec.trace,
+        timing: Timing::of(
+            scenario.cycles,
+            n_steps,
+            loop_s,
+            t_wall.elapsed().as_secs_f64(),
+        ),
+    })
+}
+
+/// The FMUs of the project in dist/.
+pub fn default_fmus() -> (PathBuf, PathBuf) {
+    let dist = crate::workspace_root().join("dist");
+    (
+        dist.join("em_actuator.fmu"),
+        dist.join("mes_controller.fmu"),
+    )
+}
+
+/// Load both FMUs and run the scenario.
+pub fn run(
+    scenario: &Scenario,
+    plant_fmu: &Path,
+    controller_fmu: &Path,
+    opts: &Options,
+) -> Result<(RunOutput, FmuInfo)> {
+    let plant = FmuLib::load(plant_fmu)?;
+    let controller = FmuLib::load(controller_fmu)?;
+    let out = run_loaded(&plant, &controller, scenario, opts)?;
+    Ok((out, FmuInfo::of(&plant, &controller)))
+}

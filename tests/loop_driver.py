@@ -1,6 +1,5 @@
-"""A deterministic closed loop of the two FMUs (plant first, then controller: Gauss-Seidel, as
-tools/master.py runs it) for the controller's FMU-state tests, importable by the tests and
-runnable as a separate process:
+"""A deterministic closed loop of the two FMUs on the project's loop (em_mes.loop) for the
+controller's FMU-state tests, importable by the tests and runnable as a separate process:
 
     python loop_driver.py PLANT_DIR CONTROLLER_DIR PLANT_STATE CONTROLLER_STATE K0 K1
 
@@ -18,48 +17,38 @@ from __future__ import annotations
 import json
 import sys
 
+from em_mes.fmu import Fmu
+from em_mes.loop import Loop as CoupledLoop
+
 H = 1e-4
 CYCLE_TIME = 0.05
 STEPS = round(CYCLE_TIME / H)  # steps per cycle
 CONTROLLER_PARAMETERS = {"cycle_time": CYCLE_TIME, "stroke": 5e-4 * CYCLE_TIME}
-MEASURED = ("x", "v", "acc", "i")
 
 
 class Loop:
-    """The plant and the controller, each an fmpy FMU2Slave with its value references."""
+    """The plant and the controller (fmpy FMU2Slave instances) on em_mes's loop, recording the
+    controller's outputs after every step."""
 
-    def __init__(self, plant, plant_vr: dict, controller, controller_vr: dict, controller_md):
+    def __init__(self, plant, plant_md, controller, controller_md):
         self.plant, self.controller = plant, controller
-        self.controller_vr = controller_vr
-        self.y_plant = [plant_vr[n] for n in MEASURED]
-        self.y_controller = [controller_vr[n] for n in MEASURED]
-        self.u_plant, self.u_controller = plant_vr["u"], controller_vr["u"]
-        self.cycle_plant, self.cycle_controller = plant_vr["cycle"], controller_vr["cycle"]
+        self.p = Fmu.attach(plant, plant_md, "plant")
+        self.c = Fmu.attach(controller, controller_md, "controller")
         outputs = [v for v in controller_md.modelVariables if v.causality == "output"]
         self.out_real = [v.valueReference for v in outputs if v.type == "Real"]
         self.out_int = [v.valueReference for v in outputs if v.type == "Integer"]
         self.out_bool = [v.valueReference for v in outputs if v.type == "Boolean"]
+        self.u_controller = next(v.valueReference for v in controller_md.modelVariables if v.name == "u")
+        self.loop = None
 
     def initialize(self, **controller_parameters) -> None:
         """Both FMUs through Initialization Mode, exchanging the initial values there."""
-        p, c = self.plant, self.controller
         params = {**CONTROLLER_PARAMETERS, **controller_parameters}
-        for f in (p, c):
-            f.setupExperiment(startTime=0.0)
-            f.enterInitializationMode()
-        for name, value in params.items():
-            vr = self.controller_vr[name]
-            if isinstance(value, bool):
-                c.setBoolean([vr], [value])
-            elif isinstance(value, int):
-                c.setInteger([vr], [value])
-            else:
-                c.setReal([vr], [value])
-        c.setReal(self.y_controller, p.getReal(self.y_plant))
-        p.setReal([self.u_plant], c.getReal([self.u_controller]))
-        p.exitInitializationMode()
-        c.exitInitializationMode()
-        p.setRealInputDerivatives([self.u_plant] * 2, [1, 2], c.getRealOutputDerivatives([self.u_controller] * 2, [1, 2]))
+        self.loop = CoupledLoop.initialize(self.p, self.c, {}, params, H)
+
+    def attach(self, k: int) -> None:
+        """Drive restored instances from step k on."""
+        self.loop = CoupledLoop(self.p, self.c, H, CYCLE_TIME, k=k, cycle=k // STEPS)
 
     def row(self) -> tuple:
         c = self.controller
@@ -72,22 +61,18 @@ class Loop:
 
     def drive(self, k0: int, k1: int) -> list[tuple]:
         """Steps k0..k1-1 from time k0*H; step k carries the cycle event when it ends at a cycle
-        boundary. Returns the controller's outputs (and u', u'') after every step."""
-        p, c = self.plant, self.controller
+        boundary. Returns the controller's outputs (and u', u'') after every step. The loop's
+        exchange sets the plant's inputs after the controller's outputs are read: the row is
+        read in between, as a Gauss-Seidel master may."""
+        if self.loop is None or self.loop.k != k0:
+            self.attach(k0)  # restored instances: the loop's clock follows the step index
+        loop = self.loop
         rows = []
         for k in range(k0, k1):
-            t = k * H
-            if (k + 1) % STEPS == 0:
-                cycle = (k + 1) // STEPS
-                p.setInteger([self.cycle_plant], [cycle])
-                c.setInteger([self.cycle_controller], [cycle])
-            p.doStep(t, H)
-            c.setReal(self.y_controller, p.getReal(self.y_plant))
-            c.doStep(t, H)
-            row = self.row()
-            p.setReal([self.u_plant], c.getReal([self.u_controller]))
-            p.setRealInputDerivatives([self.u_plant] * 2, [1, 2], list(row[-2:]))
-            rows.append(row)
+            event = (k + 1) // STEPS if (k + 1) % STEPS == 0 else None
+            loop.step(event)
+            rows.append(self.row())
+        loop.cycle = k1 // STEPS
         return rows
 
     def save(self) -> tuple:
@@ -96,11 +81,11 @@ class Loop:
     def restore(self, states: tuple) -> None:
         self.plant.setFMUstate(states[0])
         self.controller.setFMUstate(states[1])
+        self.loop = None
 
 
 def make_loop(plant, plant_md, controller, controller_md) -> Loop:
-    vr = lambda md: {v.name: v.valueReference for v in md.modelVariables}
-    return Loop(plant, vr(plant_md), controller, vr(controller_md), controller_md)
+    return Loop(plant, plant_md, controller, controller_md)
 
 
 def encode(rows: list[tuple]) -> str:

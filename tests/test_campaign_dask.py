@@ -1,4 +1,4 @@
-"""tools/campaign_dask.py: the robustness campaign on dask.distributed (LocalCluster) with the fmpy
+"""em_mes.campaign: the robustness campaign on dask.distributed (LocalCluster) with the fmpy
 master as the task, on N = 2 short draws; it must give the native campaign's campaign.csv.
 
 Starts a LocalCluster of worker processes (a few seconds); deselect with `-k "not dask"`.
@@ -8,7 +8,6 @@ Skipped when dask.distributed is not installed.
 from __future__ import annotations
 
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -16,9 +15,8 @@ import pytest
 pytest.importorskip("dask.distributed")
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "tools"))
 
-import campaign_dask  # noqa: E402
+from em_mes import campaign as campaign_dask  # noqa: E402
 from test_native_master import build_native_master  # noqa: E402
 
 ARGS = ["--draws", "2", "--cycles", "2", "--step-size", "1e-4"]

@@ -1,4 +1,4 @@
-"""Issue 6 through fmpy: the external-gains loop, the peers of tools/learner_bench.py and a short
+"""The learners through fmpy: the external-gains loop, the peers of em_mes.learner_bench and a short
 benchmark that asserts the ordering of the learners it measures (README scenario, h = 1e-4 s).
 
 The long benchmark (7 scenarios x 100 cycles, about 10 minutes) is in the README; this one runs
@@ -11,20 +11,22 @@ tuner's refused proposals are the controller's verdicts.
 from __future__ import annotations
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "tools"))
-
-import learner_bench as lb  # noqa: E402
-from external_tuner import CycleLoop, admissible  # noqa: E402
+from em_mes import campaign
+from em_mes import learner_bench as lb
+from em_mes.tuner import TunedLoop
 
 H = 1e-4
 NOMINAL = [-500.0, -125.0, -26.0, 1.0]
+
+
+def routh_hurwitz(g) -> bool:
+    """s^3 - K3 s^2 - K2 s - K1 Hurwitz and k > 0, written out here independently of the FMU."""
+    k1, k2, k3, k = g
+    return -k3 > 0 and -k1 > 0 and k3 * k2 > -k1 and k > 0
 
 
 @pytest.fixture(scope="module")
@@ -43,20 +45,20 @@ def runs(scenario, plant_fmu, controller_fmu):
 
 
 def test_the_draws_are_the_robustness_campaigns(plant_fmu):
-    import campaign_dask
-
     sc = lb.scenarios(4, 1, plant_fmu)
     assert [s[0] for s in sc] == ["paper", "draw0", "draw1", "draw2"]
-    ds = campaign_dask.draws(3, 1, 158.0, 0.0753)
+    ds = campaign.draws(3, 1, 158.0, 0.0753)
     for (_, plant, bounds), d in zip(sc[1:], ds):
         assert plant == {"delta_stiffness": d["delta_stiffness"], "delta_damping": d["delta_damping"]}
         assert bounds == {"delta_stiffness_max": 158.0, "delta_damping_max": 0.0753}
 
 
 def test_the_box_is_the_controllers(controller_fmu):
-    lb.set_box(str(controller_fmu), {"theta_max_K2": 3.0})
-    assert list(lb.THETA_LO) == [-2.0] * 4
-    assert list(lb.THETA_HI) == [6.0, 3.0, 5.0, 4.0]
+    box = lb.Box(str(controller_fmu), {"theta_max_K2": 3.0})
+    assert list(box.lo) == [-2.0] * 4
+    assert list(box.hi) == [6.0, 3.0, 5.0, 4.0]
+    assert list(box.nominal) == NOMINAL
+    assert list(box.gains([0.0, 1.0, 0.0, 0.0])) == [-500.0, -125.0 * math.e, -26.0, 1.0]
 
 
 def test_short_benchmark_orders_the_learners(runs):
@@ -102,12 +104,12 @@ def test_external_gains_take_effect_in_the_next_cycle(scenario, plant_fmu, contr
     (or the safeguard refuses them, and the FMU's rejections count says so)."""
     plant, bounds = scenario
     ctrl = dict(bounds, learning=False, external_gains=True)
-    loop = CycleLoop(plant, ctrl, H, initial_gains=NOMINAL, plant_fmu=str(plant_fmu),
+    loop = TunedLoop(plant, ctrl, H, initial_gains=NOMINAL, plant_fmu=str(plant_fmu),
                      controller_fmu=str(controller_fmu))
     try:
         good = [-2000.0, -2000.0, -60.0, 2.0]
         fast = [-500.0, -125.0 * math.exp(4), -26.0 * math.exp(-2), math.exp(11.5)]  # h rho = 3.2
-        assert admissible(good) and admissible(fast)  # both pass Routh-Hurwitz
+        assert routh_hurwitz(good) and routh_hurwitz(fast)
         plan = iter([good, fast])
         first = loop.run_cycle(lambda q, z: next(plan))
         assert first["gains"] == NOMINAL and first["next_gains"] == good and first["rejections"] == 0
@@ -117,5 +119,6 @@ def test_external_gains_take_effect_in_the_next_cycle(scenario, plant_fmu, contr
         assert second["next_gains"] == good and second["rejections"] == 1
         third = loop.run_cycle()
         assert third["gains"] == good and np.isclose(third["Q"], second["Q"], rtol=1e-12)
+        assert first["admissible"] and second["admissible"] and third["admissible"]
     finally:
         loop.close()

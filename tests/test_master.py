@@ -1,22 +1,20 @@
-"""The fmpy master (tools/master.py) and the main job (tools/experiment.py)."""
+"""The fmpy master (em_mes.master on the loop of em_mes.loop) and the main job (em_mes.experiment)."""
 
 from __future__ import annotations
 
 import json
 import math
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "tools"))
 
-import experiment  # noqa: E402
-import master  # noqa: E402
-from master import FmuCallError, Scenario, StrictViolation  # noqa: E402
+from em_mes import experiment, master, paths
+from em_mes.loop import TRACE_COLUMNS
+from em_mes.master import FmuCallError, Scenario, StrictViolation
 
 PAPER = Scenario.load(ROOT / "scenarios" / "paper.json")
 
@@ -25,7 +23,7 @@ PAPER = Scenario.load(ROOT / "scenarios" / "paper.json")
 def fmus():
     """Both FMUs packaged (the packager is fast when nothing changed)."""
     subprocess.run(["cargo", "run", "--release", "-q", "-p", "tools", "--bin", "fmu-pack", "--", "build"], cwd=ROOT, check=True)
-    return master.PLANT_FMU, master.CONTROLLER_FMU
+    return paths.plant_fmu(), paths.controller_fmu()
 
 
 def passive(**changes) -> Scenario:
@@ -42,7 +40,7 @@ def test_one_cycle_matches_the_monolithic_reference(fmus, tmp_path):
     assert max(dev.values()) < 5e-3, dev
     # Measured: about 1.4e-5 of the range; assert with a margin that still catches a held input.
     assert max(dev.values()) < 1e-4, dev
-    q, q_ref = res.cycles[0]["Q"], ref["cycles"][0]["Q"]
+    q, q_ref = res.cycles[0].Q, ref["cycles"][0]["Q"]
     assert abs(q - q_ref) / q_ref < 1e-4, (q, q_ref)
 
 
@@ -54,9 +52,9 @@ def test_learning_off_gives_the_same_cost_every_cycle(fmus):
     # not known yet, so the controller's first output derivatives are the Taylor ones.
     assert q[1:] == [q[1]] * (len(q) - 1), q
     assert math.isclose(q[0], q[1], rel_tol=1e-5), q
-    gains = {(c["K1"], c["K2"], c["K3"], c["k"]) for c in res.cycles}
+    gains = {(c.K1, c.K2, c.K3, c.k) for c in res.cycles}
     assert gains == {(-500.0, -125.0, -26.0, 1.0)}
-    assert not any(c["gains_rejected"] for c in res.cycles)
+    assert not any(c.gains_rejected for c in res.cycles)
 
 
 def test_learning_lowers_the_cost(fmus):
@@ -66,9 +64,9 @@ def test_learning_lowers_the_cost(fmus):
     assert min(q[1:]) < 0.1 * q[0], q
     # The safeguard refused the paper's first dithered gains (-300, -5, -6, 1.2).
     first = res.cycles[0]
-    assert first["gains_rejected"]
-    assert (first["K1_candidate"], first["K2_candidate"], first["K3_candidate"]) == pytest.approx((-300, -5, -6))
-    assert (first["K1"], first["K2"], first["K3"], first["k"]) == (-500.0, -125.0, -26.0, 1.0)
+    assert first.gains_rejected
+    assert (first.K1_candidate, first.K2_candidate, first.K3_candidate) == pytest.approx((-300, -5, -6))
+    assert (first.K1, first.K2, first.K3, first.k) == (-500.0, -125.0, -26.0, 1.0)
 
 
 def test_strict_mode_sees_every_call_and_no_illegal_one(fmus):
@@ -83,7 +81,7 @@ def test_strict_mode_sees_every_call_and_no_illegal_one(fmus):
 def test_strict_mode_refuses_illegal_calls(fmus):
     """The checker can fail: get after set without doStep, set of a fixed parameter after
     initialization, doStep that does not continue the last step."""
-    fmu = master.Fmu(master.PLANT_FMU, "plant", strict=True)
+    fmu = master.Fmu(paths.plant_fmu(), "plant", strict=True)
     try:
         fmu.setup(0.0, None)
         with pytest.raises(StrictViolation, match="fmi2GetReal .*not allowed"):
@@ -142,7 +140,7 @@ def test_the_main_job_writes_csv_json_figures_and_summary(fmus, tmp_path):
         cycles = master.read_cycles(tmp_path / run / "cycles.csv")
         assert [c["cycle"] for c in cycles] == [1.0, 2.0]
         trace = master.read_trace(tmp_path / run / "trace.csv")
-        assert set(master.TRACE_COLUMNS) <= set(trace) and len(trace["t"]) > 1000
+        assert set(TRACE_COLUMNS) <= set(trace) and len(trace["t"]) > 1000
         info = json.loads((tmp_path / run / "run.json").read_text())
         assert info["scenario"]["plant"]["delta_stiffness"] == 158.0
         assert info["fmus"]["plant"]["guid"].startswith("{")
@@ -159,4 +157,4 @@ def test_full_40_cycle_run_of_the_paper_scenario(fmus, tmp_path):
     assert len(qp) == len(ql) == 40
     assert qp[1:] == [qp[1]] * 39 and math.isclose(qp[0], qp[1], rel_tol=1e-5)
     assert np.median(ql[-10:]) < 0.1 * ql[0], ql
-    assert all(math.isfinite(c["K1"]) for c in runs["learning"].cycles)
+    assert all(math.isfinite(c.K1) for c in runs["learning"].cycles)

@@ -1,4 +1,4 @@
-"""The native master (tools/src/native.rs, `native-master`) against the fmpy master.
+"""The native master (tools/src/native/, `native-master`) against the fmpy master (em_mes.master).
 
 Self-contained: builds the binary (and packages the FMUs) with cargo, runs both masters on the
 same short scenario (2 cycles at h = 1e-4 s, learning on, trace recorded) and compares
@@ -12,17 +12,15 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 import warnings
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "tools"))
+from em_mes import master, paths
+from em_mes.scenario import Scenario
 
-import master  # noqa: E402
-from master import Scenario  # noqa: E402
+ROOT = Path(__file__).resolve().parent.parent
 
 EXE = ROOT / "target" / "release" / "native-master"
 REL = 1e-9
@@ -179,7 +177,7 @@ def test_unknown_variables_and_bad_steps_are_refused(native_master, tmp_path):
 def test_help_lists_the_commands(native_master):
     out = run_native(native_master, "help")
     for cmd in ("run", "branch", "campaign", "bench"):
-        assert f"native-master {cmd}" in out.stdout
+        assert f"\n  {cmd} " in out.stdout, out.stdout
 
 
 def test_branch_variants_set_tunable_parameters(native_master, tmp_path):
@@ -187,7 +185,7 @@ def test_branch_variants_set_tunable_parameters(native_master, tmp_path):
     restore (they apply from the next cycle start); a fixed parameter is refused up front."""
     from fmpy import read_model_description
 
-    names = {v.name: v for v in read_model_description(str(master.CONTROLLER_FMU)).modelVariables}
+    names = {v.name: v for v in read_model_description(str(paths.controller_fmu())).modelVariables}
     if "K1_external" not in names or names["K1_external"].variability != "tunable":
         pytest.skip("this controller FMU has no tunable external gains")
     sc = short_scenario(controller={"external_gains": True}, record_every=0)

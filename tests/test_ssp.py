@@ -1,4 +1,4 @@
-"""The SSP 1.0 file of the loop (tools/ssp.py), read back with fmpy.ssp.
+"""The SSP 1.0 file of the loop (em_mes.ssp), read back with fmpy.ssp.
 
 fmpy.ssp.ssd.read_ssd validates the SSD against the SSP 1.0 XSD that fmpy bundles and returns
 components, connectors (name and kind only), connections and parameter bindings; the connector
@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import math
 import subprocess
-import sys
 import zipfile
 from pathlib import Path
 
@@ -27,9 +26,10 @@ from fmpy.ssp.ssd import Component, find_components, get_connections, read_ssd, 
 from lxml import etree
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT / "tools"))
-import ssp  # noqa: E402
-from master import CONTROLLER_FMU, PLANT_FMU, Scenario  # noqa: E402
+from em_mes import paths, ssp  # noqa: E402
+from em_mes.scenario import Scenario  # noqa: E402
+
+PLANT_FMU, CONTROLLER_FMU = paths.plant_fmu(), paths.controller_fmu()
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",

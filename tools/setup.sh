@@ -2,7 +2,8 @@
 # Prepare everything the project needs, idempotently:
 #   1. Debian's libclang-dev (bindgen in the `fmi` importer crate used by the Rust tests needs
 #      it) and binutils (`nm`, used by the pytest suite), if missing,
-#   2. the project-local Python virtualenv .venv with tools/requirements.txt,
+#   2. the project-local Python virtualenv .venv with tools/requirements.txt (the exact pins) and
+#      the project's Python package em_mes (tools/pyproject.toml) installed editable into it,
 #   3. the FMU binaries, packaged into dist/*.fmu by tools/fmu-pack.
 # Safe to run again: each step is skipped or cheap when already done.
 set -euo pipefail
@@ -44,7 +45,7 @@ fi
 VENV="$ROOT/.venv"
 REQ="$ROOT/tools/requirements.txt"
 STAMP="$VENV/.requirements.sha256"
-want="$(sha256sum "$REQ" | cut -d' ' -f1)"
+want="$(cat "$REQ" "$ROOT/tools/pyproject.toml" | sha256sum | cut -d' ' -f1)"
 if [ -x "$VENV/bin/python" ] && [ -f "$STAMP" ] && [ "$(cat "$STAMP")" = "$want" ]; then
     say "virtualenv .venv is up to date with tools/requirements.txt"
 else
@@ -52,8 +53,9 @@ else
         say "creating virtualenv .venv ($(python3 --version))"
         python3 -m venv "$VENV"
     fi
-    say "installing tools/requirements.txt into .venv"
+    say "installing tools/requirements.txt and the em_mes package (editable) into .venv"
     "$VENV/bin/python" -m pip install --disable-pip-version-check -q -r "$REQ"
+    "$VENV/bin/python" -m pip install --disable-pip-version-check -q --no-deps -e "$ROOT/tools"
     echo "$want" > "$STAMP"
 fi
 

@@ -24,11 +24,16 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Cmd {
-    /// One run of a scenario. Default output directory: results/native/<name>.
+    /// One run of a scenario.
+    ///
+    /// Writes trace.csv, cycles.csv and run.json. Default output directory:
+    /// results/native/<name>.
     Run {
         #[command(flatten)]
         common: Common,
     },
+    /// Warm up, save both FMUs' states, run variants from there.
+    ///
     /// Warm up W cycles, save both FMUs' states (fmi2GetFMUstate), then run every variant from
     /// the restored states (fmi2SetFMUstate) without redoing the warm-up. Writes DIR/warmup/,
     /// DIR/NAME/ (trace.csv, cycles.csv, run.json) and DIR/branch.json. Default DIR:
@@ -47,6 +52,8 @@ enum Cmd {
         #[arg(long = "variant", value_name = "SPEC", required = true)]
         variants: Vec<String>,
     },
+    /// Robustness campaign over draws of the plant's uncertainty, on all cores.
+    ///
     /// N draws of (delta_stiffness, delta_damping), uniform in |dk| <= R_k k and
     /// |deta| <= R_eta eta, each a learning and a passive run; the controller's delta_*_max
     /// are set to the bounds. Writes campaign.csv, campaign.json, campaign.md, campaign.png
@@ -74,6 +81,8 @@ enum Cmd {
         #[arg(long)]
         python: Option<PathBuf>,
     },
+    /// Wall time per cycle through the layers, each phase in its own process.
+    ///
     /// Wall time per cycle of the monolithic floor (model structs, no FMI), the FMI layer
     /// without C ABI, the native master, the fmpy master and the adaptive reference, each in
     /// a child process of its own (peak memory per phase). Default DIR: results/native/bench.

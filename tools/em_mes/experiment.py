@@ -1,6 +1,6 @@
 """The paper's experiment end to end: the project's main job.
 
-    .venv/bin/python tools/experiment.py [scenarios/paper.json] [--out results] [--cycles N]
+    em-mes experiment [scenarios/paper.json] [--out results] [--cycles N]
 
 1. Convergence study: one passive cycle of the scenario through the fmpy master at several
    communication steps against the monolithic continuous-time reference (Rust, no FMI);
@@ -21,9 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import master  # noqa: E402
-from master import ROOT, Scenario  # noqa: E402
+from . import master, paths
+from .scenario import Scenario
 
 STUDY_STEPS = (1e-4, 5e-5, 2e-5, 1e-5)
 SIGNALS = ("x", "v", "i", "u")
@@ -32,9 +31,18 @@ SIGNAL_TOLERANCE = 5e-3
 
 
 def reference_binary() -> Path:
-    exe = ROOT / "target" / "release" / "reference"
+    """The monolithic reference (`reference`, Rust): EM_MES_REFERENCE, else the checkout's
+    target/release/reference (built if missing)."""
+    import os
+
+    if os.environ.get("EM_MES_REFERENCE"):
+        return Path(os.environ["EM_MES_REFERENCE"])
+    if paths.ROOT is None:
+        raise FileNotFoundError("the experiment needs the Rust reference binary: set EM_MES_REFERENCE")
+    exe = paths.ROOT / "target" / "release" / "reference"
     if not exe.exists():
-        subprocess.run(["cargo", "build", "--release", "-q", "-p", "tools", "--bin", "reference"], cwd=ROOT, check=True)
+        subprocess.run(["cargo", "build", "--release", "-q", "-p", "tools", "--bin", "reference"], cwd=paths.ROOT,
+                       check=True)
     return exe
 
 
@@ -68,13 +76,13 @@ def deviation(trace: dict, ref: dict) -> dict:
 def convergence_study(scenario: Scenario, out: Path, progress: bool) -> dict:
     passive = scenario.with_(cycles=1, controller={"learning": False}, record_cycles=[])
     ref = monolithic(passive, out / "reference", output_dt=1e-3)
-    q_ref = ref["cycles"][0]["Q"]
+    q_ref = ref["cycles"][0]["Q"]  # the reference's cycles.csv, read as dicts
     rows = []
     steps = sorted(set(STUDY_STEPS) | {scenario.step_size}, reverse=True)
     for h in steps:
         sc = passive.with_(step_size=h, record_every=max(1, round(1e-3 / h)))
         res = master.run(sc, progress=False)
-        q = res.cycles[0]["Q"]
+        q = res.cycles[0].Q
         dev = deviation(res.trace, ref["trace"])
         rows.append({
             "h": h, "Q": q, "Q_rel_error": abs(q - q_ref) / q_ref, **{f"dev_{s}": dev[s] for s in SIGNALS},
@@ -171,9 +179,9 @@ def figures(runs: dict, scenario: Scenario, out: Path) -> list:
     for label, style in (("passive", "o--"), ("learning", "o-")):
         q = runs[label].q()
         ax.semilogy(range(1, len(q) + 1), q, style, ms=3, label="without learning" if label == "passive" else "with learning")
-    rej = [c["cycle"] for c in runs["learning"].cycles if c["gains_rejected"]]
+    rej = [c.cycle for c in runs["learning"].cycles if c.gains_rejected]
     if rej:
-        qs = {c["cycle"]: c["Q"] for c in runs["learning"].cycles}
+        qs = {c.cycle: c.Q for c in runs["learning"].cycles}
         ax.semilogy(rej, [qs[c] for c in rej], "x", color="red", label="candidate gains refused (safeguard)")
     ax.set_xlabel("iteration (cycle)")
     ax.set_ylabel("cost Q (errors in mm, mm/s, mm/s²)")
@@ -184,10 +192,10 @@ def figures(runs: dict, scenario: Scenario, out: Path) -> list:
     # test1_k1..test1_k: gains vs iterations.
     fig, axes = plt.subplots(2, 2, figsize=(8, 6), sharex=True)
     cyc = runs["learning"].cycles
-    it = [c["cycle"] for c in cyc]
+    it = [c.cycle for c in cyc]
     for ax, g, unit in zip(axes.flat, ("K1", "K2", "K3", "k"), ("1/s³", "1/s²", "1/s", "-")):
-        ax.plot(it, [c[g] for c in cyc], "o-", ms=3, label="applied")
-        ax.plot(it, [c[f"{g}_candidate"] for c in cyc], ".", color="grey", ms=4, label="proposed by MES")
+        ax.plot(it, [getattr(c, g) for c in cyc], "o-", ms=3, label="applied")
+        ax.plot(it, [getattr(c, f"{g}_candidate") for c in cyc], ".", color="grey", ms=4, label="proposed by MES")
         ax.set_ylabel(f"{g} [{unit}]")
         ax.set_xlabel("iteration (cycle)")
     axes[0, 0].legend(fontsize=8)
@@ -225,11 +233,11 @@ def summarize(scenario, study, runs, timing_1e5, out: Path, wall: float) -> dict
         cyc = runs[label].cycles
         last = cyc[-1]
         return {
-            "Q_first": cyc[0]["Q"], "Q_last": last["Q"], "Q_min": min(c["Q"] for c in cyc),
-            "Q_median_last10": float(np.median([c["Q"] for c in cyc[-10:]])),
-            "K1": last["K1"], "K2": last["K2"], "K3": last["K3"], "k": last["k"],
-            "landing_position_error_mm": 1e3 * last["z1_end"], "landing_velocity_error_mm_s": 1e3 * last["z2_end"],
-            "cycles_with_refused_gains": sum(1 for c in cyc if c["gains_rejected"]),
+            "Q_first": cyc[0].Q, "Q_last": last.Q, "Q_min": min(c.Q for c in cyc),
+            "Q_median_last10": float(np.median([c.Q for c in cyc[-10:]])),
+            "K1": last.K1, "K2": last.K2, "K3": last.K3, "k": last.k,
+            "landing_position_error_mm": 1e3 * last.z1_end, "landing_velocity_error_mm_s": 1e3 * last.z2_end,
+            "cycles_with_refused_gains": sum(1 for c in cyc if c.gains_rejected),
             "us_per_macro_step": runs[label].timing["us_per_macro_step"],
             "seconds_per_cycle": runs[label].timing["seconds_per_cycle"],
         }
@@ -292,9 +300,11 @@ def summarize(scenario, study, runs, timing_1e5, out: Path, wall: float) -> dict
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description="The paper's experiment: passive vs learning controller.")
-    ap.add_argument("scenario", nargs="?", default=str(ROOT / "scenarios" / "paper.json"))
-    ap.add_argument("--out", default=str(ROOT / "results"))
+    ap = argparse.ArgumentParser(prog="em-mes experiment",
+                                 description="The paper's experiment: passive vs learning controller.")
+    default = paths.ROOT / "scenarios" / "paper.json" if paths.ROOT else None
+    ap.add_argument("scenario", nargs="?" if default else None, default=str(default) if default else None)
+    ap.add_argument("--out", default=str(paths.results_dir()))
     ap.add_argument("--cycles", type=int, default=None)
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
@@ -318,11 +328,11 @@ def main(argv=None) -> int:
     files = figures(runs, scenario, out) + [convergence_figure(study, out)]
     print("[4/4] SSP file and summary")
     try:
-        import ssp
+        from . import ssp
 
         ssp.write_ssp(out / f"{scenario.name}.ssp", scenario.with_(controller={"learning": True}))
-    except ImportError:
-        print("  (tools/ssp.py not available: no SSP file written)")
+    except ImportError as e:
+        print(f"  (no SSP file written: {e})")
     summary = summarize(scenario, study, runs, timing_1e5, out, time.perf_counter() - t0)
     print((out / "summary.md").read_text())
     print(f"wrote {', '.join(files)} and summary.md to {out}")

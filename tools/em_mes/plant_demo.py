@@ -1,7 +1,6 @@
-#!/usr/bin/env python3
-"""The plant FMU alone (the main job until the controller FMU exists).
+"""The plant FMU alone: its closed-form facts, measured through fmpy.
 
-Drives dist/em_actuator.fmu with fmpy's FMU2Slave, variables by name, and writes to results/:
+Drives the plant FMU with fmpy's FMU2Slave, variables by name, and writes to results/:
 
   (a) plant_equilibrium.png  the equilibrium at x_start with v_start = 0 and u = R i_start held;
   (b) plant_drift.png        the open-loop unstable drift from a small velocity perturbation,
@@ -11,7 +10,7 @@ Drives dist/em_actuator.fmu with fmpy's FMU2Slave, variables by name, and writes
   (c) plant_cycles.png       a few cycles with resets through the `cycle` input;
   plant_summary.md / .json   the numbers.
 
-Usage: .venv/bin/python tools/plant_demo.py [--fmu dist/em_actuator.fmu] [--out results]
+Usage: em-mes plant-demo [--fmu dist/em_actuator.fmu] [--out results]  (needs the `figures` extra)
 """
 
 from __future__ import annotations
@@ -20,6 +19,7 @@ import argparse
 import json
 import platform
 import shutil
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -34,7 +34,8 @@ from fmpy.fmi1 import FMICallException  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 from tqdm import tqdm  # noqa: E402
 
-ROOT = Path(__file__).resolve().parent.parent
+from . import paths  # noqa: E402
+
 H = 1e-5  # communication step [s] (the FMU's default experiment)
 FMI2_TERMINATED = 3
 
@@ -362,11 +363,13 @@ def write_summary(out: Path, summary: dict) -> None:
     (out / "plant_summary.md").write_text("\n".join(lines))
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--fmu", default=str(ROOT / "dist" / "em_actuator.fmu"))
-    ap.add_argument("--out", default=str(ROOT / "results"))
-    args = ap.parse_args()
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="em-mes plant-demo", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--fmu", default=None, help="the plant FMU (default: the project's)")
+    ap.add_argument("--out", default=str(paths.results_dir()))
+    args = ap.parse_args(argv)
+    args.fmu = str(args.fmu or paths.plant_fmu())
     t0 = time.perf_counter()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -376,7 +379,7 @@ def main() -> int:
     try:
         extract(args.fmu, unzipdir=fmu_dir)
         summary = {
-            "fmu": str(Path(args.fmu).resolve().relative_to(ROOT)) if Path(args.fmu).resolve().is_relative_to(ROOT) else args.fmu,
+            "fmu": args.fmu,
             "guid": md.guid,
             "parameters": p,
             "equilibrium": equilibrium(fmu_dir, md, p, out),
@@ -385,8 +388,6 @@ def main() -> int:
         }
     finally:
         shutil.rmtree(fmu_dir, ignore_errors=True)
-    import os
-
     summary["machine"] = f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"
     summary["wall_time_s"] = time.perf_counter() - t0
     write_summary(out, summary)

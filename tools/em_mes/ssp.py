@@ -3,7 +3,7 @@
     from ssp import write_ssp
     write_ssp("results/paper.ssp", Scenario.load("scenarios/paper.json"))
 
-    .venv/bin/python tools/ssp.py scenarios/paper.json -o results/paper.ssp [--binding component]
+    em-mes ssp scenarios/paper.json -o results/paper.ssp [--binding component]
 
 The .ssp is a zip holding SystemStructure.ssd and the two FMUs under resources/. The SSD
 describes one System with
@@ -47,9 +47,8 @@ from pathlib import Path
 from lxml import etree
 from fmpy import read_model_description
 
-ROOT = Path(__file__).resolve().parent.parent
-PLANT_FMU = ROOT / "dist" / "em_actuator.fmu"
-CONTROLLER_FMU = ROOT / "dist" / "mes_controller.fmu"
+from . import paths
+from .scenario import Scenario
 
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
@@ -256,7 +255,7 @@ def build_ssd(
     description = _field(scenario, "description", "")
     if description:
         root.set("description", description)
-    root.set("generationTool", "tools/ssp.py (em_actuator / mes_controller)")
+    root.set("generationTool", "em_mes.ssp (em_actuator / mes_controller)")
 
     system = etree.SubElement(
         root, _ssd("System"), name=SYSTEM,
@@ -343,19 +342,21 @@ def build_ssd(
 def write_ssp(
     path,
     scenario,
-    plant_fmu=PLANT_FMU,
-    controller_fmu=CONTROLLER_FMU,
+    plant_fmu=None,
+    controller_fmu=None,
     binding: str = "system",
     validate_schema: bool = True,
 ) -> Path:
     """Write the SSP of the scenario's loop to `path` and return the path.
 
-    scenario: a master.Scenario (or any object / dict with name, description, step_size,
+    scenario: an em_mes Scenario (or any object / dict with name, description, step_size,
     cycles, plant, controller). binding: "system" (hierarchical names on the System) or
     "component" (bare names on each Component). validate_schema: check the SSD against the
     SSP 1.0 XSD bundled with fmpy before writing.
     """
-    plant_fmu, controller_fmu, path = Path(plant_fmu), Path(controller_fmu), Path(path)
+    plant_fmu = Path(plant_fmu or paths.plant_fmu())
+    controller_fmu = Path(controller_fmu or paths.controller_fmu())
+    path = Path(path)
     plant_source = f"resources/{plant_fmu.name}"
     controller_source = f"resources/{controller_fmu.name}"
     if plant_source == controller_source:
@@ -412,18 +413,15 @@ def validate(path) -> None:
 
 
 def main(argv=None) -> int:
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
-    from master import Scenario
-
-    parser = argparse.ArgumentParser(description="Write the loop of a scenario as an SSP 1.0 file.")
-    parser.add_argument("scenario", help="scenario JSON (see tools/master.py)")
+    parser = argparse.ArgumentParser(prog="em-mes ssp", description="Write the loop of a scenario as an SSP 1.0 file.")
+    parser.add_argument("scenario", help="scenario JSON")
     parser.add_argument("-o", "--output", help="output .ssp (default: results/<name>.ssp)")
     parser.add_argument("--binding", choices=("system", "component"), default="system")
-    parser.add_argument("--plant", default=str(PLANT_FMU))
-    parser.add_argument("--controller", default=str(CONTROLLER_FMU))
+    parser.add_argument("--plant", default=None, help="the plant FMU (default: the project's)")
+    parser.add_argument("--controller", default=None, help="the controller FMU")
     args = parser.parse_args(argv)
     scenario = Scenario.load(args.scenario)
-    out = Path(args.output) if args.output else ROOT / "results" / f"{scenario.name}.ssp"
+    out = Path(args.output) if args.output else paths.results_dir() / f"{scenario.name}.ssp"
     write_ssp(out, scenario, args.plant, args.controller, binding=args.binding)
     print(out)
     return 0

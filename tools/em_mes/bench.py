@@ -1,10 +1,10 @@
 """The fmpy master's phase of `native-master bench`: one run, its loop time and peak memory.
 
-    .venv/bin/python tools/bench_fmpy.py SCENARIO.json --cycles N --step-size H
+    python -m em_mes.bench SCENARIO.json --cycles N --step-size H [--plant FMU --controller FMU]
 
-Prints one JSON object (the fields of the native bench's PhaseResult): loop time from
-master.run's timing (setup excluded), Q per cycle, and ru_maxrss of this process [KiB]. No
-trace is recorded (record_every = 0), as in the other phases.
+Prints one JSON object (the fields of the native bench's PhaseResult): loop time from the
+master's timing (setup excluded), Q per cycle, and ru_maxrss of this process [KiB]. No trace is
+recorded (record_every = 0), as in the other phases.
 """
 
 from __future__ import annotations
@@ -12,23 +12,23 @@ from __future__ import annotations
 import argparse
 import json
 import resource
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import master  # noqa: E402
+from .master import add_fmu_arguments, fmus_of, run
+from .scenario import Scenario
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="em-mes bench", description=__doc__.split("\n\n")[0])
     ap.add_argument("scenario")
     ap.add_argument("--cycles", type=int, default=1)
     ap.add_argument("--step-size", type=float, default=1e-5)
+    add_fmu_arguments(ap)
     args = ap.parse_args(argv)
-    sc = master.Scenario.load(args.scenario).with_(
+    sc = Scenario.load(args.scenario).with_(
         cycles=args.cycles, step_size=args.step_size, record_every=0, record_cycles=[]
     )
-    res = master.run(sc, progress=False)
+    plant_fmu, controller_fmu = fmus_of(args)
+    res = run(sc, plant_fmu, controller_fmu, progress=False)
     t = res.timing
     print(json.dumps({
         "phase": "fmpy",
@@ -45,4 +45,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

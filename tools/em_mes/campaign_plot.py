@@ -1,11 +1,11 @@
 """The robustness campaign's figure from its campaign.csv (written by `native-master campaign`
-or tools/campaign_dask.py).
+or `em-mes campaign`).
 
-    .venv/bin/python tools/campaign_plot.py OUT/campaign.csv [OUT/campaign.png]
+    em-mes campaign-plot OUT/campaign.csv [OUT/campaign.png]
 
 Three panels per draw, passive vs learning controller: Q(final)/Q(1), the landing velocity
 error |z2(t_f)| of the last cycle, and the draws in the (δk, δη) plane coloured by the learning
-run's Q(final)/Q(1). `native-master campaign` calls this script (unless --no-figure).
+run's Q(final)/Q(1). `native-master campaign` calls this module (unless --no-figure).
 """
 
 from __future__ import annotations
@@ -89,4 +89,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

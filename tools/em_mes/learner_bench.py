@@ -1,7 +1,7 @@
-"""Benchmark of the gain learners on the same FMUs and cycle budget (issue 6).
+"""Benchmark of the gain learners on the same FMUs and cycle budget.
 
-    .venv/bin/python tools/learner_bench.py --draws 5 --cycles 100 --out results/learner_bench
-    .venv/bin/python tools/learner_bench.py --draws 6 --cycles 100 --jobs 2 --out results/learner_bench_draws
+    em-mes learner-bench --draws 5 --cycles 100 --out results/learner_bench
+    em-mes learner-bench --draws 6 --cycles 100 --jobs 2 --out results/learner_bench_draws
 
 Each (scenario, learner) run is a separate process (--jobs of them at a time, each ended after
 --timeout s); the FMUs are copied from dist/ once at the start, so a rebuild during the
@@ -10,7 +10,7 @@ benchmark does not mix versions (their sha256 are written to runs.json).
 Scenarios: the README's (scenarios/paper.json: dk = +158 N/m, deta = +0.0753 kg/s, bounds twice
 that) plus the robustness campaign's draws of the model uncertainty (tools/campaign_dask.py, the
 same as `native-master campaign`: |dk| <= 1e-3 k, |deta| <= 1e-2 eta uniform from seed 1,
-bounds = those limits), at the coarse step h = 1e-4 s.
+bounds = those limits; em_mes.campaign), at the coarse step h = 1e-4 s.
 
 Learners:
   paper       the paper-exact MES law with its amplitude schedule and the safeguard (learner = 1)
@@ -39,37 +39,60 @@ import shutil
 import tempfile
 import math
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from external_tuner import CycleLoop, admissible  # noqa: E402
+from . import paths
+from .campaign import draws as campaign_draws, nominal
+from .scenario import Scenario
+from .tuner import TunedLoop
 
-ROOT = Path(__file__).resolve().parent.parent
-NOMINAL = np.array([-500.0, -125.0, -26.0, 1.0])
 BOX = ("theta_max_K1", "theta_max_K2", "theta_max_K3", "theta_max_k")
-THETA_LO = THETA_HI = None  # set by set_box from the controller FMU's defaults and overrides
-K0, ETA0 = 1.58e5, 7.53
+NOMINAL_GAINS = ("K1_nominal", "K2_nominal", "K3_nominal", "k_nominal")
 LEARNERS = ("paper", "cycle_es", "window_ls", "cernml_es", "gp_minimize")
+
+
+class Box:
+    """The normalised coordinates theta = ln(K / K_nominal) and the box the peers search: the
+    same as learners 2 and 3, read from the controller FMU (start values of K*_nominal,
+    theta_min, theta_max_*, or the overrides in `extra`)."""
+
+    def __init__(self, controller_fmu, extra=None):
+        from fmpy import read_model_description
+
+        names = BOX + ("theta_min",) + NOMINAL_GAINS
+        start = {v.name: float(v.start) for v in read_model_description(str(controller_fmu)).modelVariables
+                 if v.name in names}
+        start.update({k: float(v) for k, v in (extra or {}).items() if k in start})
+        self.lo = np.array([start["theta_min"]] * 4)
+        self.hi = np.array([start[n] for n in BOX])
+        self.nominal = np.array([start[n] for n in NOMINAL_GAINS])
+
+    def gains(self, theta) -> np.ndarray:
+        return self.nominal * np.exp(np.asarray(theta))
+
+    def u(self, theta) -> np.ndarray:
+        """theta scaled to [-1, 1]^4."""
+        return (np.asarray(theta) - (self.lo + self.hi) / 2) / ((self.hi - self.lo) / 2)
+
+    def theta(self, u) -> np.ndarray:
+        return (self.lo + self.hi) / 2 + np.asarray(u) * (self.hi - self.lo) / 2
 
 
 def scenarios(draws: int, campaign_seed: int = 1, plant_fmu=None):
     """The README's scenario, then the first draws - 1 draws of the robustness campaign
-    (`native-master campaign` / tools/campaign_dask.py with their defaults: the same SplitMix64
+    (`native-master campaign` / em_mes.campaign with their defaults: the same SplitMix64
     stream from `campaign_seed`, |dk| <= 1e-3 k, |deta| <= 1e-2 eta, the controller's bounds
     delta_*_max set to those bounds)."""
-    import master
-    from campaign_dask import draws as campaign_draws, nominal
-
-    paper = json.loads((ROOT / "scenarios" / "paper.json").read_text())
+    paper_json = paths.ROOT / "scenarios" / "paper.json"
+    paper = json.loads(paper_json.read_text())
     out = [("paper", paper["plant"], {k: paper["controller"][k] for k in ("delta_stiffness_max", "delta_damping_max")})]
     if draws <= 1:
         return out
-    base = master.Scenario.load(ROOT / "scenarios" / "paper.json")
-    plant_fmu = str(plant_fmu or master.PLANT_FMU)
+    base = Scenario.load(paper_json)
+    plant_fmu = str(plant_fmu or paths.plant_fmu())
     bk = 1e-3 * nominal(base, "spring_stiffness", plant_fmu)
     beta = 1e-2 * nominal(base, "damping", plant_fmu)
     for d in campaign_draws(draws - 1, campaign_seed, bk, beta):
@@ -78,35 +101,18 @@ def scenarios(draws: int, campaign_seed: int = 1, plant_fmu=None):
     return out
 
 
-def set_box(controller_fmu, extra):
-    """The peers search the same box as learners 2 and 3: the controller's theta_min and
-    theta_max_* (start values in its modelDescription, or the overrides in `extra`)."""
-    global THETA_LO, THETA_HI
-    from fmpy import read_model_description
-
-    start = {v.name: float(v.start) for v in read_model_description(controller_fmu).modelVariables
-             if v.name in BOX + ("theta_min",)}
-    start.update({k: float(v) for k, v in (extra or {}).items() if k in start})
-    THETA_LO = np.array([start["theta_min"]] * 4)
-    THETA_HI = np.array([start[n] for n in BOX])
-
-
-def cycle_loop(plant: dict, ctrl: dict, h: float, fmus=None, external=False) -> CycleLoop:
-    """The benchmark's loop on the FMUs `fmus` (plant, controller; default dist/), starting from the
-    nominal gains through K*_external when an external tuner drives it."""
+def tuned_loop(plant: dict, ctrl: dict, h: float, box: Box, fmus=None, external=False) -> TunedLoop:
+    """The benchmark's loop on the FMUs `fmus` (plant, controller; default the project's),
+    starting from the nominal gains through K*_external when an external tuner drives it."""
     kw = {} if fmus is None else {"plant_fmu": fmus[0], "controller_fmu": fmus[1]}
-    return CycleLoop(plant, ctrl, h, initial_gains=list(NOMINAL) if external else None, **kw)
-
-
-def gains(theta):
-    return NOMINAL * np.exp(np.asarray(theta))
+    return TunedLoop(plant, ctrl, h, initial_gains=list(box.nominal) if external else None, **kw)
 
 
 class Peer:
     """ask/tell over theta with the penalty for refused proposals."""
 
-    def __init__(self, name: str, seed: int):
-        self.name = name
+    def __init__(self, name: str, seed: int, box: Box):
+        self.name, self.box = name, box
         self.ys = []
         if name == "cernml_es":
             from cernml.extremum_seeking import ExtremumSeeker
@@ -118,42 +124,34 @@ class Peer:
         else:
             from skopt import Optimizer
 
-            self.opt = Optimizer(list(zip(THETA_LO, THETA_HI)), base_estimator="GP", n_initial_points=5,
+            self.opt = Optimizer(list(zip(box.lo, box.hi)), base_estimator="GP", n_initial_points=5,
                                  acq_func="EI", random_state=seed)
-
-    def _u(self, theta):
-        return (np.asarray(theta) - (THETA_LO + THETA_HI) / 2) / ((THETA_HI - THETA_LO) / 2)
-
-    def _theta(self, u):
-        return (THETA_LO + THETA_HI) / 2 + np.asarray(u) * (THETA_HI - THETA_LO) / 2
 
     def tell_ask(self, theta, y):
         self.ys.append(y)
         if self.name == "cernml_es":
             if self.step is None:
-                self.step = self.es.calc_next_step(self._u(theta), cost=y, bounds=(-np.ones(4), np.ones(4)))
+                self.step = self.es.calc_next_step(self.box.u(theta), cost=y, bounds=(-np.ones(4), np.ones(4)))
             else:
                 self.step = self.es.calc_next_step(self.step, cost=y)
-            return self._theta(self.step.params)
+            return self.box.theta(self.step.params)
         self.opt.tell([float(x) for x in theta], float(y))
         return np.array(self.opt.ask())
 
 
 def run(learner: str, plant: dict, bounds: dict, cycles: int, h: float, seed: int, fmus=None,
         extra=None) -> dict:
-    from master import CONTROLLER_FMU
-
     ctrl = dict(bounds)
     if extra:
         ctrl.update(extra)
-    set_box(fmus[1] if fmus else CONTROLLER_FMU, extra)
+    box = Box(fmus[1] if fmus else paths.controller_fmu(), extra)
     peer = None
     if learner in ("paper", "cycle_es", "window_ls"):
         ctrl.update(learning=True, learner={"paper": 1, "cycle_es": 2, "window_ls": 3}[learner])
     else:
         ctrl.update(learning=False, external_gains=True)
-        peer = Peer(learner, seed)
-    loop = cycle_loop(plant, ctrl, h, fmus, external=peer is not None)
+        peer = Peer(learner, seed, box)
+    loop = tuned_loop(plant, ctrl, h, box, fmus, external=peer is not None)
     qs, z2, penalised, applied_bad = [], [], 0, 0
     state = {"theta": np.zeros(4), "q1": None}
 
@@ -162,9 +160,9 @@ def run(learner: str, plant: dict, bounds: dict, cycles: int, h: float, seed: in
         y = math.log(max(q, 1e-12 * q1) / q1)
         if state.get("refused"):
             y = max(peer.ys) + 1.0  # what a user would tell a tuner for an infeasible point
-        theta = np.clip(peer.tell_ask(state["theta"], y), THETA_LO, THETA_HI)
+        theta = np.clip(peer.tell_ask(state["theta"], y), box.lo, box.hi)
         state["theta"] = theta
-        return gains(theta)
+        return box.gains(theta)
 
     failed = None
     t0 = time.perf_counter()
@@ -174,7 +172,7 @@ def run(learner: str, plant: dict, bounds: dict, cycles: int, h: float, seed: in
             info = loop.run_cycle(decide if peer else None)
             qs.append(info["Q"])
             z2.append(info["z_end"][1] * 1e3)
-            applied_bad += not admissible(info["gains"])  # the gains this cycle ran with
+            applied_bad += not info["admissible"]  # the controller's verdict on the gains this cycle ran with
             # The controller's safeguard (Routh-Hurwitz and the sampled-data limit) decided on
             # the proposal made at this cycle's end: the next decide() tells the tuner.
             state["refused"] = info["rejections"] > rejections
@@ -209,20 +207,18 @@ def uniform_hits(plant: dict, bounds: dict, n: int, h: float, seed: int, fmus=No
     """How lucky is a random initial design? n cycles, each at gains drawn uniformly in the box
     (through the controller's safeguard: a refused draw runs the last gains and counts as a
     miss); the fractions of draws with Q <= 0.5 Q(1) and <= 0.1 Q(1), Q(1) at the nominal gains."""
-    from master import CONTROLLER_FMU
-
     ctrl = dict(bounds)
     ctrl.update(extra or {})
     ctrl.update(learning=False, external_gains=True)
-    set_box(fmus[1] if fmus else CONTROLLER_FMU, extra)
+    box = Box(fmus[1] if fmus else paths.controller_fmu(), extra)
     rng = np.random.default_rng(seed)
-    draws = [rng.uniform(THETA_LO, THETA_HI) for _ in range(n)]
-    loop = cycle_loop(plant, ctrl, h, fmus, external=True)
+    draws = [rng.uniform(box.lo, box.hi) for _ in range(n)]
+    loop = tuned_loop(plant, ctrl, h, box, fmus, external=True)
     plan = iter(draws)
     infos, failed = [], None
     try:
         for _ in range(n + 1):
-            infos.append(loop.run_cycle(lambda q, z: gains(next(plan, np.zeros(4)))))
+            infos.append(loop.run_cycle(lambda q, z: box.gains(next(plan, np.zeros(4)))))
     except Exception as e:  # a draw that diverged (cannot pass the safeguard, but say so if it does)
         failed = str(e)[:200]
     finally:
@@ -276,7 +272,8 @@ def summary(rows, cycles):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(prog="em-mes learner-bench", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--draws", type=int, default=5, help="scenarios: the README's plus draws-1 random ones")
     ap.add_argument("--cycles", type=int, default=100)
     ap.add_argument("--step", type=float, default=1e-4)
@@ -285,7 +282,7 @@ def main(argv=None):
     ap.add_argument("--peer-seed", type=int, default=0,
                     help="added to the peers' random seeds only (same scenarios, other runs of the random tuners)")
     ap.add_argument("--learners", default=",".join(LEARNERS))
-    ap.add_argument("--out", default=str(ROOT / "results" / "learner_bench"))
+    ap.add_argument("--out", default=str(paths.results_dir() / "learner_bench"))
     ap.add_argument("--jobs", type=int, default=1, help="runs in parallel (one process each)")
     ap.add_argument("--timeout", type=float, default=1800.0, help="seconds before a run is ended")
     ap.add_argument("--controller", default="", help="JSON of extra controller parameters for every run")
@@ -319,7 +316,7 @@ def main(argv=None):
         return
     snap = Path(tempfile.mkdtemp(prefix="learner_bench_"))
     fmus = []
-    for src in (ROOT / "dist" / "em_actuator.fmu", ROOT / "dist" / "mes_controller.fmu"):
+    for src in (paths.plant_fmu(), paths.controller_fmu()):
         shutil.copy2(src, snap / src.name)
         fmus.append(str(snap / src.name))
     sha = {Path(f).name: hashlib.sha256(Path(f).read_bytes()).hexdigest() for f in fmus}

@@ -1,20 +1,21 @@
 """The robustness campaign of `native-master campaign` on Dask, with the fmpy master as the task.
 
-    .venv/bin/python tools/campaign_dask.py SCENARIO.json [--draws N] [--seed S]
+    em-mes campaign SCENARIO.json [--draws N] [--seed S]
         [--stiffness-rel R] [--damping-rel R] [--cycles N] [--step-size H]
         [--workers W] [--scheduler ADDRESS] [--out DIR] [--no-figure]
 
-One task per draw: a learning and a passive run of master.run (tools/master.py) with the draw's
+One task per draw: a learning and a passive run of em_mes.master.run with the draw's
 (delta_stiffness, delta_damping) and the controller's delta_*_max set to the campaign bounds.
 The draws are the native campaign's (the same SplitMix64 stream from the same seed), so the two
 give the same campaign.csv. Without --scheduler the tasks run on a dask.distributed LocalCluster
 of W worker processes on this machine (default: one per core); with --scheduler
 tcp://HOST:8786 the same code sends them to an existing Dask cluster (dask-scheduler plus
 dask-worker processes, or a dask-jobqueue SLURMCluster/PBSCluster), whose workers need this
-repository (tools/ and dist/*.fmu) at the same path or the FMU paths given with --fmus-dir.
+package installed (`pip install em-mes`) and the FMUs at the path given with --fmus (the same
+on every worker).
 
 Writes DIR/campaign.csv (the columns of the native campaign), DIR/campaign.json and, unless
---no-figure, DIR/campaign.png (tools/campaign_plot.py).
+--no-figure, DIR/campaign.png (em_mes.campaign_plot). Needs the `campaign` extra (dask).
 """
 
 from __future__ import annotations
@@ -23,12 +24,13 @@ import argparse
 import json
 import math
 import os
-import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 
-TOOLS = Path(__file__).resolve().parent
-ROOT = TOOLS.parent
+from . import paths
+from .master import run as run_master
+from .scenario import Scenario
 
 CSV_COLUMNS = (
     "draw", "delta_stiffness", "delta_damping",
@@ -73,19 +75,15 @@ def _summary(res) -> dict:
     last = res.cycles[-1]
     return {
         "Q1": q[0], "Qfinal": q[-1], "ratio": q[-1] / q[0], "Qmin": min(q),
-        "z1_end_mm": 1e3 * last["z1_end"], "z2_end_mm_s": 1e3 * last["z2_end"],
-        "cycles_refused": sum(1 for c in res.cycles if c["gains_rejected"]), "error": "",
+        "z1_end_mm": 1e3 * last.z1_end, "z2_end_mm_s": 1e3 * last.z2_end,
+        "cycles_refused": sum(1 for c in res.cycles if c.gains_rejected), "error": "",
         "seconds": res.timing["total_seconds"],
     }
 
 
 def run_draw(draw: dict, base: dict, bk: float, beta: float, plant_fmu: str, controller_fmu: str) -> dict:
     """One task: the learning and the passive run of a draw (runs on a Dask worker)."""
-    if str(TOOLS) not in sys.path:
-        sys.path.insert(0, str(TOOLS))
-    import master
-
-    sc0 = master.Scenario(**base)
+    sc0 = Scenario(**base)
     row = {"draw": draw["index"], "delta_stiffness": draw["delta_stiffness"], "delta_damping": draw["delta_damping"]}
     for label, learning in (("learning", True), ("passive", False)):
         sc = sc0.with_(
@@ -95,7 +93,7 @@ def run_draw(draw: dict, base: dict, bk: float, beta: float, plant_fmu: str, con
             record_every=0, record_cycles=[],
         )
         try:
-            s = _summary(master.run(sc, plant_fmu=plant_fmu, controller_fmu=controller_fmu, progress=False))
+            s = _summary(run_master(sc, plant_fmu=plant_fmu, controller_fmu=controller_fmu, progress=False))
         except Exception as e:  # a failed run is a result of the campaign, not its end
             s = {k: math.nan for k in ("Q1", "Qfinal", "ratio", "Qmin", "z1_end_mm", "z2_end_mm_s")}
             s.update(cycles_refused=0, error=f"{type(e).__name__}: {e}".replace(",", " ").replace("\n", " "))
@@ -134,28 +132,18 @@ def nominal(base, name: str, plant_fmu: str) -> float:
 def run(args) -> dict:
     from dask.distributed import Client, LocalCluster
 
-    sys.path.insert(0, str(TOOLS))
-    import master
-
-    base = master.Scenario.load(args.scenario)
+    base = Scenario.load(args.scenario)
     changes = {}
     if args.cycles is not None:
         changes["cycles"] = args.cycles
     if args.step_size is not None:
         changes["step_size"] = args.step_size
     base = base.with_(**changes) if changes else base
-    plant_fmu = str(Path(args.fmus_dir or ROOT / "dist") / "em_actuator.fmu")
-    controller_fmu = str(Path(args.fmus_dir or ROOT / "dist") / "mes_controller.fmu")
+    plant_fmu = str(paths.plant_fmu(args.fmus))
+    controller_fmu = str(paths.controller_fmu(args.fmus))
     k, eta = nominal(base, "spring_stiffness", plant_fmu), nominal(base, "damping", plant_fmu)
     bk, beta = args.stiffness_rel * k, args.damping_rel * eta
     ds = draws(args.draws, args.seed, bk, beta)
-    from dataclasses import asdict
-
-    if __name__ != "__main__":
-        # Imported (e.g. by a test): ship run_draw by value, so workers need not import us.
-        import cloudpickle
-
-        cloudpickle.register_pickle_by_value(sys.modules[__name__])
     t0 = time.perf_counter()
     if args.scheduler:
         cluster = None
@@ -185,14 +173,14 @@ def run(args) -> dict:
     }
     (out / "campaign.json").write_text(json.dumps(info, indent=2) + "\n")
     if not args.no_figure:
-        import campaign_plot
+        from . import campaign_plot
 
         campaign_plot.plot(campaign_plot.read(out / "campaign.csv"), out / "campaign.png")
     return info
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="em-mes campaign", description=__doc__.split("\n\n")[0])
     ap.add_argument("scenario")
     ap.add_argument("--draws", type=int, default=8)
     ap.add_argument("--seed", type=int, default=1)
@@ -202,8 +190,8 @@ def main(argv=None) -> int:
     ap.add_argument("--step-size", type=float, default=None)
     ap.add_argument("--workers", type=int, default=None, help="LocalCluster worker processes (default: cores)")
     ap.add_argument("--scheduler", default=None, help="address of an existing Dask scheduler")
-    ap.add_argument("--fmus-dir", default=None, help="directory with em_actuator.fmu and mes_controller.fmu")
-    ap.add_argument("--out", default=str(ROOT / "results" / "dask-campaign"))
+    ap.add_argument("--fmus", default=None, help="directory with em_actuator.fmu and mes_controller.fmu")
+    ap.add_argument("--out", default=str(paths.results_dir() / "dask-campaign"))
     ap.add_argument("--no-figure", action="store_true")
     args = ap.parse_args(argv)
     info = run(args)
@@ -213,4 +201,4 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    raise SystemExit(main())

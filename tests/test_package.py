@@ -124,11 +124,11 @@ def documentation_text(fmu) -> str:
 CYCLE_SEMANTICS = {
     PLANT_ID: ["reset", "at the end of the step"],
     CONTROLLER_ID: [
-        "when a dostep sees a new value of cycle",
+        "a dostep that sees a new value ends the cycle",
         "computes q",
         "installs the new gains",
-        "restarts its reference at the end of this step",
-        "raise cycle on both fmus for the step that ends at the cycle boundary",
+        "restarts its reference at the end of the step",
+        "raise it for the step that ends at the cycle boundary",
     ],
 }
 DOCUMENTED = {
@@ -270,7 +270,7 @@ def test_expected_controller_interface(controller_md):
         "k_candidate": ("Real", "1"), "K1_centre": ("Real", "1/s3"), "K2_centre": ("Real", "1/s2"),
         "K3_centre": ("Real", "1/s"), "k_centre": ("Real", "1"),
         "iteration": ("Integer", None), "rejections": ("Integer", None), "amplitude_level": ("Integer", None),
-        "gains_rejected": ("Boolean", None),
+        "gains_rejected": ("Boolean", None), "gains_admissible": ("Boolean", None),
     }
     assert {v.name for v in controller_md.modelVariables if v.causality == "output"} == set(outputs)
     for n, (ty, unit) in outputs.items():

@@ -11,6 +11,7 @@ pub mod ffi;
 pub mod instance;
 pub mod model;
 pub mod state;
+pub mod table;
 pub mod units;
 pub mod variables;
 pub mod xml;

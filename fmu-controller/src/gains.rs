@@ -49,26 +49,67 @@ impl Gains {
 
     /// Gains the controller may apply: Hurwitz error dynamics and k > 0 (Theorem 1).
     pub fn is_admissible(&self) -> bool {
-        self.as_array().iter().all(|g| g.is_finite()) && self.is_hurwitz() && self.k > 0.0
+        self.admissibility().is_ok()
     }
 
-    /// The reason gains are not admissible, in words.
-    pub fn why_not_admissible(&self) -> Option<String> {
+    /// Theorem 1's conditions on the gains; `Err` says which one fails.
+    pub fn admissibility(&self) -> Result<(), Refusal> {
         if !self.as_array().iter().all(|g| g.is_finite()) {
-            return Some("a gain is not finite".into());
+            return Err(Refusal::NotFinite);
         }
         let (a2, a1, a0) = (-self.k3, -self.k2, -self.k1);
         if !self.is_hurwitz() {
-            return Some(format!(
-                "s^3 + {a2} s^2 + {a1} s + {a0} is not Hurwitz (needs -K3 > 0, -K1 > 0 and K3*K2 > -K1: {} vs {})",
-                a2 * a1,
-                a0
-            ));
+            return Err(Refusal::NotHurwitz { a2, a1, a0 });
         }
         if self.k <= 0.0 {
-            return Some(format!("robust gain k = {} is not positive", self.k));
+            return Err(Refusal::RobustGainNotPositive { k: self.k });
         }
-        None
+        Ok(())
+    }
+}
+
+/// Why the safeguard does not apply a set of gains.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Refusal {
+    NotFinite,
+    /// s³ + a2 s² + a1 s + a0 = s³ − K3 s² − K2 s − K1 is not Hurwitz.
+    NotHurwitz {
+        a2: f64,
+        a1: f64,
+        a0: f64,
+    },
+    RobustGainNotPositive {
+        k: f64,
+    },
+    /// The error dynamics with the robust term have no finite spectral radius.
+    NoSpectralRadius,
+    /// The fastest error pole with the robust term at its bound, times h, exceeds the margin.
+    TooFastForStep {
+        rate: f64,
+        h: f64,
+        margin: f64,
+    },
+}
+
+impl std::fmt::Display for Refusal {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            Refusal::NotFinite => f.write_str("a gain is not finite"),
+            Refusal::NotHurwitz { a2, a1, a0 } => write!(
+                f,
+                "s^3 + {a2} s^2 + {a1} s + {a0} is not Hurwitz (needs -K3 > 0, -K1 > 0 and K3*K2 > -K1: {} vs {a0})",
+                a2 * a1
+            ),
+            Refusal::RobustGainNotPositive { k } => write!(f, "robust gain k = {k} is not positive"),
+            Refusal::NoSpectralRadius => f.write_str(
+                "the error dynamics with the robust term have no finite spectral radius (no Lyapunov matrix P, or the gains overflow)",
+            ),
+            Refusal::TooFastForStep { rate, h, margin } => write!(
+                f,
+                "the fastest error pole with the robust term at its bound, {rate:.4e} 1/s, times the step h = {h:e} s is {:.3}, above sampled_margin = {margin}: the sampled loop would not resolve it",
+                rate * h
+            ),
+        }
     }
 }
 
@@ -98,21 +139,23 @@ impl SampledLimit {
         step: None,
     };
 
-    /// Why `gains` (admissible in continuous time) are not applicable at the step `h`.
-    pub fn why_not(&self, gains: &Gains) -> Option<String> {
-        let h = self.step.filter(|_| self.margin > 0.0)?;
-        let Some(rate) = gains.robust_rate(self.bound) else {
-            return Some(
-                "the error dynamics with the robust term have no finite spectral radius (no Lyapunov matrix P, or the gains overflow)".into(),
-            );
+    /// Whether `gains` (admissible in continuous time) resolve at the step `h`.
+    pub fn check(&self, gains: &Gains) -> Result<(), Refusal> {
+        let Some(h) = self.step.filter(|_| self.margin > 0.0) else {
+            return Ok(());
         };
-        (!(rate * h <= self.margin)).then(|| {
-            format!(
-                "the fastest error pole with the robust term at its bound, {rate:.4e} 1/s, times the step h = {h:e} s is {:.3}, above sampled_margin = {}: the sampled loop would not resolve it",
-                rate * h,
-                self.margin
-            )
-        })
+        let rate = gains
+            .robust_rate(self.bound)
+            .ok_or(Refusal::NoSpectralRadius)?;
+        if rate * h <= self.margin {
+            Ok(())
+        } else {
+            Err(Refusal::TooFastForStep {
+                rate,
+                h,
+                margin: self.margin,
+            })
+        }
     }
 }
 
@@ -150,10 +193,9 @@ impl Gains {
         r.is_finite().then_some(r)
     }
 
-    /// The reason the gains may not be applied: not admissible (Theorem 1) or beyond the
-    /// sampled-data limit.
-    pub fn why_not_applicable(&self, limit: &SampledLimit) -> Option<String> {
-        self.why_not_admissible().or_else(|| limit.why_not(self))
+    /// May the gains be applied: admissible (Theorem 1) and within the sampled-data limit?
+    pub fn applicability(&self, limit: &SampledLimit) -> Result<(), Refusal> {
+        self.admissibility().and_then(|()| limit.check(self))
     }
 }
 
@@ -329,27 +371,30 @@ mod tests {
             bound: 1.1,
             step: Some(h),
         };
-        assert!(g.why_not_applicable(&at(0.4 / rate, 0.5)).is_none());
-        let why = g.why_not_applicable(&at(0.6 / rate, 0.5)).unwrap();
+        assert!(g.applicability(&at(0.4 / rate, 0.5)).is_ok());
+        let why = g
+            .applicability(&at(0.6 / rate, 0.5))
+            .unwrap_err()
+            .to_string();
         assert!(why.contains("sampled_margin = 0.5"), "{why}");
         // Off, or step not known yet: Routh–Hurwitz alone.
-        assert!(g.why_not_applicable(&at(1.0, 0.0)).is_none());
+        assert!(g.applicability(&at(1.0, 0.0)).is_ok());
         assert!(g
-            .why_not_applicable(&SampledLimit {
+            .applicability(&SampledLimit {
                 step: None,
                 ..at(1.0, 0.5)
             })
-            .is_none());
+            .is_ok());
         // Gains or a bound so large that Ã_r overflows: refused with a reason, no hang.
         let huge = Gains {
             k: 1e308,
             ..Gains::PAPER_NOMINAL
         };
         assert_eq!(huge.robust_rate(1.1), None);
-        assert!(huge
-            .why_not_applicable(&at(1e-4, 0.5))
-            .unwrap()
-            .contains("no finite spectral radius"));
+        assert_eq!(
+            huge.applicability(&at(1e-4, 0.5)),
+            Err(Refusal::NoSpectralRadius)
+        );
         assert_eq!(g.robust_rate(f64::INFINITY), None);
         assert_eq!(g.robust_rate(f64::NAN), None);
         let bad = Gains {
@@ -359,8 +404,9 @@ mod tests {
             k: 1.2,
         };
         assert!(bad
-            .why_not_applicable(&SampledLimit::OFF)
-            .unwrap()
+            .applicability(&SampledLimit::OFF)
+            .unwrap_err()
+            .to_string()
             .contains("not Hurwitz"));
     }
 }

@@ -39,6 +39,33 @@ pub struct Measurement {
     pub i: f64,
 }
 
+/// Where the control law of eq. `example_u` is not defined.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum LawError {
+    /// b + x ≤ 0: the armature is on the magnet.
+    GapClosed { gap: f64 },
+    /// i = 0 (or not finite): A = −i/(m(b+x)) is singular.
+    NoCurrent { i: f64 },
+    /// The law gave a voltage that is not a finite number.
+    NotFinite { u: f64 },
+}
+
+impl std::fmt::Display for LawError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            LawError::GapClosed { gap } => write!(
+                f,
+                "the gap b + x = {gap} m is closed: the input-output linearization is singular"
+            ),
+            LawError::NoCurrent { i } => write!(
+                f,
+                "coil current i = {i} A: the input-output linearization is singular (A = -i/(m(b+x)))"
+            ),
+            LawError::NotFinite { u } => write!(f, "the control law gave u = {u}"),
+        }
+    }
+}
+
 /// z = (x − x_ref, ẋ − ẋ_ref, ẍ − ẍ_ref).
 pub fn tracking_error(y: &Measurement, r: &RefPoint) -> Vector3<f64> {
     Vector3::new(y.x - r.x, y.v - r.v, y.acc - r.a)
@@ -100,16 +127,14 @@ impl NominalModel {
         r: &RefPoint,
         gains: &Gains,
         p: &Matrix3<f64>,
-    ) -> Result<f64, String> {
+    ) -> Result<f64, LawError> {
         let pl = &self.plant;
         let g = pl.coil_b + y.x;
         if !(g > 0.0) {
-            return Err(format!(
-                "the gap b + x = {g} m is closed: the input-output linearization is singular"
-            ));
+            return Err(LawError::GapClosed { gap: g });
         }
         if y.i == 0.0 || !y.i.is_finite() {
-            return Err(format!("coil current i = {} A: the input-output linearization is singular (A = -i/(m(b+x)))", y.i));
+            return Err(LawError::NoCurrent { i: y.i });
         }
         let z = tracking_error(y, r);
         let v_s = r.jerk + gains.k3 * z[2] + gains.k2 * z[1] + gains.k1 * z[0];
@@ -120,7 +145,12 @@ impl NominalModel {
                 - pl.coil_resistance * y.i * y.i / (g * m));
         let dv_dz3 = 2.0 * (p * z)[2];
         let robust = scale * dv_dz3 * gains.k * self.uncertainty_bound(y);
-        Ok(nominal + robust)
+        let u = nominal + robust;
+        if u.is_finite() {
+            Ok(u)
+        } else {
+            Err(LawError::NotFinite { u })
+        }
     }
 }
 

@@ -4,73 +4,155 @@
 use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
-use crate::cost::Cost;
-use crate::cycle_es::{Coords, CycleEs, CycleEsParams};
-use crate::gains::{lyapunov_p, Gains, SampledLimit};
-use crate::law::NominalModel;
-use crate::mes::{Mes, MesParams};
-use crate::reference::Reference;
-use crate::window_ls::{WindowLs, WindowLsParams};
+use crate::coords::Coords;
+use crate::cycle_es::CycleEs;
+use crate::gains::{lyapunov_p, Gains, Refusal, SampledLimit};
+use crate::mes::Mes;
+use crate::settings::{LearnerKind, Settings};
+use crate::window_ls::WindowLs;
 
-/// Everything fixed for a run (the controller FMU's parameters).
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Settings {
-    pub model: NominalModel,
-    pub reference: Reference,
-    pub nominal: Gains,
-    pub cost: Cost,
-    pub learning: bool,
-    pub mes: MesParams,
-    /// Never apply gains that are not admissible (non-Hurwitz or k ≤ 0): keep the last
-    /// applied ones instead.
-    pub safeguard: bool,
-    /// The safeguard also refuses gains whose fastest error pole (robust term at its bound)
-    /// times the communication step exceeds this ([`SampledLimit`]); 0: Routh–Hurwitz only.
-    pub sampled_margin: f64,
-    /// Which learner tunes the gains, and the external-gains mode (issue 6).
-    pub tuner: TunerSettings,
+/// The learning law that proposes each cycle's gains.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Law {
+    /// No learning (`learning` false): the nominal gains every cycle.
+    Passive,
+    /// The gains come from outside (`external_gains`, whatever `learning` says), applied at
+    /// initialization and at every cycle start.
+    External,
+    /// Eq. `partial_para_estimat` with the amplitude schedule: gains = nominal + δ̂ at each
+    /// cycle start.
+    Paper(Mes),
+    /// A per-cycle learner in the normalised coordinates θ = ln(K/K_nominal).
+    Normalised(Normalised),
 }
 
-/// The learning law: the paper's (default) or one of the normalised per-cycle learners.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-pub enum LearnerKind {
-    /// Eq. `partial_para_estimat` with the amplitude schedule ([`Mes`]).
-    Paper,
-    /// Per-cycle extremum seeking in normalised coordinates ([`CycleEs`]).
-    CycleEs,
-    /// Window least squares with orthogonal dithers and a trust region ([`WindowLs`]).
-    WindowLs,
+/// Learners 2 and 3 (one shape: [`NormalisedLearner`]).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub enum Normalised {
+    CycleEs(CycleEs),
+    WindowLs(WindowLs),
 }
 
-impl LearnerKind {
-    /// The value of the `learner` parameter: 1 paper, 2 per-cycle ES, 3 window least squares.
-    pub fn from_code(code: i32) -> Option<LearnerKind> {
-        match code {
-            1 => Some(LearnerKind::Paper),
-            2 => Some(LearnerKind::CycleEs),
-            3 => Some(LearnerKind::WindowLs),
-            _ => None,
+/// What learners 2 and 3 do at a cycle end, in θ.
+pub trait NormalisedLearner {
+    /// Their box and its admissibility test (the learner keeps the sampled-data limit in it).
+    fn coords_mut(&mut self) -> &mut Coords;
+    /// The finished cycle's cost (finite, ≥ 0): θ of the next cycle (admissible).
+    fn finish_cycle(&mut self, q: f64) -> [f64; 4];
+    /// The dither-free centre.
+    fn centre(&self) -> [f64; 4];
+    fn coords(&self) -> &Coords;
+}
+
+impl Normalised {
+    /// The one dispatch over the normalised learners.
+    fn learner(&mut self) -> &mut dyn NormalisedLearner {
+        match self {
+            Normalised::CycleEs(es) => es,
+            Normalised::WindowLs(ls) => ls,
+        }
+    }
+
+    fn learner_ref(&self) -> &dyn NormalisedLearner {
+        match self {
+            Normalised::CycleEs(es) => es,
+            Normalised::WindowLs(ls) => ls,
         }
     }
 }
 
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct TunerSettings {
-    pub kind: LearnerKind,
-    /// Box of θ = ln(K / K_nominal) for the normalised learners.
-    pub theta_min: [f64; 4],
-    pub theta_max: [f64; 4],
-    pub cycle_es: CycleEsParams,
-    pub window_ls: WindowLsParams,
-    /// Gains come from outside (`K1_external`..`k_external`) at every cycle start, through
-    /// the safeguard; the learner does not learn.
-    pub external: bool,
+/// A cycle cost that cannot be learned from.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CostError {
+    pub q: f64,
 }
 
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-enum Tuner {
-    CycleEs(CycleEs),
-    WindowLs(WindowLs),
+impl std::fmt::Display for CostError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "cycle cost Q = {} is not a finite non-negative number; gains and learner unchanged",
+            self.q
+        )
+    }
+}
+
+impl Law {
+    /// The law the settings choose, at the start of the first cycle (time t0).
+    pub fn new(settings: &Settings, t0: f64) -> Result<Law, String> {
+        let t = &settings.tuner;
+        Ok(if t.external {
+            Law::External
+        } else if !settings.learning {
+            Law::Passive
+        } else {
+            match t.kind {
+                LearnerKind::Paper => Law::Paper(Mes::new(settings.mes, t0)),
+                kind => {
+                    let coords = Coords::new(&settings.nominal, t.theta_min, t.theta_max)?;
+                    Law::Normalised(match kind {
+                        LearnerKind::CycleEs => {
+                            Normalised::CycleEs(CycleEs::new(t.cycle_es, coords)?)
+                        }
+                        _ => Normalised::WindowLs(WindowLs::new(t.window_ls, coords)?),
+                    })
+                }
+            }
+        })
+    }
+
+    /// The gains of the first cycle, if the law proposes them (the paper's: nominal + δ̂(t0)).
+    fn first(&self, nominal: &Gains, t0: f64) -> Option<Gains> {
+        match self {
+            Law::Paper(mes) => Some(offset(nominal, mes.estimate(t0))),
+            _ => None,
+        }
+    }
+
+    /// The cycle that ended at FMU time `t` cost `q`: the candidate gains of the next cycle,
+    /// if the law proposes any.
+    fn next(
+        &mut self,
+        nominal: &Gains,
+        t: f64,
+        q: f64,
+        limit: SampledLimit,
+    ) -> Result<Option<Gains>, CostError> {
+        Ok(match self {
+            Law::Passive | Law::External => None,
+            Law::Paper(mes) => Some(offset(nominal, mes.finish_cycle(t, q)?)),
+            Law::Normalised(n) => {
+                let l = n.learner();
+                l.coords_mut().limit = limit;
+                let theta = l.finish_cycle(q);
+                Some(l.coords().gains(&theta))
+            }
+        })
+    }
+
+    /// The dither-free centre of the normalised learners.
+    fn centre(&self) -> Option<Gains> {
+        match self {
+            Law::Normalised(n) => {
+                let l = n.learner_ref();
+                Some(l.coords().gains(&l.centre()))
+            }
+            _ => None,
+        }
+    }
+
+    /// The paper's amplitude schedule level (0 for the other laws).
+    fn schedule_level(&self) -> u8 {
+        match self {
+            Law::Paper(mes) => mes.level,
+            _ => 0,
+        }
+    }
+}
+
+fn offset(nominal: &Gains, delta: [f64; 4]) -> Gains {
+    let n = nominal.as_array();
+    Gains::from_array(std::array::from_fn(|j| n[j] + delta[j]))
 }
 
 /// What the end of a cycle did.
@@ -80,13 +162,13 @@ pub struct CycleOutcome {
     pub candidate: Gains,
     pub applied: Gains,
     /// Why the candidate was not applied (safeguard), if it was not.
-    pub rejected: Option<String>,
+    pub refused: Option<Refusal>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Learner {
     pub settings: Settings,
-    mes: Mes,
+    law: Law,
     applied: Gains,
     candidate: Gains,
     rejected: bool,
@@ -96,20 +178,18 @@ pub struct Learner {
     q_first: Option<f64>,
     /// P for the applied gains, column-major.
     p: [f64; 9],
-    tuner: Option<Tuner>,
     /// The sampled-data limit, with the step of the last finished cycle.
     limit: SampledLimit,
 }
 
 impl Learner {
-    /// The learner at the start of the first cycle (time t0): with learning, the first gains
-    /// are nominal + δ̂(t0).
+    /// The learner at the start of the first cycle (time t0).
     pub fn new(settings: Settings, t0: f64) -> Result<Learner, String> {
-        if let Some(why) = settings.nominal.why_not_admissible() {
-            return Err(format!("nominal gains {:?}: {why}", settings.nominal));
-        }
+        settings
+            .nominal
+            .admissibility()
+            .map_err(|why| format!("nominal gains {:?}: {why}", settings.nominal))?;
         let p = lyapunov_p(&settings.nominal).ok_or("no Lyapunov matrix for the nominal gains")?;
-        let t = settings.tuner;
         let limit = SampledLimit {
             margin: settings.sampled_margin,
             bound: settings.model.largest_bound(&settings.reference),
@@ -121,26 +201,9 @@ impl Learner {
                 limit.bound
             ));
         }
-        if !(settings.sampled_margin >= 0.0 && settings.sampled_margin.is_finite()) {
-            return Err(format!(
-                "sampled_margin = {} must be finite and >= 0",
-                settings.sampled_margin
-            ));
-        }
-        let tuner = match t.kind {
-            _ if !settings.learning || t.external => None,
-            LearnerKind::Paper => None,
-            kind => {
-                let coords = Coords::new(&settings.nominal, t.theta_min, t.theta_max)?;
-                Some(match kind {
-                    LearnerKind::CycleEs => Tuner::CycleEs(CycleEs::new(t.cycle_es, coords)?),
-                    _ => Tuner::WindowLs(WindowLs::new(t.window_ls, coords)?),
-                })
-            }
-        };
+        let law = Law::new(&settings, t0)?;
         let mut learner = Learner {
             settings,
-            mes: Mes::new(settings.mes, t0),
             applied: settings.nominal,
             candidate: settings.nominal,
             rejected: false,
@@ -149,35 +212,25 @@ impl Learner {
             q_last: None,
             q_first: None,
             p: p.as_slice().try_into().expect("3x3"),
-            tuner,
             limit,
+            law,
         };
-        if settings.learning && !t.external && t.kind == LearnerKind::Paper {
-            let delta = learner.mes.estimate(t0);
-            learner.install(learner.offset(delta));
+        if let Some(first) = learner.law.first(&settings.nominal, t0) {
+            // A refusal keeps the nominal gains; it is reported in the outputs.
+            let _ = learner.install(first);
         }
         Ok(learner)
     }
 
-    fn offset(&self, delta: [f64; 4]) -> Gains {
-        let n = self.settings.nominal.as_array();
-        Gains::from_array([
-            n[0] + delta[0],
-            n[1] + delta[1],
-            n[2] + delta[2],
-            n[3] + delta[3],
-        ])
-    }
-
-    /// Apply `candidate` unless the safeguard refuses it; returns the refusal reason.
-    fn install(&mut self, candidate: Gains) -> Option<String> {
+    /// Apply `candidate` unless the safeguard refuses it (`Err`: the last applied gains stay).
+    fn install(&mut self, candidate: Gains) -> Result<(), Refusal> {
         self.candidate = candidate;
-        let why = candidate.why_not_applicable(&self.limit);
-        let refuse = self.settings.safeguard && why.is_some();
+        let verdict = candidate.applicability(&self.limit);
+        let refuse = self.settings.safeguard && verdict.is_err();
         self.rejected = refuse;
         if refuse {
             self.rejections += 1;
-            return why;
+            return verdict;
         }
         if candidate != self.applied {
             // P is recomputed only when the gains change. No unique P exists only for gains
@@ -187,24 +240,21 @@ impl Learner {
             }
             self.applied = candidate;
         }
-        None
+        Ok(())
     }
 
-    /// The cycle that ends at FMU time `t` cost `q`: advance the MES and choose the gains of
+    /// The cycle that ends at FMU time `t` cost `q`: advance the law and choose the gains of
     /// the next cycle. `step` is the communication step the controller is sampled with (None
     /// in continuous time): the safeguard's sampled-data limit uses it. A cost that is not a
-    /// finite non-negative number is refused and changes nothing (checked here, before any
-    /// state changes: the MES refuses negative costs too).
+    /// finite non-negative number is refused and changes nothing.
     pub fn finish_cycle(
         &mut self,
         t: f64,
         q: f64,
         step: Option<f64>,
-    ) -> Result<CycleOutcome, String> {
+    ) -> Result<CycleOutcome, CostError> {
         if !(q.is_finite() && q >= 0.0) {
-            return Err(format!(
-                "cycle cost Q = {q} is not a finite non-negative number; gains and learner unchanged"
-            ));
+            return Err(CostError { q });
         }
         if self.settings.safeguard {
             self.limit.step = step;
@@ -212,28 +262,16 @@ impl Learner {
         self.iterations += 1;
         self.q_last = Some(q);
         self.q_first.get_or_insert(q);
-        let mut rejected = None;
-        if let Some(tuner) = self.tuner.as_mut() {
-            let coords = match tuner {
-                Tuner::CycleEs(es) => &mut es.coords,
-                Tuner::WindowLs(ls) => &mut ls.coords,
-            };
-            coords.limit = self.limit;
-            let coords = *coords;
-            let theta = match tuner {
-                Tuner::CycleEs(es) => es.finish_cycle(q),
-                Tuner::WindowLs(ls) => ls.finish_cycle(q),
-            };
-            rejected = self.install(coords.gains(&theta));
-        } else if self.settings.learning && !self.settings.tuner.external {
-            let delta = self.mes.finish_cycle(t, q)?;
-            rejected = self.install(self.offset(delta));
-        }
+        let nominal = self.settings.nominal;
+        let refused = match self.law.next(&nominal, t, q, self.limit)? {
+            Some(candidate) => self.install(candidate).err(),
+            None => None,
+        };
         Ok(CycleOutcome {
             q,
             candidate: self.candidate,
             applied: self.applied,
-            rejected,
+            refused,
         })
     }
 
@@ -242,30 +280,31 @@ impl Learner {
     }
 
     /// The communication step, seen at a doStep. The first one makes the sampled-data limit
-    /// known before any cycle ends: returns why the gains in force (applied at
-    /// initialization) would not pass it, if so. They stay until the cycle ends (a cycle's
-    /// gains never change within it); the caller logs the reason.
-    pub fn observe_step(&mut self, h: f64) -> Option<String> {
+    /// known before any cycle ends: `Err` says why the gains in force (applied at
+    /// initialization) would not pass it. They stay until the cycle ends (a cycle's gains never
+    /// change within it); the caller logs the reason.
+    pub fn observe_step(&mut self, h: f64) -> Result<(), Refusal> {
         if !self.settings.safeguard || self.limit.step.is_some() {
-            return None;
+            return Ok(());
         }
         self.limit.step = Some(h);
-        self.limit.why_not(&self.applied)
+        self.limit.check(&self.applied)
     }
 
     /// Gains set from outside for the next cycle (external-gains mode), through the
-    /// safeguard; returns the refusal reason if they are not applied.
-    pub fn apply_external(&mut self, gains: Gains) -> Option<String> {
+    /// safeguard; `Err` if they are not applied.
+    pub fn apply_external(&mut self, gains: Gains) -> Result<(), Refusal> {
         self.install(gains)
+    }
+
+    /// Whether the law takes its gains from outside.
+    pub fn is_external(&self) -> bool {
+        self.law == Law::External
     }
 
     /// The dither-free centre of the normalised learners; the applied gains otherwise.
     pub fn centre(&self) -> Gains {
-        match &self.tuner {
-            Some(Tuner::CycleEs(es)) => es.coords.gains(&es.centre),
-            Some(Tuner::WindowLs(ls)) => ls.coords.gains(&ls.centre),
-            None => self.applied,
-        }
+        self.law.centre().unwrap_or(self.applied)
     }
 
     pub fn candidate(&self) -> &Gains {
@@ -296,7 +335,7 @@ impl Learner {
     }
 
     pub fn schedule_level(&self) -> u8 {
-        self.mes.level
+        self.law.schedule_level()
     }
 
     pub fn p(&self) -> Matrix3<f64> {

@@ -5,7 +5,7 @@
 //!
 //! in FMU time t. Q is piecewise constant between cycle ends, so the integral of the sine is
 //! taken exactly: ∫ sin(ω t − π/2) dt from t0 to t1 = (sin ω t0 − sin ω t1)/ω.
-//! Two causal readings of Q (numerics.md §7):
+//! Two causal readings of Q (docs/design.md, "The two readings of the MES integrator"):
 //! - [`Integration::HeldQ`] (default): during cycle I, Q is held at the last finished cycle's
 //!   value Q(I−1) (zero before the first cycle ends). Causal in real time: the update at every
 //!   instant uses only costs already measured. One cycle of delay in the learning loop.
@@ -109,11 +109,9 @@ impl Mes {
     /// The cycle that ran from `self.t` to `t` finished with cost `q`: integrate over it,
     /// step the amplitude schedule, and return δ̂(t) for the next cycle's gains.
     /// A cost that is not finite is refused and leaves the learner unchanged.
-    pub fn finish_cycle(&mut self, t: f64, q: f64) -> Result<[f64; 4], String> {
+    pub fn finish_cycle(&mut self, t: f64, q: f64) -> Result<[f64; 4], crate::learner::CostError> {
         if !q.is_finite() || q < 0.0 {
-            return Err(format!(
-                "cycle cost Q = {q} is not a finite non-negative number; the learner is unchanged"
-            ));
+            return Err(crate::learner::CostError { q });
         }
         let q_integrated = match self.params.integration {
             Integration::HeldQ => self.q_held,

@@ -10,8 +10,9 @@ use ode_solvers::{Dop853, OutputType, System, Vector5};
 use crate::cost::CostKind;
 use crate::gains::Gains;
 use crate::law::{tracking_error, Measurement, NominalModel};
-use crate::learner::{Learner, Settings};
+use crate::learner::Learner;
 use crate::reference::Reference;
+use crate::settings::Settings;
 
 #[derive(Clone, Copy, Debug)]
 pub struct Options {
@@ -213,7 +214,9 @@ pub fn run(
             trace,
             steps,
         });
-        learner.finish_cycle((cycle + 1) as f64 * tf, q, None)?;
+        learner
+            .finish_cycle((cycle + 1) as f64 * tf, q, None)
+            .map_err(|e| e.to_string())?;
     }
     Ok(results)
 }

@@ -16,7 +16,7 @@ use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
 use crate::gains::Gains;
-use crate::law::{Measurement, NominalModel};
+use crate::law::{LawError, Measurement, NominalModel};
 use crate::reference::Reference;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -58,7 +58,7 @@ fn add(y: &Measurement, e: f64, d: &Measurement) -> Measurement {
 
 impl ClosedLoop<'_> {
     /// u at reference time τ and measurement y (eq. `example_u`).
-    pub fn u(&self, tau: f64, y: &Measurement) -> Result<f64, String> {
+    pub fn u(&self, tau: f64, y: &Measurement) -> Result<f64, LawError> {
         self.model
             .control(y, &self.reference.at(tau), self.gains, self.p)
     }
@@ -81,7 +81,7 @@ impl ClosedLoop<'_> {
         y: &Measurement,
         u0: f64,
         dt: f64,
-    ) -> Result<Measurement, String> {
+    ) -> Result<Measurement, LawError> {
         let k1 = self.rate(y, u0);
         let y2 = add(y, 0.5 * dt, &k1);
         let k2 = self.rate(&y2, self.u(tau + 0.5 * dt, &y2)?);
@@ -106,7 +106,7 @@ impl ClosedLoop<'_> {
         y: &Measurement,
         u0: f64,
         h: f64,
-    ) -> Result<[f64; 2], String> {
+    ) -> Result<[f64; 2], LawError> {
         let y_end = self.predict(tau, y, u0, h)?;
         let u_end = self.u(tau + h, &y_end)?;
         let (d0, d1) = (self.rate(y, u0), self.rate(&y_end, u_end));
@@ -127,7 +127,7 @@ impl ClosedLoop<'_> {
         y: &Measurement,
         u0: f64,
         h: f64,
-    ) -> Result<[f64; 2], String> {
+    ) -> Result<[f64; 2], LawError> {
         let [u1, u2] = self.predicted_voltages(tau, y, u0, h)?;
         Ok([
             (4.0 * u1 - 3.0 * u0 - u2) / h,
@@ -137,7 +137,7 @@ impl ClosedLoop<'_> {
 
     /// u̇ along the nominal closed-loop trajectory (central difference over ±1e-8 s, forward
     /// at the start of a cycle where the reference begins).
-    pub fn tangent(&self, tau: f64, y: &Measurement, u0: f64) -> Result<f64, String> {
+    pub fn tangent(&self, tau: f64, y: &Measurement, u0: f64) -> Result<f64, LawError> {
         const EPS: f64 = 1e-8;
         let d = self.rate(y, u0);
         if tau >= EPS {

@@ -1,5 +1,5 @@
 //! Window least-squares extremum seeking with orthogonal ±1 dithers and a trust-region step
-//! (issue 6, variant 2). The plant is deterministic and the cycles restart from the same
+//! (learner 3). The plant is deterministic and the cycles restart from the same
 //! state, so each cycle is one evaluation of a static map θ ↦ ln J; a model-based step
 //! uses every cycle, not only the dither's fundamental.
 //!
@@ -33,7 +33,8 @@
 use nalgebra::{SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
-use crate::cycle_es::{log_j, Coords};
+use crate::coords::Coords;
+use crate::cycle_es::log_j;
 
 const H4: [[f64; 4]; 4] = [
     [1.0, 1.0, 1.0, 1.0],
@@ -255,9 +256,25 @@ impl WindowLs {
     }
 }
 
+impl crate::learner::NormalisedLearner for WindowLs {
+    fn coords_mut(&mut self) -> &mut Coords {
+        &mut self.coords
+    }
+    fn coords(&self) -> &Coords {
+        &self.coords
+    }
+    fn finish_cycle(&mut self, q: f64) -> [f64; 4] {
+        WindowLs::finish_cycle(self, q)
+    }
+    fn centre(&self) -> [f64; 4] {
+        self.centre
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::coords::tests::coords;
     use crate::gains::Gains;
 
     fn params() -> WindowLsParams {
@@ -272,10 +289,6 @@ mod tests {
             dither_floor: 0.1,
             probe: false,
         }
-    }
-
-    fn coords() -> Coords {
-        Coords::new(&Gains::PAPER_NOMINAL, [-2.0; 4], [6.0, 4.0, 2.0, 11.0]).unwrap()
     }
 
     #[test]

@@ -11,81 +11,218 @@ use serde::{Deserialize, Serialize};
 
 use physics::{Params, State};
 
-/// Value references: the position in [`VARIABLES`].
-pub mod vr {
-    use fmi2_slave::Vr;
-    pub const MASS: Vr = 0;
-    pub const COIL_RESISTANCE: Vr = 1;
-    pub const DAMPING: Vr = 2;
-    pub const SPRING_STIFFNESS: Vr = 3;
-    pub const SPRING_REST_POSITION: Vr = 4;
-    pub const COIL_A: Vr = 5;
-    pub const COIL_B: Vr = 6;
-    pub const DELTA_STIFFNESS: Vr = 7;
-    pub const DELTA_DAMPING: Vr = 8;
-    pub const X_START: Vr = 9;
-    pub const V_START: Vr = 10;
-    pub const MAX_SUBSTEP: Vr = 11;
-    pub const I_START: Vr = 12;
-    pub const U: Vr = 13;
-    pub const CYCLE: Vr = 14;
-    pub const X: Vr = 15;
-    pub const V: Vr = 16;
-    pub const ACC: Vr = 17;
-    pub const I: Vr = 18;
-    pub const MAGNETIC_FORCE: Vr = 19;
-    pub const RESETS: Vr = 20;
+/// The physical parameters of eq. `nonlin_model` as FMU variables, shared by the plant (the
+/// true plant, before its uncertainty `delta_*`) and the controller (its nominal model): the
+/// same names, units, ranges and defaults (the paper's Table 1, [`Params::PAPER`]) in both
+/// FMUs.
+pub mod physical {
+    use fmi2_slave::{Values, Variable, Vr};
+
+    use crate::physics::Params;
+
+    /// Which FMU a row is for: the description says whose parameter it is.
+    #[derive(Clone, Copy)]
+    pub enum Of {
+        Plant,
+        NominalModel,
+    }
+
+    impl Of {
+        const fn pick(self, plant: &'static str, nominal: &'static str) -> &'static str {
+            match self {
+                Of::Plant => plant,
+                Of::NominalModel => nominal,
+            }
+        }
+    }
+
+    const P: Params = Params::PAPER;
+
+    pub const fn mass(vr: Vr, of: Of) -> Variable {
+        Variable::parameter(
+            vr,
+            "mass",
+            P.mass,
+            "kg",
+            of.pick("Armature mass m", "Armature mass m of the nominal model"),
+        )
+        .with_min(0.0)
+    }
+    pub const fn coil_resistance(vr: Vr, of: Of) -> Variable {
+        Variable::parameter(
+            vr,
+            "coil_resistance",
+            P.coil_resistance,
+            "Ohm",
+            of.pick(
+                "Coil resistance R",
+                "Coil resistance R of the nominal model",
+            ),
+        )
+        .with_min(0.0)
+    }
+    pub const fn damping(vr: Vr, of: Of) -> Variable {
+        Variable::parameter(
+            vr,
+            "damping",
+            P.damping,
+            "kg/s",
+            of.pick(
+                "Nominal damping coefficient eta (the true one adds delta_damping)",
+                "Damping coefficient eta of the nominal model",
+            ),
+        )
+    }
+    pub const fn spring_stiffness(vr: Vr, of: Of) -> Variable {
+        Variable::parameter(
+            vr,
+            "spring_stiffness",
+            P.spring_stiffness,
+            "N/m",
+            of.pick(
+                "Nominal spring stiffness k, 158 N/mm (the true one adds delta_stiffness)",
+                "Spring stiffness k of the nominal model, 158 N/mm",
+            ),
+        )
+    }
+    pub const fn spring_rest_position(vr: Vr, of: Of) -> Variable {
+        Variable::parameter(
+            vr,
+            "spring_rest_position",
+            P.spring_rest_position,
+            "m",
+            of.pick(
+                "Rest position x0 of the spring",
+                "Rest position x0 of the spring in the nominal model",
+            ),
+        )
+    }
+    pub const fn coil_a(vr: Vr, of: Of) -> Variable {
+        Variable::parameter(
+            vr,
+            "coil_a",
+            P.coil_a,
+            "N.m2/A2",
+            of.pick(
+                "Coil constant a (inductance L = a/(b+x))",
+                "Coil constant a of the nominal model",
+            ),
+        )
+        .with_min(0.0)
+    }
+    pub const fn coil_b(vr: Vr, of: Of) -> Variable {
+        Variable::parameter(
+            vr,
+            "coil_b",
+            P.coil_b,
+            "m",
+            of.pick(
+                "Coil constant b (magnetic gap offset)",
+                "Coil constant b of the nominal model",
+            ),
+        )
+        .with_min(0.0)
+    }
+
+    /// The value references of the seven rows above in one FMU, in this order.
+    pub type Vrs = [Vr; 7];
+
+    /// The physical parameters' values in `values`.
+    pub fn params(values: &Values, vrs: &Vrs) -> Params {
+        let r = |k: usize| values.r(vrs[k]);
+        Params {
+            mass: r(0),
+            coil_resistance: r(1),
+            damping: r(2),
+            spring_stiffness: r(3),
+            spring_rest_position: r(4),
+            coil_a: r(5),
+            coil_b: r(6),
+        }
+    }
 }
 
+use physical::Of::Plant as OF;
+
 /// Default bound on the internal RK4 substep [s]: a communication step of 1e-5 s is two
-/// substeps. From the default start with a held or ramped voltage that step agrees with a
-/// tight reference (Dopri5, rtol 1e-13) to about 1e-13 relative in x and i and 3e-10 in v,
-/// and within 1e-9 in every state even with a second input derivative of 2e9 V/s² (test
-/// `one_step_matches_tight_reference` in tests/physics.rs).
+/// substeps (the single-step accuracy of this choice is tested in tests/physics.rs).
 pub const DEFAULT_MAX_SUBSTEP: f64 = 5e-6;
 
-pub const VARIABLES: &[Variable] = &[
-    Variable::parameter(vr::MASS, "mass", 0.27, "kg", "Armature mass m").with_min(0.0),
-    Variable::parameter(vr::COIL_RESISTANCE, "coil_resistance", 6.0, "Ohm", "Coil resistance R").with_min(0.0),
-    Variable::parameter(vr::DAMPING, "damping", 7.53, "kg/s", "Nominal damping coefficient eta"),
-    Variable::parameter(vr::SPRING_STIFFNESS, "spring_stiffness", 1.58e5, "N/m", "Nominal spring stiffness k (158 N/mm)"),
-    Variable::parameter(vr::SPRING_REST_POSITION, "spring_rest_position", 8e-3, "m", "Rest position x0 of the spring"),
-    Variable::parameter(vr::COIL_A, "coil_a", 14.96e-6, "N.m2/A2", "Coil constant a (inductance L = a/(b+x))").with_min(0.0),
-    Variable::parameter(vr::COIL_B, "coil_b", 4e-5, "m", "Coil constant b (magnetic gap offset)").with_min(0.0),
-    Variable::parameter(vr::DELTA_STIFFNESS, "delta_stiffness", 0.0, "N/m", "True minus nominal spring stiffness"),
-    Variable::parameter(vr::DELTA_DAMPING, "delta_damping", 0.0, "kg/s", "True minus nominal damping"),
-    Variable::parameter(vr::X_START, "x_start", 1e-5, "m", "Position at start and after every cycle reset (0.01 mm)"),
-    Variable::parameter(vr::V_START, "v_start", 1e-4, "m/s", "Velocity at start and after every cycle reset (0.1 mm/s)"),
-    Variable::parameter(
-        vr::MAX_SUBSTEP,
-        "max_substep",
-        DEFAULT_MAX_SUBSTEP,
-        "s",
-        "Largest internal RK4 substep; each communication step is split into equal substeps no longer than this",
-    )
-    .with_min(1e-12),
-    Variable::calculated_parameter(
-        vr::I_START,
-        "i_start",
-        "A",
-        "Current at start and after every reset: balances the true spring force at x_start",
-    ),
-    Variable::input(vr::U, "u", 0.0, "V", "Coil voltage; extrapolated over a step with its input derivatives"),
-    Variable::input_integer(
-        vr::CYCLE,
-        "cycle",
-        0,
-        "Cycle counter: a doStep that sees a new value resets the state to (x_start, v_start, i_start) at the END of that step",
-    ),
-    Variable::output(vr::X, "x", "m", "Armature position x_a"),
-    Variable::output(vr::V, "v", "m/s", "Armature velocity dx_a/dt"),
-    Variable::output(vr::ACC, "acc", "m/s2", "Armature acceleration of the true plant"),
-    Variable::output(vr::I, "i", "A", "Coil current"),
-    Variable::output(vr::MAGNETIC_FORCE, "magnetic_force", "N", "Electromagnetic force a i^2/(2(b+x)^2)"),
-    Variable::output_integer(vr::RESETS, "resets", "Number of cycle resets applied since initialization"),
+/// The plant's reset state with the default parameters: x_start, v_start, the current that
+/// holds the true (= nominal, by default) spring there, and the acceleration at that state.
+pub const START: State = State {
+    x: 1e-5,
+    v: 1e-4,
+    i: Params::PAPER.holding_current_const(1e-5),
+};
+pub const START_ACC: f64 = Params::PAPER.acceleration_const(&START);
+
+fmi2_slave::variables! {
+    /// The plant's parameters, as the master set them.
+    parameters Parameters {
+        MASS mass: Real = physical::mass(VR, OF);
+        COIL_RESISTANCE coil_resistance: Real = physical::coil_resistance(VR, OF);
+        DAMPING damping: Real = physical::damping(VR, OF);
+        SPRING_STIFFNESS spring_stiffness: Real = physical::spring_stiffness(VR, OF);
+        SPRING_REST_POSITION spring_rest_position: Real = physical::spring_rest_position(VR, OF);
+        COIL_A coil_a: Real = physical::coil_a(VR, OF);
+        COIL_B coil_b: Real = physical::coil_b(VR, OF);
+        DELTA_STIFFNESS delta_stiffness: Real = Variable::parameter(VR, "delta_stiffness", 0.0, "N/m", "True minus nominal spring stiffness (the model uncertainty)");
+        DELTA_DAMPING delta_damping: Real = Variable::parameter(VR, "delta_damping", 0.0, "kg/s", "True minus nominal damping");
+        X_START x_start: Real = Variable::parameter(VR, "x_start", START.x, "m", "Position at start and after every cycle reset (0.01 mm)");
+        V_START v_start: Real = Variable::parameter(VR, "v_start", START.v, "m/s", "Velocity at start and after every cycle reset (0.1 mm/s)");
+        MAX_SUBSTEP max_substep: Real = Variable::parameter(
+            VR,
+            "max_substep",
+            DEFAULT_MAX_SUBSTEP,
+            "s",
+            "Largest internal RK4 substep; each communication step is split into equal substeps no longer than this",
+        )
+        .with_min(1e-12);
+    }
+    others {
+        I_START = Variable::calculated_parameter(
+            VR,
+            "i_start",
+            "A",
+            "Current at start and after every reset: balances the true spring force at x_start",
+        );
+        U = Variable::input(VR, "u", 0.0, "V", "Coil voltage; extrapolated over a step with its input derivatives");
+        CYCLE = Variable::input_integer(VR, "cycle", 0, CYCLE_DESCRIPTION);
+        X = Variable::output(VR, "x", "m", "Armature position x_a");
+        V = Variable::output(VR, "v", "m/s", "Armature velocity dx_a/dt");
+        ACC = Variable::output(VR, "acc", "m/s2", "Armature acceleration of the true plant");
+        I = Variable::output(VR, "i", "A", "Coil current");
+        MAGNETIC_FORCE = Variable::output(VR, "magnetic_force", "N", "Electromagnetic force a i^2/(2(b+x)^2)");
+        RESETS = Variable::output_integer(VR, "resets", "Number of cycle resets applied since initialization");
+    }
+}
+
+/// The plant's physical parameters in its table.
+pub const PHYSICAL: physical::Vrs = [
+    vr::MASS,
+    vr::COIL_RESISTANCE,
+    vr::DAMPING,
+    vr::SPRING_STIFFNESS,
+    vr::SPRING_REST_POSITION,
+    vr::COIL_A,
+    vr::COIL_B,
 ];
 
-const DOCUMENTATION: &str = r#"
+/// The cycle-reset rule, said once for both FMUs' `cycle` inputs and documentation.
+#[macro_export]
+macro_rules! cycle_reset_rule {
+    () => {
+        "Cycle counter, the same on both FMUs: a doStep that sees a new value ends the cycle; the plant \
+         integrates that step and resets its state to (x_start, v_start, i_start) at the END of the step, \
+         so raise it for the step that ends at the cycle boundary"
+    };
+}
+
+const CYCLE_DESCRIPTION: &str = cycle_reset_rule!();
+
+const DOCUMENTATION: &str = concat!(
+    r#"
 <h2>Model</h2>
 <p>The electromagnetic actuator of M. Benosman, "Multi-Parametric Extremum Seeking-based
 Auto-Tuning for Robust Input-Output Linearization Control", IEEE CDC 2015, eq. (nonlin_model),
@@ -98,26 +235,26 @@ k_true = spring_stiffness + delta_stiffness,  eta_true = damping + delta_damping
 <p>The state (x, x', i) starts at (x_start, v_start, i_start), where i_start is the current
 whose magnetic force balances the true spring force at x_start.</p>
 <h2>Cycle resets</h2>
-<p>The paper resets the state at every cycle. The Integer input <code>cycle</code> signals a
-reset: when an fmi2DoStep begins with a value of <code>cycle</code> different from the one seen
-at the previous fmi2DoStep (or at the end of initialization), the plant integrates that step
-from its current state as usual and applies the reset <b>at the end of the step</b>, so the
-outputs after that step are the reset state. A master that raises <code>cycle</code> for the
-step ending at the cycle boundary therefore reads the reset state at the boundary, and the
-controller's first sample of the new cycle is computed from it: no step of stale control.
-Nothing else changes the state. The output <code>resets</code> counts the resets applied.</p>
+<p>"#,
+    cycle_reset_rule!(),
+    r#". The outputs after that step are the reset state: a controller that sees the same new
+value on the same step computes its first voltage of the new cycle from the reset state, with no
+step of stale control. Nothing else changes the state; the output <code>resets</code> counts the
+resets applied.</p>
 <h2>Integration and inputs</h2>
 <p>fmi2DoStep integrates exactly to t + h with the classical Runge-Kutta method on equal
 substeps no longer than <code>max_substep</code>. The voltage is extrapolated over the step
 from the derivatives given by fmi2SetRealInputDerivatives (orders 1 and 2):
 u(t) = u + u' (t - t_set) + u'' (t - t_set)^2 / 2. Setting u again without derivatives
-makes them zero. With a held voltage this open-loop unstable plant cannot be co-simulated at
-practical step sizes; forward the controller's output derivative.</p>
+makes them zero (a held voltage). The plant is open-loop unstable near the magnet: a controller
+must either give the derivatives of its voltage or choose its held voltage for the step it
+is held over.</p>
 <h2>Errors</h2>
 <p>A non-finite input is refused with fmi2Error. If the air gap b + x closes or a state stops
 being finite during a step, fmi2DoStep returns fmi2Discard, keeps the state of the step start,
 and reports fmi2Terminated = true. Every refusal is logged with its reason.</p>
-"#;
+"#
+);
 
 /// The plant as the FMI layer sees it.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -150,16 +287,14 @@ impl Plant {
     }
 }
 
-/// The true plant parameters from the values of the parameters.
+/// The true plant parameters from the values of the parameters: the physical ones with the
+/// uncertainty added.
 pub fn params_from(values: &Values) -> Params {
+    let nominal = physical::params(values, &PHYSICAL);
     Params {
-        mass: values.r(vr::MASS),
-        coil_resistance: values.r(vr::COIL_RESISTANCE),
-        damping: values.r(vr::DAMPING) + values.r(vr::DELTA_DAMPING),
-        spring_stiffness: values.r(vr::SPRING_STIFFNESS) + values.r(vr::DELTA_STIFFNESS),
-        spring_rest_position: values.r(vr::SPRING_REST_POSITION),
-        coil_a: values.r(vr::COIL_A),
-        coil_b: values.r(vr::COIL_B),
+        damping: nominal.damping + values.r(vr::DELTA_DAMPING),
+        spring_stiffness: nominal.spring_stiffness + values.r(vr::DELTA_STIFFNESS),
+        ..nominal
     }
 }
 

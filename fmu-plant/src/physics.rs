@@ -98,6 +98,24 @@ impl Params {
             .then(|| (self.coil_b + x) * (2.0 * spring / self.coil_a).sqrt())
     }
 
+    /// [`Params::holding_current`] for constants (start values), where `f64::sqrt` is not
+    /// available: the same to within an ulp (tested). Panics (at compile time) where no current
+    /// holds the spring.
+    pub const fn holding_current_const(&self, x: f64) -> f64 {
+        let spring = self.spring_stiffness * (self.spring_rest_position - x);
+        assert!(spring >= 0.0 && self.coil_b + x > 0.0, "no holding current");
+        (self.coil_b + x) * sqrt_const(2.0 * spring / self.coil_a)
+    }
+
+    /// [`Params::acceleration`] for constants.
+    pub const fn acceleration_const(&self, s: &State) -> f64 {
+        let g = self.coil_b + s.x;
+        (self.spring_stiffness * (self.spring_rest_position - s.x)
+            - self.damping * s.v
+            - self.coil_a * s.i * s.i / (2.0 * g * g))
+            / self.mass
+    }
+
     /// ẍ [m/s²] at a state.
     #[inline]
     pub fn acceleration(&self, s: &State) -> f64 {
@@ -139,6 +157,55 @@ impl Params {
             [dacc_dx, dacc_dv, dacc_di],
             [ddi_dx, ddi_dv, ddi_di],
         ]
+    }
+}
+
+/// √x for constants, correctly rounded like `f64::sqrt` (IEEE 754 requires it): Newton's
+/// iteration from above, then the neighbour among r − ulp, r, r + ulp whose square is closest to
+/// x, the squares' errors taken exactly (Dekker's product).
+pub const fn sqrt_const(x: f64) -> f64 {
+    assert!(
+        x >= 0.0 && x < f64::INFINITY,
+        "sqrt_const of a negative or non-finite number"
+    );
+    if x == 0.0 {
+        return 0.0;
+    }
+    let mut r = if x > 1.0 { x } else { 1.0 };
+    loop {
+        let next = 0.5 * (r + x / r);
+        if next >= r {
+            break;
+        }
+        r = next;
+    }
+    let below = f64::from_bits(r.to_bits() - 1);
+    let above = f64::from_bits(r.to_bits() + 1);
+    let mut best = r;
+    let mut miss = square_miss(r, x);
+    if square_miss(below, x) < miss {
+        best = below;
+        miss = square_miss(below, x);
+    }
+    if square_miss(above, x) < miss {
+        best = above;
+    }
+    best
+}
+
+/// |x − r²|, with r² − fl(r²) taken exactly (Dekker), for r near √x.
+const fn square_miss(r: f64, x: f64) -> f64 {
+    const SPLIT: f64 = 134_217_729.0; // 2^27 + 1
+    let c = SPLIT * r;
+    let hi = c - (c - r);
+    let lo = r - hi;
+    let p = r * r;
+    let err = ((hi * hi - p) + 2.0 * hi * lo) + lo * lo;
+    let d = (x - p) - err;
+    if d < 0.0 {
+        -d
+    } else {
+        d
     }
 }
 
@@ -263,6 +330,42 @@ mod tests {
         assert!((p.holding_current(0.0).unwrap() - 0.52).abs() < 0.01);
         assert!((p.holding_current(5e-4).unwrap() - 6.8).abs() < 0.1);
         assert_eq!(p.holding_current(9e-3), None);
+    }
+
+    #[test]
+    fn constant_square_root_and_holding_current_agree_with_the_runtime_ones() {
+        let mut x = 1e-300;
+        while x < 1e300 {
+            for y in [x, x * 1.3, x * 2.0, x * 7.77] {
+                assert_eq!(sqrt_const(y).to_bits(), y.sqrt().to_bits(), "{y}");
+            }
+            x *= 97.0;
+        }
+        for x in [
+            0.0,
+            0.25,
+            2.0,
+            3.0,
+            1e5,
+            2.5e10,
+            2.0 * 1.58e5 * (8e-3 - 1e-5) / 14.96e-6,
+        ] {
+            assert_eq!(sqrt_const(x).to_bits(), x.sqrt().to_bits(), "{x}");
+        }
+        let p = Params::PAPER;
+        for x in [0.0, 1e-5, 5e-4] {
+            assert_eq!(
+                p.holding_current_const(x),
+                p.holding_current(x).unwrap(),
+                "{x}"
+            );
+        }
+        let s = State {
+            x: 1e-5,
+            v: 1e-4,
+            i: 0.65,
+        };
+        assert_eq!(p.acceleration_const(&s), p.acceleration(&s));
     }
 
     #[test]

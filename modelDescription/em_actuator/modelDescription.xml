@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="em_actuator" guid="{2632fa3f-84a4-1af9-953f-daaa3b2653b2}" description="Electromagnetic actuator (armature, spring, coil) of Benosman, CDC 2015, eq. nonlin_model, with its state reset at every cycle through the discrete input &apos;cycle&apos;" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="em_actuator" guid="{8fde20db-368b-bc65-6ea3-5380c710b55e}" description="Electromagnetic actuator (armature, spring, coil) of Benosman, CDC 2015, eq. nonlin_model, with its state reset at every cycle through the discrete input &apos;cycle&apos;" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="em_actuator" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="true" maxOutputDerivativeOrder="0" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="A">
@@ -58,11 +58,11 @@
       <Real unit="Ohm" min="0.0" start="6.0"/>
     </ScalarVariable>
     <!-- index 3 -->
-    <ScalarVariable name="damping" valueReference="2" description="Nominal damping coefficient eta" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="damping" valueReference="2" description="Nominal damping coefficient eta (the true one adds delta_damping)" causality="parameter" variability="fixed" initial="exact">
       <Real unit="kg/s" start="7.53"/>
     </ScalarVariable>
     <!-- index 4 -->
-    <ScalarVariable name="spring_stiffness" valueReference="3" description="Nominal spring stiffness k (158 N/mm)" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="spring_stiffness" valueReference="3" description="Nominal spring stiffness k, 158 N/mm (the true one adds delta_stiffness)" causality="parameter" variability="fixed" initial="exact">
       <Real unit="N/m" start="158000.0"/>
     </ScalarVariable>
     <!-- index 5 -->
@@ -78,7 +78,7 @@
       <Real unit="m" min="0.0" start="4e-5"/>
     </ScalarVariable>
     <!-- index 8 -->
-    <ScalarVariable name="delta_stiffness" valueReference="7" description="True minus nominal spring stiffness" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="delta_stiffness" valueReference="7" description="True minus nominal spring stiffness (the model uncertainty)" causality="parameter" variability="fixed" initial="exact">
       <Real unit="N/m" start="0.0"/>
     </ScalarVariable>
     <!-- index 9 -->
@@ -106,7 +106,7 @@
       <Real unit="V" start="0.0"/>
     </ScalarVariable>
     <!-- index 15 -->
-    <ScalarVariable name="cycle" valueReference="14" description="Cycle counter: a doStep that sees a new value resets the state to (x_start, v_start, i_start) at the END of that step" causality="input" variability="discrete">
+    <ScalarVariable name="cycle" valueReference="14" description="Cycle counter, the same on both FMUs: a doStep that sees a new value ends the cycle; the plant integrates that step and resets its state to (x_start, v_start, i_start) at the END of the step, so raise it for the step that ends at the cycle boundary" causality="input" variability="discrete">
       <Integer start="0"/>
     </ScalarVariable>
     <!-- index 16 -->

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="mes_controller" guid="{1976983a-0cab-b2bd-e00e-d019ea8f4280}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="mes_controller" guid="{244113da-363e-fbb9-5ee0-1a0c8b7d516a}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="mes_controller" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="2" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="1">
@@ -65,39 +65,39 @@
   <DefaultExperiment startTime="0.0" stopTime="1.0" tolerance="1e-10" stepSize="1e-5"/>
   <ModelVariables>
     <!-- index 1 -->
-    <ScalarVariable name="mass" valueReference="0" description="Nominal armature mass m" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="mass" valueReference="0" description="Armature mass m of the nominal model" causality="parameter" variability="fixed" initial="exact">
       <Real unit="kg" min="0.0" start="0.27"/>
     </ScalarVariable>
     <!-- index 2 -->
-    <ScalarVariable name="coil_resistance" valueReference="1" description="Nominal coil resistance R" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="coil_resistance" valueReference="1" description="Coil resistance R of the nominal model" causality="parameter" variability="fixed" initial="exact">
       <Real unit="Ohm" min="0.0" start="6.0"/>
     </ScalarVariable>
     <!-- index 3 -->
-    <ScalarVariable name="damping" valueReference="2" description="Nominal damping eta" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="damping" valueReference="2" description="Damping coefficient eta of the nominal model" causality="parameter" variability="fixed" initial="exact">
       <Real unit="kg/s" start="7.53"/>
     </ScalarVariable>
     <!-- index 4 -->
-    <ScalarVariable name="spring_stiffness" valueReference="3" description="Nominal spring stiffness k" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="spring_stiffness" valueReference="3" description="Spring stiffness k of the nominal model, 158 N/mm" causality="parameter" variability="fixed" initial="exact">
       <Real unit="N/m" start="158000.0"/>
     </ScalarVariable>
     <!-- index 5 -->
-    <ScalarVariable name="spring_rest_position" valueReference="4" description="Spring rest position x0" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="spring_rest_position" valueReference="4" description="Rest position x0 of the spring in the nominal model" causality="parameter" variability="fixed" initial="exact">
       <Real unit="m" start="0.008"/>
     </ScalarVariable>
     <!-- index 6 -->
-    <ScalarVariable name="coil_a" valueReference="5" description="Coil constant a" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="coil_a" valueReference="5" description="Coil constant a of the nominal model" causality="parameter" variability="fixed" initial="exact">
       <Real unit="N.m2/A2" min="0.0" start="1.496e-5"/>
     </ScalarVariable>
     <!-- index 7 -->
-    <ScalarVariable name="coil_b" valueReference="6" description="Coil constant b" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="coil_b" valueReference="6" description="Coil constant b of the nominal model" causality="parameter" variability="fixed" initial="exact">
       <Real unit="m" min="0.0" start="4e-5"/>
     </ScalarVariable>
     <!-- index 8 -->
-    <ScalarVariable name="delta_stiffness_max" valueReference="7" description="Bound on |true - nominal stiffness|, in d2" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="delta_stiffness_max" valueReference="7" description="Bound on |true - nominal stiffness|, in the uncertainty bound d2" causality="parameter" variability="fixed" initial="exact">
       <Real unit="N/m" min="0.0" start="0.0"/>
     </ScalarVariable>
     <!-- index 9 -->
-    <ScalarVariable name="delta_damping_max" valueReference="8" description="Bound on |true - nominal damping|, in d2" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="delta_damping_max" valueReference="8" description="Bound on |true - nominal damping|, in the uncertainty bound d2" causality="parameter" variability="fixed" initial="exact">
       <Real unit="kg/s" min="0.0" start="0.0"/>
     </ScalarVariable>
     <!-- index 10 -->
@@ -149,352 +149,358 @@
       <Real unit="1/V2" min="0.0" start="0.0"/>
     </ScalarVariable>
     <!-- index 22 -->
-    <ScalarVariable name="learning" valueReference="21" description="Auto-tune the gains by extremum seeking; false: passive controller" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="learning" valueReference="21" description="Auto-tune the gains; false: the passive controller" causality="parameter" variability="fixed" initial="exact">
       <Boolean start="true"/>
     </ScalarVariable>
     <!-- index 23 -->
-    <ScalarVariable name="a_K1" valueReference="22" description="Dither amplitude of K1" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1/s3" start="200.0"/>
+    <ScalarVariable name="learner" valueReference="22" description="Learning law: 1 the paper&apos;s MES with its amplitude schedule (default); 2 per-cycle extremum seeking in normalised coordinates theta = ln(K/K_nominal) on ln(Q/Q(1)); 3 window least squares with orthogonal +-1 dithers and a trust-region step" causality="parameter" variability="fixed" initial="exact">
+      <Integer min="1" max="3" start="1"/>
     </ScalarVariable>
     <!-- index 24 -->
-    <ScalarVariable name="a_K2" valueReference="23" description="Dither amplitude of K2" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1/s2" start="120.0"/>
-    </ScalarVariable>
-    <!-- index 25 -->
-    <ScalarVariable name="a_K3" valueReference="24" description="Dither amplitude of K3" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1/s" start="20.0"/>
-    </ScalarVariable>
-    <!-- index 26 -->
-    <ScalarVariable name="a_k" valueReference="25" description="Dither amplitude of k" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="0.2"/>
-    </ScalarVariable>
-    <!-- index 27 -->
-    <ScalarVariable name="w_K1" valueReference="26" description="Dither frequency of K1" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="rad/s" start="7.5"/>
-    </ScalarVariable>
-    <!-- index 28 -->
-    <ScalarVariable name="w_K2" valueReference="27" description="Dither frequency of K2" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="rad/s" start="5.3"/>
-    </ScalarVariable>
-    <!-- index 29 -->
-    <ScalarVariable name="w_K3" valueReference="28" description="Dither frequency of K3" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="rad/s" start="5.1"/>
-    </ScalarVariable>
-    <!-- index 30 -->
-    <ScalarVariable name="w_k" valueReference="29" description="Dither frequency of k" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="rad/s" start="6.1"/>
-    </ScalarVariable>
-    <!-- index 31 -->
-    <ScalarVariable name="amplitude_schedule" valueReference="30" description="Paper&apos;s amplitude schedule: amplitudes x Q(1)/2 once Q &lt;= Q(1)/2, x Q(1)/3 once Q &lt;= Q(1)/3" causality="parameter" variability="fixed" initial="exact">
-      <Boolean start="true"/>
-    </ScalarVariable>
-    <!-- index 32 -->
-    <ScalarVariable name="safeguard" valueReference="31" description="Never apply gains with a non-Hurwitz s^3 - K3 s^2 - K2 s - K1 or k &lt;= 0; keep the last applied gains instead" causality="parameter" variability="fixed" initial="exact">
-      <Boolean start="true"/>
-    </ScalarVariable>
-    <!-- index 33 -->
-    <ScalarVariable name="mes_integration" valueReference="32" description="1: during a cycle integrate the MES with Q held at the last finished cycle&apos;s value (causal, default); 2: at a cycle end integrate over the finished cycle with its own Q" causality="parameter" variability="fixed" initial="exact">
-      <Integer min="1" max="2" start="1"/>
-    </ScalarVariable>
-    <!-- index 34 -->
-    <ScalarVariable name="u_derivative" valueReference="33" description="Output derivatives of u for the plant&apos;s input extrapolation: 1 quadratic through the voltage predicted along the nominal closed loop over the next step (orders 1 and 2, default); 2 tangent along the nominal closed loop (order 1); 3 backward difference of u over the last step (order 1)" causality="parameter" variability="fixed" initial="exact">
-      <Integer min="1" max="3" start="1"/>
-    </ScalarVariable>
-    <!-- index 35 -->
-    <ScalarVariable name="x" valueReference="34" description="Measured armature position" causality="input" variability="continuous">
-      <Real unit="m" start="1e-5"/>
-    </ScalarVariable>
-    <!-- index 36 -->
-    <ScalarVariable name="v" valueReference="35" description="Measured armature velocity" causality="input" variability="continuous">
-      <Real unit="m/s" start="0.0001"/>
-    </ScalarVariable>
-    <!-- index 37 -->
-    <ScalarVariable name="acc" valueReference="36" description="Measured armature acceleration" causality="input" variability="continuous">
-      <Real unit="m/s2" start="-0.002788888888888889"/>
-    </ScalarVariable>
-    <!-- index 38 -->
-    <ScalarVariable name="i" valueReference="37" description="Measured coil current" causality="input" variability="continuous">
-      <Real unit="A" start="0.649562790022503"/>
-    </ScalarVariable>
-    <!-- index 39 -->
-    <ScalarVariable name="cycle" valueReference="38" description="Cycle counter: a doStep that sees a new value ends the cycle (cost, learning, new gains) and restarts the reference" causality="input" variability="discrete">
-      <Integer start="0"/>
-    </ScalarVariable>
-    <!-- index 40 -->
-    <ScalarVariable name="u" valueReference="39" description="Coil voltage of eq. example_u" causality="output" variability="continuous" initial="calculated">
-      <Real unit="V"/>
-    </ScalarVariable>
-    <!-- index 41 -->
-    <ScalarVariable name="K1" valueReference="40" description="Gain K1 in use this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s3"/>
-    </ScalarVariable>
-    <!-- index 42 -->
-    <ScalarVariable name="K2" valueReference="41" description="Gain K2 in use this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s2"/>
-    </ScalarVariable>
-    <!-- index 43 -->
-    <ScalarVariable name="K3" valueReference="42" description="Gain K3 in use this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s"/>
-    </ScalarVariable>
-    <!-- index 44 -->
-    <ScalarVariable name="k" valueReference="43" description="Robust gain k in use this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1"/>
-    </ScalarVariable>
-    <!-- index 45 -->
-    <ScalarVariable name="Q" valueReference="44" description="Cost of the last finished cycle, in the units set by cost_scale (0 before the first)" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1"/>
-    </ScalarVariable>
-    <!-- index 46 -->
-    <ScalarVariable name="iteration" valueReference="45" description="Number of finished cycles" causality="output" variability="discrete" initial="calculated">
-      <Integer/>
-    </ScalarVariable>
-    <!-- index 47 -->
-    <ScalarVariable name="z1" valueReference="46" description="Position tracking error x - x_ref" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m"/>
-    </ScalarVariable>
-    <!-- index 48 -->
-    <ScalarVariable name="z2" valueReference="47" description="Velocity tracking error v - v_ref" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m/s"/>
-    </ScalarVariable>
-    <!-- index 49 -->
-    <ScalarVariable name="z3" valueReference="48" description="Acceleration tracking error acc - a_ref" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m/s2"/>
-    </ScalarVariable>
-    <!-- index 50 -->
-    <ScalarVariable name="x_ref" valueReference="49" description="Reference position" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m"/>
-    </ScalarVariable>
-    <!-- index 51 -->
-    <ScalarVariable name="v_ref" valueReference="50" description="Reference velocity" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m/s"/>
-    </ScalarVariable>
-    <!-- index 52 -->
-    <ScalarVariable name="a_ref" valueReference="51" description="Reference acceleration" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m/s2"/>
-    </ScalarVariable>
-    <!-- index 53 -->
-    <ScalarVariable name="Q_first" valueReference="52" description="Q(1), the cost of the first finished cycle (0 before)" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1"/>
-    </ScalarVariable>
-    <!-- index 54 -->
-    <ScalarVariable name="gains_rejected" valueReference="53" description="The safeguard refused this cycle&apos;s candidate gains" causality="output" variability="discrete" initial="calculated">
-      <Boolean/>
-    </ScalarVariable>
-    <!-- index 55 -->
-    <ScalarVariable name="rejections" valueReference="54" description="Number of cycles whose candidate gains the safeguard refused" causality="output" variability="discrete" initial="calculated">
-      <Integer/>
-    </ScalarVariable>
-    <!-- index 56 -->
-    <ScalarVariable name="K1_candidate" valueReference="55" description="K1 proposed by the extremum seeking for this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s3"/>
-    </ScalarVariable>
-    <!-- index 57 -->
-    <ScalarVariable name="K2_candidate" valueReference="56" description="K2 proposed by the extremum seeking for this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s2"/>
-    </ScalarVariable>
-    <!-- index 58 -->
-    <ScalarVariable name="K3_candidate" valueReference="57" description="K3 proposed by the extremum seeking for this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s"/>
-    </ScalarVariable>
-    <!-- index 59 -->
-    <ScalarVariable name="k_candidate" valueReference="58" description="k proposed by the extremum seeking for this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1"/>
-    </ScalarVariable>
-    <!-- index 60 -->
-    <ScalarVariable name="amplitude_level" valueReference="59" description="Amplitude schedule: 0 initial, 1 x Q(1)/2, 2 x Q(1)/3" causality="output" variability="discrete" initial="calculated">
-      <Integer/>
-    </ScalarVariable>
-    <!-- index 61 -->
-    <ScalarVariable name="learner" valueReference="60" description="Learning law: 1 the paper&apos;s MES with its amplitude schedule (default); 2 per-cycle extremum seeking in normalised coordinates theta = ln(K/K_nominal) on ln(Q/Q(1)); 3 window least squares with orthogonal +-1 dithers and a trust-region step" causality="parameter" variability="fixed" initial="exact">
-      <Integer min="1" max="3" start="1"/>
-    </ScalarVariable>
-    <!-- index 62 -->
-    <ScalarVariable name="theta_max_K1" valueReference="61" description="Learners 2, 3: upper bound of ln(K1/K1_nominal)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="6.0"/>
-    </ScalarVariable>
-    <!-- index 63 -->
-    <ScalarVariable name="theta_max_K2" valueReference="62" description="Learners 2, 3: upper bound of ln(K2/K2_nominal)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="7.0"/>
-    </ScalarVariable>
-    <!-- index 64 -->
-    <ScalarVariable name="theta_max_K3" valueReference="63" description="Learners 2, 3: upper bound of ln(K3/K3_nominal)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="5.0"/>
-    </ScalarVariable>
-    <!-- index 65 -->
-    <ScalarVariable name="theta_max_k" valueReference="64" description="Learners 2, 3: upper bound of ln(k/k_nominal) (k up to 55; alone, k = 55 changes Q by 0.8 % in the paper&apos;s scenario, and sampled_margin limits it anyway)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="4.0"/>
-    </ScalarVariable>
-    <!-- index 66 -->
-    <ScalarVariable name="theta_min" valueReference="65" description="Learners 2, 3: lower bound of every ln(gain/nominal)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" max="0.0" start="-2.0"/>
-    </ScalarVariable>
-    <!-- index 67 -->
-    <ScalarVariable name="es_w_K1" valueReference="66" description="Learner 2 (rad per cycle): dither frequency of ln K1, per cycle" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="0.35"/>
-    </ScalarVariable>
-    <!-- index 68 -->
-    <ScalarVariable name="es_w_K2" valueReference="67" description="Learner 2 (rad per cycle): dither frequency of ln K2, per cycle" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="1.15"/>
-    </ScalarVariable>
-    <!-- index 69 -->
-    <ScalarVariable name="es_w_K3" valueReference="68" description="Learner 2 (rad per cycle): dither frequency of ln K3, per cycle" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="1.95"/>
-    </ScalarVariable>
-    <!-- index 70 -->
-    <ScalarVariable name="es_w_k" valueReference="69" description="Learner 2 (rad per cycle): dither frequency of ln k, per cycle" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="2.75"/>
-    </ScalarVariable>
-    <!-- index 71 -->
-    <ScalarVariable name="es_amplitude" valueReference="70" description="Learner 2: dither amplitude a0 in ln(gain)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" min="0.0" start="0.8"/>
-    </ScalarVariable>
-    <!-- index 72 -->
-    <ScalarVariable name="es_amplitude_floor" valueReference="71" description="Learner 2: the amplitude is a0 max(floor, min(1, sqrt(J))), J the low-passed Q/Q(1)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" min="0.0" start="0.3"/>
-    </ScalarVariable>
-    <!-- index 73 -->
-    <ScalarVariable name="es_gain" valueReference="72" description="Learner 2: centre step per unit of demodulated high-passed ln(Q/Q(1))" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" min="0.0" start="4.0"/>
-    </ScalarVariable>
-    <!-- index 74 -->
-    <ScalarVariable name="es_washout" valueReference="73" description="Learner 2: coefficient beta in (0, 1] of the washout high-pass filter on ln(Q/Q(1))" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="0.3"/>
-    </ScalarVariable>
-    <!-- index 75 -->
-    <ScalarVariable name="es_frequency_margin" valueReference="74" description="Learner 2 (rad per cycle): refuse dither frequencies whose aliases, or sums/differences of two, come closer than this to a third" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="0.3"/>
-    </ScalarVariable>
-    <!-- index 76 -->
-    <ScalarVariable name="ls_window" valueReference="75" description="Learner 3: number of past cycles in the least-squares gradient (5..64)" causality="parameter" variability="fixed" initial="exact">
-      <Integer min="5" max="64" start="8"/>
-    </ScalarVariable>
-    <!-- index 77 -->
-    <ScalarVariable name="ls_step" valueReference="76" description="Learner 3: initial trust radius in ln(gain)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="2.0"/>
-    </ScalarVariable>
-    <!-- index 78 -->
-    <ScalarVariable name="ls_step_max" valueReference="77" description="Learner 3: largest trust radius in ln(gain)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="4.0"/>
-    </ScalarVariable>
-    <!-- index 79 -->
-    <ScalarVariable name="ls_step_min" valueReference="78" description="Learner 3: smallest trust radius in ln(gain)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="0.02"/>
-    </ScalarVariable>
-    <!-- index 80 -->
-    <ScalarVariable name="ls_grow" valueReference="79" description="Learner 3: trust radius factor after a step that achieved at least half the decrease of ln Q its linear model predicted" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="2.0"/>
-    </ScalarVariable>
-    <!-- index 81 -->
-    <ScalarVariable name="ls_shrink" valueReference="80" description="Learner 3: trust radius factor after a step that achieved less than a tenth of the predicted decrease" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="0.5"/>
-    </ScalarVariable>
-    <!-- index 82 -->
-    <ScalarVariable name="ls_dither" valueReference="81" description="Learner 3: amplitude of the orthogonal +-1 dither in ln(gain)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="0.3"/>
-    </ScalarVariable>
-    <!-- index 83 -->
-    <ScalarVariable name="ls_dither_floor" valueReference="82" description="Learner 3: the dither is ls_dither max(floor, min(1, sqrt(best Q/Q(1)))), at most the trust radius" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="0.1"/>
-    </ScalarVariable>
-    <!-- index 84 -->
-    <ScalarVariable name="external_gains" valueReference="83" description="Gains set from outside: at initialization and at every cycle start apply K1_external..k_external (through the safeguard); the learner does not learn" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="external_gains" valueReference="23" description="Gains set from outside: at initialization and at every cycle start apply K1_external..k_external (through the safeguard); the learner does not learn" causality="parameter" variability="fixed" initial="exact">
       <Boolean start="false"/>
     </ScalarVariable>
-    <!-- index 85 -->
-    <ScalarVariable name="K1_external" valueReference="84" description="External K1 for the next cycle (external_gains)" causality="parameter" variability="tunable" initial="exact">
+    <!-- index 25 -->
+    <ScalarVariable name="K1_external" valueReference="24" description="External K1 for the next cycle (external_gains)" causality="parameter" variability="tunable" initial="exact">
       <Real unit="1/s3" start="-500.0"/>
     </ScalarVariable>
-    <!-- index 86 -->
-    <ScalarVariable name="K2_external" valueReference="85" description="External K2 for the next cycle (external_gains)" causality="parameter" variability="tunable" initial="exact">
+    <!-- index 26 -->
+    <ScalarVariable name="K2_external" valueReference="25" description="External K2 for the next cycle (external_gains)" causality="parameter" variability="tunable" initial="exact">
       <Real unit="1/s2" start="-125.0"/>
     </ScalarVariable>
-    <!-- index 87 -->
-    <ScalarVariable name="K3_external" valueReference="86" description="External K3 for the next cycle (external_gains)" causality="parameter" variability="tunable" initial="exact">
+    <!-- index 27 -->
+    <ScalarVariable name="K3_external" valueReference="26" description="External K3 for the next cycle (external_gains)" causality="parameter" variability="tunable" initial="exact">
       <Real unit="1/s" start="-26.0"/>
     </ScalarVariable>
-    <!-- index 88 -->
-    <ScalarVariable name="k_external" valueReference="87" description="External k for the next cycle (external_gains)" causality="parameter" variability="tunable" initial="exact">
+    <!-- index 28 -->
+    <ScalarVariable name="k_external" valueReference="27" description="External k for the next cycle (external_gains)" causality="parameter" variability="tunable" initial="exact">
       <Real unit="1" start="1.0"/>
     </ScalarVariable>
-    <!-- index 89 -->
-    <ScalarVariable name="K1_centre" valueReference="88" description="Learners 2, 3: dither-free centre of K1 (the learned gain); else K1" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s3"/>
+    <!-- index 29 -->
+    <ScalarVariable name="a_K1" valueReference="28" description="Learner 1: dither amplitude of K1" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1/s3" start="200.0"/>
     </ScalarVariable>
-    <!-- index 90 -->
-    <ScalarVariable name="K2_centre" valueReference="89" description="Learners 2, 3: dither-free centre of K2; else K2" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s2"/>
+    <!-- index 30 -->
+    <ScalarVariable name="a_K2" valueReference="29" description="Learner 1: dither amplitude of K2" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1/s2" start="120.0"/>
     </ScalarVariable>
-    <!-- index 91 -->
-    <ScalarVariable name="K3_centre" valueReference="90" description="Learners 2, 3: dither-free centre of K3; else K3" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s"/>
+    <!-- index 31 -->
+    <ScalarVariable name="a_K3" valueReference="30" description="Learner 1: dither amplitude of K3" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1/s" start="20.0"/>
     </ScalarVariable>
-    <!-- index 92 -->
-    <ScalarVariable name="k_centre" valueReference="91" description="Learners 2, 3: dither-free centre of k; else k" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1"/>
+    <!-- index 32 -->
+    <ScalarVariable name="a_k" valueReference="31" description="Learner 1: dither amplitude of k" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="0.2"/>
     </ScalarVariable>
-    <!-- index 93 -->
-    <ScalarVariable name="sampled_margin" valueReference="92" description="Safeguard, sampled-data part: refuse gains whose fastest error pole (the robust term at its largest bound along the reference) times the communication step h exceeds this; 0: Routh-Hurwitz only. Measured at h = 1e-4 s: Q 15x worse at 1.9, the gap closes at 3.2" causality="parameter" variability="fixed" initial="exact">
+    <!-- index 33 -->
+    <ScalarVariable name="w_K1" valueReference="32" description="Learner 1: dither frequency of K1" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="rad/s" start="7.5"/>
+    </ScalarVariable>
+    <!-- index 34 -->
+    <ScalarVariable name="w_K2" valueReference="33" description="Learner 1: dither frequency of K2" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="rad/s" start="5.3"/>
+    </ScalarVariable>
+    <!-- index 35 -->
+    <ScalarVariable name="w_K3" valueReference="34" description="Learner 1: dither frequency of K3" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="rad/s" start="5.1"/>
+    </ScalarVariable>
+    <!-- index 36 -->
+    <ScalarVariable name="w_k" valueReference="35" description="Learner 1: dither frequency of k" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="rad/s" start="6.1"/>
+    </ScalarVariable>
+    <!-- index 37 -->
+    <ScalarVariable name="amplitude_schedule" valueReference="36" description="Learner 1: the paper&apos;s amplitude schedule, amplitudes x Q(1)/2 once Q &lt;= Q(1)/2, x Q(1)/3 once Q &lt;= Q(1)/3" causality="parameter" variability="fixed" initial="exact">
+      <Boolean start="true"/>
+    </ScalarVariable>
+    <!-- index 38 -->
+    <ScalarVariable name="mes_integration" valueReference="37" description="Learner 1: 1 during a cycle integrate the MES with Q held at the last finished cycle&apos;s value (causal, default); 2 at a cycle end integrate over the finished cycle with its own Q" causality="parameter" variability="fixed" initial="exact">
+      <Integer min="1" max="2" start="1"/>
+    </ScalarVariable>
+    <!-- index 39 -->
+    <ScalarVariable name="theta_min" valueReference="38" description="Learners 2, 3: lower bound of every ln(gain/nominal)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" max="0.0" start="-2.0"/>
+    </ScalarVariable>
+    <!-- index 40 -->
+    <ScalarVariable name="theta_max_K1" valueReference="39" description="Learners 2, 3: upper bound of ln(K1/K1_nominal)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="6.0"/>
+    </ScalarVariable>
+    <!-- index 41 -->
+    <ScalarVariable name="theta_max_K2" valueReference="40" description="Learners 2, 3: upper bound of ln(K2/K2_nominal)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="7.0"/>
+    </ScalarVariable>
+    <!-- index 42 -->
+    <ScalarVariable name="theta_max_K3" valueReference="41" description="Learners 2, 3: upper bound of ln(K3/K3_nominal)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="5.0"/>
+    </ScalarVariable>
+    <!-- index 43 -->
+    <ScalarVariable name="theta_max_k" valueReference="42" description="Learners 2, 3: upper bound of ln(k/k_nominal)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="4.0"/>
+    </ScalarVariable>
+    <!-- index 44 -->
+    <ScalarVariable name="es_w_K1" valueReference="43" description="Learner 2: dither frequency of ln K1, in rad per cycle" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="0.35"/>
+    </ScalarVariable>
+    <!-- index 45 -->
+    <ScalarVariable name="es_w_K2" valueReference="44" description="Learner 2: dither frequency of ln K2, in rad per cycle" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="1.15"/>
+    </ScalarVariable>
+    <!-- index 46 -->
+    <ScalarVariable name="es_w_K3" valueReference="45" description="Learner 2: dither frequency of ln K3, in rad per cycle" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="1.95"/>
+    </ScalarVariable>
+    <!-- index 47 -->
+    <ScalarVariable name="es_w_k" valueReference="46" description="Learner 2: dither frequency of ln k, in rad per cycle" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="2.75"/>
+    </ScalarVariable>
+    <!-- index 48 -->
+    <ScalarVariable name="es_amplitude" valueReference="47" description="Learner 2: dither amplitude a0 in ln(gain)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" min="0.0" start="0.8"/>
+    </ScalarVariable>
+    <!-- index 49 -->
+    <ScalarVariable name="es_amplitude_floor" valueReference="48" description="Learner 2: the amplitude is a0 max(floor, min(1, sqrt(J))), J the low-passed Q/Q(1)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" min="0.0" start="0.3"/>
+    </ScalarVariable>
+    <!-- index 50 -->
+    <ScalarVariable name="es_gain" valueReference="49" description="Learner 2: centre step per unit of demodulated high-passed ln(Q/Q(1))" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" min="0.0" start="4.0"/>
+    </ScalarVariable>
+    <!-- index 51 -->
+    <ScalarVariable name="es_washout" valueReference="50" description="Learner 2: coefficient beta in (0, 1] of the washout high-pass filter on ln(Q/Q(1))" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="0.3"/>
+    </ScalarVariable>
+    <!-- index 52 -->
+    <ScalarVariable name="es_frequency_margin" valueReference="51" description="Learner 2: refuse dither frequencies whose aliases, or sums/differences of two, come closer than this to a third (rad per cycle)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="0.3"/>
+    </ScalarVariable>
+    <!-- index 53 -->
+    <ScalarVariable name="ls_window" valueReference="52" description="Learner 3: number of past cycles in the least-squares gradient (5..64)" causality="parameter" variability="fixed" initial="exact">
+      <Integer min="5" max="64" start="8"/>
+    </ScalarVariable>
+    <!-- index 54 -->
+    <ScalarVariable name="ls_step" valueReference="53" description="Learner 3: initial trust radius in ln(gain)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="2.0"/>
+    </ScalarVariable>
+    <!-- index 55 -->
+    <ScalarVariable name="ls_step_max" valueReference="54" description="Learner 3: largest trust radius in ln(gain)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="4.0"/>
+    </ScalarVariable>
+    <!-- index 56 -->
+    <ScalarVariable name="ls_step_min" valueReference="55" description="Learner 3: smallest trust radius in ln(gain)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="0.02"/>
+    </ScalarVariable>
+    <!-- index 57 -->
+    <ScalarVariable name="ls_grow" valueReference="56" description="Learner 3: trust radius factor after a step that achieved at least half the decrease of ln Q its linear model predicted" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="2.0"/>
+    </ScalarVariable>
+    <!-- index 58 -->
+    <ScalarVariable name="ls_shrink" valueReference="57" description="Learner 3: trust radius factor after a step that achieved less than a tenth of the predicted decrease" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="0.5"/>
+    </ScalarVariable>
+    <!-- index 59 -->
+    <ScalarVariable name="ls_dither" valueReference="58" description="Learner 3: amplitude of the orthogonal +-1 dither in ln(gain)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="0.3"/>
+    </ScalarVariable>
+    <!-- index 60 -->
+    <ScalarVariable name="ls_dither_floor" valueReference="59" description="Learner 3: the dither is ls_dither max(floor, min(1, sqrt(best Q/Q(1)))), at most the trust radius" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="0.1"/>
+    </ScalarVariable>
+    <!-- index 61 -->
+    <ScalarVariable name="ls_probe" valueReference="60" description="Learner 3: run the second cycle at the centre of the theta box (one space-filling point) before the local search" causality="parameter" variability="fixed" initial="exact">
+      <Boolean start="true"/>
+    </ScalarVariable>
+    <!-- index 62 -->
+    <ScalarVariable name="safeguard" valueReference="61" description="Never apply gains with a non-Hurwitz s^3 - K3 s^2 - K2 s - K1, k &lt;= 0, or beyond sampled_margin; keep the last applied gains instead" causality="parameter" variability="fixed" initial="exact">
+      <Boolean start="true"/>
+    </ScalarVariable>
+    <!-- index 63 -->
+    <ScalarVariable name="sampled_margin" valueReference="62" description="Safeguard, sampled-data part: refuse gains whose fastest error pole (the robust term at its largest bound along the reference) times the communication step h exceeds this; 0: Routh-Hurwitz only" causality="parameter" variability="fixed" initial="exact">
       <Real unit="1" min="0.0" start="0.5"/>
     </ScalarVariable>
+    <!-- index 64 -->
+    <ScalarVariable name="u_derivative" valueReference="63" description="Output derivatives of u for the plant&apos;s input extrapolation: 1 quadratic through the voltage predicted along the nominal closed loop over the next step (orders 1 and 2, default); 2 tangent along the nominal closed loop (order 1); 3 backward difference of u over the last step (order 1)" causality="parameter" variability="fixed" initial="exact">
+      <Integer min="1" max="3" start="1"/>
+    </ScalarVariable>
+    <!-- index 65 -->
+    <ScalarVariable name="x" valueReference="64" description="Measured armature position" causality="input" variability="continuous">
+      <Real unit="m" start="1e-5"/>
+    </ScalarVariable>
+    <!-- index 66 -->
+    <ScalarVariable name="v" valueReference="65" description="Measured armature velocity" causality="input" variability="continuous">
+      <Real unit="m/s" start="0.0001"/>
+    </ScalarVariable>
+    <!-- index 67 -->
+    <ScalarVariable name="acc" valueReference="66" description="Measured armature acceleration" causality="input" variability="continuous">
+      <Real unit="m/s2" start="-0.002788888889847806"/>
+    </ScalarVariable>
+    <!-- index 68 -->
+    <ScalarVariable name="i" valueReference="67" description="Measured coil current" causality="input" variability="continuous">
+      <Real unit="A" start="0.649562790022503"/>
+    </ScalarVariable>
+    <!-- index 69 -->
+    <ScalarVariable name="cycle" valueReference="68" description="Cycle counter, the same on both FMUs: a doStep that sees a new value ends the cycle; the plant integrates that step and resets its state to (x_start, v_start, i_start) at the END of the step, so raise it for the step that ends at the cycle boundary" causality="input" variability="discrete">
+      <Integer start="0"/>
+    </ScalarVariable>
+    <!-- index 70 -->
+    <ScalarVariable name="u" valueReference="69" description="Coil voltage of eq. example_u" causality="output" variability="continuous" initial="calculated">
+      <Real unit="V"/>
+    </ScalarVariable>
+    <!-- index 71 -->
+    <ScalarVariable name="K1" valueReference="70" description="Gain K1 in use this cycle" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s3"/>
+    </ScalarVariable>
+    <!-- index 72 -->
+    <ScalarVariable name="K2" valueReference="71" description="Gain K2 in use this cycle" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s2"/>
+    </ScalarVariable>
+    <!-- index 73 -->
+    <ScalarVariable name="K3" valueReference="72" description="Gain K3 in use this cycle" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s"/>
+    </ScalarVariable>
+    <!-- index 74 -->
+    <ScalarVariable name="k" valueReference="73" description="Robust gain k in use this cycle" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1"/>
+    </ScalarVariable>
+    <!-- index 75 -->
+    <ScalarVariable name="gains_admissible" valueReference="74" description="The gains in use satisfy Theorem 1 (Hurwitz error polynomial, k &gt; 0), whether or not the safeguard is on" causality="output" variability="discrete" initial="calculated">
+      <Boolean/>
+    </ScalarVariable>
+    <!-- index 76 -->
+    <ScalarVariable name="Q" valueReference="75" description="Cost of the last finished cycle, in the units set by cost_scale (0 before the first)" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1"/>
+    </ScalarVariable>
+    <!-- index 77 -->
+    <ScalarVariable name="Q_first" valueReference="76" description="Q(1), the cost of the first finished cycle (0 before)" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1"/>
+    </ScalarVariable>
+    <!-- index 78 -->
+    <ScalarVariable name="iteration" valueReference="77" description="Number of finished cycles" causality="output" variability="discrete" initial="calculated">
+      <Integer/>
+    </ScalarVariable>
+    <!-- index 79 -->
+    <ScalarVariable name="z1" valueReference="78" description="Position tracking error x - x_ref" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <!-- index 80 -->
+    <ScalarVariable name="z2" valueReference="79" description="Velocity tracking error v - v_ref" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m/s"/>
+    </ScalarVariable>
+    <!-- index 81 -->
+    <ScalarVariable name="z3" valueReference="80" description="Acceleration tracking error acc - a_ref" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m/s2"/>
+    </ScalarVariable>
+    <!-- index 82 -->
+    <ScalarVariable name="x_ref" valueReference="81" description="Reference position" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <!-- index 83 -->
+    <ScalarVariable name="v_ref" valueReference="82" description="Reference velocity" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m/s"/>
+    </ScalarVariable>
+    <!-- index 84 -->
+    <ScalarVariable name="a_ref" valueReference="83" description="Reference acceleration" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m/s2"/>
+    </ScalarVariable>
+    <!-- index 85 -->
+    <ScalarVariable name="K1_candidate" valueReference="84" description="K1 the learner proposed for this cycle" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s3"/>
+    </ScalarVariable>
+    <!-- index 86 -->
+    <ScalarVariable name="K2_candidate" valueReference="85" description="K2 the learner proposed for this cycle" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s2"/>
+    </ScalarVariable>
+    <!-- index 87 -->
+    <ScalarVariable name="K3_candidate" valueReference="86" description="K3 the learner proposed for this cycle" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s"/>
+    </ScalarVariable>
+    <!-- index 88 -->
+    <ScalarVariable name="k_candidate" valueReference="87" description="k the learner proposed for this cycle" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1"/>
+    </ScalarVariable>
+    <!-- index 89 -->
+    <ScalarVariable name="gains_rejected" valueReference="88" description="The safeguard refused this cycle&apos;s candidate gains" causality="output" variability="discrete" initial="calculated">
+      <Boolean/>
+    </ScalarVariable>
+    <!-- index 90 -->
+    <ScalarVariable name="rejections" valueReference="89" description="Number of cycles whose candidate gains the safeguard refused" causality="output" variability="discrete" initial="calculated">
+      <Integer/>
+    </ScalarVariable>
+    <!-- index 91 -->
+    <ScalarVariable name="amplitude_level" valueReference="90" description="Learner 1&apos;s amplitude schedule: 0 initial, 1 x Q(1)/2, 2 x Q(1)/3" causality="output" variability="discrete" initial="calculated">
+      <Integer/>
+    </ScalarVariable>
+    <!-- index 92 -->
+    <ScalarVariable name="K1_centre" valueReference="91" description="Learners 2, 3: dither-free centre of K1 (the learned gain); else K1" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s3"/>
+    </ScalarVariable>
+    <!-- index 93 -->
+    <ScalarVariable name="K2_centre" valueReference="92" description="Learners 2, 3: dither-free centre of K2; else K2" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s2"/>
+    </ScalarVariable>
     <!-- index 94 -->
-    <ScalarVariable name="ls_probe" valueReference="93" description="Learner 3: run the second cycle at the centre of the theta box (one space-filling point) before the local search" causality="parameter" variability="fixed" initial="exact">
-      <Boolean start="true"/>
+    <ScalarVariable name="K3_centre" valueReference="93" description="Learners 2, 3: dither-free centre of K3; else K3" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s"/>
+    </ScalarVariable>
+    <!-- index 95 -->
+    <ScalarVariable name="k_centre" valueReference="94" description="Learners 2, 3: dither-free centre of k; else k" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
-      <Unknown index="40" dependencies="35 36 37 38"/>
-      <Unknown index="41" dependencies=""/>
-      <Unknown index="42" dependencies=""/>
-      <Unknown index="43" dependencies=""/>
-      <Unknown index="44" dependencies=""/>
-      <Unknown index="45" dependencies=""/>
-      <Unknown index="46" dependencies=""/>
-      <Unknown index="47" dependencies="35"/>
-      <Unknown index="48" dependencies="36"/>
-      <Unknown index="49" dependencies="37"/>
-      <Unknown index="50" dependencies=""/>
-      <Unknown index="51" dependencies=""/>
-      <Unknown index="52" dependencies=""/>
-      <Unknown index="53" dependencies=""/>
-      <Unknown index="54" dependencies=""/>
-      <Unknown index="55" dependencies=""/>
-      <Unknown index="56" dependencies=""/>
-      <Unknown index="57" dependencies=""/>
-      <Unknown index="58" dependencies=""/>
-      <Unknown index="59" dependencies=""/>
-      <Unknown index="60" dependencies=""/>
+      <Unknown index="70" dependencies="65 66 67 68"/>
+      <Unknown index="71" dependencies=""/>
+      <Unknown index="72" dependencies=""/>
+      <Unknown index="73" dependencies=""/>
+      <Unknown index="74" dependencies=""/>
+      <Unknown index="75" dependencies=""/>
+      <Unknown index="76" dependencies=""/>
+      <Unknown index="77" dependencies=""/>
+      <Unknown index="78" dependencies=""/>
+      <Unknown index="79" dependencies="65"/>
+      <Unknown index="80" dependencies="66"/>
+      <Unknown index="81" dependencies="67"/>
+      <Unknown index="82" dependencies=""/>
+      <Unknown index="83" dependencies=""/>
+      <Unknown index="84" dependencies=""/>
+      <Unknown index="85" dependencies=""/>
+      <Unknown index="86" dependencies=""/>
+      <Unknown index="87" dependencies=""/>
+      <Unknown index="88" dependencies=""/>
       <Unknown index="89" dependencies=""/>
       <Unknown index="90" dependencies=""/>
       <Unknown index="91" dependencies=""/>
       <Unknown index="92" dependencies=""/>
+      <Unknown index="93" dependencies=""/>
+      <Unknown index="94" dependencies=""/>
+      <Unknown index="95" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
-      <Unknown index="40"/>
-      <Unknown index="41"/>
-      <Unknown index="42"/>
-      <Unknown index="43"/>
-      <Unknown index="44"/>
-      <Unknown index="45"/>
-      <Unknown index="46"/>
-      <Unknown index="47"/>
-      <Unknown index="48"/>
-      <Unknown index="49"/>
-      <Unknown index="50"/>
-      <Unknown index="51"/>
-      <Unknown index="52"/>
-      <Unknown index="53"/>
-      <Unknown index="54"/>
-      <Unknown index="55"/>
-      <Unknown index="56"/>
-      <Unknown index="57"/>
-      <Unknown index="58"/>
-      <Unknown index="59"/>
-      <Unknown index="60"/>
+      <Unknown index="70"/>
+      <Unknown index="71"/>
+      <Unknown index="72"/>
+      <Unknown index="73"/>
+      <Unknown index="74"/>
+      <Unknown index="75"/>
+      <Unknown index="76"/>
+      <Unknown index="77"/>
+      <Unknown index="78"/>
+      <Unknown index="79"/>
+      <Unknown index="80"/>
+      <Unknown index="81"/>
+      <Unknown index="82"/>
+      <Unknown index="83"/>
+      <Unknown index="84"/>
+      <Unknown index="85"/>
+      <Unknown index="86"/>
+      <Unknown index="87"/>
+      <Unknown index="88"/>
       <Unknown index="89"/>
       <Unknown index="90"/>
       <Unknown index="91"/>
       <Unknown index="92"/>
+      <Unknown index="93"/>
+      <Unknown index="94"/>
+      <Unknown index="95"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

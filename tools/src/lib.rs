@@ -36,7 +36,7 @@ pub fn reference_setup(
     (
         fmu_plant::physics::Params,
         fmu_plant::physics::State,
-        fmu_controller::learner::Settings,
+        fmu_controller::Settings,
     ),
     String,
 > {

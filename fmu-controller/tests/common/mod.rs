@@ -160,8 +160,8 @@ impl Loop {
 // Scenarios and the references the co-simulation is compared with.
 
 use fmi2_slave::Values;
-use fmu_controller::learner::Settings;
 use fmu_controller::monolithic::{self, CycleResult, Options};
+use fmu_controller::Settings;
 use fmu_controller::{settings_from, VARIABLES};
 use fmu_plant::physics::{Params, State};
 use nalgebra::{Matrix3, Vector3};

@@ -1,0 +1,66 @@
+//! The controller's documentation/index.html (the variable table is appended by the FMI
+//! layer from the same table the binary serves).
+
+pub const DOCUMENTATION: &str = concat!(
+    r#"
+<h2>Controller</h2>
+<p>The passive robust controller of Theorem 1 for the actuator (eq. example_u):</p>
+<pre>
+u   = -m(b+x)/i (v_s + k/m v + eta/m acc - R i^2/((b+x) m)) + m(b+x)/i dV/dz3 k d2
+v_s = x_ref''' + K3 z3 + K2 z2 + K1 z1,  z = (x - x_ref, v - v_ref, acc - a_ref)
+dV/dz3 = 2 (P z)_3,  P A + A' P = -I,  A = [0 1 0; 0 0 1; K1 K2 K3]   (eq. tildea_example)
+d2  = delta_stiffness_max/m |v| + delta_damping_max/m |acc|
+</pre>
+<p>The reference is the 5th-order polynomial from 0 to <code>stroke</code> in
+<code>cycle_time</code> with zero velocity and acceleration at both ends, held afterwards.</p>
+<h2>Learning</h2>
+<p>At the end of every cycle the cost Q is computed (terminal: C1 z1^2 + C2 z2^2 + C3 z3^2 with z
+scaled by <code>cost_scale</code>, default 1000 so z is in mm, mm/s, mm/s^2; or the integral
+cost). The extremum seeking of eq. partial_para_estimat, dx_j/dt = a_j sin(w_j t - pi/2) Q,
+dhat_j = x_j + a_j sin(w_j t + pi/2), runs in FMU time with the sine integrated exactly, and the
+gains of the next cycle are nominal + dhat sampled at the cycle start (eq. gains_update). With
+<code>safeguard</code> on, gains that make s^3 - K3 s^2 - K2 s - K1 non-Hurwitz or k &lt;= 0 are
+never applied: the last applied gains are kept, the output <code>gains_rejected</code> says so and
+the candidate is in <code>K1_candidate</code>..<code>k_candidate</code>. Routh-Hurwitz is a
+continuous-time test; the controller is sampled once per communication step h, so the safeguard
+also refuses gains whose fastest error pole, with the robust term at its largest bound along the
+reference (dz/dt = (A~ - e3 2 k d2 P_3) z), times h exceeds <code>sampled_margin</code> (default
+0.5; well above 1 the sampled loop degrades and then diverges). This part needs h:
+gains applied at initialization pass Routh-Hurwitz only, the first doStep logs (logEvents) if
+they fail the sampled-data limit, and from the first cycle end on such gains are refused.</p>
+<h2>Cycle events</h2>
+<p>Run the loop plant first, then controller (Gauss-Seidel): at each communication point the
+controller's doStep maps the plant outputs at the end of the step to the voltage at the end of
+the step. The <code>cycle</code> input: "#,
+    fmu_plant::cycle_reset_rule!(),
+    r#". On that step the controller takes the
+tracking error of the last communication point before the reset as the cycle's end, computes Q,
+advances the learning, installs the new gains, restarts its reference at the end of the step
+and computes u from its current inputs (the plant's reset state).</p>
+<h2>Output derivatives</h2>
+<p>fmi2GetRealOutputDerivatives gives du/dt and d2u/dt2 (orders 1 and 2) for the plant's input
+extrapolation. By default (<code>u_derivative</code> = 1) they are the coefficients of the
+quadratic through the voltage the controller predicts along its nominal closed loop at the
+start, middle and end of the next step (assumed as long as the last one). They are computed
+from the new cycle's state after a reset, so there is no spike across a reset. If the
+prediction leaves the model's domain, the tangent derivative is used for that step.</p>
+<h2>Other learners and external gains</h2>
+<p><code>learner</code> = 1 is the paper's law (default). <code>learner</code> = 2 is a per-cycle
+extremum seeking designed in cycles (dither frequencies in rad per cycle, checked for aliases,
+sums and differences that collide; washout on Q; demodulation with the dither of the same cycle;
+an amplitude that decays with Q) and <code>learner</code> = 3 a windowed least-squares gradient with
+orthogonal +-1 dithers and a trust-region step (the radius follows the ratio of the achieved to
+the predicted decrease of ln Q), after one probe of the centre of the box in its second cycle
+(<code>ls_probe</code>); both work on theta = ln(K/K_nominal) inside a box
+and on ln(Q/Q(1)), and report the dither-free centre in <code>K1_centre</code>..<code>k_centre</code>.
+With <code>external_gains</code> true, the tunable parameters <code>K1_external</code>..
+<code>k_external</code>, set between cycles, are the next cycle's gains (still through the
+safeguard), so an external tuner can drive the FMU.</p>
+<h2>Errors</h2>
+<p>A non-finite input, an out-of-range parameter or an illegal call is refused with fmi2Error and a
+logged reason; the instance is then in the Error state (fmi2SetFMUstate to an earlier state,
+fmi2Reset or fmi2FreeInstance). If the control law is undefined at the inputs (coil current 0,
+closed gap) or a cycle's cost is not finite, fmi2DoStep returns fmi2Discard, keeps the state of
+the step start and reports fmi2Terminated.</p>
+"#
+);

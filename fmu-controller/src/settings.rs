@@ -1,0 +1,258 @@
+//! What the controller runs with, decoded from its parameters and checked: the nominal model,
+//! the reference, the gains, the cost, the learning law and the safeguard. Decoding is apart
+//! from stepping: [`Settings::from_parameters`] is the one place that turns parameter values
+//! into typed settings, and refuses values the laws cannot run with (naming the parameter).
+
+use fmi2_slave::Values;
+use serde::{Deserialize, Serialize};
+
+use crate::cost::{Cost, CostKind};
+use crate::cycle_es::CycleEsParams;
+use crate::gains::Gains;
+use crate::law::NominalModel;
+use crate::mes::{Integration, MesParams};
+use crate::prediction::Extrapolation;
+use crate::reference::Reference;
+use crate::variables::{Parameters, PHYSICAL};
+use crate::window_ls::WindowLsParams;
+
+/// Everything fixed for a run (the controller FMU's parameters).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Settings {
+    pub model: NominalModel,
+    pub reference: Reference,
+    pub nominal: Gains,
+    pub cost: Cost,
+    pub learning: bool,
+    pub mes: MesParams,
+    /// Never apply gains that are not admissible (non-Hurwitz or k ≤ 0) or beyond the
+    /// sampled-data limit: keep the last applied ones instead.
+    pub safeguard: bool,
+    /// The safeguard also refuses gains whose fastest error pole (robust term at its bound)
+    /// times the communication step exceeds this ([`crate::gains::SampledLimit`]); 0:
+    /// Routh–Hurwitz only.
+    pub sampled_margin: f64,
+    /// Which learner tunes the gains, and the external-gains mode.
+    pub tuner: TunerSettings,
+    /// How the output derivatives of u are computed.
+    pub extrapolation: Extrapolation,
+}
+
+/// The learning law: the paper's (default) or one of the normalised per-cycle learners.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum LearnerKind {
+    /// Eq. `partial_para_estimat` with the amplitude schedule ([`crate::mes::Mes`]).
+    Paper,
+    /// Per-cycle extremum seeking in normalised coordinates ([`crate::cycle_es::CycleEs`]).
+    CycleEs,
+    /// Window least squares with orthogonal dithers and a trust region
+    /// ([`crate::window_ls::WindowLs`]).
+    WindowLs,
+}
+
+impl LearnerKind {
+    /// The value of the `learner` parameter: 1 paper, 2 per-cycle ES, 3 window least squares.
+    pub fn from_code(code: i32) -> Option<LearnerKind> {
+        match code {
+            1 => Some(LearnerKind::Paper),
+            2 => Some(LearnerKind::CycleEs),
+            3 => Some(LearnerKind::WindowLs),
+            _ => None,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TunerSettings {
+    pub kind: LearnerKind,
+    /// Box of θ = ln(K / K_nominal) for the normalised learners.
+    pub theta_min: [f64; 4],
+    pub theta_max: [f64; 4],
+    pub cycle_es: CycleEsParams,
+    pub window_ls: WindowLsParams,
+    /// Gains come from outside (`K1_external`..`k_external`) at every cycle start, through
+    /// the safeguard; the learner does not learn.
+    pub external: bool,
+}
+
+/// A parameter value the controller cannot run with.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ParameterError {
+    /// The parameter (or the group of parameters) at fault.
+    pub parameter: String,
+    /// What is wrong, with the value.
+    pub reason: String,
+}
+
+impl std::fmt::Display for ParameterError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "parameter {}: {}", self.parameter, self.reason)
+    }
+}
+
+fn refuse(parameter: &str, reason: impl Into<String>) -> ParameterError {
+    ParameterError {
+        parameter: parameter.to_string(),
+        reason: reason.into(),
+    }
+}
+
+impl Settings {
+    /// The settings of the parameter values in `values`.
+    pub fn from_values(values: &Values) -> Result<Settings, ParameterError> {
+        Settings::from_parameters(&Parameters::from_values(values), values)
+    }
+
+    /// The settings of the parameters `p` (the physical ones read from `values` through the
+    /// plant's decoder).
+    pub fn from_parameters(p: &Parameters, values: &Values) -> Result<Settings, ParameterError> {
+        let plant = fmu_plant::physical::params(values, &PHYSICAL);
+        plant
+            .validate()
+            .map_err(|e| refuse("of the nominal model", e))?;
+        if !(p.cycle_time > 0.0) {
+            return Err(refuse(
+                "cycle_time",
+                format!("{} s must be positive", p.cycle_time),
+            ));
+        }
+        let kind = CostKind::from_code(p.cost_kind).ok_or_else(|| {
+            refuse(
+                "cost_kind",
+                format!("{} must be 1 (terminal) or 2 (integral)", p.cost_kind),
+            )
+        })?;
+        let integration = Integration::from_code(p.mes_integration).ok_or_else(|| {
+            refuse(
+                "mes_integration",
+                format!(
+                    "{} must be 1 (held Q) or 2 (finished cycle)",
+                    p.mes_integration
+                ),
+            )
+        })?;
+        let frequencies = [p.w_k1, p.w_k2, p.w_k3, p.w_k];
+        if let Some(w) = frequencies.iter().find(|w| !(**w > 0.0)) {
+            return Err(refuse(
+                "w_K1..w_k",
+                format!("dither frequencies must be positive, got {w} rad/s"),
+            ));
+        }
+        if !(p.sampled_margin >= 0.0 && p.sampled_margin.is_finite()) {
+            return Err(refuse(
+                "sampled_margin",
+                format!("{} must be finite and >= 0", p.sampled_margin),
+            ));
+        }
+        let extrapolation = Extrapolation::from_code(p.u_derivative).ok_or_else(|| {
+            refuse(
+                "u_derivative",
+                format!(
+                    "{} must be 1 (predictive), 2 (tangent) or 3 (backward difference)",
+                    p.u_derivative
+                ),
+            )
+        })?;
+        Ok(Settings {
+            model: NominalModel {
+                plant,
+                delta_stiffness_max: p.delta_stiffness_max,
+                delta_damping_max: p.delta_damping_max,
+            },
+            reference: Reference {
+                stroke: p.stroke,
+                cycle_time: p.cycle_time,
+            },
+            nominal: Gains {
+                k1: p.k1_nominal,
+                k2: p.k2_nominal,
+                k3: p.k3_nominal,
+                k: p.k_nominal,
+            },
+            cost: Cost {
+                kind,
+                weights: [p.c1, p.c2, p.c3],
+                control_weight: p.c_u,
+                scale: p.cost_scale,
+            },
+            learning: p.learning,
+            mes: MesParams {
+                amplitudes: [p.a_k1, p.a_k2, p.a_k3, p.a_k],
+                frequencies,
+                amplitude_schedule: p.amplitude_schedule,
+                integration,
+            },
+            safeguard: p.safeguard,
+            sampled_margin: p.sampled_margin,
+            tuner: TunerSettings::from_parameters(p)?,
+            extrapolation,
+        })
+    }
+}
+
+impl TunerSettings {
+    fn from_parameters(p: &Parameters) -> Result<TunerSettings, ParameterError> {
+        let kind = LearnerKind::from_code(p.learner).ok_or_else(|| {
+            refuse(
+                "learner",
+                format!(
+                    "{} must be 1 (paper), 2 (per-cycle ES) or 3 (window least squares)",
+                    p.learner
+                ),
+            )
+        })?;
+        let settings = TunerSettings {
+            kind,
+            theta_min: [p.theta_min; 4],
+            theta_max: [
+                p.theta_max_k1,
+                p.theta_max_k2,
+                p.theta_max_k3,
+                p.theta_max_k,
+            ],
+            cycle_es: CycleEsParams {
+                frequencies: [p.es_w_k1, p.es_w_k2, p.es_w_k3, p.es_w_k],
+                amplitude: p.es_amplitude,
+                amplitude_floor: p.es_amplitude_floor,
+                gain: p.es_gain,
+                washout: p.es_washout,
+                margin: p.es_frequency_margin,
+            },
+            window_ls: WindowLsParams {
+                window: p.ls_window.max(0) as u32,
+                step: p.ls_step,
+                step_max: p.ls_step_max,
+                step_min: p.ls_step_min,
+                grow: p.ls_grow,
+                shrink: p.ls_shrink,
+                dither: p.ls_dither,
+                dither_floor: p.ls_dither_floor,
+                probe: p.ls_probe,
+            },
+            external: p.external_gains,
+        };
+        // Refuse bad learning parameters at initialization, with the reason.
+        match kind {
+            LearnerKind::CycleEs => settings
+                .cycle_es
+                .check()
+                .map_err(|e| refuse("es_* (learner 2)", e))?,
+            LearnerKind::WindowLs => settings
+                .window_ls
+                .check()
+                .map_err(|e| refuse("ls_* (learner 3)", e))?,
+            LearnerKind::Paper => {}
+        }
+        Ok(settings)
+    }
+}
+
+/// The gains an external tuner set for the next cycle (`K1_external`..`k_external`).
+pub fn external_gains(p: &Parameters) -> Gains {
+    Gains {
+        k1: p.k1_external,
+        k2: p.k2_external,
+        k3: p.k3_external,
+        k: p.k_external,
+    }
+}

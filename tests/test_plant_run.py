@@ -57,7 +57,7 @@ def test_start_state_balances_the_spring(plant):
 
 
 def test_i_start_follows_the_true_spring(make_slave):
-    """i_start balances the true stiffness spring_stiffness + delta_stiffness (numerics.md §2)."""
+    """i_start balances the true stiffness spring_stiffness + delta_stiffness (docs/design.md, "The initial current")."""
     s = make_slave()
     s.fmu.setupExperiment(startTime=0.0)
     s.fmu.enterInitializationMode()
@@ -71,7 +71,7 @@ def test_i_start_follows_the_true_spring(make_slave):
 
 def test_equilibrium_holds(make_slave):
     """At x_start with v_start = 0 and u = R i_start held the armature stays put. The equilibrium
-    is open-loop unstable (pole at about +1.4e3 rad/s, numerics.md §1), so round-off grows like
+    is open-loop unstable (pole at about +1.4e3 rad/s, docs/design.md "Units and scales"), so round-off grows like
     exp(1.4e3 t): over 10 ms it stays below 1e-10 m (measured: about 1e-12 m)."""
     s = make_slave()
     s.fmu.setupExperiment(startTime=0.0)
@@ -174,7 +174,7 @@ def test_cycle_reset_in_each_of_several_cycles_repeats_the_trajectory(make_slave
     assert all(c == cycles[0] for c in cycles[1:])
 
 
-# --- input derivatives (numerics.md §4) -----------------------------------------------------
+# --- input derivatives (docs/design.md, "Why the controller gives input derivatives") -----------------------------------------------------
 
 
 def _at_equilibrium(make_slave, name="plant"):

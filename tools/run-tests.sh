@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Run every test: tools/setup.sh (venv, FMU build), the Rust tests, then the pytest suite.
+# Run every test: tools/setup.sh (venv, FMU build), the Rust tests, pyflakes on the Python
+# package and the tests, then the pytest suite.
 # Exits non-zero if either runner fails; both runners' summary lines are printed, and a last
 # line "total: N passed, M failed" adds them up.
 #
@@ -28,6 +29,10 @@ cargo test --workspace --release 2>&1 | tee "$LOGS/cargo.log"
 cargo_rc=${PIPESTATUS[0]}
 echo "==> cargo test took $((SECONDS - start)) s"
 
+echo "==> .venv/bin/python -m pyflakes tools/em_mes tests"
+.venv/bin/python -m pyflakes tools/em_mes tests
+lint_rc=$?
+
 echo "==> .venv/bin/python -m pytest tests -q"
 start=$SECONDS
 .venv/bin/python -m pytest tests -q 2>&1 | tee "$LOGS/pytest.log"
@@ -42,9 +47,10 @@ read -r py_passed py_failed < <(tail -n 1 "$LOGS/pytest.log" | awk '{
         for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^(failed|errors?)/) f += $i }
     } END { print p + 0, f + 0 }')
 
-echo "==> cargo test: exit $cargo_rc ($cargo_passed passed, $cargo_failed failed); pytest: exit $pytest_rc ($py_passed passed, $py_failed failed)"
+echo "==> cargo test: exit $cargo_rc ($cargo_passed passed, $cargo_failed failed); pytest: exit $pytest_rc ($py_passed passed, $py_failed failed); pyflakes: exit $lint_rc"
 status=0
 [ "$cargo_rc" -eq 0 ] || status=1
 [ "$pytest_rc" -eq 0 ] || status=1
+[ "$lint_rc" -eq 0 ] || status=1
 echo "total: $((cargo_passed + py_passed)) passed, $((cargo_failed + py_failed)) failed"
 exit $status

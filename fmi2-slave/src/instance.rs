@@ -7,8 +7,7 @@ use std::any::TypeId;
 use std::collections::HashMap;
 use std::sync::{Mutex, OnceLock};
 
-use serde::{Deserialize, Serialize};
-
+pub use crate::fmu_state::{Snapshot, STATE_FORMAT, STATE_VERSION};
 use crate::model::{EventLog, InputPolynomial, Model, StepError, Values};
 pub use crate::state::{Call, CallResult, Refused, State, Status, StatusKind};
 use crate::variables::{Causality, VarType, Vr};
@@ -38,35 +37,6 @@ pub const STANDARD_LOG_CATEGORIES: &[(&str, &str)] = &[
     ("logAll", "Every message"),
 ];
 
-/// Everything that an FMU state captures (fmi2GetFMUstate / fmi2SerializeFMUstate).
-#[derive(Clone, Debug, Serialize, Deserialize)]
-pub struct Snapshot<M> {
-    pub state: State,
-    pub time: f64,
-    pub start_time: f64,
-    pub stop_time: Option<f64>,
-    pub terminated: bool,
-    /// An input was set at this communication point (Step Complete) since the last step.
-    #[serde(default)]
-    pub set_since_step: bool,
-    pub values: Values,
-    pub inputs: Vec<InputPolynomial>,
-    pub model: M,
-}
-
-/// The envelope of a serialized FMU state: plain JSON with a format tag and version.
-#[derive(Serialize, Deserialize)]
-struct SerializedState<M> {
-    format: String,
-    version: u32,
-    model_identifier: String,
-    guid: String,
-    snapshot: Snapshot<M>,
-}
-
-pub const STATE_FORMAT: &str = "fmi2-slave FMU state";
-pub const STATE_VERSION: u32 = 1;
-
 /// Tolerance for "the communication point continues the last step" (relative to time).
 const TIME_TOLERANCE: f64 = 1e-9;
 
@@ -83,8 +53,8 @@ pub struct Instance<M: Model, L: LogSink> {
     /// Per value reference: type and settability bits, so that the hot get/set path does not
     /// read the variable table (see [`flags`]).
     flags: &'static [u8],
-    dirty: bool,
-    snapshot: Snapshot<M>,
+    pub(crate) dirty: bool,
+    pub(crate) snapshot: Snapshot<M>,
 }
 
 /// What the layer derives from a model's constant description: computed once per model type
@@ -745,56 +715,6 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         }
     }
 
-    pub fn snapshot(&mut self) -> CallResult<Snapshot<M>> {
-        self.check_named(Call::FmuState, "fmi2GetFMUstate")?;
-        Ok(self.snapshot.clone())
-    }
-
-    pub fn restore(&mut self, snap: &Snapshot<M>) -> CallResult {
-        self.check_named(Call::FmuState, "fmi2SetFMUstate")?;
-        if snap.values.real.len() != M::INFO.variables.len()
-            || snap.inputs.len() != M::INFO.variables.len()
-        {
-            return Err(self.error("fmi2SetFMUstate: the FMU state does not belong to this model"));
-        }
-        // The whole state comes back, including whether inputs were set since the last step.
-        self.snapshot = snap.clone();
-        self.dirty = true;
-        Ok(())
-    }
-
-    pub fn serialize_snapshot(&mut self, snap: &Snapshot<M>) -> CallResult<Vec<u8>> {
-        self.check_named(Call::FmuState, "fmi2SerializeFMUstate")?;
-        let env = SerializedState {
-            format: STATE_FORMAT.to_string(),
-            version: STATE_VERSION,
-            model_identifier: M::INFO.model_identifier.to_string(),
-            guid: self.guid.clone(),
-            snapshot: snap.clone(),
-        };
-        serde_json::to_vec(&env).map_err(|e| self.error(format!("fmi2SerializeFMUstate: {e}")))
-    }
-
-    pub fn deserialize_snapshot(&mut self, bytes: &[u8]) -> CallResult<Snapshot<M>> {
-        const CALL: &str = "fmi2DeSerializeFMUstate";
-        self.check_named(Call::FmuState, CALL)?;
-        let env: SerializedState<M> = serde_json::from_slice(bytes)
-            .map_err(|e| self.error(format!("{CALL}: not a serialized state of this FMU: {e}")))?;
-        if env.format != STATE_FORMAT || env.version != STATE_VERSION {
-            return Err(self.error(format!(
-                "{CALL}: format '{}' version {} is not '{STATE_FORMAT}' version {STATE_VERSION}",
-                env.format, env.version
-            )));
-        }
-        if env.model_identifier != M::INFO.model_identifier || env.guid != self.guid {
-            return Err(self.error(format!(
-                "{CALL}: the state was saved by '{}' {} , not by this FMU",
-                env.model_identifier, env.guid
-            )));
-        }
-        Ok(env.snapshot)
-    }
-
     pub fn terminated(&self) -> bool {
         self.snapshot.terminated
     }
@@ -805,54 +725,6 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             return r;
         }
         self.error(format!("{}: {what}", call.name()))
-    }
-
-    /// The frame of the status getters: the state check, then `value` or, for a kind this
-    /// function cannot report, fmi2Discard ("fmi2Discard is returned also if the slave is not
-    /// able to return the required status information", FMI 2.0 §2.1.3).
-    fn status_query<T>(&mut self, call: &str, kind: StatusKind, value: Option<T>) -> CallResult<T> {
-        self.check_named(Call::GetStatus, call)?;
-        value.ok_or_else(|| {
-            let why = if matches!(kind, StatusKind::DoStepStatus | StatusKind::PendingStatus) {
-                " (fmi2DoStep is synchronous and never returns fmi2Pending)"
-            } else {
-                ""
-            };
-            self.refuse(
-                Refused::Discard,
-                format!(
-                    "{call}: {} is not available from this function{why}",
-                    kind.name()
-                ),
-            )
-        })
-    }
-
-    /// fmi2GetStatus: nothing to report for a synchronous FMU.
-    pub fn status(&mut self, call: &str, kind: StatusKind) -> CallResult<Status> {
-        self.status_query(call, kind, None)
-    }
-
-    /// fmi2GetRealStatus: fmi2LastSuccessfulTime.
-    pub fn real_status(&mut self, kind: StatusKind) -> CallResult<f64> {
-        let value = (kind == StatusKind::LastSuccessfulTime).then_some(self.snapshot.time);
-        self.status_query("fmi2GetRealStatus", kind, value)
-    }
-
-    /// fmi2GetIntegerStatus: no integer status kinds exist.
-    pub fn integer_status(&mut self, kind: StatusKind) -> CallResult<i32> {
-        self.status_query("fmi2GetIntegerStatus", kind, None)
-    }
-
-    /// fmi2GetBooleanStatus: fmi2Terminated.
-    pub fn boolean_status(&mut self, kind: StatusKind) -> CallResult<bool> {
-        let value = (kind == StatusKind::Terminated).then_some(self.snapshot.terminated);
-        self.status_query("fmi2GetBooleanStatus", kind, value)
-    }
-
-    /// fmi2GetStringStatus: fmi2PendingStatus only, which a synchronous FMU never has.
-    pub fn string_status(&mut self, kind: StatusKind) -> CallResult<()> {
-        self.status_query("fmi2GetStringStatus", kind, None)
     }
 }
 

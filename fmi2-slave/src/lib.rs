@@ -7,10 +7,13 @@
 //! serialization, logging through the callback, and the modelDescription.xml generated from
 //! the same variable table the binary serves.
 
+pub mod export;
 pub mod ffi;
+pub mod fmu_state;
 pub mod instance;
 pub mod model;
 pub mod state;
+pub mod status;
 pub mod table;
 pub mod units;
 pub mod variables;

@@ -2,7 +2,7 @@
 //!
 //! Written by hand rather than through `fmi-schema`: fmi-schema 0.8 drops unit/min/max on
 //! variables, writes empty `<Outputs/>` elements the XSD rejects and turns `dependencies=""`
-//! into "depends on everything" (see the project notes), all of which this FMU relies on.
+//! into "depends on everything" (fmi-schema 0.8, measured), all of which these FMUs rely on.
 
 use std::fmt::Write;
 

@@ -273,7 +273,7 @@ mod tests {
                 roots_real_parts(&g)
             );
         }
-        // numerics.md §6: the paper's first dithered gains are not Hurwitz (6·5 < 300).
+        // docs/design.md, "The paper's learning parameters": the paper's first dithered gains are not Hurwitz (6·5 < 300).
         assert!(!Gains {
             k1: -300.0,
             k2: -5.0,
@@ -281,7 +281,7 @@ mod tests {
             k: 1.2
         }
         .is_hurwitz());
-        // numerics.md §1: the nominal poles are −21.2 and −2.39 ± 4.22j.
+        // docs/design.md, "Units and scales": the nominal poles are −21.2 and −2.39 ± 4.22j.
         let mut re = roots_real_parts(&Gains::PAPER_NOMINAL);
         re.sort_by(f64::total_cmp);
         assert!(

@@ -2,7 +2,7 @@
 //!
 //! A co-simulated controller is sampled: between communication points the plant sees
 //! u(tc + τ) = u + u̇·τ + ü·τ²/2 (fmi2SetRealInputDerivatives). How u̇ and ü are chosen decides
-//! how closely the co-simulation follows the continuous loop (numerics.md §4):
+//! how closely the co-simulation follows the continuous loop (docs/design.md, "Why the controller gives input derivatives"):
 //! - [`Extrapolation::Predictive`] (default): integrate the controller's own nominal closed loop
 //!   (eq. `linearization_equation` under eq. `example_u`) over the coming step with RK4 and
 //!   return the quadratic through u at τ = 0, h/2 and h. The plant then receives the voltage the

@@ -1,4 +1,4 @@
-//! Issue 6: the normalised learners through the FMU (safe-Rust co-simulation at h = 1e-4):
+//! The normalised learners (2 and 3) and external gains through the FMU (safe-Rust co-simulation at h = 1e-4):
 //! parameter checks, the safeguard at every cycle, external gains at cycle boundaries, and a
 //! short benchmark that asserts the ordering of the learners it measures.
 mod common;

@@ -79,7 +79,7 @@ fn with_learning_off_the_gains_never_move() {
     }
 }
 
-/// numerics.md §6: the paper's first dithered gains (−300, −5, −6, 1.2) are not Hurwitz.
+/// docs/design.md, "The paper's learning parameters": the paper's first dithered gains (−300, −5, −6, 1.2) are not Hurwitz.
 #[test]
 fn the_safeguard_refuses_the_papers_first_dithered_gains() {
     let h = 5e-5;

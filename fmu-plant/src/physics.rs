@@ -326,7 +326,7 @@ mod tests {
                 "x = {x}"
             );
         }
-        // numerics.md §1: about 0.52 A at x = 0 and 6.8 A at 0.5 mm.
+        // docs/design.md, "Units and scales": about 0.52 A at x = 0 and 6.8 A at 0.5 mm.
         assert!((p.holding_current(0.0).unwrap() - 0.52).abs() < 0.01);
         assert!((p.holding_current(5e-4).unwrap() - 6.8).abs() < 0.1);
         assert_eq!(p.holding_current(9e-3), None);

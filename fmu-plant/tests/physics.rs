@@ -91,7 +91,7 @@ fn started(params: &[(Vr, f64)], u_of: impl Fn(f64) -> f64) -> (P, f64) {
 }
 
 // ---------------------------------------------------------------------------------------------
-// The independent side: the paper's equations (Table 1 in SI units, numerics.md §1),
+// The independent side: the paper's equations (Table 1 in SI units, docs/design.md "Units and scales"),
 //   m x'' = k (x0 − x) − η x' − a i² / (2 (b + x)²)
 //   u     = R i + a/(b + x) di/dt − a i/(b + x)² x'
 // the second solved for di/dt here.
@@ -274,7 +274,7 @@ fn perturbation_grows_at_the_unstable_eigenvalue() {
         lambda.im.abs() < 1e-9 * lambda.re.abs(),
         "the unstable eigenvalue is not real: {lambda}"
     );
-    // numerics.md §1: about +1.4e3 1/s and −730 ± 1454j 1/s.
+    // docs/design.md, "Units and scales": about +1.4e3 1/s and −730 ± 1454j 1/s.
     assert!(
         (lambda.re - 1.4e3).abs() < 0.05 * 1.4e3,
         "unstable eigenvalue {lambda}"
@@ -561,7 +561,7 @@ fn equilibrium_current_balances_the_true_spring() {
             let i_nominal = holding_current(PAPER, x);
             let ratio = (k_true / PAPER.k).sqrt();
             assert!((i / i_nominal - ratio).abs() < 1e-14, "x = {x}, dk = {dk}");
-            // With v_start = 0 the true plant starts without acceleration (numerics.md §2).
+            // With v_start = 0 the true plant starts without acceleration (docs/design.md, "The initial current").
             p.set_real(&[vr::V_START], &[0.0]).unwrap();
             assert!(
                 get(&mut p, vr::ACC).abs() <= 1e-12 * spring / PAPER.m,
@@ -572,7 +572,7 @@ fn equilibrium_current_balances_the_true_spring() {
             assert_eq!(get(&mut p, vr::I_START), i);
         }
     }
-    // numerics.md §1: ≈ 0.52 A at x = 0 and ≈ 6.8 A at 0.5 mm.
+    // docs/design.md, "Units and scales": ≈ 0.52 A at x = 0 and ≈ 6.8 A at 0.5 mm.
     let mut p = in_init_mode(&[(vr::X_START, 0.0)]);
     assert!((get(&mut p, vr::I_START) - 0.52).abs() < 0.01);
     let mut p = in_init_mode(&[(vr::X_START, 5e-4)]);

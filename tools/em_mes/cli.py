@@ -39,7 +39,14 @@ def main(argv=None) -> int:
         print(f"em-mes: unknown command '{verb}' ({', '.join(VERBS)})", file=sys.stderr)
         return 2
     # Each verb's module is imported only when used: its optional dependencies stay optional.
-    result = importlib.import_module(VERBS[verb]).main(rest)
+    module = importlib.import_module(VERBS[verb])
+    from .fmu import FmuCallError, StrictViolation
+
+    try:
+        result = module.main(rest)
+    except (FileNotFoundError, FmuCallError, StrictViolation, ValueError) as e:
+        print(f"em-mes {verb}: {e}", file=sys.stderr)
+        return 1
     return int(result or 0)
 
 

@@ -1,0 +1,343 @@
+"""The paper's experiment end to end: the project's main job.
+
+    em-mes experiment [scenarios/paper.json] [--out results] [--cycles N]
+
+1. Convergence study: one passive cycle of the scenario through the fmpy master at several
+   communication steps against the monolithic continuous-time reference (Rust, no FMI);
+   the scenario's step must pass it (Q within 0.1 %, x, v, i, u within 0.5 % of their range).
+2. The passive controller (learning off) and the learning controller on the same scenario.
+3. Figures (PNG), the SSP file of the loop, summary.md / summary.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import master, paths
+from .scenario import Scenario
+
+STUDY_STEPS = (1e-4, 5e-5, 2e-5, 1e-5)
+SIGNALS = ("x", "v", "i", "u")
+Q_TOLERANCE = 1e-3
+SIGNAL_TOLERANCE = 5e-3
+
+
+def reference_binary() -> Path:
+    """The monolithic reference (`reference`, Rust): EM_MES_REFERENCE, else the checkout's
+    target/release/reference (built if missing)."""
+    import os
+
+    if os.environ.get("EM_MES_REFERENCE"):
+        return Path(os.environ["EM_MES_REFERENCE"])
+    if paths.ROOT is None:
+        raise FileNotFoundError("the experiment needs the Rust reference binary: set EM_MES_REFERENCE")
+    exe = paths.ROOT / "target" / "release" / "reference"
+    if not exe.exists():
+        subprocess.run(["cargo", "build", "--release", "-q", "-p", "tools", "--bin", "reference"], cwd=paths.ROOT,
+                       check=True)
+    return exe
+
+
+def monolithic(scenario: Scenario, out: Path, output_dt: float | None = None) -> dict:
+    """Run the Rust monolithic reference on a scenario; returns cycles (and trace)."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "scenario.json"
+    scenario.save(path)
+    cmd = [str(reference_binary()), str(path), str(out)]
+    if output_dt:
+        cmd += ["--output-dt", repr(output_dt)]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    res = {"cycles": master.read_cycles(out / "cycles.csv")}
+    if output_dt:
+        res["trace"] = master.read_trace(out / "trace.csv")
+    return res
+
+
+def deviation(trace: dict, ref: dict) -> dict:
+    """Max |co-sim − reference| per signal, relative to the signal's range over the cycle."""
+    t_ref = np.asarray(ref["t"])
+    out = {}
+    for s in SIGNALS:
+        r = np.asarray(ref[s])
+        c = np.interp(t_ref, np.asarray(trace["t"]), np.asarray(trace[s]))
+        mask = (t_ref >= trace["t"][0]) & (t_ref <= trace["t"][-1])
+        out[s] = float(np.max(np.abs(c[mask] - r[mask])) / (r.max() - r.min()))
+    return out
+
+
+def convergence_study(scenario: Scenario, out: Path, progress: bool) -> dict:
+    passive = scenario.with_(cycles=1, controller={"learning": False}, record_cycles=[])
+    ref = monolithic(passive, out / "reference", output_dt=1e-3)
+    q_ref = ref["cycles"][0]["Q"]  # the reference's cycles.csv, read as dicts
+    rows = []
+    steps = sorted(set(STUDY_STEPS) | {scenario.step_size}, reverse=True)
+    for h in steps:
+        sc = passive.with_(step_size=h, record_every=max(1, round(1e-3 / h)))
+        res = master.run(sc, progress=False)
+        q = res.cycles[0].Q
+        dev = deviation(res.trace, ref["trace"])
+        rows.append({
+            "h": h, "Q": q, "Q_rel_error": abs(q - q_ref) / q_ref, **{f"dev_{s}": dev[s] for s in SIGNALS},
+            "us_per_macro_step": res.timing["us_per_macro_step"],
+            "passes": abs(q - q_ref) / q_ref <= Q_TOLERANCE and max(dev.values()) <= SIGNAL_TOLERANCE,
+        })
+        if progress:
+            print(f"  h = {h:g} s: Q = {q:.6g} (reference {q_ref:.6g}, rel. error {rows[-1]['Q_rel_error']:.1e}), "
+                  f"max deviation {max(dev.values()):.2e} of range")
+    return {"Q_reference": q_ref, "rows": rows}
+
+
+def run_pair(scenario: Scenario, out: Path, progress: bool) -> dict:
+    runs = {}
+    for label, learning in (("passive", False), ("learning", True)):
+        sc = scenario.with_(name=f"{scenario.name}-{label}", controller={"learning": learning})
+        runs[label] = master.run(sc, progress=progress, out_dir=out / label)
+    return runs
+
+
+def timing_at(scenario: Scenario, h: float) -> dict:
+    """Wall time of the fmpy master per macro step and per cycle at step h (one passive cycle)."""
+    res = master.run(scenario.with_(step_size=h, cycles=1, record_every=0, controller={"learning": False}), progress=False)
+    return res.timing
+
+
+def last_cycle(trace: dict, cycle: int) -> dict:
+    idx = [n for n, c in enumerate(trace["cycle"]) if int(c) == cycle]
+    return {k: np.asarray([v[n] for n in idx]) for k, v in trace.items()}
+
+
+def figures(runs: dict, scenario: Scenario, out: Path) -> list:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = scenario.cycles
+    tf = float(scenario.controller.get("cycle_time", 1.0))
+    p = last_cycle(runs["passive"].trace, n)
+    l = last_cycle(runs["learning"].trace, n)
+    t0 = (n - 1) * tf
+    files = []
+
+    def save(fig, name):
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=120)
+        plt.close(fig)
+        files.append(name)
+
+    # Paper figures test1_x and test1_v: position and velocity vs reference, last cycle.
+    fig, ax = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    ax[0].plot(l["t"] - t0, 1e3 * l["x_ref"], "k:", label="reference")
+    ax[0].plot(p["t"] - t0, 1e3 * p["x"], "--", label="without learning")
+    ax[0].plot(l["t"] - t0, 1e3 * l["x"], "-", lw=2, label="with learning")
+    ax[0].set_ylabel("position x [mm]")
+    ax[0].legend()
+    ax[1].plot(l["t"] - t0, 1e3 * l["v_ref"], "k:", label="reference")
+    ax[1].plot(p["t"] - t0, 1e3 * p["v"], "--", label="without learning")
+    ax[1].plot(l["t"] - t0, 1e3 * l["v"], "-", lw=2, label="with learning")
+    ax[1].set_ylabel("velocity v [mm/s]")
+    ax[1].set_xlabel(f"time in cycle {n} [s]")
+    fig.suptitle("Armature position and velocity vs reference")
+    save(fig, "position_velocity.png")
+
+    # test1_v_zoom: velocity at t = t_f.
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for d, style, label in ((p, "--", "without learning"), (l, "-", "with learning")):
+        m = d["t"] - t0 >= 0.9 * tf
+        ax.plot(d["t"][m] - t0, 1e3 * d["v"][m], style, lw=2 if style == "-" else 1, label=label)
+    m = l["t"] - t0 >= 0.9 * tf
+    ax.plot(l["t"][m] - t0, 1e3 * l["v_ref"][m], "k:", label="reference")
+    ax.axhline(0, color="grey", lw=0.5)
+    ax.set_xlabel(f"time in cycle {n} [s]")
+    ax.set_ylabel("velocity v [mm/s]")
+    ax.set_title("Landing velocity near t = t_f")
+    ax.legend()
+    save(fig, "velocity_zoom.png")
+
+    # test1_i, test1_u: coil current and voltage.
+    fig, ax = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for d, style, label in ((p, "--", "without learning"), (l, "-", "with learning")):
+        ax[0].plot(d["t"] - t0, d["i"], style, label=label)
+        ax[1].plot(d["t"] - t0, d["u"], style, label=label)
+    ax[0].set_ylabel("coil current i [A]")
+    ax[1].set_ylabel("coil voltage u [V]")
+    ax[1].set_xlabel(f"time in cycle {n} [s]")
+    ax[0].legend()
+    fig.suptitle("Coil current and voltage")
+    save(fig, "current_voltage.png")
+
+    # test1_Q: cost vs iterations.
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for label, style in (("passive", "o--"), ("learning", "o-")):
+        q = runs[label].q()
+        ax.semilogy(range(1, len(q) + 1), q, style, ms=3, label="without learning" if label == "passive" else "with learning")
+    rej = [c.cycle for c in runs["learning"].cycles if c.gains_rejected]
+    if rej:
+        qs = {c.cycle: c.Q for c in runs["learning"].cycles}
+        ax.semilogy(rej, [qs[c] for c in rej], "x", color="red", label="candidate gains refused (safeguard)")
+    ax.set_xlabel("iteration (cycle)")
+    ax.set_ylabel("cost Q (errors in mm, mm/s, mm/s²)")
+    ax.set_title("Terminal cost Q per iteration")
+    ax.legend()
+    save(fig, "cost.png")
+
+    # test1_k1..test1_k: gains vs iterations.
+    fig, axes = plt.subplots(2, 2, figsize=(8, 6), sharex=True)
+    cyc = runs["learning"].cycles
+    it = [c.cycle for c in cyc]
+    for ax, g, unit in zip(axes.flat, ("K1", "K2", "K3", "k"), ("1/s³", "1/s²", "1/s", "-")):
+        ax.plot(it, [getattr(c, g) for c in cyc], "o-", ms=3, label="applied")
+        ax.plot(it, [getattr(c, f"{g}_candidate") for c in cyc], ".", color="grey", ms=4, label="proposed by MES")
+        ax.set_ylabel(f"{g} [{unit}]")
+        ax.set_xlabel("iteration (cycle)")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("Learned gains per iteration")
+    save(fig, "gains.png")
+    return files
+
+
+def convergence_figure(study: dict, out: Path) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = study["rows"]
+    h = [r["h"] for r in rows]
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.loglog(h, [max(r["Q_rel_error"], 1e-16) for r in rows], "o-", label="|Q - Q_ref| / Q_ref")
+    for s in SIGNALS:
+        ax.loglog(h, [r[f"dev_{s}"] for r in rows], ".--", label=f"max |{s} - {s}_ref| / range")
+    ax.axhline(Q_TOLERANCE, color="grey", lw=0.5)
+    ax.axhline(SIGNAL_TOLERANCE, color="grey", lw=0.5, ls=":")
+    ax.set_xlabel("communication step h [s]")
+    ax.set_ylabel("relative error")
+    ax.set_title("One passive cycle: co-simulation vs continuous loop")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "convergence.png", dpi=120)
+    plt.close(fig)
+    return "convergence.png"
+
+
+def summarize(scenario, study, runs, timing_1e5, out: Path, wall: float) -> dict:
+    def row(label):
+        cyc = runs[label].cycles
+        last = cyc[-1]
+        return {
+            "Q_first": cyc[0].Q, "Q_last": last.Q, "Q_min": min(c.Q for c in cyc),
+            "Q_median_last10": float(np.median([c.Q for c in cyc[-10:]])),
+            "K1": last.K1, "K2": last.K2, "K3": last.K3, "k": last.k,
+            "landing_position_error_mm": 1e3 * last.z1_end, "landing_velocity_error_mm_s": 1e3 * last.z2_end,
+            "cycles_with_refused_gains": sum(1 for c in cyc if c.gains_rejected),
+            "us_per_macro_step": runs[label].timing["us_per_macro_step"],
+            "seconds_per_cycle": runs[label].timing["seconds_per_cycle"],
+        }
+
+    summary = {
+        "scenario": scenario.name,
+        "step_size": scenario.step_size,
+        "cycles": scenario.cycles,
+        "machine": f"{platform.machine()}, {__import__('os').cpu_count()} cores, Python {platform.python_version()}",
+        "convergence": study,
+        "passive": row("passive"),
+        "learning": row("learning"),
+        "fmpy_master_at_1e-5": {k: timing_1e5[k] for k in ("us_per_macro_step", "seconds_per_cycle")},
+        "wall_seconds": wall,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    p, l = summary["passive"], summary["learning"]
+    lines = [
+        f"# {scenario.name}: passive vs learning controller",
+        "",
+        f"Scenario `{scenario.name}`: {scenario.cycles} cycles at h = {scenario.step_size:g} s. "
+        f"Machine: {summary['machine']}. Wall time {wall:.0f} s.",
+        "",
+        "| | without learning | with learning |",
+        "|---|---|---|",
+        f"| Q(1) | {p['Q_first']:.4g} | {l['Q_first']:.4g} |",
+        f"| Q(last cycle) | {p['Q_last']:.4g} | {l['Q_last']:.4g} |",
+        f"| min Q over the run | {p['Q_min']:.4g} | {l['Q_min']:.4g} |",
+        f"| median Q of the last 10 cycles | {p['Q_median_last10']:.4g} | {l['Q_median_last10']:.4g} |",
+        f"| final gains K1, K2, K3, k | {p['K1']:.4g}, {p['K2']:.4g}, {p['K3']:.4g}, {p['k']:.4g} "
+        f"| {l['K1']:.4g}, {l['K2']:.4g}, {l['K3']:.4g}, {l['k']:.4g} |",
+        f"| landing position error z1(t_f), last cycle | {p['landing_position_error_mm']:.4g} mm "
+        f"| {l['landing_position_error_mm']:.4g} mm |",
+        f"| landing velocity error z2(t_f), last cycle | {p['landing_velocity_error_mm_s']:.4g} mm/s "
+        f"| {l['landing_velocity_error_mm_s']:.4g} mm/s |",
+        f"| cycles whose MES gains the safeguard refused | {p['cycles_with_refused_gains']} | {l['cycles_with_refused_gains']} |",
+        f"| fmpy master: µs per macro step, s per cycle | {p['us_per_macro_step']:.1f}, {p['seconds_per_cycle']:.2f} "
+        f"| {l['us_per_macro_step']:.1f}, {l['seconds_per_cycle']:.2f} |",
+        "",
+        f"z(t_f) is taken at the last communication point before the reset (t = I·t_f − h). "
+        f"At h = 1e-5 s the fmpy master takes {timing_1e5['us_per_macro_step']:.1f} µs per macro step, "
+        f"{timing_1e5['seconds_per_cycle']:.2f} s per cycle.",
+        "",
+        "## Convergence study (one passive cycle vs the continuous-time reference)",
+        "",
+        f"Reference (monolithic, Dop853 rtol 1e-11): Q = {study['Q_reference']:.6g}.",
+        "",
+        "| h [s] | Q | rel. error of Q | max dev. x | v | i | u | passes |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in study["rows"]:
+        lines.append(
+            f"| {r['h']:g} | {r['Q']:.6g} | {r['Q_rel_error']:.1e} | {r['dev_x']:.1e} | {r['dev_v']:.1e} "
+            f"| {r['dev_i']:.1e} | {r['dev_u']:.1e} | {'yes' if r['passes'] else 'no'} |"
+        )
+    lines += ["", "Deviations are relative to each signal's range over the cycle; the criteria are "
+              f"{Q_TOLERANCE:g} on Q and {SIGNAL_TOLERANCE:g} on the signals.", ""]
+    (out / "summary.md").write_text("\n".join(lines))
+    return summary
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="em-mes experiment",
+                                 description="The paper's experiment: passive vs learning controller.")
+    default = paths.ROOT / "scenarios" / "paper.json" if paths.ROOT else None
+    ap.add_argument("scenario", nargs="?" if default else None, default=str(default) if default else None)
+    ap.add_argument("--out", default=str(paths.results_dir()))
+    ap.add_argument("--cycles", type=int, default=None)
+    ap.add_argument("--quiet", action="store_true")
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    scenario = Scenario.load(args.scenario)
+    if args.cycles:
+        scenario = scenario.with_(cycles=args.cycles, record_cycles=[1, args.cycles])
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    progress = not args.quiet
+    print(f"[1/4] convergence study for {scenario.name} (one passive cycle per step size)")
+    study = convergence_study(scenario, out, progress)
+    chosen = next(r for r in study["rows"] if r["h"] == scenario.step_size)
+    if not chosen["passes"]:
+        print(f"experiment: step {scenario.step_size} s fails the convergence criteria: {chosen}", file=sys.stderr)
+        return 1
+    print(f"[2/4] passive and learning runs, {scenario.cycles} cycles each at h = {scenario.step_size:g} s")
+    runs = run_pair(scenario, out, progress)
+    timing_1e5 = timing_at(scenario, 1e-5)
+    print("[3/4] figures")
+    files = figures(runs, scenario, out) + [convergence_figure(study, out)]
+    print("[4/4] SSP file and summary")
+    try:
+        from . import ssp
+
+        ssp.write_ssp(out / f"{scenario.name}.ssp", scenario.with_(controller={"learning": True}))
+    except ImportError as e:
+        print(f"  (no SSP file written: {e})")
+    summary = summarize(scenario, study, runs, timing_1e5, out, time.perf_counter() - t0)
+    print((out / "summary.md").read_text())
+    print(f"wrote {', '.join(files)} and summary.md to {out}")
+    return 0 if summary else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,316 @@
+"""One FMU instance for the fmpy master: name-based access for setup and recording,
+preallocated ctypes calls on fmpy's bindings for the hot path (3-4x faster than FMU2Slave's
+convenience methods), and a strict mode in which every call first goes through an independent
+model of the FMI 2.0 rules ([`StateMachine`]) that raises StrictViolation on any call the
+standard does not allow.
+"""
+
+from __future__ import annotations
+
+import collections
+import ctypes
+from pathlib import Path
+from typing import Callable, Iterable, Sequence
+
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+
+STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+
+
+class FmuCallError(RuntimeError):
+    """An FMU answered a call with a status above Warning."""
+
+
+class StrictViolation(RuntimeError):
+    """The master made a call that the FMI 2.0 state machine does not allow."""
+
+
+class StateMachine:
+    """The FMI 2.0 Co-Simulation rules a master must respect, for one instance."""
+
+    def __init__(self, name: str, md):
+        self.name = name
+        self.state = "instantiated"
+        self.set_since_step = False
+        self.time = None
+        self.calls = collections.Counter()
+        self.vars = {v.valueReference: v for v in md.modelVariables}
+
+    def _fail(self, call: str, why: str):
+        raise StrictViolation(f"{self.name}: {call} {why} (state {self.state})")
+
+    def _var(self, call, vr):
+        v = self.vars.get(vr)
+        if v is None:
+            self._fail(call, f"uses unknown value reference {vr}")
+        return v
+
+    def setup(self):
+        self.calls["setupExperiment"] += 1
+        if self.state != "instantiated":
+            self._fail("fmi2SetupExperiment", "is allowed only in Instantiated")
+
+    def enter_init(self):
+        if self.state != "instantiated":
+            self._fail("fmi2EnterInitializationMode", "is allowed only in Instantiated")
+        self.state = "initializationMode"
+
+    def exit_init(self):
+        if self.state != "initializationMode":
+            self._fail("fmi2ExitInitializationMode", "is allowed only in Initialization Mode")
+        self.state = "stepComplete"
+        self.set_since_step = False
+
+    def set(self, call: str, vrs: Iterable[int], derivative: bool = False):
+        self.calls[call] += 1
+        if self.state not in ("instantiated", "initializationMode", "stepComplete"):
+            self._fail(call, "is not allowed")
+        for vr in vrs:
+            v = self._var(call, vr)
+            if derivative and not (v.causality == "input" and v.type == "Real" and v.variability == "continuous"):
+                self._fail(call, f"on '{v.name}': only continuous Real inputs have input derivatives")
+            if self.state == "stepComplete":
+                ok = v.causality == "input" or (v.causality == "parameter" and v.variability == "tunable")
+            else:
+                ok = v.causality == "input" or v.initial in ("exact", "approx")
+            if not ok:
+                self._fail(call, f"on '{v.name}' ({v.causality}, {v.variability}) is not allowed")
+        if self.state == "stepComplete":
+            self.set_since_step = True
+
+    def get(self, call: str, vrs: Iterable[int]):
+        self.calls[call] += 1
+        if self.state not in ("initializationMode", "stepComplete", "stepFailed", "terminated"):
+            self._fail(call, "is not allowed")
+        for vr in vrs:
+            self._var(call, vr)
+        if self.state == "stepComplete" and self.set_since_step:
+            self._fail(call, "after fmi2SetXXX without fmi2DoStep in between")
+
+    def do_step(self, tc: float, h: float):
+        self.calls["fmi2DoStep"] += 1
+        if self.state != "stepComplete":
+            self._fail("fmi2DoStep", "is allowed only in Step Complete")
+        if not h > 0:
+            self._fail("fmi2DoStep", f"with communicationStepSize {h}")
+        if self.time is not None and abs(tc - self.time) > 1e-9 * max(1.0, abs(tc)):
+            self._fail("fmi2DoStep", f"at {tc} does not continue the last step, which ended at {self.time}")
+        self.time = tc + h
+        self.set_since_step = False
+
+    def terminate(self):
+        if self.state != "stepComplete":
+            self._fail("fmi2Terminate", "is allowed only after a completed step")
+        self.state = "terminated"
+
+
+class Fmu:
+    """One FMU instance with name-based access and fast preallocated C calls. `path` is a .fmu
+    file or the directory it was extracted to."""
+
+    def __init__(self, path, instance_name: str, strict: bool = False, logging: bool = False):
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"{path} does not exist: build the FMUs with `bash tools/setup.sh`")
+        md = read_model_description(str(path))
+        self._describe(path, md, instance_name, strict)
+        self.unzip = str(self.path) if self.path.is_dir() else extract(str(self.path))
+        self.slave = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self.unzip,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
+        # Keep the callbacks alive as long as the instance.
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
+        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        self.slave.instantiate(callbacks=self._callbacks, loggingOn=logging)
+        self.dll = self.slave.dll
+        self.c = self.slave.component
+
+    def _describe(self, path: Path, md, instance_name: str, strict: bool) -> None:
+        self.path, self.md, self.name = path, md, instance_name
+        self.vars = {v.name: v for v in md.modelVariables}
+        self.messages = collections.deque(maxlen=20)
+        self.checker = StateMachine(instance_name, md) if strict else None
+
+    @classmethod
+    def attach(cls, slave: FMU2Slave, md, instance_name: str, strict: bool = False) -> Fmu:
+        """An instance someone else instantiated (with their own callbacks: its messages are not
+        quoted in the errors). Closing it is theirs too."""
+        self = cls.__new__(cls)
+        self._describe(Path(slave.unzipDirectory), md, instance_name, strict)
+        self.unzip, self.slave, self._callbacks = slave.unzipDirectory, slave, None
+        self.dll, self.c = slave.dll, slave.component
+        return self
+
+    def _log(self, env, instance, status, category, message):
+        self.messages.append(f"[{STATUS[status] if 0 <= status < 6 else status}] {message.decode(errors='replace')}")
+
+    def var(self, name: str):
+        try:
+            return self.vars[name]
+        except KeyError:
+            raise KeyError(f"{self.name}: no variable '{name}' (have: {', '.join(self.vars)})") from None
+
+    def check(self, status: int, call: str, names: Sequence[str] = ()):
+        if status > 1:
+            what = f"({', '.join(names)})" if names else ""
+            log = "; ".join(self.messages) or "no message logged"
+            raise FmuCallError(f"{self.name}: {call}{what} returned {STATUS[status]}: {log}")
+
+    # --- name-based access (setup, recording; not the hot path) -----------------------------
+    def set(self, name: str, value) -> None:
+        v = self.var(name)
+        vr = (ctypes.c_uint * 1)(v.valueReference)
+        if v.type == "Real":
+            call, arr = "fmi2SetReal", (ctypes.c_double * 1)(float(value))
+        elif v.type == "Integer":
+            call, arr = "fmi2SetInteger", (ctypes.c_int * 1)(int(value))
+        elif v.type == "Boolean":
+            call, arr = "fmi2SetBoolean", (ctypes.c_int * 1)(1 if value else 0)
+        else:
+            raise TypeError(f"{self.name}: '{name}' is a {v.type} variable")
+        if self.checker:
+            self.checker.set(call, [v.valueReference])
+        self.check(getattr(self.dll, call)(self.c, vr, 1, arr), call, [name])
+
+    def get(self, name: str):
+        v = self.var(name)
+        vr = (ctypes.c_uint * 1)(v.valueReference)
+        call, arr = {
+            "Real": ("fmi2GetReal", (ctypes.c_double * 1)()),
+            "Integer": ("fmi2GetInteger", (ctypes.c_int * 1)()),
+            "Boolean": ("fmi2GetBoolean", (ctypes.c_int * 1)()),
+        }[v.type]
+        if self.checker:
+            self.checker.get(call, [v.valueReference])
+        self.check(getattr(self.dll, call)(self.c, vr, 1, arr), call, [name])
+        return bool(arr[0]) if v.type == "Boolean" else arr[0]
+
+    def set_parameters(self, params: dict) -> None:
+        for name, value in params.items():
+            self.set(name, value)
+
+    # --- preallocated calls (the hot path) -----------------------------------------------------
+    # Each returns a function that makes one C call. The getters return the same ctypes array
+    # on every call, overwritten by the next one: copy it (tuple(...)) to keep the values.
+    def real_getter(self, names: Sequence[str]) -> Callable[[], ctypes.Array]:
+        vrs = [self.var(n).valueReference for n in names]
+        vr, out, n = (ctypes.c_uint * len(vrs))(*vrs), (ctypes.c_double * len(vrs))(), len(vrs)
+        f, c, check, checker = self.dll.fmi2GetReal, self.c, self.check, self.checker
+
+        def get():
+            if checker:
+                checker.get("fmi2GetReal", vrs)
+            status = f(c, vr, n, out)
+            if status > 1:
+                check(status, "fmi2GetReal", names)
+            return out
+
+        return get
+
+    def real_setter(self, names: Sequence[str]) -> Callable[[Sequence[float]], None]:
+        vrs = [self.var(n).valueReference for n in names]
+        vr, n = (ctypes.c_uint * len(vrs))(*vrs), len(vrs)
+        f, c, check, checker = self.dll.fmi2SetReal, self.c, self.check, self.checker
+
+        def set_(values):
+            if checker:
+                checker.set("fmi2SetReal", vrs)
+            status = f(c, vr, n, values)
+            if status > 1:
+                check(status, "fmi2SetReal", names)
+
+        return set_
+
+    def derivative_getter(self, name: str, orders: Sequence[int]) -> Callable[[], ctypes.Array]:
+        vrs = [self.var(name).valueReference] * len(orders)
+        vr, order = (ctypes.c_uint * len(vrs))(*vrs), (ctypes.c_int * len(orders))(*orders)
+        out, n = (ctypes.c_double * len(vrs))(), len(vrs)
+        f, c, check, checker = self.dll.fmi2GetRealOutputDerivatives, self.c, self.check, self.checker
+
+        def get():
+            if checker:
+                checker.get("fmi2GetRealOutputDerivatives", vrs)
+            status = f(c, vr, n, order, out)
+            if status > 1:
+                check(status, "fmi2GetRealOutputDerivatives", [name])
+            return out
+
+        return get
+
+    def derivative_setter(self, name: str, orders: Sequence[int]) -> Callable[[Sequence[float]], None]:
+        vrs = [self.var(name).valueReference] * len(orders)
+        vr, order, n = (ctypes.c_uint * len(vrs))(*vrs), (ctypes.c_int * len(orders))(*orders), len(vrs)
+        f, c, check, checker = self.dll.fmi2SetRealInputDerivatives, self.c, self.check, self.checker
+
+        def set_(values):
+            if checker:
+                checker.set("fmi2SetRealInputDerivatives", vrs, derivative=True)
+            status = f(c, vr, n, order, values)
+            if status > 1:
+                check(status, "fmi2SetRealInputDerivatives", [name])
+
+        return set_
+
+    def integer_setter(self, name: str) -> Callable[[int], None]:
+        vrs = [self.var(name).valueReference]
+        vr, val = (ctypes.c_uint * 1)(*vrs), (ctypes.c_int * 1)()
+        f, c, check, checker = self.dll.fmi2SetInteger, self.c, self.check, self.checker
+
+        def set_(value: int):
+            if checker:
+                checker.set("fmi2SetInteger", vrs)
+            val[0] = value
+            status = f(c, vr, 1, val)
+            if status > 1:
+                check(status, "fmi2SetInteger", [name])
+
+        return set_
+
+    def stepper(self) -> Callable[[float, float], None]:
+        f, c, check, checker = self.dll.fmi2DoStep, self.c, self.check, self.checker
+
+        def step(tc: float, h: float):
+            if checker:
+                checker.do_step(tc, h)
+            status = f(c, tc, h, 1)
+            if status > 1:
+                check(status, f"fmi2DoStep(t = {tc:.9g}, h = {h:g})")
+
+        return step
+
+    # --- life cycle ----------------------------------------------------------------------------
+    def setup(self, start: float, stop: float | None) -> None:
+        if self.checker:
+            self.checker.setup()
+        self.check(self.dll.fmi2SetupExperiment(self.c, 0, 0.0, start, stop is not None, stop or 0.0), "fmi2SetupExperiment")
+
+    def enter_init(self) -> None:
+        if self.checker:
+            self.checker.enter_init()
+        self.check(self.dll.fmi2EnterInitializationMode(self.c), "fmi2EnterInitializationMode")
+
+    def exit_init(self) -> None:
+        if self.checker:
+            self.checker.exit_init()
+        self.check(self.dll.fmi2ExitInitializationMode(self.c), "fmi2ExitInitializationMode")
+
+    def close(self) -> None:
+        try:
+            if self.checker is None or self.checker.state == "stepComplete":
+                self.dll.fmi2Terminate(self.c)
+        finally:
+            self.slave.freeInstance()
+
+

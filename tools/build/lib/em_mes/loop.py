@@ -1,0 +1,225 @@
+"""The loop: the plant and the controller exchanging their signals at every communication
+point, with the cycle event on the step that ends at each cycle boundary. The one loop of the
+Python side (the Rust side has its own in the `cosim` crate: the same calls in the same order).
+
+Per macro step from t (Gauss-Seidel, plant first; no call outside the FMI 2.0 state machine):
+
+    [event step only] plant.cycle = controller.cycle = I     (the step that ends at I*t_f)
+    plant.doStep(t, h)                       -> x, v, acc, i at t + h
+    controller.setReal(x, v, acc, i); controller.doStep(t, h)
+                                             -> u, u', u'' at t + h
+    plant.setReal(u); plant.setRealInputDerivatives(u', u'')
+
+Why the reset is raised for the step that ends at the boundary and why the derivatives are
+forwarded: docs/design.md. What a caller wants beyond the exchange (recording, an external
+tuner deciding the next gains) is a `Hook`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Iterable, Mapping, Sequence
+
+from .fmu import Fmu
+
+#: The plant outputs the controller measures (plant -> controller, same names on both).
+MEASURED = ("x", "v", "acc", "i")
+#: The coil voltage (controller -> plant), the cycle counter input of both, the cycle length.
+U, CYCLE, CYCLE_TIME = "u", "cycle", "cycle_time"
+#: The controller outputs of the gains a cycle ran with and the learner's proposal.
+GAIN_OUTPUTS = ("K1", "K2", "K3", "k", "K1_candidate", "K2_candidate", "K3_candidate", "k_candidate")
+#: The controller outputs of a trace sample.
+TRACE_OUTPUTS = ("u", "x_ref", "v_ref", "a_ref", "z1", "z2", "z3")
+#: The columns of trace.csv: the sample time, the cycle, the plant outputs, TRACE_OUTPUTS.
+TRACE_COLUMNS = ("t", "cycle", *MEASURED, *TRACE_OUTPUTS)
+
+
+@dataclass
+class CycleRow:
+    """One finished cycle: the gains it ran with, its cost and where it landed (cycles.csv)."""
+
+    cycle: int
+    K1: float
+    K2: float
+    K3: float
+    k: float
+    K1_candidate: float
+    K2_candidate: float
+    K3_candidate: float
+    k_candidate: float
+    #: The safeguard refused the candidate the cycle was to run with.
+    gains_rejected: bool
+    #: The cost the controller computed for this cycle at its end.
+    Q: float
+    #: The tracking error and the state at the last communication point before the reset.
+    z1_end: float
+    z2_end: float
+    z3_end: float
+    x_end: float
+    v_end: float
+
+
+#: The columns of cycles.csv.
+CYCLE_COLUMNS = tuple(f.name for f in fields(CycleRow))
+
+
+def steps_per_cycle(cycle_time: float, h: float) -> int:
+    """The steps of h in a cycle (Python's round: half to even), checked to divide it."""
+    if not (h > 0 and math.isfinite(h)):
+        raise ValueError(f"step_size {h} s must be positive")
+    steps = round(cycle_time / h)
+    if steps < 1 or not math.isclose(steps * h, cycle_time, rel_tol=1e-9):
+        raise ValueError(f"step_size {h!r} s does not divide cycle_time {cycle_time!r} s")
+    return steps
+
+
+class Hook:
+    """What the loop does between two communication points besides the exchange. Override
+    what you need; the defaults do nothing."""
+
+    def before_event(self, loop: Loop, cycle: int) -> None:
+        """Before the step that carries cycle `cycle`'s event: the last communication point
+        before the reset, where an external tuner sets the next cycle's gains."""
+
+    def step_finished(self, loop: Loop, cycle: int, k: int) -> None:
+        """After macro step k (0-based within cycle `cycle`); `loop.y` holds the plant outputs
+        exchanged at its end (the same ctypes array every step: copy it to keep it)."""
+
+    def cycle_finished(self, loop: Loop, cycle: int) -> None:
+        """After the event step of cycle `cycle` (the controller has finished it)."""
+
+
+class Loop:
+    """Plant and controller in Step Mode, exchanging their signals."""
+
+    def __init__(self, plant: Fmu, controller: Fmu, h: float, cycle_time: float, k: int = 0, cycle: int = 0):
+        self.plant, self.controller = plant, controller
+        self.h, self.cycle_time = h, cycle_time
+        self.steps = steps_per_cycle(cycle_time, h)
+        #: Macro steps done since initialization (t = k h) and cycles completed.
+        self.k, self.cycle = k, cycle
+        self.forward_derivatives = True
+        self._get_y = plant.real_getter(MEASURED)
+        self._set_y = controller.real_setter(MEASURED)
+        self._get_u = controller.real_getter((U,))
+        self._set_u = plant.real_setter((U,))
+        self._get_du = controller.derivative_getter(U, (1, 2))
+        self._set_du = plant.derivative_setter(U, (1, 2))
+        self._set_plant_cycle = plant.integer_setter(CYCLE)
+        self._set_controller_cycle = controller.integer_setter(CYCLE)
+        self._plant_step, self._controller_step = plant.stepper(), controller.stepper()
+        #: The plant outputs at the last communication point (a ctypes array, overwritten).
+        self.y = None
+        #: Where the last macro step started (it ended at step_start + h).
+        self.step_start = 0.0
+
+    @classmethod
+    def initialize(cls, plant: Fmu, controller: Fmu, plant_parameters: Mapping, controller_parameters: Mapping,
+                   h: float) -> Loop:
+        """Set up both instances (just instantiated), set their parameters, and initialize them
+        with the initial exchange in Initialization Mode (plant outputs -> controller inputs ->
+        controller u -> plant u), where interleaving set and get is legal."""
+        for fmu, params in ((plant, plant_parameters), (controller, controller_parameters)):
+            fmu.setup(0.0, None)
+            fmu.set_parameters(params)
+            fmu.enter_init()
+        y = plant.real_getter(MEASURED)()
+        controller.real_setter(MEASURED)(y)
+        plant.real_setter((U,))(controller.real_getter((U,))())
+        plant.exit_init()
+        controller.exit_init()
+        cycle_time = float(controller.get(CYCLE_TIME))
+        loop = cls(plant, controller, h, cycle_time)
+        loop._set_du(loop._get_du())
+        loop.y = y
+        return loop
+
+    def now(self) -> float:
+        """The current communication point."""
+        return self.k * self.h
+
+    def step(self, event: int | None = None) -> None:
+        """One macro step from the current communication point; `event` is the new value of both
+        FMUs' `cycle` input when this step ends at a cycle boundary."""
+        t, h = self.k * self.h, self.h
+        if event is not None:
+            self._set_plant_cycle(event)
+            self._set_controller_cycle(event)
+        self._plant_step(t, h)
+        y = self._get_y()
+        self._set_y(y)
+        self._controller_step(t, h)
+        self._set_u(self._get_u())
+        if self.forward_derivatives:
+            self._set_du(self._get_du())
+        self.y = y
+        self.step_start = t
+        self.k += 1
+
+    def run_cycle(self, hooks: Sequence[Hook] = ()) -> None:
+        """One whole cycle: its steps, the last one carrying the event."""
+        cycle = self.cycle + 1
+        steps, step = self.steps, self.step
+        finished = [h.step_finished for h in hooks if type(h).step_finished is not Hook.step_finished]
+        for k in range(steps - 1):
+            step()
+            for f in finished:
+                f(self, cycle, k)
+        for hook in hooks:
+            hook.before_event(self, cycle)
+        step(cycle)
+        for f in finished:
+            f(self, cycle, steps - 1)
+        self.cycle = cycle
+        for hook in hooks:
+            hook.cycle_finished(self, cycle)
+
+    def run_cycles(self, n: int, hooks: Sequence[Hook] = ()) -> None:
+        for _ in range(n):
+            self.run_cycle(hooks)
+
+
+class Recorder(Hook):
+    """The standard recording hook: a CycleRow per cycle, and trace samples every `record_every`
+    macro steps of the cycles in `record_cycles` (all if empty; none if record_every is 0),
+    never on the event step (its outputs are the reset state)."""
+
+    def __init__(self, loop: Loop, record_every: int, record_cycles: Iterable[int] = ()):
+        c = loop.controller
+        self.record_every, self.record_cycles = int(record_every), set(record_cycles)
+        self.cycles: list[CycleRow] = []
+        self.trace: dict[str, list] = {col: [] for col in TRACE_COLUMNS}
+        self._get_gains = c.real_getter(GAIN_OUTPUTS)
+        self._get_q = c.real_getter(("Q",))
+        self._get_z = c.real_getter(("z1", "z2", "z3"))
+        self._get_trace = c.real_getter(TRACE_OUTPUTS)
+        self.gains = tuple(self._get_gains())
+        self.rejected = bool(c.get("gains_rejected"))
+        self._z_end = self._y_end = (math.nan,) * 4
+        self._recording = False
+        self._columns = [self.trace[col] for col in TRACE_COLUMNS]
+        #: Called with each CycleRow (a progress bar).
+        self.on_cycle = None
+
+    def step_finished(self, loop: Loop, cycle: int, k: int) -> None:
+        steps = loop.steps
+        if k == 0:
+            self._recording = self.record_every > 0 and (not self.record_cycles or cycle in self.record_cycles)
+        if k == steps - 2 or steps == 1:
+            # The last communication point before the reset: the cycle's end.
+            self._z_end, self._y_end = tuple(self._get_z()), tuple(loop.y)
+        if self._recording and (k + 1) % self.record_every == 0 and k != steps - 1:
+            y = loop.y
+            row = (loop.step_start + loop.h, cycle, y[0], y[1], y[2], y[3], *self._get_trace())
+            for col, value in zip(self._columns, row):
+                col.append(value)
+
+    def cycle_finished(self, loop: Loop, cycle: int) -> None:
+        after = tuple(self._get_gains())
+        row = CycleRow(cycle, *self.gains, self.rejected, self._get_q()[0], *self._z_end[:3],
+                       self._y_end[0], self._y_end[1])
+        self.cycles.append(row)
+        self.gains, self.rejected = after, bool(loop.controller.get("gains_rejected"))
+        if self.on_cycle is not None:
+            self.on_cycle(row)

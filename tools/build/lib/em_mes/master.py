@@ -1,0 +1,193 @@
+"""The fmpy master: the actuator plant and the learning controller in the loop of
+`em_mes.loop`, a scenario file in, trace.csv, cycles.csv and run.json out.
+
+    from em_mes.master import run
+    from em_mes.scenario import Scenario
+    result = run(Scenario.load("scenarios/paper.json"), out_dir="results/paper")
+
+    em-mes run scenarios/paper.json --cycles 5 [--strict] [--step-size H] [--fmus DIR]
+
+In strict mode every call first goes through an independent model of the FMI 2.0 state
+machine that raises StrictViolation on any call the standard does not allow; the tests run in
+strict mode. Errors name the FMU, the call, the variable and quote the FMU's logged reason.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from . import paths
+from .fmu import Fmu, FmuCallError, StrictViolation
+from .loop import CYCLE_COLUMNS, TRACE_COLUMNS, CycleRow, Loop, Recorder
+from .scenario import Scenario
+
+__all__ = ["Result", "run", "write", "read_cycles", "read_trace", "Fmu", "FmuCallError", "StrictViolation", "Scenario"]
+
+
+@dataclass
+class Result:
+    scenario: Scenario
+    cycles: list[CycleRow]
+    #: column -> values (TRACE_COLUMNS)
+    trace: dict[str, list]
+    timing: dict
+    strict_calls: dict | None = None
+
+    def q(self) -> list[float]:
+        return [c.Q for c in self.cycles]
+
+
+def _progress(total: int, enabled: bool, desc: str):
+    if not enabled:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:  # tqdm is an optional dependency (the `figures` extra)
+        return None
+    return tqdm(total=total, desc=desc, unit="cycle")
+
+
+def run(scenario: Scenario, plant_fmu=None, controller_fmu=None, strict: bool = False, progress: bool = True,
+        out_dir=None) -> Result:
+    """Run the scenario; write trace.csv, cycles.csv and run.json to out_dir if given. The FMUs
+    default to those of `em_mes.paths`."""
+    plant = Fmu(plant_fmu or paths.plant_fmu(), "plant", strict=strict)
+    controller = Fmu(controller_fmu or paths.controller_fmu(), "controller", strict=strict)
+    try:
+        return _run(scenario, plant, controller, progress, out_dir)
+    finally:
+        plant.close()
+        controller.close()
+
+
+def _run(scenario: Scenario, plant: Fmu, controller: Fmu, progress: bool, out_dir) -> Result:
+    t_wall = time.perf_counter()
+    loop = Loop.initialize(plant, controller, scenario.plant, scenario.controller, float(scenario.step_size))
+    rec = Recorder(loop, scenario.record_every, scenario.record_cycles)
+    bar = _progress(scenario.cycles, progress, scenario.name)
+    if bar is not None:
+        def show(row: CycleRow) -> None:
+            bar.set_postfix(Q=f"{row.Q:.4g}", K1=f"{row.K1:.4g}")
+            bar.update(1)
+
+        rec.on_cycle = show
+    t_loop = time.perf_counter()
+    try:
+        loop.run_cycles(scenario.cycles, (rec,))
+    finally:
+        if bar is not None:
+            bar.close()
+    loop_s = time.perf_counter() - t_loop
+    n_steps = scenario.cycles * loop.steps
+    timing = {
+        "macro_steps": n_steps,
+        "loop_seconds": loop_s,
+        "us_per_macro_step": 1e6 * loop_s / n_steps,
+        "seconds_per_cycle": loop_s / scenario.cycles,
+        "total_seconds": time.perf_counter() - t_wall,
+        "strict": plant.checker is not None,
+    }
+    strict_calls = None
+    if plant.checker is not None:
+        strict_calls = {"plant": dict(plant.checker.calls), "controller": dict(controller.checker.calls)}
+    result = Result(scenario, rec.cycles, rec.trace, timing, strict_calls)
+    if out_dir is not None:
+        write(result, out_dir, plant, controller)
+    return result
+
+
+def _relative(path: Path) -> str:
+    root = paths.ROOT
+    path = Path(path).resolve()
+    if root is not None:
+        try:
+            return str(path.relative_to(root))
+        except ValueError:
+            pass
+    return str(path)
+
+
+def write(result: Result, out_dir, plant: Fmu | None = None, controller: Fmu | None = None) -> None:
+    """trace.csv, cycles.csv and run.json (the scenario, the FMUs and the timing)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "trace.csv", "w") as f:
+        f.write(",".join(TRACE_COLUMNS) + "\n")
+        cols = [result.trace[c] for c in TRACE_COLUMNS]
+        for row in zip(*cols):
+            f.write(",".join(repr(v) for v in row) + "\n")
+    with open(out / "cycles.csv", "w") as f:
+        f.write(",".join(CYCLE_COLUMNS) + "\n")
+        for c in result.cycles:
+            f.write(",".join(repr(int(v) if isinstance(v, bool) else v) for v in asdict(c).values()) + "\n")
+    info = {
+        "scenario": asdict(result.scenario),
+        "timing": result.timing,
+        "fmus": {
+            fmu.name: {"path": _relative(fmu.path), "guid": fmu.md.guid, "generationTool": fmu.md.generationTool}
+            for fmu in (plant, controller)
+            if fmu is not None
+        },
+    }
+    (out / "run.json").write_text(json.dumps(info, indent=2) + "\n")
+
+
+def read_cycles(path) -> list[dict[str, float]]:
+    """cycles.csv (or the reference's) back as a list of dicts of floats."""
+    lines = Path(path).read_text().splitlines()
+    header = lines[0].split(",")
+    return [dict(zip(header, map(float, line.split(",")))) for line in lines[1:]]
+
+
+def read_trace(path) -> dict[str, list[float]]:
+    lines = Path(path).read_text().splitlines()
+    header = lines[0].split(",")
+    cols: dict[str, list[float]] = {h: [] for h in header}
+    for line in lines[1:]:
+        for h, v in zip(header, line.split(",")):
+            cols[h].append(float(v))
+    return cols
+
+
+def add_fmu_arguments(ap: argparse.ArgumentParser) -> None:
+    """--fmus DIR, --plant FMU, --controller FMU."""
+    ap.add_argument("--fmus", default=None, help="directory with em_actuator.fmu and mes_controller.fmu")
+    ap.add_argument("--plant", default=None, help="the plant FMU (default: FMUS/em_actuator.fmu)")
+    ap.add_argument("--controller", default=None, help="the controller FMU (default: FMUS/mes_controller.fmu)")
+
+
+def fmus_of(args) -> tuple[Path, Path]:
+    return (Path(args.plant) if args.plant else paths.plant_fmu(args.fmus),
+            Path(args.controller) if args.controller else paths.controller_fmu(args.fmus))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="em-mes run", description="One run of a scenario through the fmpy master.")
+    ap.add_argument("scenario", help="scenario JSON file")
+    ap.add_argument("--out", default=None, help="output directory (default results/<scenario name>)")
+    ap.add_argument("--strict", action="store_true", help="check every call against the FMI 2.0 state machine")
+    ap.add_argument("--cycles", type=int, default=None, help="override the number of cycles")
+    ap.add_argument("--step-size", type=float, default=None, help="override the communication step [s]")
+    ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_fmu_arguments(ap)
+    args = ap.parse_args(argv)
+    sc = Scenario.load(args.scenario)
+    if args.cycles is not None:
+        sc = sc.with_(cycles=args.cycles)
+    if args.step_size is not None:
+        sc = sc.with_(step_size=args.step_size)
+    plant_fmu, controller_fmu = fmus_of(args)
+    res = run(sc, plant_fmu, controller_fmu, strict=args.strict, progress=not args.quiet,
+              out_dir=args.out or paths.results_dir() / sc.name)
+    print(json.dumps(res.timing, indent=2))
+    for c in res.cycles[-3:]:
+        print(f"cycle {c.cycle}: Q = {c.Q:.6g}, K = ({c.K1:.5g}, {c.K2:.5g}, {c.K3:.5g}, {c.k:.4g})")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

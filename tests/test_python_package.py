@@ -4,6 +4,7 @@ FMUs, with the same result as the package in the project's own environment."""
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -18,7 +19,12 @@ def test_pip_install_and_the_console_script_run_a_cycle(tmp_path, plant_fmu, con
     venv = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
     py = venv / "bin" / "python"
-    install = subprocess.run([str(py), "-m", "pip", "install", "--disable-pip-version-check", "-q", str(ROOT / "tools")],
+    # A copy of the package's sources (setuptools builds in the source tree).
+    src = tmp_path / "src"
+    shutil.copytree(ROOT / "tools" / "em_mes", src / "em_mes", ignore=shutil.ignore_patterns("__pycache__"))
+    for f in ("pyproject.toml", "README.md"):
+        shutil.copy2(ROOT / "tools" / f, src / f)
+    install = subprocess.run([str(py), "-m", "pip", "install", "--disable-pip-version-check", "-q", str(src)],
                              capture_output=True, text=True, timeout=900)
     assert install.returncode == 0, install.stdout + install.stderr
     # Installed, not linked to the checkout: it knows nothing of dist/ until told.

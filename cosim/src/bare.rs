@@ -187,20 +187,7 @@ impl<M: Model> Slave for Bare<M> {
     ) -> Result<()> {
         let t = self.time;
         for ((&vr, &order), &x) in g.vrs.iter().zip(orders).zip(values) {
-            let p = &mut self.inputs[vr as usize];
-            if p.t0 != t {
-                *p = InputPolynomial {
-                    value: p.at(t),
-                    t0: t,
-                    d1: 0.0,
-                    d2: 0.0,
-                };
-            }
-            if order == 1 {
-                p.d1 = x;
-            } else {
-                p.d2 = x;
-            }
+            self.inputs[vr as usize].set_derivative(t, order, x);
         }
         Ok(())
     }

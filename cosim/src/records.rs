@@ -62,21 +62,16 @@ macro_rules! row {
     };
 }
 
-/// The controller outputs of the gains a cycle ran with (and the learner's proposal), in the
-/// order of [`CycleRow`]'s gain fields.
-pub const GAIN_OUTPUTS: [&str; 8] = [
-    "K1",
-    "K2",
-    "K3",
-    "k",
-    "K1_candidate",
-    "K2_candidate",
-    "K3_candidate",
-    "k_candidate",
-];
+/// The controller outputs of the gains a cycle ran with (and the learner's proposal): the
+/// columns of [`CycleRow`]'s gain fields, which are the outputs' names.
+pub fn gain_outputs() -> &'static [&'static str] {
+    &CycleRow::COLUMNS[1..9]
+}
 
-/// The controller outputs of a trace row, in the order of [`TraceRow`]'s controller fields.
-pub const TRACE_OUTPUTS: [&str; 7] = ["u", "x_ref", "v_ref", "a_ref", "z1", "z2", "z3"];
+/// The controller outputs of a trace row: the columns of [`TraceRow`]'s controller fields.
+pub fn trace_outputs() -> &'static [&'static str] {
+    &TraceRow::COLUMNS[6..]
+}
 
 row! {
     /// One finished cycle: the gains it ran with, its cost and where it landed.
@@ -126,7 +121,7 @@ row! {
 /// run branches).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Carry {
-    /// [`GAIN_OUTPUTS`] at the start of the running cycle.
+    /// [`gain_outputs`] at the start of the running cycle.
     pub gains: [f64; 8],
     pub rejected: bool,
     z_end: [f64; 3],
@@ -166,10 +161,10 @@ impl Recorder {
     ) -> Result<Recorder> {
         let c = &lp.controller;
         let signals = RecorderSignals {
-            gains: c.group(&GAIN_OUTPUTS, VarType::Real)?,
+            gains: c.group(gain_outputs(), VarType::Real)?,
             q: c.group(&["Q"], VarType::Real)?,
             z: c.group(&["z1", "z2", "z3"], VarType::Real)?,
-            trace: c.group(&TRACE_OUTPUTS, VarType::Real)?,
+            trace: c.group(trace_outputs(), VarType::Real)?,
             rejected: c.group(&["gains_rejected"], VarType::Boolean)?,
         };
         let mut r = Recorder {
@@ -438,5 +433,11 @@ mod tests {
         );
         assert_eq!(TraceRow::COLUMNS.len(), 13);
         assert_eq!(CycleRow::COLUMNS[9], "gains_rejected");
+        assert_eq!(gain_outputs()[0], "K1");
+        assert_eq!(gain_outputs()[7], "k_candidate");
+        assert_eq!(
+            trace_outputs(),
+            ["u", "x_ref", "v_ref", "a_ref", "z1", "z2", "z3"]
+        );
     }
 }

@@ -599,21 +599,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         }
         let t = self.snapshot.time;
         for ((&vr, &order), &x) in vrs.iter().zip(orders).zip(vals) {
-            let p = &mut self.snapshot.inputs[vr as usize];
-            // The polynomial restarts from the current value at the current time.
-            if p.t0 != t {
-                *p = InputPolynomial {
-                    value: p.at(t),
-                    t0: t,
-                    d1: 0.0,
-                    d2: 0.0,
-                };
-            }
-            if order == 1 {
-                p.d1 = x;
-            } else {
-                p.d2 = x;
-            }
+            self.snapshot.inputs[vr as usize].set_derivative(t, order, x);
         }
         self.mark_set(vrs.len());
         Ok(())

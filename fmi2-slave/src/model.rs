@@ -136,6 +136,24 @@ impl InputPolynomial {
     pub fn at_offset(&self, tau: f64) -> f64 {
         self.value + tau * (self.d1 + 0.5 * tau * self.d2)
     }
+
+    /// fmi2SetRealInputDerivatives at time `t`: the derivative of `order` (1 or 2) is `x`;
+    /// a polynomial set at another time restarts from its current value at `t`.
+    pub fn set_derivative(&mut self, t: f64, order: i32, x: f64) {
+        if self.t0 != t {
+            *self = InputPolynomial {
+                value: self.at(t),
+                t0: t,
+                d1: 0.0,
+                d2: 0.0,
+            };
+        }
+        if order == 1 {
+            self.d1 = x;
+        } else {
+            self.d2 = x;
+        }
+    }
 }
 
 /// Where event messages go. Formatting happens only when the category is enabled, so a

@@ -27,8 +27,6 @@ from .fmu import Fmu
 MEASURED = ("x", "v", "acc", "i")
 #: The coil voltage (controller -> plant), the cycle counter input of both, the cycle length.
 U, CYCLE, CYCLE_TIME = "u", "cycle", "cycle_time"
-#: The controller outputs of the gains a cycle ran with and the learner's proposal.
-GAIN_OUTPUTS = ("K1", "K2", "K3", "k", "K1_candidate", "K2_candidate", "K3_candidate", "k_candidate")
 #: The controller outputs of a trace sample.
 TRACE_OUTPUTS = ("u", "x_ref", "v_ref", "a_ref", "z1", "z2", "z3")
 #: The columns of trace.csv: the sample time, the cycle, the plant outputs, TRACE_OUTPUTS.
@@ -62,6 +60,9 @@ class CycleRow:
 
 #: The columns of cycles.csv.
 CYCLE_COLUMNS = tuple(f.name for f in fields(CycleRow))
+#: The controller outputs of the gains a cycle ran with and the learner's proposal: the gain
+#: fields of CycleRow, which are the outputs' names.
+GAIN_OUTPUTS = CYCLE_COLUMNS[1:9]
 
 
 def steps_per_cycle(cycle_time: float, h: float) -> int:

@@ -143,23 +143,32 @@ def test_do_step_that_does_not_continue_the_last_step(plant, twin, tc):
     continues_like(plant, twin, t)
 
 
-def test_get_after_set_without_do_step(plant, twin):
-    # The states are saved before the set: the recovery undoes it too.
-    with recovered(plant):
-        plant.set_real(u=1.0)
-        refused(plant, lambda: plant.real("x"), "fmi2GetReal", "fmi2SetXXX", "fmi2DoStep")
-    assert plant.real("u") == 0.0
-    with recovered(plant):
-        plant.set_integer(cycle=1)
-        refused(plant, lambda: plant.integer("resets"), "fmi2GetInteger", "fmi2SetXXX")
-    assert plant.integer("cycle") == 0
-    # A step makes reading legal again.
+def after_set_warnings(s) -> list:
+    return [r for r in s.log if r.status == 1 and "after fmi2SetXXX without fmi2DoStep" in r.message]
+
+
+def test_get_after_set_without_do_step_is_answered_and_warned_once(plant, twin):
+    """FMI 2.0 §4.2.1 does not allow the master a get after a set at a communication point, but
+    it is harmless and some engines do it (Ecos after every transfer): fmi2OK with the outputs
+    for the inputs as set (the plant's do not depend on its inputs), one warning per instance,
+    and the instance goes on like an untouched one."""
+    x = plant.real("x")
+    plant.set_real(u=0.0)
+    assert plant.real("x") == x
+    plant.set_integer(cycle=0)
+    assert plant.integer("resets") == 0
+    warnings = after_set_warnings(plant)
+    assert len(warnings) == 1, plant.messages()
+    assert "fmi2GetReal" in warnings[0].message and warnings[0].category == "logStatusWarning"
+    assert not plant.errors()
+    # A step makes reading legal again; the run is the untouched one's.
     for f in (plant, twin):
         f.set_integer(cycle=1)
         f.fmu.doStep(0.0, H)
     assert plant.integer("resets") == 1
     assert plant.outputs() == twin.outputs()
     continues_like(plant, twin, H)
+    assert len(after_set_warnings(plant)) == 1
 
 
 def test_do_step_in_instantiated_state(make_slave, twin):

@@ -176,11 +176,21 @@ def test_output_derivative_order_3_and_non_outputs_are_refused(controller, ctwin
         t = continues_like(controller, ctwin, t, n=2, h=HC)
 
 
-def test_output_derivatives_after_set_without_do_step_are_refused(controller, ctwin):
-    with recovered(controller):
-        controller.set_real(x=2e-5)
-        refused(controller, lambda: controller.fmu.getRealOutputDerivatives([controller.vr["u"]], [1]),
-                "fmi2GetRealOutputDerivatives", "fmi2SetXXX", "fmi2DoStep")
+def test_output_derivatives_after_set_without_do_step_follow_the_inputs_as_set(controller, ctwin):
+    """A get after a set (harmless; Ecos does it): u and its derivatives recomputed from the
+    inputs as set, fmi2OK, one warning; the next doStep is the one without the get."""
+    u = controller.vr["u"]
+    x = controller.real("x")
+    before = controller.fmu.getRealOutputDerivatives([u, u], [1, 2])
+    u0 = controller.real("u")
+    controller.set_real(x=x + 2e-5)
+    moved = controller.fmu.getRealOutputDerivatives([u, u], [1, 2])
+    assert controller.real("u") != u0 and all(math.isfinite(d) for d in moved)
+    controller.set_real(x=x)
+    assert controller.fmu.getRealOutputDerivatives([u, u], [1, 2]) == before
+    assert controller.real("u") == u0
+    warnings = [r for r in controller.log if r.status == 1]
+    assert len(warnings) == 1 and "fmi2GetRealOutputDerivatives" in warnings[0].message, controller.messages()
     continues_like(controller, ctwin, 0.0, h=HC)
 
 

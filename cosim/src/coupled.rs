@@ -1,8 +1,8 @@
 //! The loop: the plant and the controller exchanging their signals at every communication
 //! point, with the cycle event on the step that ends at each cycle boundary.
 //!
-//! Per macro step from t (Gauss–Seidel, plant first; no call outside the FMI 2.0 state
-//! machine):
+//! Per macro step from t with the default [`Exchange::Derivatives`] (Gauss–Seidel, plant
+//! first; no call outside the FMI 2.0 state machine):
 //!
 //! ```text
 //! [event step only] plant.cycle = controller.cycle = I      (the step that ends at I·t_f)
@@ -12,6 +12,17 @@
 //! plant.setReal(u); plant.setRealInputDerivatives(u', u'')
 //! ```
 //!
+//! [`Exchange::Held`] is the same without the derivatives; [`Exchange::Jacobi`] is what the
+//! co-simulation engines do (libcosim, Ecos, fmpy's simulate_ssp): both FMUs step from the
+//! values of t, u held over the step:
+//!
+//! ```text
+//! [event step only] plant.cycle = controller.cycle = I
+//! controller.setReal(x, v, acc, i at t)
+//! plant.doStep(t, h); controller.doStep(t, h)
+//! x, v, acc, i at t + h;  plant.setReal(u at t + h)
+//! ```
+//!
 //! Why the reset is raised for the step that ends at the boundary and why the derivatives
 //! are forwarded: docs/design.md. Everything a caller wants beyond the exchange (recording,
 //! an external tuner deciding the next gains) is a [`Hooks`] implementation.
@@ -19,7 +30,7 @@
 use fmi2_slave::VarType;
 
 use crate::slave::{Error, Group, Result, Slave};
-use crate::{CYCLE, CYCLE_TIME, MEASURED, U};
+use crate::{COUPLING, CYCLE, CYCLE_TIME, MEASURED, U};
 
 /// The value references of the exchanged signals, resolved once.
 #[derive(Clone, Debug)]
@@ -36,6 +47,39 @@ pub struct Signals {
 }
 
 const ORDERS: [i32; 2] = [1, 2];
+
+/// How the master passes the signals (the scenario's `exchange`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Exchange {
+    /// Plant first, the controller's output derivatives forwarded to the plant's input
+    /// derivatives (the project's masters).
+    #[default]
+    Derivatives,
+    /// Plant first, u held over the step.
+    Held,
+    /// Both FMUs step from the values of t, u held over the step (the engines).
+    Jacobi,
+}
+
+impl Exchange {
+    /// The controller's `coupling` parameter that matches this exchange.
+    pub fn coupling(self) -> i32 {
+        match self {
+            Exchange::Derivatives => 1,
+            Exchange::Jacobi => 2,
+            Exchange::Held => 3,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Exchange::Derivatives => "derivatives",
+            Exchange::Held => "held",
+            Exchange::Jacobi => "jacobi",
+        }
+    }
+}
 
 impl Signals {
     fn resolve(plant: &impl Slave, controller: &impl Slave) -> Result<Signals> {
@@ -125,9 +169,8 @@ pub struct Loop<P: Slave, C: Slave> {
     pub clock: Clock,
     /// Cycles completed.
     pub cycle: usize,
-    /// Forward the controller's output derivatives to the plant's input derivatives (the
-    /// default; off only to measure what happens without them).
-    pub forward_derivatives: bool,
+    /// How the signals are passed.
+    pub exchange: Exchange,
     /// The plant outputs at the last communication point.
     pub y: [f64; 4],
     /// The voltage the plant is driven with from the last communication point on.
@@ -140,13 +183,16 @@ pub struct Loop<P: Slave, C: Slave> {
 impl<P: Slave, C: Slave> Loop<P, C> {
     /// Set up both instances (just instantiated), set their parameters, and initialize them
     /// with the initial exchange in Initialization Mode (plant outputs → controller inputs →
-    /// controller u → plant u), where interleaving set and get is legal.
+    /// controller u → plant u), where interleaving set and get is legal. With a held
+    /// exchange the controller's `coupling` is set to match unless `controller_parameters`
+    /// name it, and no derivatives are passed.
     pub fn initialize<'a>(
         mut plant: P,
         mut controller: C,
         plant_parameters: impl IntoIterator<Item = (&'a str, &'a crate::Value)>,
         controller_parameters: impl IntoIterator<Item = (&'a str, &'a crate::Value)>,
         h: f64,
+        exchange: Exchange,
     ) -> Result<Loop<P, C>> {
         let signals = Signals::resolve(&plant, &controller)?;
         plant.setup_experiment(0.0, None)?;
@@ -155,8 +201,14 @@ impl<P: Slave, C: Slave> Loop<P, C> {
         }
         plant.enter_initialization_mode()?;
         controller.setup_experiment(0.0, None)?;
+        let mut coupling_given = false;
         for (name, value) in controller_parameters {
+            coupling_given |= name == COUPLING;
             controller.set_parameter(name, value)?;
+        }
+        if exchange != Exchange::Derivatives && !coupling_given {
+            let code = crate::Value::Number(exchange.coupling() as f64);
+            controller.set_parameter(COUPLING, &code)?;
         }
         controller.enter_initialization_mode()?;
         let s = &signals;
@@ -169,9 +221,11 @@ impl<P: Slave, C: Slave> Loop<P, C> {
         plant.exit_initialization_mode()?;
         controller.exit_initialization_mode()?;
         let cycle_time = controller.real(CYCLE_TIME)?;
-        let mut du = [0.0; 2];
-        controller.get_real_output_derivatives(&s.du_controller, &ORDERS, &mut du)?;
-        plant.set_real_input_derivatives(&s.du_plant, &ORDERS, &du)?;
+        if exchange == Exchange::Derivatives {
+            let mut du = [0.0; 2];
+            controller.get_real_output_derivatives(&s.du_controller, &ORDERS, &mut du)?;
+            plant.set_real_input_derivatives(&s.du_plant, &ORDERS, &du)?;
+        }
         let steps = steps_per_cycle(cycle_time, h)?;
         Ok(Loop {
             plant,
@@ -186,7 +240,7 @@ impl<P: Slave, C: Slave> Loop<P, C> {
                 k: 0,
             },
             cycle: 0,
-            forward_derivatives: true,
+            exchange,
             y,
             u: u[0],
             step_start: 0.0,
@@ -216,14 +270,21 @@ impl<P: Slave, C: Slave> Loop<P, C> {
             self.plant.set_integer(&s.cycle_plant, &[cycle])?;
             self.controller.set_integer(&s.cycle_controller, &[cycle])?;
         }
-        self.plant.do_step(t, h)?;
-        self.plant.get_real(&s.y_plant, &mut self.y)?;
-        self.controller.set_real(&s.y_controller, &self.y)?;
-        self.controller.do_step(t, h)?;
+        if self.exchange == Exchange::Jacobi {
+            self.controller.set_real(&s.y_controller, &self.y)?;
+            self.plant.do_step(t, h)?;
+            self.controller.do_step(t, h)?;
+            self.plant.get_real(&s.y_plant, &mut self.y)?;
+        } else {
+            self.plant.do_step(t, h)?;
+            self.plant.get_real(&s.y_plant, &mut self.y)?;
+            self.controller.set_real(&s.y_controller, &self.y)?;
+            self.controller.do_step(t, h)?;
+        }
         let mut u = [0.0];
         self.controller.get_real(&s.u_controller, &mut u)?;
         self.plant.set_real(&s.u_plant, &u)?;
-        if self.forward_derivatives {
+        if self.exchange == Exchange::Derivatives {
             let mut du = [0.0; 2];
             self.controller
                 .get_real_output_derivatives(&s.du_controller, &ORDERS, &mut du)?;

@@ -17,7 +17,7 @@ pub mod records;
 pub mod scenario;
 pub mod slave;
 
-pub use coupled::{steps_per_cycle, Clock, Hooks, Loop, NoHooks, Signals};
+pub use coupled::{steps_per_cycle, Clock, Exchange, Hooks, Loop, NoHooks, Signals};
 pub use records::{fmt_g, py_repr, CycleRow, Recorder, TraceRow};
 pub use scenario::{Scenario, Value};
 pub use slave::{Error, Group, Log, Messages, Result, Safe, Silent, Slave};
@@ -30,3 +30,5 @@ pub const U: &str = "u";
 pub const CYCLE: &str = "cycle";
 /// The controller parameter that sets the cycle length.
 pub const CYCLE_TIME: &str = "cycle_time";
+/// The controller parameter that says what the master does with u.
+pub const COUPLING: &str = "coupling";

@@ -34,6 +34,9 @@ pub struct Scenario {
     pub record_every: usize,
     #[serde(default)]
     pub record_cycles: Vec<usize>,
+    /// How the master passes the signals: "derivatives" (default), "held" or "jacobi".
+    #[serde(default)]
+    pub exchange: crate::Exchange,
 }
 
 fn default_name() -> String {

@@ -16,7 +16,6 @@ pub type Fmi2FmuState = *mut c_void;
 pub type Fmi2String = *const c_char;
 pub type Fmi2Boolean = c_int;
 
-const OK: Fmi2Status = Status::Ok as c_int;
 const ERROR: Fmi2Status = Status::Error as c_int;
 
 /// `fmi2CallbackLogger`: a printf-style variadic function.
@@ -105,18 +104,20 @@ unsafe fn component<'a, M: Model>(c: Fmi2Component) -> Option<&'a mut Component<
 
 /// Run `f` on the component with panics caught: the common frame of every entry point. The
 /// instance has already applied the state machine's consequence of a refusal; a panic poisons
-/// it.
+/// it. With the call log on, `describe` (evaluated after the call, so that it can show what a
+/// getter returned) names the call and its arguments.
 fn with<M: Model>(
     c: Fmi2Component,
+    describe: impl FnOnce() -> String,
     f: impl FnOnce(&mut Component<M>) -> Result<(), Refused>,
 ) -> Fmi2Status {
     let Some(comp) = (unsafe { component::<M>(c) }) else {
         return ERROR;
     };
     let comp_ptr: *mut Component<M> = comp;
-    match catch_unwind(AssertUnwindSafe(|| f(unsafe { &mut *comp_ptr }))) {
-        Ok(Ok(())) => OK,
-        Ok(Err(refused)) => refused.status() as c_int,
+    let status = match catch_unwind(AssertUnwindSafe(|| f(unsafe { &mut *comp_ptr }))) {
+        Ok(Ok(())) => Status::Ok,
+        Ok(Err(refused)) => refused.status(),
         Err(panic) => {
             let comp = unsafe { &mut *comp_ptr };
             let what = panic
@@ -125,9 +126,33 @@ fn with<M: Model>(
                 .or_else(|| panic.downcast_ref::<String>().cloned())
                 .unwrap_or_default();
             let _ = catch_unwind(AssertUnwindSafe(|| comp.instance.poison(&what)));
-            ERROR
+            Status::Error
         }
+    };
+    let comp = unsafe { &*comp_ptr };
+    if comp.instance.logs_calls() {
+        let _ = catch_unwind(AssertUnwindSafe(|| {
+            comp.instance.log_call(&describe(), status)
+        }));
     }
+    status as c_int
+}
+
+/// Up to 8 items of a C array, for the call log (`null` for a null pointer).
+///
+/// # Safety
+/// `p` is null or points to `n` readable items (what the call itself reads).
+unsafe fn items<T: std::fmt::Debug>(p: *const T, n: usize) -> String {
+    if p.is_null() {
+        return if n == 0 { "[]".into() } else { "null".into() };
+    }
+    let shown = n.min(8);
+    let mut s = format!("{:?}", std::slice::from_raw_parts(p, shown));
+    if n > shown {
+        s.pop();
+        s.push_str(&format!(", ... ({n} items)]"));
+    }
+    s
 }
 
 /// Check a C array argument of `n` items: `Err` (logged) if the pointer is null or `n` items
@@ -239,6 +264,22 @@ pub unsafe fn instantiate<M: Model>(
             return fail(sink, "fmi2Instantiate: fmuGUID is a null pointer".into());
         };
         match Instance::<M, CLogger>::new(&name, &guid, sink, logging_on != 0) {
+            Ok(instance) if instance.logs_calls() => {
+                instance.log_call(
+                    &format!(
+                        "fmi2Instantiate(instanceName = {name:?}, fmuType = {fmu_type}, fmuGUID = {guid:?}, \
+                         fmuResourceLocation = {:?}, visible = {_visible}, loggingOn = {logging_on})",
+                        str_arg(_resource_location)
+                    ),
+                    Status::Ok,
+                );
+                Box::into_raw(Box::new(Component::<M> {
+                    magic: magic::<M>(),
+                    instance,
+                    strings: Vec::new(),
+                    string_ptrs: Vec::new(),
+                })) as Fmi2Component
+            }
             Ok(instance) => Box::into_raw(Box::new(Component::<M> {
                 magic: magic::<M>(),
                 instance,
@@ -254,7 +295,12 @@ pub unsafe fn instantiate<M: Model>(
 /// # Safety
 /// `c` must be null or a component of this model that has not been freed.
 pub unsafe fn free_instance<M: Model>(c: Fmi2Component) {
-    if component::<M>(c).is_some() {
+    if let Some(comp) = component::<M>(c) {
+        if comp.instance.logs_calls() {
+            let _ = catch_unwind(AssertUnwindSafe(|| {
+                comp.instance.log_call("fmi2FreeInstance()", Status::Ok)
+            }));
+        }
         let _ = catch_unwind(AssertUnwindSafe(|| {
             let mut comp = Box::from_raw(c as *mut Component<M>);
             comp.magic = 0;
@@ -271,7 +317,19 @@ pub unsafe fn set_debug_logging<M: Model>(
     n: usize,
     categories: *const Fmi2String,
 ) -> Fmi2Status {
-    with::<M>(c, |comp| {
+    let describe = || {
+        let names: Vec<String> = (0..n.min(8))
+            .map(|k| {
+                if categories.is_null() {
+                    "null".into()
+                } else {
+                    str_arg(*categories.add(k)).unwrap_or_else(|| "null".into())
+                }
+            })
+            .collect();
+        format!("fmi2SetDebugLogging(loggingOn = {on}, categories = {names:?})")
+    };
+    with::<M>(c, describe, |comp| {
         let cats = slice(comp, "fmi2SetDebugLogging", "categories", categories, n)?;
         let mut names = Vec::with_capacity(n);
         for &p in cats {
@@ -299,7 +357,12 @@ pub unsafe fn setup_experiment<M: Model>(
     stop_time_defined: Fmi2Boolean,
     stop_time: f64,
 ) -> Fmi2Status {
-    with::<M>(c, |comp| {
+    let describe = || {
+        format!(
+            "fmi2SetupExperiment(toleranceDefined = {tolerance_defined}, tolerance = {tolerance:e}, startTime = {start_time:e}, stopTimeDefined = {stop_time_defined}, stopTime = {stop_time:e})"
+        )
+    };
+    with::<M>(c, describe, |comp| {
         comp.instance.setup_experiment(
             (tolerance_defined != 0).then_some(tolerance),
             start_time,
@@ -311,25 +374,37 @@ pub unsafe fn setup_experiment<M: Model>(
 /// # Safety
 /// See [`set_debug_logging`].
 pub unsafe fn enter_initialization_mode<M: Model>(c: Fmi2Component) -> Fmi2Status {
-    with::<M>(c, |comp| comp.instance.enter_initialization_mode())
+    with::<M>(
+        c,
+        || "fmi2EnterInitializationMode()".into(),
+        |comp| comp.instance.enter_initialization_mode(),
+    )
 }
 
 /// # Safety
 /// See [`set_debug_logging`].
 pub unsafe fn exit_initialization_mode<M: Model>(c: Fmi2Component) -> Fmi2Status {
-    with::<M>(c, |comp| comp.instance.exit_initialization_mode())
+    with::<M>(
+        c,
+        || "fmi2ExitInitializationMode()".into(),
+        |comp| comp.instance.exit_initialization_mode(),
+    )
 }
 
 /// # Safety
 /// See [`set_debug_logging`].
 pub unsafe fn terminate<M: Model>(c: Fmi2Component) -> Fmi2Status {
-    with::<M>(c, |comp| comp.instance.terminate())
+    with::<M>(
+        c,
+        || "fmi2Terminate()".into(),
+        |comp| comp.instance.terminate(),
+    )
 }
 
 /// # Safety
 /// See [`set_debug_logging`].
 pub unsafe fn reset<M: Model>(c: Fmi2Component) -> Fmi2Status {
-    with::<M>(c, |comp| comp.instance.reset())
+    with::<M>(c, || "fmi2Reset()".into(), |comp| comp.instance.reset())
 }
 
 macro_rules! get_set {
@@ -343,7 +418,15 @@ macro_rules! get_set {
             n: usize,
             value: *mut $cty,
         ) -> Fmi2Status {
-            with::<M>(c, |comp| {
+            let describe = || {
+                format!(
+                    "{}(vr = {}) = {}",
+                    $getname,
+                    items(vr, n),
+                    items(value as *const $cty, n)
+                )
+            };
+            with::<M>(c, describe, |comp| {
                 let vrs = slice(comp, $getname, "vr", vr, n)?;
                 let out = slice_mut(comp, $getname, "value", value, n)?;
                 comp.instance.$get(vrs, out)
@@ -358,7 +441,15 @@ macro_rules! get_set {
             n: usize,
             value: *const $cty,
         ) -> Fmi2Status {
-            with::<M>(c, |comp| {
+            let describe = || {
+                format!(
+                    "{}(vr = {}, value = {})",
+                    $setname,
+                    items(vr, n),
+                    items(value, n)
+                )
+            };
+            with::<M>(c, describe, |comp| {
                 let vrs = slice(comp, $setname, "vr", vr, n)?;
                 let vals = slice(comp, $setname, "value", value, n)?;
                 comp.instance.$set(vrs, vals)
@@ -391,15 +482,19 @@ pub unsafe fn get_string<M: Model>(
     n: usize,
     value: *mut Fmi2String,
 ) -> Fmi2Status {
-    with::<M>(c, |comp| {
-        let vrs = slice(comp, "fmi2GetString", "vr", vr, n)?;
-        let out = slice_mut(comp, "fmi2GetString", "value", value, n)?;
-        let strings = comp.instance.get_string(vrs)?;
-        comp.strings = strings.iter().map(|s| c_string(s)).collect();
-        comp.string_ptrs = comp.strings.iter().map(|s| s.as_ptr()).collect();
-        out.copy_from_slice(&comp.string_ptrs);
-        Ok(())
-    })
+    with::<M>(
+        c,
+        || format!("fmi2GetString(vr = {})", items(vr, n)),
+        |comp| {
+            let vrs = slice(comp, "fmi2GetString", "vr", vr, n)?;
+            let out = slice_mut(comp, "fmi2GetString", "value", value, n)?;
+            let strings = comp.instance.get_string(vrs)?;
+            comp.strings = strings.iter().map(|s| c_string(s)).collect();
+            comp.string_ptrs = comp.strings.iter().map(|s| s.as_ptr()).collect();
+            out.copy_from_slice(&comp.string_ptrs);
+            Ok(())
+        },
+    )
 }
 
 /// # Safety
@@ -410,22 +505,26 @@ pub unsafe fn set_string<M: Model>(
     n: usize,
     value: *const Fmi2String,
 ) -> Fmi2Status {
-    with::<M>(c, |comp| {
-        let vrs = slice(comp, "fmi2SetString", "vr", vr, n)?;
-        let vals = slice(comp, "fmi2SetString", "value", value, n)?;
-        let mut owned = Vec::with_capacity(n);
-        for &p in vals {
-            match str_arg(p) {
-                Some(s) => owned.push(s),
-                None => {
-                    return Err(comp
-                        .instance
-                        .error("fmi2SetString: a value is a null pointer"))
+    with::<M>(
+        c,
+        || format!("fmi2SetString(vr = {}, n = {n})", items(vr, n)),
+        |comp| {
+            let vrs = slice(comp, "fmi2SetString", "vr", vr, n)?;
+            let vals = slice(comp, "fmi2SetString", "value", value, n)?;
+            let mut owned = Vec::with_capacity(n);
+            for &p in vals {
+                match str_arg(p) {
+                    Some(s) => owned.push(s),
+                    None => {
+                        return Err(comp
+                            .instance
+                            .error("fmi2SetString: a value is a null pointer"))
+                    }
                 }
             }
-        }
-        comp.instance.set_string(vrs, &owned)
-    })
+            comp.instance.set_string(vrs, &owned)
+        },
+    )
 }
 
 unsafe fn state_box<'a, M: Model>(
@@ -450,50 +549,62 @@ unsafe fn state_box<'a, M: Model>(
 /// # Safety
 /// `state` points to null or to an FMU state of this model.
 pub unsafe fn get_fmu_state<M: Model>(c: Fmi2Component, state: *mut Fmi2FmuState) -> Fmi2Status {
-    with::<M>(c, |comp| {
-        if state.is_null() {
-            return Err(comp
-                .instance
-                .error("fmi2GetFMUstate: FMUstate is a null pointer"));
-        }
-        let snapshot = comp.instance.snapshot()?;
-        if (*state).is_null() {
-            *state = Box::into_raw(Box::new(StateBox {
-                magic: magic::<M>(),
-                snapshot,
-            })) as Fmi2FmuState;
-        } else {
-            state_box(comp, "fmi2GetFMUstate", *state)?.snapshot = snapshot;
-        }
-        Ok(())
-    })
+    with::<M>(
+        c,
+        || format!("fmi2GetFMUstate(FMUstate = {state:?})"),
+        |comp| {
+            if state.is_null() {
+                return Err(comp
+                    .instance
+                    .error("fmi2GetFMUstate: FMUstate is a null pointer"));
+            }
+            let snapshot = comp.instance.snapshot()?;
+            if (*state).is_null() {
+                *state = Box::into_raw(Box::new(StateBox {
+                    magic: magic::<M>(),
+                    snapshot,
+                })) as Fmi2FmuState;
+            } else {
+                state_box(comp, "fmi2GetFMUstate", *state)?.snapshot = snapshot;
+            }
+            Ok(())
+        },
+    )
 }
 
 /// # Safety
 /// `state` is an FMU state of this model.
 pub unsafe fn set_fmu_state<M: Model>(c: Fmi2Component, state: Fmi2FmuState) -> Fmi2Status {
-    with::<M>(c, |comp| {
-        let b = state_box(comp, "fmi2SetFMUstate", state)?;
-        comp.instance.restore(&b.snapshot)
-    })
+    with::<M>(
+        c,
+        || format!("fmi2SetFMUstate(FMUstate = {state:?})"),
+        |comp| {
+            let b = state_box(comp, "fmi2SetFMUstate", state)?;
+            comp.instance.restore(&b.snapshot)
+        },
+    )
 }
 
 /// # Safety
 /// `state` points to null or to an FMU state of this model.
 pub unsafe fn free_fmu_state<M: Model>(c: Fmi2Component, state: *mut Fmi2FmuState) -> Fmi2Status {
-    with::<M>(c, |comp| {
-        comp.instance
-            .check_named(Call::FmuState, "fmi2FreeFMUstate")?;
-        if state.is_null() || (*state).is_null() {
-            return Ok(());
-        }
-        state_box(comp, "fmi2FreeFMUstate", *state)?;
-        let mut b = Box::from_raw(*state as *mut StateBox<M>);
-        b.magic = 0;
-        drop(b);
-        *state = std::ptr::null_mut();
-        Ok(())
-    })
+    with::<M>(
+        c,
+        || format!("fmi2FreeFMUstate(FMUstate = {state:?})"),
+        |comp| {
+            comp.instance
+                .check_named(Call::FmuState, "fmi2FreeFMUstate")?;
+            if state.is_null() || (*state).is_null() {
+                return Ok(());
+            }
+            state_box(comp, "fmi2FreeFMUstate", *state)?;
+            let mut b = Box::from_raw(*state as *mut StateBox<M>);
+            b.magic = 0;
+            drop(b);
+            *state = std::ptr::null_mut();
+            Ok(())
+        },
+    )
 }
 
 /// # Safety
@@ -503,18 +614,22 @@ pub unsafe fn serialized_fmu_state_size<M: Model>(
     state: Fmi2FmuState,
     size: *mut usize,
 ) -> Fmi2Status {
-    with::<M>(c, |comp| {
-        comp.instance
-            .check_named(Call::FmuState, "fmi2SerializedFMUstateSize")?;
-        let b = state_box(comp, "fmi2SerializedFMUstateSize", state)?;
-        if size.is_null() {
-            return Err(comp
-                .instance
-                .error("fmi2SerializedFMUstateSize: size is a null pointer"));
-        }
-        *size = comp.instance.serialize_snapshot(&b.snapshot)?.len();
-        Ok(())
-    })
+    with::<M>(
+        c,
+        || format!("fmi2SerializedFMUstateSize(FMUstate = {state:?})"),
+        |comp| {
+            comp.instance
+                .check_named(Call::FmuState, "fmi2SerializedFMUstateSize")?;
+            let b = state_box(comp, "fmi2SerializedFMUstateSize", state)?;
+            if size.is_null() {
+                return Err(comp
+                    .instance
+                    .error("fmi2SerializedFMUstateSize: size is a null pointer"));
+            }
+            *size = comp.instance.serialize_snapshot(&b.snapshot)?.len();
+            Ok(())
+        },
+    )
 }
 
 /// # Safety
@@ -525,27 +640,31 @@ pub unsafe fn serialize_fmu_state<M: Model>(
     bytes: *mut c_char,
     size: usize,
 ) -> Fmi2Status {
-    with::<M>(c, |comp| {
-        comp.instance
-            .check_named(Call::FmuState, "fmi2SerializeFMUstate")?;
-        let b = state_box(comp, "fmi2SerializeFMUstate", state)?;
-        let data = comp.instance.serialize_snapshot(&b.snapshot)?;
-        if data.len() > size {
-            return Err(comp.instance.error(format!(
+    with::<M>(
+        c,
+        || format!("fmi2SerializeFMUstate(FMUstate = {state:?}, size = {size})"),
+        |comp| {
+            comp.instance
+                .check_named(Call::FmuState, "fmi2SerializeFMUstate")?;
+            let b = state_box(comp, "fmi2SerializeFMUstate", state)?;
+            let data = comp.instance.serialize_snapshot(&b.snapshot)?;
+            if data.len() > size {
+                return Err(comp.instance.error(format!(
                 "fmi2SerializeFMUstate: buffer of {size} bytes is smaller than the {} bytes needed",
                 data.len()
             )));
-        }
-        let out = slice_mut(
-            comp,
-            "fmi2SerializeFMUstate",
-            "serializedState",
-            bytes as *mut u8,
-            data.len(),
-        )?;
-        out.copy_from_slice(&data);
-        Ok(())
-    })
+            }
+            let out = slice_mut(
+                comp,
+                "fmi2SerializeFMUstate",
+                "serializedState",
+                bytes as *mut u8,
+                data.len(),
+            )?;
+            out.copy_from_slice(&data);
+            Ok(())
+        },
+    )
 }
 
 /// # Safety
@@ -556,41 +675,49 @@ pub unsafe fn deserialize_fmu_state<M: Model>(
     size: usize,
     state: *mut Fmi2FmuState,
 ) -> Fmi2Status {
-    with::<M>(c, |comp| {
-        if state.is_null() {
-            return Err(comp
-                .instance
-                .error("fmi2DeSerializeFMUstate: FMUstate is a null pointer"));
-        }
-        let data = slice(
-            comp,
-            "fmi2DeSerializeFMUstate",
-            "serializedState",
-            bytes as *const u8,
-            size,
-        )?;
-        let snapshot = comp.instance.deserialize_snapshot(data)?;
-        if (*state).is_null() {
-            *state = Box::into_raw(Box::new(StateBox {
-                magic: magic::<M>(),
-                snapshot,
-            })) as Fmi2FmuState;
-        } else {
-            state_box(comp, "fmi2DeSerializeFMUstate", *state)?.snapshot = snapshot;
-        }
-        Ok(())
-    })
+    with::<M>(
+        c,
+        || format!("fmi2DeSerializeFMUstate(size = {size})"),
+        |comp| {
+            if state.is_null() {
+                return Err(comp
+                    .instance
+                    .error("fmi2DeSerializeFMUstate: FMUstate is a null pointer"));
+            }
+            let data = slice(
+                comp,
+                "fmi2DeSerializeFMUstate",
+                "serializedState",
+                bytes as *const u8,
+                size,
+            )?;
+            let snapshot = comp.instance.deserialize_snapshot(data)?;
+            if (*state).is_null() {
+                *state = Box::into_raw(Box::new(StateBox {
+                    magic: magic::<M>(),
+                    snapshot,
+                })) as Fmi2FmuState;
+            } else {
+                state_box(comp, "fmi2DeSerializeFMUstate", *state)?.snapshot = snapshot;
+            }
+            Ok(())
+        },
+    )
 }
 
 /// # Safety
 /// See [`set_debug_logging`].
 pub unsafe fn get_directional_derivative<M: Model>(c: Fmi2Component) -> Fmi2Status {
-    with::<M>(c, |comp| {
-        Err(comp.instance.unsupported(
-            Call::GetDirectionalDerivative,
-            "not provided (providesDirectionalDerivative=\"false\")",
-        ))
-    })
+    with::<M>(
+        c,
+        || "fmi2GetDirectionalDerivative()".into(),
+        |comp| {
+            Err(comp.instance.unsupported(
+                Call::GetDirectionalDerivative,
+                "not provided (providesDirectionalDerivative=\"false\")",
+            ))
+        },
+    )
 }
 
 /// # Safety
@@ -603,12 +730,23 @@ pub unsafe fn set_real_input_derivatives<M: Model>(
     value: *const f64,
 ) -> Fmi2Status {
     const CALL: &str = "fmi2SetRealInputDerivatives";
-    with::<M>(c, |comp| {
-        let vrs: &[Vr] = slice(comp, CALL, "vr", vr, n)?;
-        let orders = slice(comp, CALL, "order", order, n)?;
-        let vals = slice(comp, CALL, "value", value, n)?;
-        comp.instance.set_real_input_derivatives(vrs, orders, vals)
-    })
+    with::<M>(
+        c,
+        || {
+            format!(
+                "{CALL}(vr = {}, order = {}, value = {})",
+                items(vr, n),
+                items(order, n),
+                items(value, n)
+            )
+        },
+        |comp| {
+            let vrs: &[Vr] = slice(comp, CALL, "vr", vr, n)?;
+            let orders = slice(comp, CALL, "order", order, n)?;
+            let vals = slice(comp, CALL, "value", value, n)?;
+            comp.instance.set_real_input_derivatives(vrs, orders, vals)
+        },
+    )
 }
 
 /// # Safety
@@ -621,12 +759,23 @@ pub unsafe fn get_real_output_derivatives<M: Model>(
     value: *mut f64,
 ) -> Fmi2Status {
     const CALL: &str = "fmi2GetRealOutputDerivatives";
-    with::<M>(c, |comp| {
-        let vrs: &[Vr] = slice(comp, CALL, "vr", vr, n)?;
-        let orders = slice(comp, CALL, "order", order, n)?;
-        let out = slice_mut(comp, CALL, "value", value, n)?;
-        comp.instance.get_real_output_derivatives(vrs, orders, out)
-    })
+    with::<M>(
+        c,
+        || {
+            format!(
+                "{CALL}(vr = {}, order = {}) = {}",
+                items(vr, n),
+                items(order, n),
+                items(value as *const f64, n)
+            )
+        },
+        |comp| {
+            let vrs: &[Vr] = slice(comp, CALL, "vr", vr, n)?;
+            let orders = slice(comp, CALL, "order", order, n)?;
+            let out = slice_mut(comp, CALL, "value", value, n)?;
+            comp.instance.get_real_output_derivatives(vrs, orders, out)
+        },
+    )
 }
 
 /// # Safety
@@ -637,42 +786,57 @@ pub unsafe fn do_step<M: Model>(
     h: f64,
     _no_set_prior: Fmi2Boolean,
 ) -> Fmi2Status {
-    with::<M>(c, |comp| comp.instance.do_step(tc, h))
+    with::<M>(
+        c,
+        || {
+            format!("fmi2DoStep(currentCommunicationPoint = {tc:e}, communicationStepSize = {h:e}, noSetFMUStatePriorToCurrentPoint = {_no_set_prior})")
+        },
+        |comp| comp.instance.do_step(tc, h),
+    )
 }
 
 /// # Safety
 /// See [`set_debug_logging`].
 pub unsafe fn cancel_step<M: Model>(c: Fmi2Component) -> Fmi2Status {
-    with::<M>(c, |comp| {
-        Err(comp
-            .instance
-            .unsupported(Call::CancelStep, "fmi2DoStep is synchronous"))
-    })
+    with::<M>(
+        c,
+        || "fmi2CancelStep()".into(),
+        |comp| {
+            Err(comp
+                .instance
+                .unsupported(Call::CancelStep, "fmi2DoStep is synchronous"))
+        },
+    )
 }
 
 /// The frame of the status getters: the pointer check, then the instance's answer.
 unsafe fn status_query<M: Model, T>(
     c: Fmi2Component,
     call: &'static str,
+    kind: c_int,
     value: *mut T,
     answer: impl FnOnce(&mut Instance<M, CLogger>) -> Result<T, Refused>,
 ) -> Fmi2Status {
-    with::<M>(c, |comp| {
-        if value.is_null() {
-            comp.instance.check_named(Call::GetStatus, call)?;
-            return Err(comp
-                .instance
-                .error(format!("{call}: value is a null pointer")));
-        }
-        *value = answer(&mut comp.instance)?;
-        Ok(())
-    })
+    with::<M>(
+        c,
+        || format!("{call}(kind = {kind})"),
+        |comp| {
+            if value.is_null() {
+                comp.instance.check_named(Call::GetStatus, call)?;
+                return Err(comp
+                    .instance
+                    .error(format!("{call}: value is a null pointer")));
+            }
+            *value = answer(&mut comp.instance)?;
+            Ok(())
+        },
+    )
 }
 
 /// # Safety
 /// `value` is writable.
 pub unsafe fn get_status<M: Model>(c: Fmi2Component, kind: c_int, value: *mut c_int) -> Fmi2Status {
-    status_query::<M, c_int>(c, "fmi2GetStatus", value, |i| {
+    status_query::<M, c_int>(c, "fmi2GetStatus", kind, value, |i| {
         i.status("fmi2GetStatus", StatusKind::from_code(kind))
             .map(|s| s as c_int)
     })
@@ -685,7 +849,7 @@ pub unsafe fn get_real_status<M: Model>(
     kind: c_int,
     value: *mut f64,
 ) -> Fmi2Status {
-    status_query::<M, f64>(c, "fmi2GetRealStatus", value, |i| {
+    status_query::<M, f64>(c, "fmi2GetRealStatus", kind, value, |i| {
         i.real_status(StatusKind::from_code(kind))
     })
 }
@@ -697,7 +861,7 @@ pub unsafe fn get_integer_status<M: Model>(
     kind: c_int,
     value: *mut c_int,
 ) -> Fmi2Status {
-    status_query::<M, c_int>(c, "fmi2GetIntegerStatus", value, |i| {
+    status_query::<M, c_int>(c, "fmi2GetIntegerStatus", kind, value, |i| {
         i.integer_status(StatusKind::from_code(kind))
     })
 }
@@ -709,7 +873,7 @@ pub unsafe fn get_boolean_status<M: Model>(
     kind: c_int,
     value: *mut Fmi2Boolean,
 ) -> Fmi2Status {
-    status_query::<M, c_int>(c, "fmi2GetBooleanStatus", value, |i| {
+    status_query::<M, c_int>(c, "fmi2GetBooleanStatus", kind, value, |i| {
         i.boolean_status(StatusKind::from_code(kind))
             .map(|b| b as c_int)
     })
@@ -722,7 +886,7 @@ pub unsafe fn get_string_status<M: Model>(
     kind: c_int,
     value: *mut Fmi2String,
 ) -> Fmi2Status {
-    status_query::<M, Fmi2String>(c, "fmi2GetStringStatus", value, |i| {
+    status_query::<M, Fmi2String>(c, "fmi2GetStringStatus", kind, value, |i| {
         i.string_status(StatusKind::from_code(kind))
             .map(|()| std::ptr::null())
     })

@@ -53,6 +53,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         // The whole state comes back, including whether inputs were set since the last step.
         self.snapshot = snap.clone();
         self.dirty = true;
+        self.outputs_after_set = false;
         Ok(())
     }
 

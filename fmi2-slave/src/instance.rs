@@ -34,8 +34,24 @@ pub const STANDARD_LOG_CATEGORIES: &[(&str, &str)] = &[
         "Calls that returned fmi2Error: illegal calls and bad arguments, with the reason",
     ),
     ("logStatusFatal", "Calls that returned fmi2Fatal"),
+    (
+        "logCalls",
+        "Every FMI call with its arguments and the status it returned; off unless named in \
+         fmi2SetDebugLogging (alone or through logAll) or FMI2_LOG_CALLS is set in the environment",
+    ),
     ("logAll", "Every message"),
 ];
+
+/// Where the calls are logged when `FMI2_LOG_CALLS` is set: `1` (or `logger`) sends them to
+/// the logger (category logCalls), any other value is a file they are appended to.
+pub const LOG_CALLS_VARIABLE: &str = "FMI2_LOG_CALLS";
+
+/// The call log of an instance.
+enum CallLog {
+    Off,
+    Logger,
+    File(std::sync::Mutex<std::fs::File>),
+}
 
 /// Tolerance for "the communication point continues the last step" (relative to time).
 const TIME_TOLERANCE: f64 = 1e-9;
@@ -50,10 +66,16 @@ pub struct Instance<M: Model, L: LogSink> {
     categories: Vec<&'static str>,
     /// Whether logEvents messages are delivered (cached from the two fields above).
     log_events: bool,
+    /// The call log (logCalls).
+    calls: CallLog,
     /// Per value reference: type and settability bits, so that the hot get/set path does not
     /// read the variable table (see [`flags`]).
     flags: &'static [u8],
     pub(crate) dirty: bool,
+    /// The outputs were recomputed for the inputs set since the last step.
+    pub(crate) outputs_after_set: bool,
+    /// The warning about a get after a set was given.
+    after_set_warned: bool,
     pub(crate) snapshot: Snapshot<M>,
 }
 
@@ -88,6 +110,7 @@ pub fn guid_of<M: Model>() -> &'static str {
 struct Events<'a, L: LogSink> {
     sink: &'a L,
     enabled: bool,
+    model: &'static str,
 }
 
 impl<L: LogSink> EventLog for Events<'_, L> {
@@ -98,6 +121,13 @@ impl<L: LogSink> EventLog for Events<'_, L> {
         if self.enabled {
             self.sink.log(Status::Ok, "logEvents", message);
         }
+    }
+    fn warning(&self, message: &str) {
+        self.sink.log(
+            Status::Warning,
+            "logStatusWarning",
+            &format!("[{}] fmi2DoStep: {message}", self.model),
+        );
     }
 }
 
@@ -132,6 +162,16 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             .map(|(n, _)| *n)
             .collect();
         let enabled = vec![logging_on; categories.len()];
+        let calls = match std::env::var(LOG_CALLS_VARIABLE) {
+            Ok(v) if v == "1" || v == "logger" => CallLog::Logger,
+            Ok(v) if !v.is_empty() && v != "0" => std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(&v)
+                .map(|f| CallLog::File(std::sync::Mutex::new(f)))
+                .unwrap_or(CallLog::Off),
+            _ => CallLog::Off,
+        };
         Ok(Instance {
             instance_name: instance_name.to_string(),
             guid: guid.to_string(),
@@ -139,9 +179,12 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             logging_on,
             enabled,
             log_events: logging_on,
+            calls,
             categories,
             flags: &derived.flags,
             dirty: true,
+            outputs_after_set: false,
+            after_set_warned: false,
             snapshot: Self::fresh_snapshot(),
         })
     }
@@ -277,7 +320,47 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             *e = categories.is_empty() || categories.contains(c);
         }
         self.log_events = self.category_enabled("logEvents");
+        // The calls only when asked for by name (every call is a message: not by default).
+        if !matches!(self.calls, CallLog::File(_)) {
+            let named = categories
+                .iter()
+                .any(|c| *c == "logCalls" || *c == "logAll");
+            self.calls = if on && named {
+                CallLog::Logger
+            } else {
+                CallLog::Off
+            };
+        }
         Ok(())
+    }
+
+    /// Whether the calls are logged (the C ABI then describes each call).
+    #[inline]
+    pub fn logs_calls(&self) -> bool {
+        !matches!(self.calls, CallLog::Off)
+    }
+
+    /// Log one call: its description and the status it returned.
+    pub fn log_call(&self, call: &str, status: Status) {
+        let status = crate::state::status_name(status);
+        match &self.calls {
+            CallLog::Off => {}
+            CallLog::Logger => {
+                self.sink
+                    .log(Status::Ok, "logCalls", &format!("{call} -> {status}"))
+            }
+            CallLog::File(f) => {
+                use std::io::Write;
+                if let Ok(mut f) = f.lock() {
+                    let _ = writeln!(
+                        f,
+                        "{} {}: {call} -> {status}",
+                        M::INFO.model_identifier,
+                        self.instance_name
+                    );
+                }
+            }
+        }
     }
 
     pub fn setup_experiment(
@@ -391,12 +474,33 @@ impl<M: Model, L: LogSink> Instance<M, L> {
 
     fn check_get(&mut self, call: &str) -> CallResult {
         self.check_named(Call::Get, call)?;
-        if self.snapshot.set_since_step && self.snapshot.state == StepComplete {
-            return Err(self.error(
-                format!("{call} after fmi2SetXXX without fmi2DoStep in between is not allowed (FMI 2.0 §4.2.1)"),
+        self.after_set(call)?;
+        self.refresh(call)
+    }
+
+    /// A get after a set at a communication point (FMI 2.0 §4.2.1 forbids it to the master;
+    /// some engines do it, e.g. Ecos after every transfer): harmless, so answered with outputs
+    /// recomputed from the inputs as set ([`Model::outputs_after_set`]) and fmi2OK, with one
+    /// warning per instance.
+    fn after_set(&mut self, call: &str) -> CallResult {
+        if !(self.snapshot.set_since_step && self.snapshot.state == StepComplete) {
+            return Ok(());
+        }
+        if !self.after_set_warned {
+            self.after_set_warned = true;
+            self.warn(format!(
+                "{call} after fmi2SetXXX without fmi2DoStep in between (FMI 2.0 §4.2.1 does not allow the master \
+                 this): answered with the outputs recomputed from the inputs as set; said once per instance"
             ));
         }
-        self.refresh(call)
+        if !self.outputs_after_set {
+            let s = &mut self.snapshot;
+            if let Err(e) = s.model.outputs_after_set(&mut s.values) {
+                return Err(self.error(format!("{call} after fmi2SetXXX: {e}")));
+            }
+            self.outputs_after_set = true;
+        }
+        Ok(())
     }
 
     fn check_set(
@@ -430,6 +534,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             return;
         }
         self.dirty = true;
+        self.outputs_after_set = false;
         if self.snapshot.state == StepComplete {
             self.snapshot.set_since_step = true;
         }
@@ -613,11 +718,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     ) -> CallResult {
         const CALL: &str = "fmi2GetRealOutputDerivatives";
         self.check(Call::GetRealOutputDerivatives)?;
-        if self.snapshot.set_since_step && self.snapshot.state == StepComplete {
-            return Err(self.error(format!(
-                "{CALL} after fmi2SetXXX without fmi2DoStep in between is not allowed"
-            )));
-        }
+        self.after_set(CALL)?;
         let max = M::INFO.capabilities.max_output_derivative_order as i32;
         for ((&vr, &order), o) in vrs.iter().zip(orders).zip(out.iter_mut()) {
             let v = self.lookup(CALL, vr, VarType::Real)?;
@@ -674,6 +775,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         let events = Events {
             sink: &self.sink,
             enabled: self.log_events,
+            model: M::INFO.model_identifier,
         };
         let s = &mut self.snapshot;
         // Model::do_step leaves the model and the values untouched when it fails.

@@ -161,6 +161,9 @@ impl InputPolynomial {
 pub trait EventLog {
     fn events_enabled(&self) -> bool;
     fn event(&self, message: &str);
+    /// Something the user must know although the step succeeds (status fmi2Warning in the
+    /// log, category logStatusWarning). Default: dropped.
+    fn warning(&self, _message: &str) {}
 }
 
 /// A step that could not be completed.
@@ -203,5 +206,13 @@ pub trait Model: Clone + Serialize + DeserializeOwned + Sized + 'static {
         Err(format!(
             "no derivative of order {order} for value reference {vr}"
         ))
+    }
+
+    /// Outputs (and output derivatives) consistent with inputs set at the current
+    /// communication point, for a master that reads them before the next doStep (FMI 2.0
+    /// §4.2.1 does not allow the master to; some do). Must not change what the next doStep
+    /// computes. Default: the outputs do not depend directly on the inputs.
+    fn outputs_after_set(&mut self, _values: &mut Values) -> Result<(), String> {
+        Ok(())
     }
 }

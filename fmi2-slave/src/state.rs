@@ -17,6 +17,18 @@ pub enum Status {
     Pending = 5,
 }
 
+/// "fmi2OK", "fmi2Warning", ... for messages.
+pub fn status_name(s: Status) -> &'static str {
+    match s {
+        Status::Ok => "fmi2OK",
+        Status::Warning => "fmi2Warning",
+        Status::Discard => "fmi2Discard",
+        Status::Error => "fmi2Error",
+        Status::Fatal => "fmi2Fatal",
+        Status::Pending => "fmi2Pending",
+    }
+}
+
 /// A call that did not succeed: the status it returns. The reason has been logged by then.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Refused {

@@ -957,3 +957,55 @@ fn the_safe_instance_and_the_c_abi_follow_the_same_state_machine() {
     assert_eq!(safe.state(), State::Error);
     unsafe { ffi::free_instance::<M>(c) };
 }
+
+/// logCalls: off even with loggingOn at instantiation; named in fmi2SetDebugLogging, every call
+/// is logged with its arguments (a getter with what it returned) and its status.
+#[test]
+fn the_call_log_names_every_call_its_arguments_and_its_status() {
+    let rec = Record::default();
+    let c = stepping_c(&rec); // loggingOn = 1 at instantiation
+    let calls = |rec: &Record| -> Vec<String> {
+        rec.all()
+            .into_iter()
+            .filter(|e| e.category.as_deref() == Some("logCalls"))
+            .map(|e| e.formatted.unwrap_or(e.raw))
+            .collect()
+    };
+    unsafe {
+        assert_eq!(set_real(c, U, 2.0), OK);
+        assert!(calls(&rec).is_empty(), "logCalls is off by default");
+        let cat = cstr("logCalls");
+        let cats = [cat.as_ptr()];
+        assert_eq!(ffi::set_debug_logging::<M>(c, 1, 1, cats.as_ptr()), OK);
+        assert_eq!(set_real(c, U, 2.5), OK);
+        assert_eq!(ffi::do_step::<M>(c, 0.0, 1e-3, 1), OK);
+        let mut y = 0.0;
+        assert_eq!(ffi::get_real::<M>(c, &Y, 1, &mut y), OK);
+        assert_eq!(set_real(c, GAIN, 1.0), ERROR); // fixed parameter in Step Mode
+        ffi::free_instance::<M>(c);
+    }
+    let log = calls(&rec);
+    assert!(
+        log[0].starts_with(
+            "fmi2SetDebugLogging(loggingOn = 1, categories = [\"logCalls\"]) -> fmi2OK"
+        ),
+        "{log:?}"
+    );
+    assert_eq!(
+        log[1],
+        format!("fmi2SetReal(vr = [{U}], value = [2.5]) -> fmi2OK")
+    );
+    assert!(
+        log[2].starts_with(
+            "fmi2DoStep(currentCommunicationPoint = 0e0, communicationStepSize = 1e-3"
+        ),
+        "{}",
+        log[2]
+    );
+    assert_eq!(log[3], format!("fmi2GetReal(vr = [{Y}]) = [5.5] -> fmi2OK"));
+    assert_eq!(
+        log[4],
+        format!("fmi2SetReal(vr = [{GAIN}], value = [1.0]) -> fmi2Error")
+    );
+    assert_eq!(log[5], "fmi2FreeInstance() -> fmi2OK");
+}

@@ -612,40 +612,60 @@ fn setup_experiment_arguments_are_checked() {
     i.setup_experiment(Some(1e-8), 0.0, Some(0.0)).unwrap();
 }
 
+/// A get after a set at a communication point is the master's error (FMI 2.0 §4.2.1), but
+/// harmless: it is answered from the inputs as set, with one warning per instance, and the next
+/// step is what it would have been without it.
 #[test]
-fn get_after_set_without_do_step_is_refused() {
+fn get_after_set_is_answered_from_the_inputs_as_set_and_warned_once() {
     let mut i = stepping(0.0);
+    let mut twin = stepping(0.0);
     assert_eq!(get_r(&mut i, Y), 0.5 + 2.0);
+    let x_before = get_r(&mut i, X);
     i.set_real(&[U], &[2.0]).unwrap();
-    let mut o = [0.0];
-    let m = refused(&mut i, |i| i.get_real(&[Y], &mut o));
-    assert!(m.contains("fmi2GetReal after fmi2SetXXX"), "{m}");
-    // The restored state still has the set: every getter of outputs is refused.
-    let mut n = [0];
-    let m = refused(&mut i, |i| i.get_integer(&[COUNT], &mut n));
-    assert!(m.contains("fmi2GetInteger after fmi2SetXXX"), "{m}");
-    let m = refused(&mut i, |i| {
-        i.get_real_output_derivatives(&[X], &[1], &mut o)
-    });
-    assert!(
-        m.contains("fmi2GetRealOutputDerivatives after fmi2SetXXX"),
-        "{m}"
-    );
-    // Other sets (integer, derivatives) count too.
-    i.do_step(0.0, 0.1).unwrap();
+    twin.set_real(&[U], &[2.0]).unwrap();
+    i.sink().clear();
+    // y feeds u through; x is a state, unchanged until the step.
     assert_eq!(get_r(&mut i, Y), 0.5 + 2.0 * 2.0);
+    assert_eq!(get_r(&mut i, X), x_before);
+    let mut d = [0.0];
+    i.get_real_output_derivatives(&[X], &[1], &mut d).unwrap();
+    let mut n = [0];
+    i.get_integer(&[COUNT], &mut n).unwrap();
+    assert_eq!(i.state(), State::StepComplete);
+    let msgs = i.sink().messages.borrow().clone();
+    assert_eq!(msgs.len(), 1, "{msgs:?}");
+    assert_eq!(
+        (msgs[0].0, msgs[0].1.as_str()),
+        (Status::Warning, "logStatusWarning")
+    );
+    assert!(
+        msgs[0].2.contains("fmi2GetReal after fmi2SetXXX"),
+        "{}",
+        msgs[0].2
+    );
+    // The step that follows is the twin's, which was never read in between.
+    i.do_step(0.0, 0.1).unwrap();
+    twin.do_step(0.0, 0.1).unwrap();
+    assert_eq!(i.values(), twin.values());
+    // Once per instance.
+    let warnings = |i: &Inst| {
+        i.sink()
+            .messages
+            .borrow()
+            .iter()
+            .filter(|m| m.0 == Status::Warning)
+            .count()
+    };
     i.set_integer(&[N], &[1]).unwrap();
-    refused(&mut i, |i| i.get_integer(&[COUNT], &mut n));
-    i.do_step(0.1, 0.1).unwrap();
-    assert_eq!(get_i(&mut i, COUNT), 2 + 1);
-    i.set_real_input_derivatives(&[U], &[1], &[1.0]).unwrap();
-    refused(&mut i, |i| i.get_real(&[Y], &mut o));
-    i.do_step(0.2, 0.1).unwrap();
-    get_r(&mut i, Y);
-    // A refused set does not count, and an empty one neither.
-    refused(&mut i, |i| i.set_real(&[GAIN], &[1.0]));
-    i.set_real(&[], &[]).unwrap();
-    get_r(&mut i, Y);
+    assert_eq!(get_i(&mut i, COUNT), 1 + 1);
+    assert_eq!(warnings(&i), 1);
+    // Sets in Initialization Mode are no communication point: no warning there.
+    let mut j = new_instance();
+    j.setup_experiment(None, 0.0, None).unwrap();
+    j.enter_initialization_mode().unwrap();
+    j.set_real(&[U], &[3.0]).unwrap();
+    assert_eq!(get_r(&mut j, Y), 0.5 + 2.0 * 3.0);
+    assert_eq!(j.sink().count(), 0);
 }
 
 /// u(t) = u + u'(t − t0) + u''(t − t0)²/2, the value set at t0; the test model's y is

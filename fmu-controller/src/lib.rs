@@ -12,6 +12,7 @@ pub mod cost;
 pub mod cycle_es;
 pub mod documentation;
 pub mod gains;
+pub mod held;
 pub mod law;
 pub mod learner;
 pub mod mes;
@@ -28,6 +29,7 @@ use fmi2_slave::{
 use serde::{Deserialize, Serialize};
 
 use cost::CostKind;
+use held::{Coupling, Held};
 use law::{LawError, Measurement};
 use learner::Learner;
 use prediction::{ClosedLoop, Extrapolation};
@@ -61,6 +63,18 @@ pub struct Controller {
     u: f64,
     /// (u̇, ü) at the last communication point.
     du: [f64; 2],
+    /// What the master does with u: the `coupling` parameter until the automatic mode has
+    /// decided (at the first doStep).
+    coupling: Coupling,
+    /// The held-input law's memory (couplings 2 and 3).
+    held: Held,
+    /// (u̇, ü) output at initialization: the automatic mode's hypothesis of a master that
+    /// forwards them.
+    init_du: [f64; 2],
+    /// The last step's length [s] (None before the first doStep).
+    h_last: Option<f64>,
+    /// (u̇, ü) recomputed for inputs set after the last step (a get after a set).
+    after_set_du: Option<[f64; 2]>,
 }
 
 fn measurement(values: &Values) -> Measurement {
@@ -83,6 +97,18 @@ impl Controller {
         let r = l.settings.reference.at(tau);
         let u = l.settings.model.control(y, &r, l.gains(), &l.p())?;
         Ok((u, r, law::tracking_error(y, &r)))
+    }
+
+    /// The held-input law with the gains in force.
+    fn held_law<R>(&self, f: impl FnOnce(&held::Law) -> R) -> R {
+        let l = &self.learner;
+        let p = l.p();
+        f(&held::Law {
+            model: &l.settings.model,
+            reference: &l.settings.reference,
+            gains: l.gains(),
+            p: &p,
+        })
     }
 
     fn write_outputs(&self, values: &mut Values, r: &RefPoint) {
@@ -155,8 +181,62 @@ impl Controller {
         }
     }
 
-    /// One step ending at `t_end` (see `Model::do_step`): end the cycle if `new_cycle`, then
-    /// the voltage, the cost integrand and the output derivatives at `t_end`.
+    /// The cycle that cost `q` ended at the step ending at `t_end`: the learner chooses the
+    /// next cycle's gains (or the external ones are applied).
+    fn end_cycle(
+        &mut self,
+        values: &Values,
+        cycle: i32,
+        q: f64,
+        t_end: f64,
+        h: f64,
+        log: &dyn EventLog,
+    ) -> Result<(), StepError> {
+        let l = &mut self.learner;
+        let outcome = l
+            .finish_cycle(t_end, q, Some(h))
+            .map_err(|e| StepError::Discard(format!("cycle {cycle}: {e}")))?;
+        if log.events_enabled() {
+            log.event(&format!(
+                "cycle {} -> {cycle} at t = {t_end}: Q = {q}; candidate gains {:?}; applied {:?}{}",
+                self.last_cycle,
+                outcome.candidate,
+                outcome.applied,
+                outcome
+                    .refused
+                    .map(|w| format!(" (candidate refused: {w})"))
+                    .unwrap_or_default()
+            ));
+        }
+        if l.is_external() {
+            let gains = settings::external_gains(&Parameters::from_values(values));
+            if let Err(why) = l.apply_external(gains) {
+                if log.events_enabled() {
+                    log.event(&format!("cycle {cycle}: external gains refused: {why}"));
+                }
+            }
+        }
+        self.last_cycle = cycle;
+        Ok(())
+    }
+
+    /// The first step tells the sampled-data limit; the gains applied at initialization that
+    /// fail it stay for the first cycle, with a message.
+    fn observe_step(&mut self, h: f64, log: &dyn EventLog) {
+        let l = &mut self.learner;
+        if let Err(why) = l.observe_step(h) {
+            if log.events_enabled() {
+                log.event(&format!(
+                    "the gains applied at initialization {:?} fail the safeguard's sampled-data limit at h = {h}: {why}; they stay for the first cycle",
+                    l.gains()
+                ));
+            }
+        }
+    }
+
+    /// One step ending at `t_end` with the output derivatives forwarded (coupling 1, see
+    /// `Model::do_step`): end the cycle if `new_cycle`, then the voltage, the cost integrand and
+    /// the output derivatives at `t_end`.
     fn advance(
         &mut self,
         values: &Values,
@@ -170,33 +250,12 @@ impl Controller {
         if new_cycle {
             // The cycle ended at the last communication point before the reset.
             let z_last = self.z_last.into();
-            let integral = self.integral;
-            let l = &mut self.learner;
-            let q = match l.settings.cost.kind {
-                CostKind::Terminal => l.settings.cost.quadratic(&z_last),
-                CostKind::Integral => integral,
+            let cost = &self.learner.settings.cost;
+            let q = match cost.kind {
+                CostKind::Terminal => cost.quadratic(&z_last),
+                CostKind::Integral => self.integral,
             };
-            let outcome = l
-                .finish_cycle(t_end, q, Some(h))
-                .map_err(|e| StepError::Discard(format!("cycle {cycle}: {e}")))?;
-            if log.events_enabled() {
-                log.event(&format!(
-                    "cycle {} -> {cycle} at t = {t_end}: Q = {q}; candidate gains {:?}; applied {:?}{}",
-                    self.last_cycle,
-                    outcome.candidate,
-                    outcome.applied,
-                    outcome.refused.map(|w| format!(" (candidate refused: {w})")).unwrap_or_default()
-                ));
-            }
-            if l.is_external() {
-                let gains = settings::external_gains(&Parameters::from_values(values));
-                if let Err(why) = l.apply_external(gains) {
-                    if log.events_enabled() {
-                        log.event(&format!("cycle {cycle}: external gains refused: {why}"));
-                    }
-                }
-            }
-            self.last_cycle = cycle;
+            self.end_cycle(values, cycle, q, t_end, h, log)?;
         }
         let tau = if new_cycle { 0.0 } else { self.tau + h };
         let (u, r, z) = self
@@ -216,15 +275,7 @@ impl Controller {
             )));
         }
         // Nothing can fail from here on.
-        let l = &mut self.learner;
-        if let Err(why) = l.observe_step(h) {
-            if log.events_enabled() {
-                log.event(&format!(
-                    "the gains applied at initialization {:?} fail the safeguard's sampled-data limit at h = {h}: {why}; they stay for the first cycle",
-                    l.gains()
-                ));
-            }
-        }
+        self.observe_step(h, log);
         self.integral = if new_cycle {
             0.0
         } else {
@@ -236,6 +287,117 @@ impl Controller {
         self.du = du;
         self.z_last = z.into();
         Ok(r)
+    }
+
+    /// One step with u held by the master (couplings 2 and 3, see [`held`]): at a new cycle,
+    /// the finished cycle's cost from its error predicted at t_f and the first held value of
+    /// the new cycle planned from the reset state; otherwise the value held over the next step.
+    fn advance_held(
+        &mut self,
+        values: &Values,
+        cycle: i32,
+        new_cycle: bool,
+        t_end: f64,
+        h: f64,
+        log: &dyn EventLog,
+    ) -> Result<RefPoint, StepError> {
+        let y = measurement(values);
+        let coupling = self.coupling;
+        let held_error = |e: held::HeldError| {
+            StepError::Discard(format!(
+                "held voltage for the step after t = {t_end} ({}): {e}",
+                coupling.name()
+            ))
+        };
+        let mut held = self.held.clone();
+        let (c, now, tau) = if new_cycle {
+            let z_end = self.held_law(|law| held.cycle_end(law, coupling, &y, h));
+            let cost = &self.learner.settings.cost;
+            let q = match cost.kind {
+                CostKind::Terminal => cost.quadratic(&z_end),
+                CostKind::Integral => {
+                    self.integral + 0.5 * (self.rate_last + cost.rate(&z_end, held.u_run)) * h
+                }
+            };
+            self.end_cycle(values, cycle, q, t_end, h, log)?;
+            let c = self
+                .held_law(|law| held.plan_cycle_start(law, coupling, &y, h))
+                .map_err(held_error)?;
+            (c, *held.reset_state(), 0.0)
+        } else {
+            let (c, now) = self
+                .held_law(|law| held.step(law, coupling, &y, h))
+                .map_err(held_error)?;
+            (c, now, held.tau)
+        };
+        let r = self.learner.settings.reference.at(tau);
+        let z = law::tracking_error(&now, &r);
+        let rate = self.learner.settings.cost.rate(&z, c);
+        if !c.is_finite() {
+            return Err(held_error(held::HeldError::Law(LawError::NotFinite {
+                u: c,
+            })));
+        }
+        // Nothing can fail from here on.
+        self.observe_step(h, log);
+        self.integral = if new_cycle {
+            0.0
+        } else {
+            self.integral + 0.5 * (self.rate_last + rate) * h
+        };
+        self.held = held;
+        self.rate_last = rate;
+        self.tau = tau;
+        self.u = c;
+        // A held value has no derivatives.
+        self.du = [0.0; 2];
+        self.z_last = z.into();
+        Ok(r)
+    }
+
+    /// What the first doStep's inputs show of the master (see [`held::decide`]).
+    fn observed_coupling(&self, values: &Values, h: f64) -> Option<Coupling> {
+        held::decide(
+            &self.learner.settings.model,
+            self.held.reset_state(),
+            self.held.u_run,
+            self.init_du,
+            &measurement(values),
+            h,
+        )
+    }
+
+    /// A coupling set explicitly, checked at the first doStep against what the inputs show: a
+    /// mismatch is warned about (docs/design.md measures what it does), the run goes on.
+    fn check_coupling(&self, values: &Values, h: f64, log: &dyn EventLog) {
+        match self.observed_coupling(values, h) {
+            Some(seen) if seen != self.coupling => log.warning(&format!(
+                "coupling = {} ({}), but the first doStep's inputs show {} (coupling = {}): the loop \
+                 will be inaccurate or diverge; set coupling to {} or 4 (automatic)",
+                self.coupling.code(),
+                self.coupling.name(),
+                seen.name(),
+                seen.code(),
+                seen.code()
+            )),
+            _ => {}
+        }
+    }
+
+    /// The automatic coupling, decided at the first doStep (see [`held::decide`]).
+    fn decide_coupling(&mut self, values: &Values, h: f64, log: &dyn EventLog) {
+        let decided = self.observed_coupling(values, h);
+        self.coupling = decided.unwrap_or(Coupling::Derivatives);
+        if log.events_enabled() {
+            log.event(&match decided {
+                Some(c) => format!("coupling 4 (automatic): the first doStep's inputs show {}", c.name()),
+                None => format!(
+                    "coupling 4 (automatic): the first doStep's inputs do not tell the master's timing; \
+                     taken as {} (set coupling to 2 or 3 if the master holds u)",
+                    Coupling::Derivatives.name()
+                ),
+            });
+        }
     }
 }
 
@@ -258,6 +420,8 @@ impl Model for Controller {
         // The start values are valid settings (a test says so); initialization replaces them
         // with the master's.
         let settings = Settings::from_values(values).expect("the start values are valid settings");
+        let held = Held::new(&measurement(values), 0.0, &settings.model);
+        let coupling = settings.coupling;
         Controller {
             learner: Learner::new(settings, 0.0).expect("the start values are valid settings"),
             last_cycle: values.i(vr::CYCLE),
@@ -267,6 +431,11 @@ impl Model for Controller {
             rate_last: 0.0,
             u: 0.0,
             du: [0.0; 2],
+            coupling,
+            held,
+            init_du: [0.0; 2],
+            h_last: None,
+            after_set_du: None,
         }
     }
 
@@ -292,6 +461,14 @@ impl Model for Controller {
         self.du = self
             .output_derivatives(&y, 0.0, u, None, false)
             .map_err(|e| e.to_string())?;
+        // The first step's value is the law at the initial inputs in every coupling: the step
+        // is not known before the first doStep (docs/design.md, "Masters that hold the
+        // voltage"); the held law starts from these inputs as the plant's reset state.
+        self.coupling = self.learner.settings.coupling;
+        self.held = Held::new(&y, u, &self.learner.settings.model);
+        self.init_du = self.du;
+        self.h_last = None;
+        self.after_set_du = None;
         self.write_outputs(values, &r);
         Ok(())
     }
@@ -306,11 +483,24 @@ impl Model for Controller {
     ) -> Result<(), StepError> {
         let cycle = values.i(vr::CYCLE);
         let new_cycle = cycle != self.last_cycle;
-        // A cycle end changes the learner: keep a copy (plain data, once a cycle) to undo it if
-        // the step fails. Any other step computes everything before it changes anything.
-        let backup = new_cycle.then(|| self.clone());
-        match self.advance(values, cycle, new_cycle, t + h, h, log) {
+        let deciding = self.coupling == Coupling::Auto;
+        // A cycle end changes the learner, the automatic mode its coupling: keep a copy (plain
+        // data, once a cycle) to undo it if the step fails. Any other step computes everything
+        // before it changes anything.
+        let backup = (new_cycle || deciding).then(|| self.clone());
+        if deciding {
+            self.decide_coupling(values, h, log);
+        } else if self.h_last.is_none() {
+            self.check_coupling(values, h, log);
+        }
+        let result = match self.coupling {
+            Coupling::Derivatives => self.advance(values, cycle, new_cycle, t + h, h, log),
+            _ => self.advance_held(values, cycle, new_cycle, t + h, h, log),
+        };
+        match result {
             Ok(r) => {
+                self.h_last = Some(h);
+                self.after_set_du = None;
                 self.write_outputs(values, &r);
                 Ok(())
             }
@@ -330,10 +520,41 @@ impl Model for Controller {
         order: u32,
     ) -> Result<f64, String> {
         match (vr, order) {
-            (vr::U, 1 | 2) => Ok(self.du[order as usize - 1]),
+            (vr::U, 1 | 2) => Ok(self.after_set_du.unwrap_or(self.du)[order as usize - 1]),
             _ => Err(format!(
                 "only the derivatives of u are provided, not of value reference {vr}"
             )),
         }
+    }
+
+    /// A get after a set at a communication point: z from the inputs as set; with coupling 1
+    /// also u and its derivatives from the law at them (with the gains in force and the
+    /// reference time of the communication point, 0 if the cycle input changed). In the held
+    /// and the automatic couplings u stays the value output at the last doStep (or at
+    /// initialization): it is what the master holds over the coming step. Nothing the next
+    /// doStep computes changes.
+    fn outputs_after_set(&mut self, values: &mut Values) -> Result<(), String> {
+        let y = measurement(values);
+        let tau = if values.i(vr::CYCLE) != self.last_cycle {
+            0.0
+        } else {
+            self.tau
+        };
+        let r = self.learner.settings.reference.at(tau);
+        let z = law::tracking_error(&y, &r);
+        if self.coupling == Coupling::Derivatives {
+            let (u, _, _) = self
+                .evaluate(&y, tau)
+                .map_err(|e| format!("the control law at the inputs as set {y:?}: {e}"))?;
+            let du = self
+                .output_derivatives(&y, tau, u, self.h_last, false)
+                .map_err(|e| format!("the derivatives of u at the inputs as set: {e}"))?;
+            values.set_r(vr::U, u);
+            self.after_set_du = Some(du);
+        }
+        for (vr, z) in [(vr::Z1, z[0]), (vr::Z2, z[1]), (vr::Z3, z[2])] {
+            values.set_r(vr, z);
+        }
+        Ok(())
     }
 }

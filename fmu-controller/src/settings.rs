@@ -9,6 +9,7 @@ use serde::{Deserialize, Serialize};
 use crate::cost::{Cost, CostKind};
 use crate::cycle_es::CycleEsParams;
 use crate::gains::Gains;
+use crate::held::Coupling;
 use crate::law::NominalModel;
 use crate::mes::{Integration, MesParams};
 use crate::prediction::Extrapolation;
@@ -34,8 +35,10 @@ pub struct Settings {
     pub sampled_margin: f64,
     /// Which learner tunes the gains, and the external-gains mode.
     pub tuner: TunerSettings,
-    /// How the output derivatives of u are computed.
+    /// How the output derivatives of u are computed (coupling `Derivatives`).
     pub extrapolation: Extrapolation,
+    /// What the master does with u.
+    pub coupling: Coupling,
 }
 
 /// The learning law: the paper's (default) or one of the normalised per-cycle learners.
@@ -153,6 +156,15 @@ impl Settings {
                 ),
             )
         })?;
+        let coupling = Coupling::from_code(p.coupling).ok_or_else(|| {
+            refuse(
+                "coupling",
+                format!(
+                    "{} must be 1 (derivatives), 2 (Jacobi, held), 3 (plant first, held) or 4 (automatic)",
+                    p.coupling
+                ),
+            )
+        })?;
         Ok(Settings {
             model: NominalModel {
                 plant,
@@ -186,6 +198,7 @@ impl Settings {
             sampled_margin: p.sampled_margin,
             tuner: TunerSettings::from_parameters(p)?,
             extrapolation,
+            coupling,
         })
     }
 }

@@ -194,14 +194,24 @@ fmi2_slave::variables! {
         )
         .with_min(0.0);
 
-        // --- The interface to the master: the voltage's derivatives for the plant.
+        // --- The interface to the master: how it passes u to the plant.
+        COUPLING coupling: Integer = Variable::parameter_integer(
+            VR,
+            "coupling",
+            1,
+            "What the master does with u: 1 plant first, u's output derivatives forwarded to the plant's input \
+             derivatives (default; the project's masters); 2 Jacobi with u held over the step (libcosim, Ecos, \
+             fmpy's simulate_ssp); 3 plant first with u held; 4 automatic: decided at the first doStep from the inputs",
+        )
+        .with_min(1.0)
+        .with_max(4.0);
         U_DERIVATIVE u_derivative: Integer = Variable::parameter_integer(
             VR,
             "u_derivative",
             1,
-            "Output derivatives of u for the plant's input extrapolation: 1 quadratic through the voltage predicted along \
-             the nominal closed loop over the next step (orders 1 and 2, default); 2 tangent along the nominal closed loop \
-             (order 1); 3 backward difference of u over the last step (order 1)",
+            "With coupling 1, the output derivatives of u for the plant's input extrapolation: 1 quadratic through the \
+             voltage predicted along the nominal closed loop over the next step (orders 1 and 2, default); 2 tangent \
+             along the nominal closed loop (order 1); 3 backward difference of u over the last step (order 1)",
         )
         .with_min(1.0)
         .with_max(3.0);

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="em_actuator" guid="{8fde20db-368b-bc65-6ea3-5380c710b55e}" description="Electromagnetic actuator (armature, spring, coil) of Benosman, CDC 2015, eq. nonlin_model, with its state reset at every cycle through the discrete input &apos;cycle&apos;" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="em_actuator" guid="{6712367a-8980-6667-e496-1cfb63432344}" description="Electromagnetic actuator (armature, spring, coil) of Benosman, CDC 2015, eq. nonlin_model, with its state reset at every cycle through the discrete input &apos;cycle&apos;" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="em_actuator" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="true" maxOutputDerivativeOrder="0" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="A">
@@ -45,6 +45,7 @@
     <Category name="logStatusDiscard" description="Calls that returned fmi2Discard: the physics left its valid domain"/>
     <Category name="logStatusError" description="Calls that returned fmi2Error: illegal calls and bad arguments, with the reason"/>
     <Category name="logStatusFatal" description="Calls that returned fmi2Fatal"/>
+    <Category name="logCalls" description="Every FMI call with its arguments and the status it returned; off unless named in fmi2SetDebugLogging (alone or through logAll) or FMI2_LOG_CALLS is set in the environment"/>
     <Category name="logAll" description="Every message"/>
   </LogCategories>
   <DefaultExperiment startTime="0.0" stopTime="1.0" tolerance="1e-10" stepSize="1e-5"/>

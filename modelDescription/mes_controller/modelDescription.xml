@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="mes_controller" guid="{244113da-363e-fbb9-5ee0-1a0c8b7d516a}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="mes_controller" guid="{ab0d0923-aba3-2abb-9cf1-d20f8cd999de}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="mes_controller" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="2" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="1">
@@ -60,6 +60,7 @@
     <Category name="logStatusDiscard" description="Calls that returned fmi2Discard: the physics left its valid domain"/>
     <Category name="logStatusError" description="Calls that returned fmi2Error: illegal calls and bad arguments, with the reason"/>
     <Category name="logStatusFatal" description="Calls that returned fmi2Fatal"/>
+    <Category name="logCalls" description="Every FMI call with its arguments and the status it returned; off unless named in fmi2SetDebugLogging (alone or through logAll) or FMI2_LOG_CALLS is set in the environment"/>
     <Category name="logAll" description="Every message"/>
   </LogCategories>
   <DefaultExperiment startTime="0.0" stopTime="1.0" tolerance="1e-10" stepSize="1e-5"/>
@@ -317,138 +318,141 @@
       <Real unit="1" min="0.0" start="0.5"/>
     </ScalarVariable>
     <!-- index 64 -->
-    <ScalarVariable name="u_derivative" valueReference="63" description="Output derivatives of u for the plant&apos;s input extrapolation: 1 quadratic through the voltage predicted along the nominal closed loop over the next step (orders 1 and 2, default); 2 tangent along the nominal closed loop (order 1); 3 backward difference of u over the last step (order 1)" causality="parameter" variability="fixed" initial="exact">
-      <Integer min="1" max="3" start="1"/>
+    <ScalarVariable name="coupling" valueReference="63" description="What the master does with u: 1 plant first, u&apos;s output derivatives forwarded to the plant&apos;s input derivatives (default; the project&apos;s masters); 2 Jacobi with u held over the step (libcosim, Ecos, fmpy&apos;s simulate_ssp); 3 plant first with u held; 4 automatic: decided at the first doStep from the inputs" causality="parameter" variability="fixed" initial="exact">
+      <Integer min="1" max="4" start="1"/>
     </ScalarVariable>
     <!-- index 65 -->
-    <ScalarVariable name="x" valueReference="64" description="Measured armature position" causality="input" variability="continuous">
-      <Real unit="m" start="1e-5"/>
+    <ScalarVariable name="u_derivative" valueReference="64" description="With coupling 1, the output derivatives of u for the plant&apos;s input extrapolation: 1 quadratic through the voltage predicted along the nominal closed loop over the next step (orders 1 and 2, default); 2 tangent along the nominal closed loop (order 1); 3 backward difference of u over the last step (order 1)" causality="parameter" variability="fixed" initial="exact">
+      <Integer min="1" max="3" start="1"/>
     </ScalarVariable>
     <!-- index 66 -->
-    <ScalarVariable name="v" valueReference="65" description="Measured armature velocity" causality="input" variability="continuous">
-      <Real unit="m/s" start="0.0001"/>
+    <ScalarVariable name="x" valueReference="65" description="Measured armature position" causality="input" variability="continuous">
+      <Real unit="m" start="1e-5"/>
     </ScalarVariable>
     <!-- index 67 -->
-    <ScalarVariable name="acc" valueReference="66" description="Measured armature acceleration" causality="input" variability="continuous">
-      <Real unit="m/s2" start="-0.002788888889847806"/>
+    <ScalarVariable name="v" valueReference="66" description="Measured armature velocity" causality="input" variability="continuous">
+      <Real unit="m/s" start="0.0001"/>
     </ScalarVariable>
     <!-- index 68 -->
-    <ScalarVariable name="i" valueReference="67" description="Measured coil current" causality="input" variability="continuous">
-      <Real unit="A" start="0.649562790022503"/>
+    <ScalarVariable name="acc" valueReference="67" description="Measured armature acceleration" causality="input" variability="continuous">
+      <Real unit="m/s2" start="-0.002788888889847806"/>
     </ScalarVariable>
     <!-- index 69 -->
-    <ScalarVariable name="cycle" valueReference="68" description="Cycle counter, the same on both FMUs: a doStep that sees a new value ends the cycle; the plant integrates that step and resets its state to (x_start, v_start, i_start) at the END of the step, so raise it for the step that ends at the cycle boundary" causality="input" variability="discrete">
-      <Integer start="0"/>
+    <ScalarVariable name="i" valueReference="68" description="Measured coil current" causality="input" variability="continuous">
+      <Real unit="A" start="0.649562790022503"/>
     </ScalarVariable>
     <!-- index 70 -->
-    <ScalarVariable name="u" valueReference="69" description="Coil voltage of eq. example_u" causality="output" variability="continuous" initial="calculated">
-      <Real unit="V"/>
+    <ScalarVariable name="cycle" valueReference="69" description="Cycle counter, the same on both FMUs: a doStep that sees a new value ends the cycle; the plant integrates that step and resets its state to (x_start, v_start, i_start) at the END of the step, so raise it for the step that ends at the cycle boundary" causality="input" variability="discrete">
+      <Integer start="0"/>
     </ScalarVariable>
     <!-- index 71 -->
-    <ScalarVariable name="K1" valueReference="70" description="Gain K1 in use this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s3"/>
+    <ScalarVariable name="u" valueReference="70" description="Coil voltage of eq. example_u" causality="output" variability="continuous" initial="calculated">
+      <Real unit="V"/>
     </ScalarVariable>
     <!-- index 72 -->
-    <ScalarVariable name="K2" valueReference="71" description="Gain K2 in use this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s2"/>
+    <ScalarVariable name="K1" valueReference="71" description="Gain K1 in use this cycle" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s3"/>
     </ScalarVariable>
     <!-- index 73 -->
-    <ScalarVariable name="K3" valueReference="72" description="Gain K3 in use this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s"/>
+    <ScalarVariable name="K2" valueReference="72" description="Gain K2 in use this cycle" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s2"/>
     </ScalarVariable>
     <!-- index 74 -->
-    <ScalarVariable name="k" valueReference="73" description="Robust gain k in use this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1"/>
+    <ScalarVariable name="K3" valueReference="73" description="Gain K3 in use this cycle" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s"/>
     </ScalarVariable>
     <!-- index 75 -->
-    <ScalarVariable name="gains_admissible" valueReference="74" description="The gains in use satisfy Theorem 1 (Hurwitz error polynomial, k &gt; 0), whether or not the safeguard is on" causality="output" variability="discrete" initial="calculated">
-      <Boolean/>
-    </ScalarVariable>
-    <!-- index 76 -->
-    <ScalarVariable name="Q" valueReference="75" description="Cost of the last finished cycle, in the units set by cost_scale (0 before the first)" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="k" valueReference="74" description="Robust gain k in use this cycle" causality="output" variability="continuous" initial="calculated">
       <Real unit="1"/>
     </ScalarVariable>
+    <!-- index 76 -->
+    <ScalarVariable name="gains_admissible" valueReference="75" description="The gains in use satisfy Theorem 1 (Hurwitz error polynomial, k &gt; 0), whether or not the safeguard is on" causality="output" variability="discrete" initial="calculated">
+      <Boolean/>
+    </ScalarVariable>
     <!-- index 77 -->
-    <ScalarVariable name="Q_first" valueReference="76" description="Q(1), the cost of the first finished cycle (0 before)" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="Q" valueReference="76" description="Cost of the last finished cycle, in the units set by cost_scale (0 before the first)" causality="output" variability="continuous" initial="calculated">
       <Real unit="1"/>
     </ScalarVariable>
     <!-- index 78 -->
-    <ScalarVariable name="iteration" valueReference="77" description="Number of finished cycles" causality="output" variability="discrete" initial="calculated">
-      <Integer/>
-    </ScalarVariable>
-    <!-- index 79 -->
-    <ScalarVariable name="z1" valueReference="78" description="Position tracking error x - x_ref" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m"/>
-    </ScalarVariable>
-    <!-- index 80 -->
-    <ScalarVariable name="z2" valueReference="79" description="Velocity tracking error v - v_ref" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m/s"/>
-    </ScalarVariable>
-    <!-- index 81 -->
-    <ScalarVariable name="z3" valueReference="80" description="Acceleration tracking error acc - a_ref" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m/s2"/>
-    </ScalarVariable>
-    <!-- index 82 -->
-    <ScalarVariable name="x_ref" valueReference="81" description="Reference position" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m"/>
-    </ScalarVariable>
-    <!-- index 83 -->
-    <ScalarVariable name="v_ref" valueReference="82" description="Reference velocity" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m/s"/>
-    </ScalarVariable>
-    <!-- index 84 -->
-    <ScalarVariable name="a_ref" valueReference="83" description="Reference acceleration" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m/s2"/>
-    </ScalarVariable>
-    <!-- index 85 -->
-    <ScalarVariable name="K1_candidate" valueReference="84" description="K1 the learner proposed for this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s3"/>
-    </ScalarVariable>
-    <!-- index 86 -->
-    <ScalarVariable name="K2_candidate" valueReference="85" description="K2 the learner proposed for this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s2"/>
-    </ScalarVariable>
-    <!-- index 87 -->
-    <ScalarVariable name="K3_candidate" valueReference="86" description="K3 the learner proposed for this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s"/>
-    </ScalarVariable>
-    <!-- index 88 -->
-    <ScalarVariable name="k_candidate" valueReference="87" description="k the learner proposed for this cycle" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="Q_first" valueReference="77" description="Q(1), the cost of the first finished cycle (0 before)" causality="output" variability="continuous" initial="calculated">
       <Real unit="1"/>
     </ScalarVariable>
-    <!-- index 89 -->
-    <ScalarVariable name="gains_rejected" valueReference="88" description="The safeguard refused this cycle&apos;s candidate gains" causality="output" variability="discrete" initial="calculated">
-      <Boolean/>
-    </ScalarVariable>
-    <!-- index 90 -->
-    <ScalarVariable name="rejections" valueReference="89" description="Number of cycles whose candidate gains the safeguard refused" causality="output" variability="discrete" initial="calculated">
+    <!-- index 79 -->
+    <ScalarVariable name="iteration" valueReference="78" description="Number of finished cycles" causality="output" variability="discrete" initial="calculated">
       <Integer/>
     </ScalarVariable>
+    <!-- index 80 -->
+    <ScalarVariable name="z1" valueReference="79" description="Position tracking error x - x_ref" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <!-- index 81 -->
+    <ScalarVariable name="z2" valueReference="80" description="Velocity tracking error v - v_ref" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m/s"/>
+    </ScalarVariable>
+    <!-- index 82 -->
+    <ScalarVariable name="z3" valueReference="81" description="Acceleration tracking error acc - a_ref" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m/s2"/>
+    </ScalarVariable>
+    <!-- index 83 -->
+    <ScalarVariable name="x_ref" valueReference="82" description="Reference position" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <!-- index 84 -->
+    <ScalarVariable name="v_ref" valueReference="83" description="Reference velocity" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m/s"/>
+    </ScalarVariable>
+    <!-- index 85 -->
+    <ScalarVariable name="a_ref" valueReference="84" description="Reference acceleration" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m/s2"/>
+    </ScalarVariable>
+    <!-- index 86 -->
+    <ScalarVariable name="K1_candidate" valueReference="85" description="K1 the learner proposed for this cycle" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s3"/>
+    </ScalarVariable>
+    <!-- index 87 -->
+    <ScalarVariable name="K2_candidate" valueReference="86" description="K2 the learner proposed for this cycle" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s2"/>
+    </ScalarVariable>
+    <!-- index 88 -->
+    <ScalarVariable name="K3_candidate" valueReference="87" description="K3 the learner proposed for this cycle" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s"/>
+    </ScalarVariable>
+    <!-- index 89 -->
+    <ScalarVariable name="k_candidate" valueReference="88" description="k the learner proposed for this cycle" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1"/>
+    </ScalarVariable>
+    <!-- index 90 -->
+    <ScalarVariable name="gains_rejected" valueReference="89" description="The safeguard refused this cycle&apos;s candidate gains" causality="output" variability="discrete" initial="calculated">
+      <Boolean/>
+    </ScalarVariable>
     <!-- index 91 -->
-    <ScalarVariable name="amplitude_level" valueReference="90" description="Learner 1&apos;s amplitude schedule: 0 initial, 1 x Q(1)/2, 2 x Q(1)/3" causality="output" variability="discrete" initial="calculated">
+    <ScalarVariable name="rejections" valueReference="90" description="Number of cycles whose candidate gains the safeguard refused" causality="output" variability="discrete" initial="calculated">
       <Integer/>
     </ScalarVariable>
     <!-- index 92 -->
-    <ScalarVariable name="K1_centre" valueReference="91" description="Learners 2, 3: dither-free centre of K1 (the learned gain); else K1" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s3"/>
+    <ScalarVariable name="amplitude_level" valueReference="91" description="Learner 1&apos;s amplitude schedule: 0 initial, 1 x Q(1)/2, 2 x Q(1)/3" causality="output" variability="discrete" initial="calculated">
+      <Integer/>
     </ScalarVariable>
     <!-- index 93 -->
-    <ScalarVariable name="K2_centre" valueReference="92" description="Learners 2, 3: dither-free centre of K2; else K2" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s2"/>
+    <ScalarVariable name="K1_centre" valueReference="92" description="Learners 2, 3: dither-free centre of K1 (the learned gain); else K1" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s3"/>
     </ScalarVariable>
     <!-- index 94 -->
-    <ScalarVariable name="K3_centre" valueReference="93" description="Learners 2, 3: dither-free centre of K3; else K3" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s"/>
+    <ScalarVariable name="K2_centre" valueReference="93" description="Learners 2, 3: dither-free centre of K2; else K2" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s2"/>
     </ScalarVariable>
     <!-- index 95 -->
-    <ScalarVariable name="k_centre" valueReference="94" description="Learners 2, 3: dither-free centre of k; else k" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="K3_centre" valueReference="94" description="Learners 2, 3: dither-free centre of K3; else K3" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s"/>
+    </ScalarVariable>
+    <!-- index 96 -->
+    <ScalarVariable name="k_centre" valueReference="95" description="Learners 2, 3: dither-free centre of k; else k" causality="output" variability="continuous" initial="calculated">
       <Real unit="1"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
-      <Unknown index="70" dependencies="65 66 67 68"/>
-      <Unknown index="71" dependencies=""/>
+      <Unknown index="71" dependencies="66 67 68 69"/>
       <Unknown index="72" dependencies=""/>
       <Unknown index="73" dependencies=""/>
       <Unknown index="74" dependencies=""/>
@@ -456,10 +460,10 @@
       <Unknown index="76" dependencies=""/>
       <Unknown index="77" dependencies=""/>
       <Unknown index="78" dependencies=""/>
-      <Unknown index="79" dependencies="65"/>
+      <Unknown index="79" dependencies=""/>
       <Unknown index="80" dependencies="66"/>
       <Unknown index="81" dependencies="67"/>
-      <Unknown index="82" dependencies=""/>
+      <Unknown index="82" dependencies="68"/>
       <Unknown index="83" dependencies=""/>
       <Unknown index="84" dependencies=""/>
       <Unknown index="85" dependencies=""/>
@@ -473,9 +477,9 @@
       <Unknown index="93" dependencies=""/>
       <Unknown index="94" dependencies=""/>
       <Unknown index="95" dependencies=""/>
+      <Unknown index="96" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
-      <Unknown index="70"/>
       <Unknown index="71"/>
       <Unknown index="72"/>
       <Unknown index="73"/>
@@ -501,6 +505,7 @@
       <Unknown index="93"/>
       <Unknown index="94"/>
       <Unknown index="95"/>
+      <Unknown index="96"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

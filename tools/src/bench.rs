@@ -82,6 +82,7 @@ fn time_loop<P: Slave, C: Slave>(
         sc.plant_parameters(),
         sc.controller_parameters(),
         sc.step_size,
+        sc.exchange,
     )?;
     let mut costs = Costs {
         q: lp.controller.group(&["Q"], VarType::Real)?,

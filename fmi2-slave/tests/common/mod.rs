@@ -166,6 +166,14 @@ impl Model for TestModel {
         Ok(())
     }
 
+    /// y = offset + gain·u feeds u through: a get after a set shows the u just set.
+    fn outputs_after_set(&mut self, values: &mut Values) -> Result<(), String> {
+        let y = values.r(OFFSET) + values.r(GAIN) * values.r(U);
+        values.set_r(Y, y);
+        values.set_i(COUNT, self.steps + values.i(N));
+        Ok(())
+    }
+
     fn output_derivative(&self, values: &Values, vr: Vr, order: u32) -> Result<f64, String> {
         match (vr, order) {
             (X, 1) => Ok(values.r(GAIN) * self.u_now),

@@ -99,6 +99,21 @@ pub fn status(e: cosim::Error) -> Status {
 impl Loop {
     /// Instantiate and initialize both FMUs with the given parameters.
     pub fn new(h: f64, plant_params: &[(&str, f64)], controller_params: &[P]) -> Loop {
+        Loop::with_exchange(
+            h,
+            plant_params,
+            controller_params,
+            cosim::Exchange::Derivatives,
+        )
+    }
+
+    /// The same with the given exchange (the controller's coupling set to match unless named).
+    pub fn with_exchange(
+        h: f64,
+        plant_params: &[(&str, f64)],
+        controller_params: &[P],
+        exchange: cosim::Exchange,
+    ) -> Loop {
         let plant = Safe::instantiate("plant", Log::default(), false).unwrap();
         let controller = Safe::instantiate("controller", Log::default(), false).unwrap();
         let plant_values: Vec<(&str, Value)> = plant_params
@@ -113,6 +128,7 @@ impl Loop {
             plant_values.iter().map(|(n, v)| (*n, v)),
             controller_values.iter().map(|(n, v)| (*n, v)),
             h,
+            exchange,
         )
         .unwrap_or_else(|e| panic!("initialization: {e}"));
         Loop(inner)

@@ -1,0 +1,535 @@
+//! The control law of eq. `example_u` for masters that HOLD the controller's output over a
+//! communication step and pass no derivatives (docs/design.md, "Masters that hold the voltage"):
+//!
+//! - **Jacobi**: both FMUs step [t_k, t_k + h] in parallel from the values of t_k. The
+//!   controller is given y(t_k); over that same step the plant holds the value the controller
+//!   output at the end of its previous doStep (`u_run`); the value output now is held over
+//!   [t_{k+1}, t_{k+2}]. So the controller first predicts the plant over the running step, then
+//!   plans the held value from the predicted state.
+//! - **Gauss–Seidel, held**: plant first; the controller is given y(t_{k+1}) and its output is
+//!   held over [t_{k+1}, t_{k+2}]: it plans from its inputs directly.
+//!
+//! # The model of the predictions
+//!
+//! The nominal equations (eq. `nonlin_model` with the nominal k, η) plus a disturbance on the
+//! acceleration d(s) = d0 + d1·s, s the time since the instant the inputs describe:
+//!   x' = v,  v' = A(x, v, i) + d(s),  i' = (b+x)/a·(u − R i) + i v/(b+x),
+//! with A the nominal acceleration, d0 = acc_measured − A(y) (δk(x0 − x)/m − δη v/m in truth)
+//! and d1 the backward difference of d0 over the last step (0 at a cycle's first step).
+//!
+//! # Planning the held value over one hold interval from a state ŝ
+//!
+//! 1. The continuous closed loop (the law at the four RK4 stages, one step) over the interval
+//!    from the *virtual* state ṽ: ŝ with the current that makes the nominal acceleration larger
+//!    by the carried offset o. End state s*, RK4 mean ū of u. 4 law evaluations.
+//! 2. The model under a held value c from ŝ (RK4 on ⌈h / 5 µs⌉ substeps, no law evaluation):
+//!    end state s_c. c solves the force-consistent condition
+//!      r(c) = (a_c − a*) + 2·(v_c − v*)/h + o = 0
+//!    ((v_c − v*)/h is the mean acceleration error over the interval, since ŝ and ṽ share v): the
+//!    mean acceleration error vanishes, so v and x do not drift by the ripple a held value leaves
+//!    within a step, and the end error settles in one step. r is nearly affine in c: one secant
+//!    step from c = ū.
+//! 3. o ← a* − a_c: the offset the next plan's virtual state carries.
+//!
+//! The finished cycle's terminal error is taken on the virtual state predicted to t_f (the
+//! plant's acceleration at a communication point is off the continuous loop's by the ripple).
+//! Measured against the continuous loop (one passive cycle of the README's scenario): x within
+//! 3.7e-8 of its range at h = 1e-5 s, third order, stable to h = 2e-3 s (docs/design.md).
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use fmu_plant::physics::State;
+
+use crate::gains::Gains;
+use crate::law::{tracking_error, LawError, Measurement, NominalModel};
+use crate::reference::Reference;
+
+/// The substep of the controller's own held-voltage predictions [s] (the plant's default RK4
+/// substep): the held-voltage plant has the fast open-loop modes.
+const PREDICTION_SUBSTEP: f64 = 5e-6;
+
+/// How the master passes the controller's output to the plant (the `coupling` parameter).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Coupling {
+    /// Plant first, the controller's output derivatives forwarded to the plant's input
+    /// derivatives (the project's masters).
+    Derivatives,
+    /// Jacobi with held inputs (libcosim, Ecos, fmpy's simulate_ssp).
+    Jacobi,
+    /// Plant first, the output held over the next step (no derivatives).
+    GaussSeidelHeld,
+    /// Decided at the first doStep from the inputs ([`decide`]).
+    Auto,
+}
+
+impl Coupling {
+    /// The value of the `coupling` parameter.
+    pub fn from_code(code: i32) -> Option<Coupling> {
+        match code {
+            1 => Some(Coupling::Derivatives),
+            2 => Some(Coupling::Jacobi),
+            3 => Some(Coupling::GaussSeidelHeld),
+            4 => Some(Coupling::Auto),
+            _ => None,
+        }
+    }
+
+    /// The parameter's value for this coupling.
+    pub fn code(self) -> i32 {
+        match self {
+            Coupling::Derivatives => 1,
+            Coupling::Jacobi => 2,
+            Coupling::GaussSeidelHeld => 3,
+            Coupling::Auto => 4,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Coupling::Derivatives => "plant first with output derivatives",
+            Coupling::Jacobi => "Jacobi with held inputs",
+            Coupling::GaussSeidelHeld => "plant first with held input",
+            Coupling::Auto => "automatic",
+        }
+    }
+}
+
+/// d(s) = d0 + d1·s.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Disturbance {
+    pub d0: f64,
+    pub d1: f64,
+}
+
+impl Disturbance {
+    #[inline]
+    fn at(&self, s: f64) -> f64 {
+        self.d0 + self.d1 * s
+    }
+}
+
+/// The law with everything fixed for a cycle, on the model of the predictions.
+#[derive(Clone, Copy, Debug)]
+pub struct Law<'a> {
+    pub model: &'a NominalModel,
+    pub reference: &'a Reference,
+    pub gains: &'a Gains,
+    pub p: &'a Matrix3<f64>,
+}
+
+#[inline]
+fn axpy(s: &State, h: f64, d: &State) -> State {
+    State {
+        x: s.x + h * d.x,
+        v: s.v + h * d.v,
+        i: s.i + h * d.i,
+    }
+}
+
+fn state(y: &Measurement) -> State {
+    State {
+        x: y.x,
+        v: y.v,
+        i: y.i,
+    }
+}
+
+fn substeps(h: f64) -> u32 {
+    (h / PREDICTION_SUBSTEP).ceil().clamp(1.0, 1e6) as u32
+}
+
+impl Law<'_> {
+    /// The model's measurement at a state: acc = A + d.
+    #[inline]
+    fn measurement(&self, s: &State, d: f64) -> Measurement {
+        Measurement {
+            x: s.x,
+            v: s.v,
+            acc: self.model.plant.acceleration(s) + d,
+            i: s.i,
+        }
+    }
+
+    #[inline]
+    fn rate(&self, s: &State, u: f64, d: f64) -> State {
+        State {
+            x: s.v,
+            v: self.model.plant.acceleration(s) + d,
+            i: self.model.plant.current_rate(s, u),
+        }
+    }
+
+    /// u of eq. `example_u` at reference time τ for the model state s. τ is accumulated step by
+    /// step: a stage meant to sit at t_f may land a few ulp past it, where the reference holds
+    /// (zero jerk); such a τ is taken as t_f.
+    #[inline]
+    fn u(&self, tau: f64, s: &State, d: f64) -> Result<f64, LawError> {
+        let tf = self.reference.cycle_time;
+        let tau = if tau > tf && tau - tf <= 1e-9 * tf {
+            tf
+        } else {
+            tau
+        };
+        self.model.control(
+            &self.measurement(s, d),
+            &self.reference.at(tau),
+            self.gains,
+            self.p,
+        )
+    }
+
+    /// The model under the constant voltage c from s over [s0, s0 + h]: its end state.
+    fn held(&self, s: &State, c: f64, dist: &Disturbance, s0: f64, h: f64) -> State {
+        let n = substeps(h);
+        let dt = h / n as f64;
+        let mut st = *s;
+        for k in 0..n {
+            let t = s0 + k as f64 * dt;
+            let (dm, de) = (dist.at(t + 0.5 * dt), dist.at(t + dt));
+            let k1 = self.rate(&st, c, dist.at(t));
+            let k2 = self.rate(&axpy(&st, 0.5 * dt, &k1), c, dm);
+            let k3 = self.rate(&axpy(&st, 0.5 * dt, &k2), c, dm);
+            let k4 = self.rate(&axpy(&st, dt, &k3), c, de);
+            st = State {
+                x: st.x + dt / 6.0 * (k1.x + 2.0 * (k2.x + k3.x) + k4.x),
+                v: st.v + dt / 6.0 * (k1.v + 2.0 * (k2.v + k3.v) + k4.v),
+                i: st.i + dt / 6.0 * (k1.i + 2.0 * (k2.i + k3.i) + k4.i),
+            };
+        }
+        st
+    }
+
+    /// The model's continuous closed loop (the law at every RK4 stage, one step) from s at
+    /// reference time τ over [s0, s0 + h]: the end state and the RK4 mean of u.
+    fn closed_loop(
+        &self,
+        s: &State,
+        dist: &Disturbance,
+        s0: f64,
+        tau: f64,
+        h: f64,
+    ) -> Result<(State, f64), HeldError> {
+        let (d1, dm, de) = (dist.at(s0), dist.at(s0 + 0.5 * h), dist.at(s0 + h));
+        let u1 = self.u(tau, s, d1)?;
+        let k1 = self.rate(s, u1, d1);
+        let s2 = axpy(s, 0.5 * h, &k1);
+        let u2 = self.u(tau + 0.5 * h, &s2, dm)?;
+        let k2 = self.rate(&s2, u2, dm);
+        let s3 = axpy(s, 0.5 * h, &k2);
+        let u3 = self.u(tau + 0.5 * h, &s3, dm)?;
+        let k3 = self.rate(&s3, u3, dm);
+        let s4 = axpy(s, h, &k3);
+        let u4 = self.u(tau + h, &s4, de)?;
+        let k4 = self.rate(&s4, u4, de);
+        let end = State {
+            x: s.x + h / 6.0 * (k1.x + 2.0 * (k2.x + k3.x) + k4.x),
+            v: s.v + h / 6.0 * (k1.v + 2.0 * (k2.v + k3.v) + k4.v),
+            i: s.i + h / 6.0 * (k1.i + 2.0 * (k2.i + k3.i) + k4.i),
+        };
+        if !(end.is_finite() && self.model.plant.coil_b + end.x > 0.0) {
+            return Err(HeldError::LeftDomain { state: end });
+        }
+        Ok((end, (u1 + 2.0 * (u2 + u3) + u4) / 6.0))
+    }
+}
+
+/// Why a held value could not be planned.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum HeldError {
+    Law(LawError),
+    /// The closed-loop prediction left the model's domain (gap closed or not finite).
+    LeftDomain {
+        state: State,
+    },
+    /// The held-value condition does not depend on the held value (no current).
+    FlatCondition {
+        slope: f64,
+    },
+}
+
+impl From<LawError> for HeldError {
+    fn from(e: LawError) -> Self {
+        HeldError::Law(e)
+    }
+}
+
+impl std::fmt::Display for HeldError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            HeldError::Law(e) => e.fmt(f),
+            HeldError::LeftDomain { state } => write!(
+                f,
+                "the closed-loop prediction left the model's domain: x = {} m, v = {} m/s, i = {} A",
+                state.x, state.v, state.i
+            ),
+            HeldError::FlatCondition { slope } => write!(
+                f,
+                "the held-voltage condition has slope {slope}: the held value cannot be chosen"
+            ),
+        }
+    }
+}
+
+/// What the controller keeps between doSteps in a held-input coupling.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Held {
+    /// Reference time: Jacobi, of the instant the NEXT inputs describe; Gauss–Seidel, of the
+    /// last inputs [s].
+    pub tau: f64,
+    /// The value the plant holds over the running step (the last output) [V].
+    pub u_run: f64,
+    /// The disturbance at the previous inputs of the running cycle [m/s²].
+    d_prev: Option<f64>,
+    /// Virtual minus plant acceleration at the start of the next hold interval [m/s²].
+    offset: f64,
+    /// The plant's reset state: the inputs at initialization (the plant starts in it).
+    reset: Measurement,
+    /// Gauss–Seidel: the previous inputs, their reference time and their disturbance.
+    last: Option<(Measurement, f64, Disturbance)>,
+    /// No doStep yet.
+    first: bool,
+}
+
+impl Held {
+    /// Initialization: the inputs y0 (the plant's reset state) and the value output for the
+    /// first step, c0 (the law at y0: the step is not known yet).
+    pub fn new(y0: &Measurement, c0: f64, model: &NominalModel) -> Held {
+        let d0 = y0.acc - model.plant.acceleration(&state(y0));
+        Held {
+            tau: 0.0,
+            u_run: c0,
+            d_prev: None,
+            offset: 0.0,
+            reset: *y0,
+            last: Some((*y0, 0.0, Disturbance { d0, d1: 0.0 })),
+            first: true,
+        }
+    }
+
+    /// The inputs the controller received at initialization (its assumed reset state).
+    pub fn reset_state(&self) -> &Measurement {
+        &self.reset
+    }
+
+    fn disturbance(&self, law: &Law, y: &Measurement, h: f64) -> (f64, Disturbance) {
+        let d0 = y.acc - law.model.plant.acceleration(&state(y));
+        let d1 = self.d_prev.map_or(0.0, |dp| (d0 - dp) / h);
+        (d0, Disturbance { d0, d1 })
+    }
+
+    /// The virtual state: s with the current that makes the nominal acceleration larger by the
+    /// carried offset.
+    fn virtual_state(&self, law: &Law, s: &State) -> State {
+        let pl = &law.model.plant;
+        let g = pl.coil_b + s.x;
+        let i2 = s.i * s.i - 2.0 * g * g * pl.mass * self.offset / pl.coil_a;
+        State {
+            i: s.i.signum() * i2.max(0.0).sqrt(),
+            ..*s
+        }
+    }
+
+    /// The held value over [τ, τ + h] for the plant at ŝ (time s0 after the inputs).
+    fn plan(
+        &mut self,
+        law: &Law,
+        s: &State,
+        dist: &Disturbance,
+        s0: f64,
+        tau: f64,
+        h: f64,
+    ) -> Result<f64, HeldError> {
+        let virt = self.virtual_state(law, s);
+        let (cont, mean_u) = law.closed_loop(&virt, dist, s0, tau, h)?;
+        let acc = |st: &State, t: f64| law.model.plant.acceleration(st) + dist.at(t);
+        let ea0 = acc(s, s0) - acc(&virt, s0);
+        let acc_star = acc(&cont, s0 + h);
+        let residual = |p: &State| (acc(p, s0 + h) - acc_star) + (2.0 * (p.v - cont.v) / h - ea0);
+        let c0 = mean_u;
+        let dc = 1e-3 * c0.abs().max(1.0);
+        let r0 = residual(&law.held(s, c0, dist, s0, h));
+        let r1 = residual(&law.held(s, c0 + dc, dist, s0, h));
+        let slope = (r1 - r0) / dc;
+        if !(slope.is_finite() && slope != 0.0) {
+            return Err(HeldError::FlatCondition { slope });
+        }
+        let c = c0 - r0 / slope;
+        let end = law.held(s, c, dist, s0, h);
+        let pl = &law.model.plant;
+        self.offset = pl.acceleration(&cont) - pl.acceleration(&end);
+        Ok(c)
+    }
+
+    /// The first doStep: the value held over the first step was the law at the initial
+    /// inputs, not a plan (the step was unknown). Carry its deviation from the continuous loop
+    /// into the virtual state.
+    fn absorb_first_step(
+        &mut self,
+        law: &Law,
+        y0: &Measurement,
+        dist: &Disturbance,
+        h: f64,
+        held_end: &State,
+    ) -> Result<(), HeldError> {
+        if std::mem::replace(&mut self.first, false) {
+            let (cont, _) = law.closed_loop(&state(y0), dist, 0.0, 0.0, h)?;
+            let pl = &law.model.plant;
+            self.offset = pl.acceleration(&cont) - pl.acceleration(held_end);
+        }
+        Ok(())
+    }
+
+    /// The step that sees a new cycle counter: the finished cycle's tracking error at t_f,
+    /// predicted on the virtual state (with the finished cycle's gains in `law`). Then the
+    /// cycle restarts: call [`Held::plan_cycle_start`] with the new gains.
+    pub fn cycle_end(
+        &mut self,
+        law: &Law,
+        coupling: Coupling,
+        y: &Measurement,
+        h: f64,
+    ) -> Vector3<f64> {
+        let (from, tau_from, dist) = match coupling {
+            // The inputs describe t_f − h of the finished cycle.
+            Coupling::Jacobi => (*y, self.tau, self.disturbance(law, y, h).1),
+            // The inputs are the reset state; the cycle ended one step after the last inputs.
+            _ => self.last.unwrap_or((*y, self.tau, Disturbance::default())),
+        };
+        let end = law.held(&state(&from), self.u_run, &dist, 0.0, h);
+        let virt = self.virtual_state(law, &end);
+        let m = law.measurement(&virt, dist.at(h));
+        let tf = law.reference.cycle_time;
+        tracking_error(&m, &law.reference.at((tau_from + h).min(tf)))
+    }
+
+    /// The held value for the first step of a new cycle, from the known reset state (no step
+    /// of stale control: under Jacobi the inputs are still the pre-reset state).
+    pub fn plan_cycle_start(
+        &mut self,
+        law: &Law,
+        coupling: Coupling,
+        y: &Measurement,
+        h: f64,
+    ) -> Result<f64, HeldError> {
+        self.tau = 0.0;
+        self.d_prev = None;
+        self.offset = 0.0;
+        self.first = false;
+        let start = if coupling == Coupling::Jacobi {
+            self.reset
+        } else {
+            self.reset = *y;
+            *y
+        };
+        let d0 = start.acc - law.model.plant.acceleration(&state(&start));
+        let dist = Disturbance { d0, d1: 0.0 };
+        let c = self.plan(law, &state(&start), &dist, 0.0, 0.0, h)?;
+        if coupling != Coupling::Jacobi {
+            self.d_prev = Some(d0);
+            self.last = Some((start, 0.0, dist));
+        }
+        self.u_run = c;
+        Ok(c)
+    }
+
+    /// An ordinary doStep of length h with inputs y: the value the plant will hold over the
+    /// next step, and the plant's measurement at the end of this step (Jacobi: predicted; the
+    /// inputs otherwise).
+    pub fn step(
+        &mut self,
+        law: &Law,
+        coupling: Coupling,
+        y: &Measurement,
+        h: f64,
+    ) -> Result<(f64, Measurement), HeldError> {
+        let (c, now) = if coupling == Coupling::Jacobi {
+            let (d0, dist) = self.disturbance(law, y, h);
+            let running = law.held(&state(y), self.u_run, &dist, 0.0, h);
+            self.absorb_first_step(law, y, &dist, h, &running)?;
+            let tau = self.tau + h;
+            let c = self.plan(law, &running, &dist, h, tau, h)?;
+            self.d_prev = Some(d0);
+            self.tau = tau;
+            (c, law.measurement(&running, dist.at(h)))
+        } else {
+            if self.first {
+                if let Some((yl, _, _)) = self.last {
+                    let (_, dl) = self.disturbance(law, &yl, h);
+                    let held = law.held(&state(&yl), self.u_run, &dl, 0.0, h);
+                    self.absorb_first_step(law, &yl, &dl, h, &held)?;
+                }
+            }
+            let tau = self.tau + h;
+            let (d0, dist) = self.disturbance(law, y, h);
+            let c = self.plan(law, &state(y), &dist, 0.0, tau, h)?;
+            self.d_prev = Some(d0);
+            self.last = Some((*y, tau, dist));
+            self.tau = tau;
+            (c, *y)
+        };
+        self.u_run = c;
+        Ok((c, now))
+    }
+}
+
+/// The automatic coupling: which master timing the first doStep's inputs show, or None if they
+/// do not tell. `y0`, `c0`, `du0`: the initialization inputs, output and output derivatives;
+/// `y`: the first doStep's inputs.
+///
+/// - Jacobi: the plant has not stepped yet, the inputs are the initialization inputs, bit for
+///   bit.
+/// - Otherwise the plant stepped over h from y0 under either the held c0 (held input) or the
+///   polynomial c0 + u̇0 τ + ü0 τ²/2 (derivatives forwarded). The current equation has no
+///   uncertain parameter, so the right hypothesis predicts the current far better than the
+///   wrong one: decide if one residual is at least `RATIO` times smaller.
+///
+/// Undecided: a plant at rest under a constant voltage (both hypotheses predict the same), or a
+/// master that did not exchange the initial values.
+pub fn decide(
+    model: &NominalModel,
+    y0: &Measurement,
+    c0: f64,
+    du0: [f64; 2],
+    y: &Measurement,
+    h: f64,
+) -> Option<Coupling> {
+    const RATIO: f64 = 100.0;
+    if y == y0 {
+        return Some(Coupling::Jacobi);
+    }
+    let s = state(y0);
+    let d = y0.acc - model.plant.acceleration(&s);
+    let n = substeps(h);
+    let dt = h / n as f64;
+    let predict = |u: &dyn Fn(f64) -> f64| {
+        let rate = |st: &State, t: f64| State {
+            x: st.v,
+            v: model.plant.acceleration(st) + d,
+            i: model.plant.current_rate(st, u(t)),
+        };
+        let mut st = s;
+        for k in 0..n {
+            let t = k as f64 * dt;
+            let k1 = rate(&st, t);
+            let k2 = rate(&axpy(&st, 0.5 * dt, &k1), t + 0.5 * dt);
+            let k3 = rate(&axpy(&st, 0.5 * dt, &k2), t + 0.5 * dt);
+            let k4 = rate(&axpy(&st, dt, &k3), t + dt);
+            st = State {
+                x: st.x + dt / 6.0 * (k1.x + 2.0 * (k2.x + k3.x) + k4.x),
+                v: st.v + dt / 6.0 * (k1.v + 2.0 * (k2.v + k3.v) + k4.v),
+                i: st.i + dt / 6.0 * (k1.i + 2.0 * (k2.i + k3.i) + k4.i),
+            };
+        }
+        (y.i - st.i).abs()
+    };
+    let held = predict(&|_| c0);
+    let poly = predict(&|t| c0 + t * (du0[0] + 0.5 * t * du0[1]));
+    if held * RATIO <= poly {
+        Some(Coupling::GaussSeidelHeld)
+    } else if poly * RATIO <= held {
+        Some(Coupling::Derivatives)
+    } else {
+        None
+    }
+}

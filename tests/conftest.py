@@ -37,8 +37,9 @@ from fmpy.fmi2 import (
 )
 
 ROOT = Path(__file__).resolve().parent.parent
-PLANT_ID, CONTROLLER_ID = "em_actuator", "mes_controller"
-MODEL_IDS = (PLANT_ID, CONTROLLER_ID)
+PLANT_ID, CONTROLLER_ID, COUNTER_ID = "em_actuator", "mes_controller", "cycle_counter"
+#: Every FMU of the project (the counter is the loop's cycle input for co-simulation engines).
+MODEL_IDS = (PLANT_ID, CONTROLLER_ID, COUNTER_ID)
 FMU_PATHS = {mid: ROOT / "dist" / f"{mid}.fmu" for mid in MODEL_IDS}
 PLANT_FMU, CONTROLLER_FMU = FMU_PATHS[PLANT_ID], FMU_PATHS[CONTROLLER_ID]
 
@@ -78,7 +79,7 @@ class FmuFile:
 
 @pytest.fixture(scope="session")
 def fmu_files(tmp_path_factory):
-    """Both FMUs, built by the packager if one is missing, opened and unzipped once."""
+    """The FMUs, built by the packager if one is missing, opened and unzipped once."""
     if not all(p.exists() for p in FMU_PATHS.values()):
         build_fmus()
     files = {}
@@ -93,7 +94,7 @@ def fmu_files(tmp_path_factory):
 
 @pytest.fixture(params=MODEL_IDS)
 def fmu(request, fmu_files) -> FmuFile:
-    """Each of the two FMUs in turn (the checks every FMU of the project must pass)."""
+    """Each FMU in turn (the checks every FMU of the project must pass)."""
     return fmu_files[request.param]
 
 

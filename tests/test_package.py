@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from fmpy.validation import validate_fmu
 
-from conftest import CONTROLLER_ID, PLANT_ID, ROOT
+from conftest import CONTROLLER_ID, COUNTER_ID, PLANT_ID, ROOT
 
 # The 34 functions every FMI 2.0 Co-Simulation FMU must export (fmi2Functions.h), also those
 # for capabilities it does not claim.
@@ -130,10 +130,13 @@ CYCLE_SEMANTICS = {
         "restarts its reference at the end of the step",
         "raise it for the step that ends at the cycle boundary",
     ],
+    COUNTER_ID: ["the step that ends at the cycle boundary must see the new value", "lead_steps = 1"],
 }
 DOCUMENTED = {
     PLANT_ID: ["x_start", "v_start", "i_start", "max_substep", "resets"],
-    CONTROLLER_ID: ["cycle_time", "stroke", "gains_rejected", "k1_candidate", "u_derivative", "safeguard", "iteration"],
+    CONTROLLER_ID: ["cycle_time", "stroke", "gains_rejected", "k1_candidate", "u_derivative", "safeguard", "iteration",
+                    "coupling"],
+    COUNTER_ID: ["cycle_time", "lead_steps"],
 }
 
 
@@ -206,6 +209,7 @@ def test_every_real_has_a_unit_and_every_variable_a_description(fmu):
 DEPENDENCIES = {
     PLANT_ID: {},
     CONTROLLER_ID: {"u": {"x", "v", "acc", "i"}, "z1": {"x"}, "z2": {"v"}, "z3": {"acc"}},
+    COUNTER_ID: {},
 }
 
 

@@ -26,6 +26,10 @@ pub const FMUS: &[Fmu] = &[
         info: &fmu_controller::Controller::INFO,
         package: "mes-controller",
     },
+    Fmu {
+        info: &fmu_counter::Counter::INFO,
+        package: "cycle-counter",
+    },
 ];
 
 /// The true plant, its start state and the controller's settings of a scenario: what the

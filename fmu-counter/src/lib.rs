@@ -1,0 +1,145 @@
+//! The cycle counter FMU (`cycle_counter`): the `cycle` input of the plant and the controller
+//! as the output of a third FMU, so that a co-simulation engine's system is nothing but
+//! connections (docs/design.md, "Masters that hold the voltage").
+//!
+//! Both FMUs end a cycle in the doStep that first sees a new `cycle` value, and the plant
+//! resets at the END of that step: the step that ends at the boundary k·T must see k. A value
+//! this FMU outputs at communication point t reaches the others' doStep from t when the master
+//! is Jacobi (libcosim, Ecos, fmpy's simulate_ssp: the outputs of t are the inputs of the
+//! steps from t), or from t − h when the master steps this FMU first and passes its outputs on
+//! at once (Gauss–Seidel, counter first). So the counter looks ahead by `lead_steps` steps:
+//!
+//!   cycle(t) = ⌊(t + (lead_steps + ½)·h) / T⌋
+//!
+//! with h the last communication step (at initialization, before any step, h = 0) and
+//! T = `cycle_time`. `lead_steps` = 1 for a
+//! Jacobi master (the default), 0 for a Gauss–Seidel master that steps the counter first. The
+//! half step absorbs the engines' rounding of t (Ecos sums h, libcosim's h wobbles in the last
+//! bits: both measured in docs/design.md).
+
+use fmi2_slave::{
+    Capabilities, DefaultExperiment, EventLog, InputPolynomial, Model, ModelInfo, StepError,
+    Values, Variable,
+};
+use serde::{Deserialize, Serialize};
+
+fmi2_slave::variables! {
+    /// The counter's parameters, as the master set them.
+    parameters Parameters {
+        CYCLE_TIME cycle_time: Real = Variable::parameter(
+            VR,
+            "cycle_time",
+            1.0,
+            "s",
+            "Cycle length T: the same value as the controller's cycle_time (the paper's t_f)",
+        )
+        .with_min(0.0);
+        LEAD_STEPS lead_steps: Integer = Variable::parameter_integer(
+            VR,
+            "lead_steps",
+            1,
+            "How many communication steps ahead of the boundary the counter changes: 1 for a Jacobi master \
+             (libcosim, Ecos, fmpy's simulate_ssp: the default), 0 for a Gauss-Seidel master that steps this FMU \
+             first and passes its output on before the others step",
+        )
+        .with_min(0.0)
+        .with_max(1.0);
+    }
+    others {
+        CYCLE = Variable::output_integer(
+            VR,
+            "cycle",
+            "The cycle counter for the plant's and the controller's cycle inputs: floor((t + (lead_steps + 1/2) h) / \
+             cycle_time) at communication point t, h the last communication step",
+        );
+    }
+}
+
+const DOCUMENTATION: &str = r#"
+<h2>Cycle counter</h2>
+<p>Outputs the counter that the plant (em_actuator) and the controller (mes_controller) take as
+their input <code>cycle</code>, so that a co-simulation engine's system is three FMUs and
+connections only.</p>
+<p>At communication point t the output is floor((t + (lead_steps + 1/2) h) / cycle_time), h the
+last communication step. The plant and the controller end a cycle in the doStep that first sees
+a new value, and the plant resets at the end of that step, so the step that ends at the cycle
+boundary must see the new value. Under a Jacobi master (libcosim, Ecos, fmpy's simulate_ssp)
+the value output at t is the others' input for their step from t: lead_steps = 1 (default).
+Under a Gauss-Seidel master that steps this FMU first and passes its output on before the
+others step from t, the value output at t + h is their input for the step from t:
+lead_steps = 0. Set cycle_time to the controller's cycle_time; choose a communication step that
+divides it.</p>
+"#;
+
+/// The counter as the FMI layer sees it.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Counter {
+    cycle_time: f64,
+    lead_steps: i32,
+}
+
+impl Counter {
+    /// The counter at FMU time `t` after a step of `h` (0 before the first step).
+    pub fn cycle_at(&self, t: f64, h: f64) -> Result<i32, String> {
+        let c = ((t + (self.lead_steps as f64 + 0.5) * h) / self.cycle_time).floor();
+        if !(c.is_finite() && c >= i32::MIN as f64 && c <= i32::MAX as f64) {
+            return Err(format!(
+                "the cycle counter {c} at t = {t} s with cycle_time = {} s does not fit an fmi2Integer",
+                self.cycle_time
+            ));
+        }
+        Ok(c as i32)
+    }
+}
+
+impl Model for Counter {
+    const INFO: ModelInfo = ModelInfo {
+        model_identifier: "cycle_counter",
+        model_name: "cycle_counter",
+        description: "Cycle counter of the MES auto-tuning loop: outputs the plant's and the controller's cycle input, \
+                      changing in time for the step that ends at each cycle boundary",
+        author: "MES auto-tuning project",
+        version: env!("CARGO_PKG_VERSION"),
+        variables: VARIABLES,
+        capabilities: Capabilities { can_interpolate_inputs: false, max_output_derivative_order: 0 },
+        default_experiment: DefaultExperiment { start_time: 0.0, stop_time: 1.0, tolerance: 1e-10, step_size: 1e-5 },
+        extra_log_categories: &[],
+        documentation_html: DOCUMENTATION,
+    };
+
+    fn new(values: &Values) -> Self {
+        let p = Parameters::from_values(values);
+        Counter {
+            cycle_time: p.cycle_time,
+            lead_steps: p.lead_steps,
+        }
+    }
+
+    fn initialize(&mut self, values: &mut Values, start_time: f64) -> Result<(), String> {
+        let p = Parameters::from_values(values);
+        if !(p.cycle_time > 0.0 && p.cycle_time.is_finite()) {
+            return Err(format!("cycle_time = {} s must be positive and finite", p.cycle_time));
+        }
+        self.cycle_time = p.cycle_time;
+        self.lead_steps = p.lead_steps;
+        values.set_i(vr::CYCLE, self.cycle_at(start_time, 0.0)?);
+        Ok(())
+    }
+
+    fn do_step(
+        &mut self,
+        values: &mut Values,
+        _inputs: &[InputPolynomial],
+        t: f64,
+        h: f64,
+        log: &dyn EventLog,
+    ) -> Result<(), StepError> {
+        let c = self.cycle_at(t + h, h).map_err(StepError::Error)?;
+        let last = values.i(vr::CYCLE);
+        if c != last && log.events_enabled() {
+            log.event(&format!("cycle {last} -> {c} at t = {}", t + h));
+        }
+        values.set_i(vr::CYCLE, c);
+        Ok(())
+    }
+}

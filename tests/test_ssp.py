@@ -1,15 +1,11 @@
-"""The SSP 1.0 file of the loop (em_mes.ssp), read back with fmpy.ssp.
+"""The SSP 1.0 file of the loop for the co-simulation engines (em_mes.ssp), read back with
+fmpy.ssp and checked against what libcosim and Ecos parse (docs/design.md, "Masters that hold
+the voltage"). Running it in the engines: tests/test_engines.py.
 
 fmpy.ssp.ssd.read_ssd validates the SSD against the SSP 1.0 XSD that fmpy bundles and returns
 components, connectors (name and kind only), connections and parameter bindings; the connector
 types and units, the Units and the DefaultExperiment are not in its object model, so the tests
 read those from the XML directly.
-
-fmpy.ssp.simulation.simulate_ssp is a fixed-step Jacobi master (all components step on the
-previous step's connector values, zero-order hold, no input derivatives, every connector
-starts at 0.0, the SSD's own ParameterBindings ignored). It cannot run this loop: the
-controller's first step sees i = 0 A and the linearization is singular. The last test records
-that as a strict xfail, so that a future fmpy that can run it makes the suite say so.
 """
 
 from __future__ import annotations
@@ -21,20 +17,20 @@ from pathlib import Path
 
 import pytest
 from fmpy import read_model_description
-from fmpy.fmi1 import FMICallException
 from fmpy.ssp.ssd import Component, find_components, get_connections, read_ssd, validate_tree
 from lxml import etree
 
 ROOT = Path(__file__).resolve().parent.parent
-from em_mes import paths, ssp  # noqa: E402
+from em_mes import ssp  # noqa: E402
 from em_mes.scenario import Scenario  # noqa: E402
 
-PLANT_FMU, CONTROLLER_FMU = paths.plant_fmu(), paths.controller_fmu()
+FMUS = ssp.default_fmus()
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
 }
 
 SCENARIO = Scenario(
@@ -59,34 +55,32 @@ EXPECTED_CONNECTIONS = {
     ("plant", "acc", "controller", "acc"),
     ("plant", "i", "controller", "i"),
     ("controller", "u", "plant", "u"),
-    (None, "cycle", "plant", "cycle"),
-    (None, "cycle", "controller", "cycle"),
+    ("counter", "cycle", "plant", "cycle"),
+    ("counter", "cycle", "controller", "cycle"),
 }
+SOURCES = {"plant": "resources/em_actuator.fmu", "controller": "resources/mes_controller.fmu",
+           "counter": "resources/cycle_counter.fmu"}
+MODELS = {"plant": "em_actuator", "controller": "mes_controller", "counter": "cycle_counter"}
 
 
 @pytest.fixture(scope="module")
 def fmus():
-    if not (PLANT_FMU.exists() and CONTROLLER_FMU.exists()):
+    if not all(p.exists() for p in FMUS.values()):
         subprocess.run(
             ["cargo", "run", "--release", "-q", "-p", "tools", "--bin", "fmu-pack", "--", "build"],
             cwd=ROOT, check=True,
         )
-    return PLANT_FMU, CONTROLLER_FMU
+    return FMUS
 
 
 @pytest.fixture(scope="module")
 def mds(fmus):
-    return {"plant": read_model_description(str(fmus[0])), "controller": read_model_description(str(fmus[1]))}
+    return {c: read_model_description(str(p)) for c, p in fmus.items()}
 
 
 @pytest.fixture(scope="module")
 def ssp_file(fmus, tmp_path_factory):
-    return ssp.write_ssp(tmp_path_factory.mktemp("ssp") / "loop.ssp", SCENARIO, *fmus)
-
-
-@pytest.fixture(scope="module")
-def ssp_component_binding(fmus, tmp_path_factory):
-    return ssp.write_ssp(tmp_path_factory.mktemp("ssp") / "loop.ssp", SCENARIO, *fmus, binding="component")
+    return ssp.write_ssp(tmp_path_factory.mktemp("ssp") / "loop.ssp", SCENARIO, fmus)
 
 
 def ssd_root(path):
@@ -111,29 +105,42 @@ def expected_type(var):
 
 # --- archive and components --------------------------------------------------------------------
 
-def test_archive_holds_ssd_and_both_fmus(ssp_file, fmus):
+def test_archive_holds_the_ssd_and_the_three_fmus(ssp_file, fmus):
     with zipfile.ZipFile(ssp_file) as z:
-        assert set(z.namelist()) == {
-            "SystemStructure.ssd", "resources/em_actuator.fmu", "resources/mes_controller.fmu"
-        }
-        assert z.read("resources/em_actuator.fmu") == fmus[0].read_bytes()
-        assert z.read("resources/mes_controller.fmu") == fmus[1].read_bytes()
+        assert set(z.namelist()) == {"SystemStructure.ssd", *SOURCES.values()}
+        for c, source in SOURCES.items():
+            assert z.read(source) == fmus[c].read_bytes()
 
 
-def test_two_components_whose_sources_are_the_fmus_in_the_archive(ssp_file, tmp_path):
+def test_three_components_whose_sources_are_the_fmus_in_the_archive(ssp_file, tmp_path):
     ssd = read_ssd(str(ssp_file))  # validates against fmpy's SSP 1.0 schema
     assert ssd.version == "1.0" and ssd.name == SCENARIO.name
     components = find_components(ssd.system)
     assert all(isinstance(c, Component) for c in components)
     assert {c.name: (c.source, c.type) for c in components} == {
-        "plant": ("resources/em_actuator.fmu", "application/x-fmu-sharedlibrary"),
-        "controller": ("resources/mes_controller.fmu", "application/x-fmu-sharedlibrary"),
+        c: (source, "application/x-fmu-sharedlibrary") for c, source in SOURCES.items()
     }
-    # the sources resolve inside the archive to the right FMUs
     with zipfile.ZipFile(ssp_file) as z:
         z.extractall(tmp_path)
     names = {c.name: read_model_description(str(tmp_path / c.source)).modelName for c in components}
-    assert names == {"plant": "em_actuator", "controller": "mes_controller"}
+    assert names == MODELS
+
+
+def test_the_engines_parse_it_as_they_do(ssp_file):
+    """What libcosim (boost property_tree) and Ecos (pugixml) need and fmpy's schema does not
+    check: the literal prefixes, every namespace on the root, no System connectors, every
+    connection from a component."""
+    xml = zipfile.ZipFile(ssp_file).read("SystemStructure.ssd").decode()
+    head = xml[: xml.index(">", xml.index("<ssd:SystemStructureDescription"))]
+    for prefix, uri in NS.items():
+        assert f'xmlns:{prefix}="{uri}"' in head, prefix
+    root = ssd_root(ssp_file)
+    assert root.findall("ssd:System/ssd:Connectors", NS) == []
+    for c in root.iterfind("ssd:System/ssd:Connections/ssd:Connection", NS):
+        assert c.get("startElement") in SOURCES and c.get("endElement") in SOURCES
+    for el in root.iter():
+        assert etree.QName(el).namespace in NS.values(), el.tag
+        assert el.prefix in NS, el.tag
 
 
 # --- connections and connectors ----------------------------------------------------------------
@@ -153,24 +160,17 @@ def test_exact_set_of_connections(ssp_file):
     }
 
 
-def test_cycle_is_one_integer_input_of_the_system(ssp_file):
-    ssd = read_ssd(str(ssp_file))
-    assert [(c.name, c.kind) for c in ssd.system.connectors] == [("cycle", "input")]
-    root = ssd_root(ssp_file)
-    (conn,) = root.findall("ssd:System/ssd:Connectors/ssd:Connector", NS)
-    assert [etree.QName(t).localname for t in conn] == ["Integer"]
-    assert etree.QName(conn[0]).namespace == NS["ssc"]
-
-
 def test_connector_kinds_types_and_units_match_the_fmus(ssp_file, mds):
     ssd = read_ssd(str(ssp_file))
     for comp in find_components(ssd.system):
         md = mds[comp.name]
-        io = [v for v in md.modelVariables if v.causality in ("input", "output")]
-        # every input, then every output, in model-description order
-        expected = [(v.name, v.causality) for v in io if v.causality == "input"]
-        expected += [(v.name, v.causality) for v in io if v.causality == "output"]
+        connected = {e for _, _, el, e in EXPECTED_CONNECTIONS if el == comp.name}
+        # every connected input (fmpy misreads an input nothing feeds), then every output, in
+        # model-description order
+        expected = [(v.name, "input") for v in md.modelVariables if v.causality == "input" and v.name in connected]
+        expected += [(v.name, "output") for v in md.modelVariables if v.causality == "output"]
         assert [(c.name, c.kind) for c in comp.connectors] == expected
+        assert {n for n, k in expected if k == "input"} == connected
     root = ssd_root(ssp_file)
     unit_names = {u.get("name") for u in root.findall("ssd:Units/ssc:Unit", NS)}
     for comp in root.findall("ssd:System/ssd:Elements/ssd:Component", NS):
@@ -196,6 +196,7 @@ def test_connector_kinds_types_and_units_match_the_fmus(ssp_file, mds):
     assert by_name[("plant", "cycle")] == ("input", "Integer", None)
     assert by_name[("controller", "cycle")] == ("input", "Integer", None)
     assert by_name[("controller", "u")] == ("output", "Real", "V")
+    assert by_name[("counter", "cycle")] == ("output", "Integer", None)
     for name, unit in (("x", "m"), ("v", "m/s"), ("acc", "m/s2"), ("i", "A")):
         assert by_name[("plant", name)] == ("output", "Real", unit)
         assert by_name[("controller", name)] == ("input", "Real", unit)
@@ -214,41 +215,42 @@ def test_units_carry_the_fmus_base_units(ssp_file, mds):
 
 # --- parameters --------------------------------------------------------------------------------
 
-def test_system_binding_has_hierarchical_names_and_the_scenarios_values(ssp_file, mds):
+def test_component_bindings_have_bare_names_one_set_name_and_exact_types(ssp_file, mds):
     ssd = read_ssd(str(ssp_file))
-    assert all(not c.parameterBindings for c in find_components(ssd.system))
-    (binding,) = ssd.system.parameterBindings
-    assert binding.source is None and binding.prefix is None
-    (pset,) = binding.parameterValues
-    got = {p.name: p for p in pset.parameters}
-    expected = {f"plant.{k}": v for k, v in SCENARIO.plant.items()}
-    expected |= {f"controller.{k}": v for k, v in SCENARIO.controller.items()}
-    assert set(got) == set(expected)
-    for name, value in expected.items():
-        component, var_name = name.split(".", 1)
-        var = next(v for v in mds[component].modelVariables if v.name == var_name)
-        p = got[name]
-        assert p.type == expected_type(var), name
-        assert parsed_value(p) == value, name
-        assert type(parsed_value(p)) is {"Real": float, "Integer": int, "Boolean": bool}[var.type], name
-        assert p.unit == (var.unit if var.type == "Real" else None), name
-
-
-def test_component_bindings_have_bare_names(ssp_component_binding):
-    ssd = read_ssd(str(ssp_component_binding))
-    assert not ssd.system.parameterBindings
+    assert not ssd.system.parameterBindings  # ignored by both engines
+    expected = {
+        "plant": SCENARIO.plant,
+        # the engines are Jacobi masters: coupling 2 unless the scenario says otherwise
+        "controller": {**SCENARIO.controller, "coupling": 2},
+        "counter": {"cycle_time": SCENARIO.controller["cycle_time"], "lead_steps": 1},
+    }
     for comp in find_components(ssd.system):
         (binding,) = comp.parameterBindings
         (pset,) = binding.parameterValues
-        values = {p.name: parsed_value(p) for p in pset.parameters}
-        assert values == getattr(SCENARIO, comp.name)
+        assert pset.name == ssp.PARAMETER_SET == "parameters"  # Ecos: init(parameter_set="parameters")
+        got = {p.name: p for p in pset.parameters}
+        assert {n: parsed_value(p) for n, p in got.items()} == expected[comp.name]
+        variables = {v.name: v for v in mds[comp.name].modelVariables}
+        for name, p in got.items():
+            var = variables[name]
+            assert p.type == expected_type(var), name  # libcosim applies only the exact type
+            assert type(parsed_value(p)) is {"Real": float, "Integer": int, "Boolean": bool}[var.type], name
+            assert p.unit == (var.unit if var.type == "Real" else None), name
 
 
-def test_no_binding_without_parameters(fmus, tmp_path):
-    path = ssp.write_ssp(tmp_path / "bare.ssp", Scenario(name="bare"), *fmus)
+def test_a_scenario_coupling_is_kept(fmus, tmp_path):
+    sc = SCENARIO.with_(controller={"coupling": 4})
+    ssd = read_ssd(str(ssp.write_ssp(tmp_path / "auto.ssp", sc, fmus)))
+    (c,) = [c for c in find_components(ssd.system) if c.name == "controller"]
+    assert {p.name: p.value for p in c.parameterBindings[0].parameterValues[0].parameters}["coupling"] == "4"
+
+
+def test_without_parameters_only_the_engines_settings_are_bound(fmus, tmp_path):
+    path = ssp.write_ssp(tmp_path / "bare.ssp", Scenario(name="bare"), fmus)
     ssd = read_ssd(str(path))
-    assert not ssd.system.parameterBindings
-    assert all(not c.parameterBindings for c in find_components(ssd.system))
+    bound = {c.name: {p.name for b in c.parameterBindings for s in b.parameterValues for p in s.parameters}
+             for c in find_components(ssd.system)}
+    assert bound == {"plant": set(), "controller": {"coupling"}, "counter": {"cycle_time", "lead_steps"}}
 
 
 @pytest.mark.parametrize(
@@ -265,33 +267,31 @@ def test_no_binding_without_parameters(fmus, tmp_path):
 )
 def test_bad_parameters_are_rejected(fmus, tmp_path, plant, controller, error):
     with pytest.raises(error):
-        ssp.write_ssp(tmp_path / "bad.ssp", Scenario(plant=plant, controller=controller), *fmus)
+        ssp.write_ssp(tmp_path / "bad.ssp", Scenario(plant=plant, controller=controller), fmus)
     assert not (tmp_path / "bad.ssp").exists()
 
 
 # --- experiment --------------------------------------------------------------------------------
 
-def test_default_experiment_and_master_annotation(ssp_file):
+def test_default_experiment_and_the_osp_step(ssp_file, fmus, tmp_path):
     root = ssd_root(ssp_file)
     (exp,) = root.findall("ssd:DefaultExperiment", NS)
     assert float(exp.get("startTime")) == 0.0
     assert float(exp.get("stopTime")) == pytest.approx(SCENARIO.cycles * SCENARIO.controller["cycle_time"])
     (annotation,) = exp.findall("ssd:Annotations/ssc:Annotation", NS)
-    assert annotation.get("type") == ssp.MASTER_ANNOTATION
-    (master,) = list(annotation)
-    assert float(master.get("stepSize")) == SCENARIO.step_size
-    assert float(master.get("cycleTime")) == SCENARIO.controller["cycle_time"]
-    assert int(master.get("cycles")) == SCENARIO.cycles
-    deriv = master.find(f"{{{ssp.MASTER_NS}}}InputDerivatives")
-    assert (deriv.get("startElement"), deriv.get("startConnector"), deriv.get("endElement"),
-            deriv.get("endConnector"), deriv.get("order")) == ("controller", "u", "plant", "u", "2")
+    assert annotation.get("type") == "com.opensimulationplatform"
+    (algo,) = annotation.findall("osp:Algorithm/osp:FixedStepAlgorithm", NS)
+    # libcosim takes its step from here (and crashes without it); one worker thread
+    assert float(algo.get("baseStepSize")) == SCENARIO.step_size and algo.get("numWorkerThreads") == "1"
+    other = ssd_root(ssp.write_ssp(tmp_path / "h.ssp", SCENARIO, fmus, step_size=1e-4))
+    (algo,) = other.findall(".//osp:FixedStepAlgorithm", NS)
+    assert float(algo.get("baseStepSize")) == 1e-4
 
 
 # --- schema ------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("which", ["system", "component"])
-def test_xml_validates_against_fmpys_ssp_schema(which, ssp_file, ssp_component_binding):
-    root = ssd_root(ssp_file if which == "system" else ssp_component_binding)
+def test_xml_validates_against_fmpys_ssp_schema(ssp_file):
+    root = ssd_root(ssp_file)
     assert root.tag == f"{{{NS['ssd']}}}SystemStructureDescription"
     validate_tree(root, "SystemStructureDescription.xsd")  # raises on any error
     # The SSD schema admits inline parameter sets only as lax xs:any: check them on their own.
@@ -299,7 +299,7 @@ def test_xml_validates_against_fmpys_ssp_schema(which, ssp_file, ssp_component_b
     assert psets
     for pset in psets:
         validate_tree(etree.fromstring(etree.tostring(pset)), "SystemStructureParameterValues.xsd")
-    ssp.validate(ssp_file if which == "system" else ssp_component_binding)
+    ssp.validate(ssp_file)
 
 
 def test_schema_check_catches_a_broken_ssd(ssp_file):
@@ -307,32 +307,3 @@ def test_schema_check_catches_a_broken_ssd(ssp_file):
     broken = xml.replace(b'kind="input"', b'kind="sideways"', 1)
     with pytest.raises(ValueError, match="kind"):
         ssp.validate_xml(broken)
-
-
-# --- fmpy's SSP master -------------------------------------------------------------------------
-
-@pytest.mark.xfail(
-    raises=FMICallException,
-    strict=True,
-    reason="fmpy.ssp.simulate_ssp starts every connector at 0.0 and exchanges nothing in "
-           "Initialization Mode: the controller's first step sees i = 0 A (singular "
-           "linearization, fmi2Discard). Even with initial values patched in it is a Jacobi master "
-           "with zero-order hold and no input derivatives, on which this loop diverges (tried: "
-           "armature hits the magnet at t = 0.032 s, h = 1e-5 s).",
-)
-def test_fmpy_simulate_ssp_runs_a_short_stretch(ssp_file, tmp_path, monkeypatch):
-    import tempfile
-
-    from fmpy.ssp.simulation import simulate_ssp
-
-    # simulate_ssp unzips into tempfile.mkdtemp() and leaves the dirs behind when a step fails
-    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
-
-    ssd = read_ssd(str(ssp_file))
-    (pset,) = ssd.system.parameterBindings[0].parameterValues
-    h, cycle_time = SCENARIO.step_size, SCENARIO.controller["cycle_time"]
-    result = simulate_ssp(
-        str(ssp_file), stop_time=20 * h, step_size=h, parameter_set=pset,
-        input={"cycle": lambda t: math.floor((t + h) / cycle_time + 1e-9)},
-    )
-    assert len(result) == 20 and all(math.isfinite(x) for x in result["plant.x"])

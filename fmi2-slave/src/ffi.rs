@@ -129,8 +129,8 @@ fn with<M: Model>(
             Status::Error
         }
     };
-    let comp = unsafe { &*comp_ptr };
-    if comp.instance.logs_calls() {
+    let comp = unsafe { &mut *comp_ptr };
+    if comp.instance.logs_call(status) {
         let _ = catch_unwind(AssertUnwindSafe(|| {
             comp.instance.log_call(&describe(), status)
         }));
@@ -264,7 +264,7 @@ pub unsafe fn instantiate<M: Model>(
             return fail(sink, "fmi2Instantiate: fmuGUID is a null pointer".into());
         };
         match Instance::<M, CLogger>::new(&name, &guid, sink, logging_on != 0) {
-            Ok(instance) if instance.logs_calls() => {
+            Ok(mut instance) if instance.logs_call(Status::Ok) => {
                 instance.log_call(
                     &format!(
                         "fmi2Instantiate(instanceName = {name:?}, fmuType = {fmu_type}, fmuGUID = {guid:?}, \
@@ -296,7 +296,7 @@ pub unsafe fn instantiate<M: Model>(
 /// `c` must be null or a component of this model that has not been freed.
 pub unsafe fn free_instance<M: Model>(c: Fmi2Component) {
     if let Some(comp) = component::<M>(c) {
-        if comp.instance.logs_calls() {
+        if comp.instance.logs_call(Status::Ok) {
             let _ = catch_unwind(AssertUnwindSafe(|| {
                 comp.instance.log_call("fmi2FreeInstance()", Status::Ok)
             }));

@@ -43,14 +43,44 @@ pub const STANDARD_LOG_CATEGORIES: &[(&str, &str)] = &[
 ];
 
 /// Where the calls are logged when `FMI2_LOG_CALLS` is set: `1` (or `logger`) sends them to
-/// the logger (category logCalls), any other value is a file they are appended to.
+/// the logger (category logCalls), any other value is a file they are appended to. A prefix
+/// `warning:`, `discard:` or `error:` before the file logs only the calls that returned that
+/// status or worse (e.g. `FMI2_LOG_CALLS=warning:/tmp/calls.log` to check a long run for
+/// problems without a line per call).
 pub const LOG_CALLS_VARIABLE: &str = "FMI2_LOG_CALLS";
 
 /// The call log of an instance.
 enum CallLog {
     Off,
     Logger,
-    File(std::sync::Mutex<std::fs::File>),
+    /// The file and the least severe status logged.
+    File(std::sync::Mutex<std::fs::File>, Status),
+}
+
+impl CallLog {
+    fn from_environment() -> CallLog {
+        let Ok(v) = std::env::var(LOG_CALLS_VARIABLE) else {
+            return CallLog::Off;
+        };
+        if v == "1" || v == "logger" {
+            return CallLog::Logger;
+        }
+        let (least, file) = match v.split_once(':') {
+            Some(("warning", f)) => (Status::Warning, f),
+            Some(("discard", f)) => (Status::Discard, f),
+            Some(("error", f)) => (Status::Error, f),
+            _ => (Status::Ok, v.as_str()),
+        };
+        if file.is_empty() || file == "0" {
+            return CallLog::Off;
+        }
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(file)
+            .map(|f| CallLog::File(std::sync::Mutex::new(f), least))
+            .unwrap_or(CallLog::Off)
+    }
 }
 
 /// Tolerance for "the communication point continues the last step" (relative to time).
@@ -68,6 +98,8 @@ pub struct Instance<M: Model, L: LogSink> {
     log_events: bool,
     /// The call log (logCalls).
     calls: CallLog,
+    /// The reason of the last refusal, for the call log's line of the refused call.
+    refusal: Option<String>,
     /// Per value reference: type and settability bits, so that the hot get/set path does not
     /// read the variable table (see [`flags`]).
     flags: &'static [u8],
@@ -162,16 +194,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             .map(|(n, _)| *n)
             .collect();
         let enabled = vec![logging_on; categories.len()];
-        let calls = match std::env::var(LOG_CALLS_VARIABLE) {
-            Ok(v) if v == "1" || v == "logger" => CallLog::Logger,
-            Ok(v) if !v.is_empty() && v != "0" => std::fs::OpenOptions::new()
-                .create(true)
-                .append(true)
-                .open(&v)
-                .map(|f| CallLog::File(std::sync::Mutex::new(f)))
-                .unwrap_or(CallLog::Off),
-            _ => CallLog::Off,
-        };
+        let calls = CallLog::from_environment();
         Ok(Instance {
             instance_name: instance_name.to_string(),
             guid: guid.to_string(),
@@ -180,6 +203,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             enabled,
             log_events: logging_on,
             calls,
+            refusal: None,
             categories,
             flags: &derived.flags,
             dirty: true,
@@ -264,6 +288,10 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     /// [`Instance::do_step`]).
     pub fn refuse(&mut self, kind: Refused, message: impl AsRef<str>) -> Refused {
         self.log_status(kind.status(), message.as_ref());
+        if self.logs_call(kind.status()) {
+            // The call log names the reason of a refused call next to the call.
+            self.refusal = Some(message.as_ref().to_string());
+        }
         match kind {
             Refused::Error if self.snapshot.state != Fatal => self.snapshot.state = Error,
             Refused::Fatal => self.snapshot.state = Fatal,
@@ -321,7 +349,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         }
         self.log_events = self.category_enabled("logEvents");
         // The calls only when asked for by name (every call is a message: not by default).
-        if !matches!(self.calls, CallLog::File(_)) {
+        if !matches!(self.calls, CallLog::File(..)) {
             let named = categories
                 .iter()
                 .any(|c| *c == "logCalls" || *c == "logAll");
@@ -334,22 +362,31 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         Ok(())
     }
 
-    /// Whether the calls are logged (the C ABI then describes each call).
+    /// Whether a call that returned `status` is logged (the C ABI then describes it).
     #[inline]
-    pub fn logs_calls(&self) -> bool {
-        !matches!(self.calls, CallLog::Off)
+    pub fn logs_call(&self, status: Status) -> bool {
+        match self.calls {
+            CallLog::Off => false,
+            CallLog::Logger => true,
+            CallLog::File(_, least) => status as i32 >= least as i32,
+        }
     }
 
-    /// Log one call: its description and the status it returned.
-    pub fn log_call(&self, call: &str, status: Status) {
-        let status = crate::state::status_name(status);
+    /// Log one call: its description and the status it returned (and the reason, if it was
+    /// refused).
+    pub fn log_call(&mut self, call: &str, status: Status) {
+        let reason = self.refusal.take().filter(|_| status != Status::Ok);
+        let status = match reason {
+            Some(r) => format!("{}: {r}", crate::state::status_name(status)),
+            None => crate::state::status_name(status).to_string(),
+        };
         match &self.calls {
             CallLog::Off => {}
             CallLog::Logger => {
                 self.sink
                     .log(Status::Ok, "logCalls", &format!("{call} -> {status}"))
             }
-            CallLog::File(f) => {
+            CallLog::File(f, _) => {
                 use std::io::Write;
                 if let Ok(mut f) = f.lock() {
                     let _ = writeln!(

@@ -1003,9 +1003,13 @@ fn the_call_log_names_every_call_its_arguments_and_its_status() {
         log[2]
     );
     assert_eq!(log[3], format!("fmi2GetReal(vr = [{Y}]) = [5.5] -> fmi2OK"));
-    assert_eq!(
-        log[4],
-        format!("fmi2SetReal(vr = [{GAIN}], value = [1.0]) -> fmi2Error")
+    // A refused call's line carries the reason (the message logged with its status).
+    assert!(
+        log[4].starts_with(&format!(
+            "fmi2SetReal(vr = [{GAIN}], value = [1.0]) -> fmi2Error: "
+        )) && log[4].contains("gain"),
+        "{}",
+        log[4]
     );
     assert_eq!(log[5], "fmi2FreeInstance() -> fmi2OK");
 }

@@ -312,6 +312,14 @@ impl Held {
         &self.reset
     }
 
+    /// The master held `u` over the first step instead of the value output at
+    /// initialization. The first step's deviation from the continuous loop is carried into the
+    /// virtual state as for the law's own first value (docs/design.md measures the
+    /// alternative, correcting it through the law: the gap closes within 0.07 s at 5e-5 s).
+    pub fn first_step_held(&mut self, u: f64) {
+        self.u_run = u;
+    }
+
     fn disturbance(&self, law: &Law, y: &Measurement, h: f64) -> (f64, Disturbance) {
         let d0 = y.acc - law.model.plant.acceleration(&state(y));
         let d1 = self.d_prev.map_or(0.0, |dp| (d0 - dp) / h);
@@ -444,6 +452,12 @@ impl Held {
         h: f64,
     ) -> Result<(f64, Measurement), HeldError> {
         let (c, now) = if coupling == Coupling::Jacobi {
+            if self.tau == 0.0 && !self.first {
+                // The inputs of the step from a cycle's start are the plant's reset state: the
+                // next cycle starts from them (they may differ from the inputs at
+                // initialization when the master did not exchange them).
+                self.reset = *y;
+            }
             let (d0, dist) = self.disturbance(law, y, h);
             let running = law.held(&state(y), self.u_run, &dist, 0.0, h);
             self.absorb_first_step(law, y, &dist, h, &running)?;
@@ -473,12 +487,19 @@ impl Held {
     }
 }
 
+/// Inputs that are all exactly 0: no plant state (i = 0 makes the law singular). fmpy's
+/// simulate_ssp (Jacobi) sets every input to 0.0 before the first step instead of passing the
+/// outputs of initialization.
+pub fn no_inputs(y: &Measurement) -> bool {
+    y.x == 0.0 && y.v == 0.0 && y.acc == 0.0 && y.i == 0.0
+}
+
 /// The automatic coupling: which master timing the first doStep's inputs show, or None if they
 /// do not tell. `y0`, `c0`, `du0`: the initialization inputs, output and output derivatives;
 /// `y`: the first doStep's inputs.
 ///
 /// - Jacobi: the plant has not stepped yet, the inputs are the initialization inputs, bit for
-///   bit.
+///   bit (or all 0: fmpy's simulate_ssp, see [`no_inputs`]).
 /// - Otherwise the plant stepped over h from y0 under either the held c0 (held input) or the
 ///   polynomial c0 + u̇0 τ + ü0 τ²/2 (derivatives forwarded). The current equation has no
 ///   uncertain parameter, so the right hypothesis predicts the current far better than the
@@ -495,7 +516,7 @@ pub fn decide(
     h: f64,
 ) -> Option<Coupling> {
     const RATIO: f64 = 100.0;
-    if y == y0 {
+    if y == y0 || no_inputs(y) {
         return Some(Coupling::Jacobi);
     }
     let s = state(y0);

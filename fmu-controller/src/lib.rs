@@ -301,15 +301,25 @@ impl Controller {
         h: f64,
         log: &dyn EventLog,
     ) -> Result<RefPoint, StepError> {
-        let y = measurement(values);
+        let mut y = measurement(values);
         let coupling = self.coupling;
+        let mut held = self.held.clone();
+        if self.h_last.is_none() && coupling == Coupling::Jacobi && held::no_inputs(&y) {
+            log.warning(&format!(
+                "the inputs of the first doStep are all 0: the master passed no values before the first step (fmpy's \
+                 simulate_ssp does this); taken as the inputs at initialization {:?}, with u = 0 V held by the plant \
+                 over the first step",
+                held.reset_state()
+            ));
+            y = *held.reset_state();
+            held.first_step_held(0.0);
+        }
         let held_error = |e: held::HeldError| {
             StepError::Discard(format!(
                 "held voltage for the step after t = {t_end} ({}): {e}",
                 coupling.name()
             ))
         };
-        let mut held = self.held.clone();
         let (c, now, tau) = if new_cycle {
             let z_end = self.held_law(|law| held.cycle_end(law, coupling, &y, h));
             let cost = &self.learner.settings.cost;

@@ -118,7 +118,10 @@ impl Model for Counter {
     fn initialize(&mut self, values: &mut Values, start_time: f64) -> Result<(), String> {
         let p = Parameters::from_values(values);
         if !(p.cycle_time > 0.0 && p.cycle_time.is_finite()) {
-            return Err(format!("cycle_time = {} s must be positive and finite", p.cycle_time));
+            return Err(format!(
+                "cycle_time = {} s must be positive and finite",
+                p.cycle_time
+            ));
         }
         self.cycle_time = p.cycle_time;
         self.lead_steps = p.lead_steps;

@@ -31,7 +31,13 @@ fn output(c: &mut Instance<Counter, Sink>) -> i32 {
 /// the running sum of h (Ecos), k·h in integer nanoseconds with h = t_{k+1} − t_k (libcosim).
 #[test]
 fn jacobi_the_step_that_ends_at_each_boundary_sees_the_new_cycle() {
-    for &(t_f, h) in &[(1.0f64, 1e-5f64), (1.0, 5e-5), (1.0, 1e-4), (0.25, 2e-4), (1.0, 1e-3)] {
+    for &(t_f, h) in &[
+        (1.0f64, 1e-5f64),
+        (1.0, 5e-5),
+        (1.0, 1e-4),
+        (0.25, 2e-4),
+        (1.0, 1e-3),
+    ] {
         let steps = (3.0 * t_f / h).round() as u64;
         for clock in ["product", "sum", "nanoseconds"] {
             let mut c = counter(t_f, 1);
@@ -44,8 +50,15 @@ fn jacobi_the_step_that_ends_at_each_boundary_sees_the_new_cycle() {
                 };
                 // The step [t, next] ends at a boundary iff next is (within rounding) j·t_f.
                 let ends = ((next / t_f).round() * t_f - next).abs() < 0.25 * h;
-                let expected = if ends { (next / t_f).round() as i32 } else { (next / t_f).floor() as i32 };
-                assert_eq!(seen, expected, "{clock} clock, t_f = {t_f}, h = {h}: step from t = {t}");
+                let expected = if ends {
+                    (next / t_f).round() as i32
+                } else {
+                    (next / t_f).floor() as i32
+                };
+                assert_eq!(
+                    seen, expected,
+                    "{clock} clock, t_f = {t_f}, h = {h}: step from t = {t}"
+                );
                 c.do_step(t, next - t).unwrap();
                 seen = output(&mut c);
                 t = next;
@@ -64,7 +77,11 @@ fn counter_first_the_step_that_ends_at_each_boundary_sees_the_new_cycle() {
         let t = k as f64 * h;
         c.do_step(t, h).unwrap();
         let next = (k + 1) as f64 * h;
-        assert_eq!(output(&mut c), (next / t_f + 1e-9).floor() as i32, "step from {t}");
+        assert_eq!(
+            output(&mut c),
+            (next / t_f + 1e-9).floor() as i32,
+            "step from {t}"
+        );
     }
 }
 

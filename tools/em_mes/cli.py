@@ -2,7 +2,8 @@
 
     em-mes run SCENARIO.json [--cycles N] [--strict] [--fmus DIR]   one run through the fmpy master
     em-mes experiment [SCENARIO.json] [--out DIR]                   the paper's experiment (the main job)
-    em-mes ssp SCENARIO.json [-o FILE]                              the loop as an SSP file
+    em-mes ssp SCENARIO.json [-o FILE] [--step-size H]               the loop as an SSP file for the engines
+    em-mes engine ENGINE FILE.ssp --step-size H [--cycles N]        that SSP in libcosim, ecos or fmpy
     em-mes campaign SCENARIO.json [--draws N] [--scheduler ADDR]    robustness campaign on Dask
     em-mes campaign-plot CAMPAIGN.csv [PNG]                         its figure
     em-mes learner-bench [--draws N] [--cycles N]                   the learners against their peers
@@ -21,6 +22,7 @@ VERBS = {
     "run": "em_mes.master",
     "experiment": "em_mes.experiment",
     "ssp": "em_mes.ssp",
+    "engine": "em_mes.engines",
     "campaign": "em_mes.campaign",
     "campaign-plot": "em_mes.campaign_plot",
     "learner-bench": "em_mes.learner_bench",

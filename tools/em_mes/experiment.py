@@ -109,6 +109,14 @@ def timing_at(scenario: Scenario, h: float) -> dict:
     return res.timing
 
 
+def trace_of_cycle(trace: dict, cycle: int, cycle_time: float) -> dict:
+    """The samples of one cycle with t measured from its start (to compare with a reference
+    cycle)."""
+    idx = [n for n, c in enumerate(trace["cycle"]) if int(c) == cycle]
+    t0 = (cycle - 1) * cycle_time
+    return {k: [v[n] - t0 if k == "t" else v[n] for n in idx] for k, v in trace.items()}
+
+
 def last_cycle(trace: dict, cycle: int) -> dict:
     idx = [n for n, c in enumerate(trace["cycle"]) if int(c) == cycle]
     return {k: np.asarray([v[n] for n in idx]) for k, v in trace.items()}

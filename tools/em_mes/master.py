@@ -66,7 +66,8 @@ def run(scenario: Scenario, plant_fmu=None, controller_fmu=None, strict: bool = 
 
 def _run(scenario: Scenario, plant: Fmu, controller: Fmu, progress: bool, out_dir) -> Result:
     t_wall = time.perf_counter()
-    loop = Loop.initialize(plant, controller, scenario.plant, scenario.controller, float(scenario.step_size))
+    loop = Loop.initialize(plant, controller, scenario.plant, scenario.controller, float(scenario.step_size),
+                           exchange=scenario.exchange)
     rec = Recorder(loop, scenario.record_every, scenario.record_cycles)
     bar = _progress(scenario.cycles, progress, scenario.name)
     if bar is not None:

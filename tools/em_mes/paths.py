@@ -7,7 +7,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-PLANT_ID, CONTROLLER_ID = "em_actuator", "mes_controller"
+PLANT_ID, CONTROLLER_ID, COUNTER_ID = "em_actuator", "mes_controller", "cycle_counter"
 
 #: The checkout's root when the package runs from it (tools/em_mes/ -> the repository), else None.
 _here = Path(__file__).resolve().parent.parent.parent
@@ -34,6 +34,11 @@ def plant_fmu(directory=None) -> Path:
 
 def controller_fmu(directory=None) -> Path:
     return fmu_dir(directory) / f"{CONTROLLER_ID}.fmu"
+
+
+def counter_fmu(directory=None) -> Path:
+    """The cycle counter (the engines' SSP feeds the others' cycle input from it)."""
+    return fmu_dir(directory) / f"{COUNTER_ID}.fmu"
 
 
 def results_dir() -> Path:

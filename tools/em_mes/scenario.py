@@ -23,6 +23,9 @@ class Scenario:
     # (1-based; empty list: every cycle). record_every = 0 records no trace.
     record_every: int = 10
     record_cycles: list[int] = field(default_factory=list)
+    # How the master passes the signals: "derivatives" (default: plant first, u's derivatives
+    # forwarded), "held" (plant first, u held) or "jacobi" (both step from the values of t).
+    exchange: str = "derivatives"
 
     @staticmethod
     def load(path) -> Scenario:

@@ -1,39 +1,36 @@
-"""The loop as an SSP 1.0 file (System Structure and Parameterization, Modelica Association).
+"""The loop as an SSP 1.0 file (System Structure and Parameterization) that the co-simulation
+engines load and run: libcosim (libcosimpy), Ecos (ecospy) and fmpy's simulate_ssp.
 
-    from ssp import write_ssp
-    write_ssp("results/paper.ssp", Scenario.load("scenarios/paper.json"))
+    from em_mes import ssp
+    ssp.write_ssp("results/paper.ssp", Scenario.load("scenarios/paper.json"), step_size=1e-4)
 
-    em-mes ssp scenarios/paper.json -o results/paper.ssp [--binding component]
+    em-mes ssp scenarios/paper.json -o results/paper.ssp [--step-size 1e-4]
 
-The .ssp is a zip holding SystemStructure.ssd and the two FMUs under resources/. The SSD
-describes one System with
+The .ssp is a zip holding SystemStructure.ssd and the three FMUs under resources/: the plant
+(em_actuator), the controller (mes_controller) and the cycle counter (cycle_counter), which
+outputs the `cycle` input of the other two, so that the system is nothing but connections (the
+engines reject connections that start at a System connector). The SSD follows what the engines
+actually parse (measured, docs/design.md "Masters that hold the voltage"):
 
-* two Components, `plant` (resources/em_actuator.fmu) and `controller`
-  (resources/mes_controller.fmu), each with a Connector for every input and output variable
-  of its FMU (kind = the FMI 2.0 causality; type ssc:Real with the variable's unit,
-  ssc:Integer or ssc:Boolean);
-* one System Connector `cycle` (kind input, ssc:Integer): the cycle counter the master raises
-  every cycle_time. SSP has no notion of a counter or an event source, so the counter is an
-  input of the System, connected to both components' `cycle` inputs; that expresses exactly
-  "both FMUs see the same value, set from outside" (fmpy.ssp.simulate_ssp feeds a System
-  input from its `input={'cycle': f}` argument);
+* prefixes ssd:, ssc:, ssv: and osp: with every namespace declared on the root (libcosim and
+  Ecos look elements up by their prefixed names);
+* Components `plant`, `controller`, `counter`, each with a Connector for every output and for
+  every *connected* input (fmpy misreads a declared input that no connection feeds), of the FMU
+  variable's type (and unit for Reals);
 * the Connections plant.{x,v,acc,i} -> controller.{x,v,acc,i}, controller.u -> plant.u,
-  cycle -> plant.cycle and cycle -> controller.cycle;
-* the scenario's parameters as a ParameterBinding with an inline ssv:ParameterSet. With
-  binding="system" (default) the binding sits on the System and the names are the SSP
-  hierarchical names `plant.mass`, `controller.learning`, ...; with binding="component" each
-  Component carries its own binding with the bare FMU variable names (both forms are
-  defined by the SSP 1.0 ParameterBinding rules). Each value's type (ssv:Real with unit,
-  ssv:Integer, ssv:Boolean) is the FMU variable's type, not the JSON value's;
-* ssd:Units with the FMUs' unit definitions that the connectors and parameters reference;
-* ssd:DefaultExperiment startTime = 0, stopTime = cycles * cycle_time, with an annotation
-  (type "local.em_mes.master") that records what SSP 1.0 cannot express: the communication
-  step, the cycle period of the `cycle` input, the Gauss-Seidel order plant -> controller of
-  tools/master.py, and that controller.u is to be passed to plant.u with its first and
-  second time derivatives (fmi2GetRealOutputDerivatives -> fmi2SetRealInputDerivatives).
+  counter.cycle -> plant.cycle and counter.cycle -> controller.cycle;
+* the parameters as one ParameterBinding per Component with bare variable names, every inline
+  ParameterSet named `parameters` (Ecos applies the sets of one name, `init(parameter_set=
+  "parameters")`; libcosim applies each component's first set; system-level bindings are
+  ignored by both), each value of the FMU variable's exact type. The controller gets
+  `coupling` = 2 (Jacobi with held input: all three engines) unless the scenario sets it; the
+  counter `cycle_time` (the controller's) and `lead_steps` = 1 (Jacobi);
+* ssd:DefaultExperiment startTime 0, stopTime cycles * cycle_time, with the OSP annotation
+  `osp:FixedStepAlgorithm baseStepSize numWorkerThreads="1"` (libcosim takes its step from it
+  and crashes without one; Ecos and fmpy take the step as an argument).
 
-The SSD validates against the SSP 1.0 schema that fmpy bundles (fmpy/ssp/schema), and each
-inline ParameterSet against SystemStructureParameterValues.xsd; `validate()` checks both.
+The SSD validates against the SSP 1.0 schema that fmpy bundles (fmpy/ssp/schema), each inline
+ParameterSet against SystemStructureParameterValues.xsd; `validate()` checks both.
 """
 
 from __future__ import annotations
@@ -53,14 +50,19 @@ from .scenario import Scenario
 SSD_NS = "http://ssp-standard.org/SSP1/SystemStructureDescription"
 SSC_NS = "http://ssp-standard.org/SSP1/SystemStructureCommon"
 SSV_NS = "http://ssp-standard.org/SSP1/SystemStructureParameterValues"
-MASTER_NS = "urn:em-mes:ssp-master:1"
-NSMAP = {"ssd": SSD_NS, "ssc": SSC_NS, "ssv": SSV_NS}
-MASTER_ANNOTATION = "local.em_mes.master"
+OSP_NS = "http://opensimulationplatform.com/SSP/OSPAnnotations"
+NSMAP = {"ssd": SSD_NS, "ssc": SSC_NS, "ssv": SSV_NS, "osp": OSP_NS}
+OSP_ANNOTATION = "com.opensimulationplatform"
 
-PLANT, CONTROLLER, SYSTEM = "plant", "controller", "em_mes_loop"
+PLANT, CONTROLLER, COUNTER, SYSTEM = "plant", "controller", "counter", "em_mes_loop"
+COMPONENTS = (PLANT, CONTROLLER, COUNTER)
 CYCLE = "cycle"
 MEASURED = ("x", "v", "acc", "i")
 SSD_ENTRY = "SystemStructure.ssd"
+#: The name of every component's parameter set (Ecos: init(parameter_set=PARAMETER_SET)).
+PARAMETER_SET = "parameters"
+#: The controller's coupling for the engines (Jacobi with held input) and the counter's lead.
+JACOBI_COUPLING, JACOBI_LEAD_STEPS = 2, 1
 
 
 def _ssd(tag):
@@ -75,12 +77,11 @@ def _ssv(tag):
     return f"{{{SSV_NS}}}{tag}"
 
 
-def connections(plant: str = PLANT, controller: str = CONTROLLER):
-    """The loop's connections as (startElement, startConnector, endElement, endConnector);
-    startElement None is the System itself."""
+def connections(plant: str = PLANT, controller: str = CONTROLLER, counter: str = COUNTER):
+    """The loop's connections as (startElement, startConnector, endElement, endConnector)."""
     return (
         [(plant, name, controller, name) for name in MEASURED]
-        + [(controller, "u", plant, "u"), (None, CYCLE, plant, CYCLE), (None, CYCLE, controller, CYCLE)]
+        + [(controller, "u", plant, "u"), (counter, CYCLE, plant, CYCLE), (counter, CYCLE, controller, CYCLE)]
     )
 
 
@@ -147,7 +148,7 @@ def _check_bindable(component: str, md, params: dict) -> dict:
 
 
 class _Units:
-    """The unit definitions of both FMUs; collects the ones the SSD references."""
+    """The unit definitions of the FMUs; collects the ones the SSD references."""
 
     def __init__(self, *mds):
         self.defs = {}
@@ -156,7 +157,7 @@ class _Units:
                 b = u.baseUnit
                 key = (b.kg, b.m, b.s, b.A, b.K, b.mol, b.cd, b.rad, b.factor, b.offset) if b else None
                 if u.name in self.defs and self.defs[u.name] != key:
-                    raise ValueError(f"unit {u.name!r} is defined differently in the two FMUs")
+                    raise ValueError(f"unit {u.name!r} is defined differently in the FMUs")
                 self.defs[u.name] = key
         self.used = []
 
@@ -185,11 +186,13 @@ class _Units:
                 base.set("offset", _double(key[9]))
 
 
-def _connectors(parent, md, units: _Units):
+def _connectors(parent, component: str, md, units: _Units):
+    """A Connector for every output and every connected input, in model-description order."""
+    connected = {end_c for _, _, end_el, end_c in connections() if end_el == component}
     conns = etree.SubElement(parent, _ssd("Connectors"))
     for causality in ("input", "output"):
         for var in md.modelVariables:
-            if var.causality != causality:
+            if var.causality != causality or (causality == "input" and var.name not in connected):
                 continue
             c = etree.SubElement(conns, _ssd("Connector"), name=var.name, kind=causality)
             if var.type == "Real":
@@ -201,21 +204,24 @@ def _connectors(parent, md, units: _Units):
                 etree.SubElement(c, _ssc(var.type))
             else:
                 raise TypeError(f"{md.modelName}.{var.name}: connector type {var.type} not supported")
+    missing = connected - {c.get("name") for c in conns}
+    if missing:
+        raise ValueError(f"{component}: {md.modelName} has no input {sorted(missing)}")
     return conns
 
 
-def _parameter_set(parent, name: str, entries, units: _Units):
-    """ssd:ParameterBindings/ParameterBinding/ParameterValues/ssv:ParameterSet with the
-    entries (ssp_name, var, value)."""
+def _parameter_set(parent, component: str, variables: dict, params: dict, units: _Units):
+    """ssd:ParameterBindings/ParameterBinding/ParameterValues/ssv:ParameterSet (bare names)."""
     bindings = etree.SubElement(parent, _ssd("ParameterBindings"))
     binding = etree.SubElement(bindings, _ssd("ParameterBinding"))
     values = etree.SubElement(binding, _ssd("ParameterValues"))
-    pset = etree.SubElement(values, _ssv("ParameterSet"), version="1.0", name=name)
-    params = etree.SubElement(pset, _ssv("Parameters"))
+    pset = etree.SubElement(values, _ssv("ParameterSet"), version="1.0", name=PARAMETER_SET)
+    entries = etree.SubElement(pset, _ssv("Parameters"))
     used = []
-    for ssp_name, component, var, value in entries:
+    for name, value in params.items():
+        var = variables[name]
         kind, text = _parameter_value(component, var, value)
-        p = etree.SubElement(params, _ssv("Parameter"), name=ssp_name)
+        p = etree.SubElement(entries, _ssv("Parameter"), name=name)
         v = etree.SubElement(p, _ssv(kind), value=text)
         unit = _unit(var) if kind == "Real" else None
         if unit is not None:
@@ -228,158 +234,123 @@ def _parameter_set(parent, name: str, entries, units: _Units):
     return bindings
 
 
-def build_ssd(
-    scenario,
-    plant_md,
-    controller_md,
-    plant_source: str,
-    controller_source: str,
-    binding: str = "system",
-) -> bytes:
-    """The SystemStructure.ssd document for the scenario (UTF-8 XML bytes)."""
-    if binding not in ("system", "component"):
-        raise ValueError(f"binding must be 'system' or 'component', not {binding!r}")
-    plant_params = dict(_field(scenario, "plant", {}) or {})
-    controller_params = dict(_field(scenario, "controller", {}) or {})
-    plant_vars = _check_bindable(PLANT, plant_md, plant_params)
-    controller_vars = _check_bindable(CONTROLLER, controller_md, controller_params)
-    units = _Units(plant_md, controller_md)
+def component_parameters(scenario, mds: dict) -> dict:
+    """What each component is parameterized with: the scenario's plant and controller
+    parameters, the controller's coupling for the engines (2, Jacobi, unless the scenario sets
+    it) and the counter's cycle_time (the controller's) and lead_steps (1, Jacobi)."""
+    controller = dict(_field(scenario, "controller", {}) or {})
+    controller.setdefault("coupling", JACOBI_COUPLING)
+    cvars = {v.name: v for v in mds[CONTROLLER].modelVariables}
+    cycle_time = float(controller.get("cycle_time", cvars["cycle_time"].start))
+    return {
+        PLANT: dict(_field(scenario, "plant", {}) or {}),
+        CONTROLLER: controller,
+        COUNTER: {"cycle_time": cycle_time, "lead_steps": JACOBI_LEAD_STEPS},
+    }
 
-    cvars = {v.name: v for v in controller_md.modelVariables}
-    cycle_time = float(controller_params.get("cycle_time", cvars["cycle_time"].start))
+
+def build_ssd(scenario, mds: dict, sources: dict, step_size: float | None = None) -> bytes:
+    """The SystemStructure.ssd document (UTF-8 XML bytes) for the scenario. `mds` and `sources`:
+    fmpy ModelDescription and archive path per component name (COMPONENTS)."""
+    params = component_parameters(scenario, mds)
+    variables = {c: _check_bindable(c, mds[c], params[c]) for c in COMPONENTS}
+    units = _Units(*(mds[c] for c in COMPONENTS))
+    cycle_time = params[COUNTER]["cycle_time"]
     cycles = int(_field(scenario, "cycles", 1))
-    step_size = float(_field(scenario, "step_size", 1e-5))
+    step = float(step_size if step_size is not None else _field(scenario, "step_size", 1e-5))
+    if not (step > 0 and math.isfinite(step)):
+        raise ValueError(f"step size {step!r} s must be positive")
     name = str(_field(scenario, "name", "default"))
 
     root = etree.Element(_ssd("SystemStructureDescription"), nsmap=NSMAP, version="1.0", name=name)
     description = _field(scenario, "description", "")
     if description:
         root.set("description", description)
-    root.set("generationTool", "em_mes.ssp (em_actuator / mes_controller)")
-
+    root.set("generationTool", "em_mes.ssp")
     system = etree.SubElement(
         root, _ssd("System"), name=SYSTEM,
-        description="Electromagnetic actuator (plant) in closed loop with the multi-parametric "
-                    "extremum-seeking auto-tuned input-output linearization controller",
+        description="Electromagnetic actuator (plant) in closed loop with the multi-parametric extremum-seeking "
+                    "auto-tuned input-output linearization controller; the counter raises the cycle input of both "
+                    "for the step that ends at each cycle boundary",
     )
-    sys_conns = etree.SubElement(system, _ssd("Connectors"))
-    cyc = etree.SubElement(
-        sys_conns, _ssd("Connector"), name=CYCLE, kind="input",
-        description=f"Cycle counter: raised to k by the master on the communication step ending "
-                    f"at t = k*cycle_time (cycle_time = {cycle_time!r} s); both components get this value",
-    )
-    etree.SubElement(cyc, _ssc("Integer"))
-
-    if binding == "system":
-        entries = [(f"{PLANT}.{k}", PLANT, plant_vars[k], v) for k, v in plant_params.items()]
-        entries += [(f"{CONTROLLER}.{k}", CONTROLLER, controller_vars[k], v) for k, v in controller_params.items()]
-        if entries:
-            _parameter_set(system, f"{name}.parameters", entries, units)
-
     elements = etree.SubElement(system, _ssd("Elements"))
-    for comp_name, md, source, params, variables in (
-        (PLANT, plant_md, plant_source, plant_params, plant_vars),
-        (CONTROLLER, controller_md, controller_source, controller_params, controller_vars),
-    ):
+    for comp_name in COMPONENTS:
+        md = mds[comp_name]
         if md.coSimulation is None:
-            raise ValueError(f"{source} has no Co-Simulation interface")
+            raise ValueError(f"{sources[comp_name]} has no Co-Simulation interface")
         comp = etree.SubElement(
             elements, _ssd("Component"), name=comp_name, type="application/x-fmu-sharedlibrary",
-            source=source, implementation="CoSimulation",
+            source=sources[comp_name], implementation="CoSimulation",
         )
         if md.description:
             comp.set("description", md.description)
-        _connectors(comp, md, units)
-        if binding == "component" and params:
-            _parameter_set(
-                comp, f"{name}.{comp_name}",
-                [(k, comp_name, variables[k], v) for k, v in params.items()], units,
-            )
+        _connectors(comp, comp_name, md, units)
+        if params[comp_name]:
+            _parameter_set(comp, comp_name, variables[comp_name], params[comp_name], units)
 
-    # The connections, checked for matching types and units.
+    # The connections, checked for matching kinds, types and units.
     kinds = {}
     for comp in elements:
         for c in comp.find(_ssd("Connectors")):
             t = c[0]
             kinds[(comp.get("name"), c.get("name"))] = (c.get("kind"), etree.QName(t).localname, t.get("unit"))
-    kinds[(None, CYCLE)] = ("input", "Integer", None)
     conns = etree.SubElement(system, _ssd("Connections"))
     for start_el, start_c, end_el, end_c in connections():
         a, b = kinds[(start_el, start_c)], kinds[(end_el, end_c)]
         if a[1:] != b[1:]:
             raise ValueError(f"connection {start_el}.{start_c} -> {end_el}.{end_c}: {a[1:]} vs {b[1:]}")
-        if b[0] != "input" or (start_el is not None and a[0] != "output"):
+        if (a[0], b[0]) != ("output", "input"):
             raise ValueError(f"connection {start_el}.{start_c} -> {end_el}.{end_c}: kinds {a[0]} -> {b[0]}")
-        attrs = {"startConnector": start_c, "endElement": end_el, "endConnector": end_c}
-        if start_el is not None:
-            attrs = {"startElement": start_el, **attrs}
-        etree.SubElement(conns, _ssd("Connection"), attrs)
+        etree.SubElement(conns, _ssd("Connection"), startElement=start_el, startConnector=start_c,
+                         endElement=end_el, endConnector=end_c)
 
     if units.used:
         units.fill(etree.SubElement(root, _ssd("Units")), units.used)
-
     experiment = etree.SubElement(
         root, _ssd("DefaultExperiment"), startTime="0.0", stopTime=_double(cycles * cycle_time)
     )
     annotations = etree.SubElement(experiment, _ssd("Annotations"))
-    annotation = etree.SubElement(annotations, _ssc("Annotation"), type=MASTER_ANNOTATION)
-    master = etree.SubElement(
-        annotation, f"{{{MASTER_NS}}}Master", nsmap={"m": MASTER_NS},
-        algorithm="gauss-seidel", order=f"{PLANT} {CONTROLLER}", stepSize=_double(step_size),
-        cycles=str(cycles), cycleTime=_double(cycle_time),
-    )
-    etree.SubElement(
-        master, f"{{{MASTER_NS}}}CycleCounter", connector=CYCLE, period=_double(cycle_time),
-        first="1", rule="set to k before the communication step that ends at k*period",
-    )
-    etree.SubElement(
-        master, f"{{{MASTER_NS}}}InputDerivatives", startElement=CONTROLLER, startConnector="u",
-        endElement=PLANT, endConnector="u", order="2",
-    )
+    annotation = etree.SubElement(annotations, _ssc("Annotation"), type=OSP_ANNOTATION)
+    algorithm = etree.SubElement(annotation, f"{{{OSP_NS}}}Algorithm")
+    etree.SubElement(algorithm, f"{{{OSP_NS}}}FixedStepAlgorithm", baseStepSize=_double(step), numWorkerThreads="1")
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
 
 
-def write_ssp(
-    path,
-    scenario,
-    plant_fmu=None,
-    controller_fmu=None,
-    binding: str = "system",
-    validate_schema: bool = True,
-) -> Path:
+def write_ssp(path, scenario, fmus: dict | None = None, step_size: float | None = None,
+              validate_schema: bool = True) -> Path:
     """Write the SSP of the scenario's loop to `path` and return the path.
 
-    scenario: an em_mes Scenario (or any object / dict with name, description, step_size,
-    cycles, plant, controller). binding: "system" (hierarchical names on the System) or
-    "component" (bare names on each Component). validate_schema: check the SSD against the
-    SSP 1.0 XSD bundled with fmpy before writing.
+    scenario: an em_mes Scenario (or any object / dict with name, description, step_size, cycles,
+    plant, controller). fmus: the FMU file per component name (default: the project's three).
+    step_size: the engines' communication step (default: the scenario's). validate_schema:
+    check the SSD against the SSP 1.0 XSD bundled with fmpy before writing.
     """
-    plant_fmu = Path(plant_fmu or paths.plant_fmu())
-    controller_fmu = Path(controller_fmu or paths.controller_fmu())
-    path = Path(path)
-    plant_source = f"resources/{plant_fmu.name}"
-    controller_source = f"resources/{controller_fmu.name}"
-    if plant_source == controller_source:
-        raise ValueError(f"both FMUs are named {plant_fmu.name}")
-    xml = build_ssd(
-        scenario,
-        read_model_description(str(plant_fmu)),
-        read_model_description(str(controller_fmu)),
-        plant_source,
-        controller_source,
-        binding=binding,
-    )
+    fmus = {c: Path(p) for c, p in (fmus or default_fmus()).items()}
+    if set(fmus) != set(COMPONENTS):
+        raise ValueError(f"fmus must name {COMPONENTS}, not {sorted(fmus)}")
+    sources = {c: f"resources/{fmus[c].name}" for c in COMPONENTS}
+    if len(set(sources.values())) != len(COMPONENTS):
+        raise ValueError(f"the FMU files must have distinct names: {sources}")
+    mds = {c: read_model_description(str(fmus[c])) for c in COMPONENTS}
+    xml = build_ssd(scenario, mds, sources, step_size)
     if validate_schema:
         validate_xml(xml)
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".part")
     with zipfile.ZipFile(tmp, "w") as z:
         z.writestr(zipfile.ZipInfo(SSD_ENTRY, (1980, 1, 1, 0, 0, 0)), xml, compress_type=zipfile.ZIP_DEFLATED)
-        for fmu, source in ((plant_fmu, plant_source), (controller_fmu, controller_source)):
-            info = zipfile.ZipInfo(source, (1980, 1, 1, 0, 0, 0))
-            z.writestr(info, fmu.read_bytes(), compress_type=zipfile.ZIP_STORED)  # already a zip
+        for c in COMPONENTS:
+            info = zipfile.ZipInfo(sources[c], (1980, 1, 1, 0, 0, 0))
+            z.writestr(info, fmus[c].read_bytes(), compress_type=zipfile.ZIP_STORED)  # already a zip
     tmp.replace(path)
     return path
+
+
+def default_fmus(directory=None) -> dict:
+    """The project's FMU files per component name."""
+    return {PLANT: paths.plant_fmu(directory), CONTROLLER: paths.controller_fmu(directory),
+            COUNTER: paths.counter_fmu(directory)}
 
 
 def _schema(name: str) -> etree.XMLSchema:
@@ -413,16 +384,16 @@ def validate(path) -> None:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="em-mes ssp", description="Write the loop of a scenario as an SSP 1.0 file.")
+    parser = argparse.ArgumentParser(prog="em-mes ssp",
+                                     description="Write the loop of a scenario as an SSP 1.0 file for the engines.")
     parser.add_argument("scenario", help="scenario JSON")
     parser.add_argument("-o", "--output", help="output .ssp (default: results/<name>.ssp)")
-    parser.add_argument("--binding", choices=("system", "component"), default="system")
-    parser.add_argument("--plant", default=None, help="the plant FMU (default: the project's)")
-    parser.add_argument("--controller", default=None, help="the controller FMU")
+    parser.add_argument("--step-size", type=float, default=None, help="communication step [s] (default: the scenario's)")
+    parser.add_argument("--fmus", default=None, help="directory with the three FMUs (default: the project's dist/)")
     args = parser.parse_args(argv)
     scenario = Scenario.load(args.scenario)
     out = Path(args.output) if args.output else paths.results_dir() / f"{scenario.name}.ssp"
-    write_ssp(out, scenario, args.plant, args.controller, binding=args.binding)
+    write_ssp(out, scenario, default_fmus(args.fmus), step_size=args.step_size)
     print(out)
     return 0
 

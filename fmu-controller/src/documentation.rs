@@ -28,15 +28,34 @@ reference (dz/dt = (A~ - e3 2 k d2 P_3) z), times h exceeds <code>sampled_margin
 0.5; well above 1 the sampled loop degrades and then diverges). This part needs h:
 gains applied at initialization pass Routh-Hurwitz only, the first doStep logs (logEvents) if
 they fail the sampled-data limit, and from the first cycle end on such gains are refused.</p>
+<h2>Masters: the coupling parameter</h2>
+<p><code>coupling</code> says what the master does with u. 1 (default): plant first, then
+controller (Gauss-Seidel), u's output derivatives forwarded to the plant's input derivatives;
+the controller's doStep maps the plant outputs at the end of the step to the voltage at the end
+of the step. 2: Jacobi with u held over the step (libcosim, Ecos, fmpy's simulate_ssp): both
+FMUs step from the values of the communication point; the controller predicts the plant over the
+running step along its nominal model and outputs the held value for the next step. 3: plant
+first with u held (no derivatives). In 2 and 3 the held value is chosen so that the mean
+acceleration error over the step vanishes (third order in h) and u has no output derivatives
+(they are 0). 4: automatic, decided at the first doStep: inputs bit-identical to those of
+initialization (or all 0) mean Jacobi; otherwise the coil current the plant reached tells a held
+from an extrapolated voltage (a factor 100 between the two residuals); if neither, 1 is taken
+and a logEvents message says so. A coupling that does not match what the first doStep's inputs
+show is warned about (fmi2Warning message) and measured to diverge or be far off. A get after a
+set at a communication point (Ecos) is answered from the inputs as set: z, and with coupling 1
+u and its derivatives; with a held coupling u stays the value the master holds.</p>
 <h2>Cycle events</h2>
-<p>Run the loop plant first, then controller (Gauss-Seidel): at each communication point the
-controller's doStep maps the plant outputs at the end of the step to the voltage at the end of
-the step. The <code>cycle</code> input: "#,
+<p>The <code>cycle</code> input: "#,
     fmu_plant::cycle_reset_rule!(),
     r#". On that step the controller takes the
 tracking error of the last communication point before the reset as the cycle's end, computes Q,
 advances the learning, installs the new gains, restarts its reference at the end of the step
-and computes u from its current inputs (the plant's reset state).</p>
+and computes u from its current inputs (the plant's reset state). Under Jacobi (coupling 2) the
+controller sees the new value on the step that ends at the boundary, while its inputs still show
+the cycle's last state: it takes the cycle's end error predicted at t_f and plans the next
+cycle's first voltage from the reset state it received at initialization (or at the last
+cycle's start), so no step runs on stale control. A third FMU, cycle_counter, outputs the
+counter for engines whose system is connections only.</p>
 <h2>Output derivatives</h2>
 <p>fmi2GetRealOutputDerivatives gives du/dt and d2u/dt2 (orders 1 and 2) for the plant's input
 extrapolation. By default (<code>u_derivative</code> = 1) they are the coefficients of the

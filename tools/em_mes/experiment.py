@@ -6,7 +6,11 @@
    communication steps against the monolithic continuous-time reference (Rust, no FMI);
    the scenario's step must pass it (Q within 0.1 %, x, v, i, u within 0.5 % of their range).
 2. The passive controller (learning off) and the learning controller on the same scenario.
-3. Figures (PNG), the SSP file of the loop, summary.md / summary.json.
+3. Figures (PNG), summary.md / summary.json.
+4. The co-simulation engines (libcosim, Ecos, fmpy's simulate_ssp; em_mes.engines): the loop's
+   SSP in each, one passive cycle per step against the same reference, the step of the
+   engines' SSP chosen from that table (`results/<name>.ssp`), and the learning controller for
+   the scenario's cycles in libcosim and Ecos from that file (engines.png, engines/).
 """
 
 from __future__ import annotations
@@ -25,6 +29,13 @@ from . import master, paths
 from .scenario import Scenario
 
 STUDY_STEPS = (1e-4, 5e-5, 2e-5, 1e-5)
+#: The engines' convergence table (fmpy's simulate_ssp, pure Python, stops at 2e-5 and runs
+#: three cycles: it does not pass the initial values, the first two cycles show it).
+ENGINE_STEPS = (2e-4, 1e-4, 5e-5, 2e-5, 1e-5)
+FMPY_SSP_STEPS, FMPY_SSP_CYCLES = (1e-4, 5e-5, 2e-5), 3
+#: The engines' SSP takes the largest step at which libcosim and Ecos keep every signal within
+#: ENGINE_SIGNAL_TOLERANCE of its range and Q within ENGINE_Q_TOLERANCE of the reference.
+ENGINE_SIGNAL_TOLERANCE, ENGINE_Q_TOLERANCE = 1e-3, 1e-4
 SIGNALS = ("x", "v", "i", "u")
 Q_TOLERANCE = 1e-3
 SIGNAL_TOLERANCE = 5e-3
@@ -93,6 +104,87 @@ def convergence_study(scenario: Scenario, out: Path, progress: bool) -> dict:
             print(f"  h = {h:g} s: Q = {q:.6g} (reference {q_ref:.6g}, rel. error {rows[-1]['Q_rel_error']:.1e}), "
                   f"max deviation {max(dev.values()):.2e} of range")
     return {"Q_reference": q_ref, "rows": rows}
+
+
+def engine_study(scenario: Scenario, out: Path, progress: bool) -> dict:
+    """The engines' convergence table on one passive cycle, the step chosen from it, the
+    engines' SSP of the scenario at that step, and the learning runs in libcosim and Ecos."""
+    from . import engines, ssp
+
+    passive = scenario.with_(cycles=1, controller={"learning": False}, record_cycles=[])
+    ref = monolithic(passive, out / "reference", output_dt=1e-3)
+    q_ref = ref["cycles"][0]["Q"]
+    cycle_time = float(scenario.controller.get("cycle_time", 1.0))
+    work = out / "engines"
+    probe = ssp.write_ssp(work / "passive.ssp", passive)
+    rows = []
+    for engine, steps, cycles in (("libcosim", ENGINE_STEPS, 1), ("ecos", ENGINE_STEPS, 1),
+                                  ("fmpy", FMPY_SSP_STEPS, FMPY_SSP_CYCLES)):
+        for h in steps:
+            try:
+                r = engines.run(engine, probe, cycles, h, record_every=max(1, round(1e-3 / h)))
+            except engines.EngineFailure as e:
+                rows.append({"engine": engine, "h": h, "cycle": 1, "failed": str(e)})
+                continue
+            for c in sorted({1, cycles}):
+                dev = deviation(trace_of_cycle(r.trace, c, cycle_time), ref["trace"])
+                q = r.cycles[c - 1].Q
+                rows.append({"engine": engine, "h": h, "cycle": c, "Q": q, "Q_rel_error": (q - q_ref) / q_ref,
+                             **{f"dev_{s}": dev[s] for s in SIGNALS},
+                             "us_per_macro_step": r.timing["us_per_macro_step"]})
+            if progress:
+                row = rows[-1] if cycles == 1 else rows[-2]
+                print(f"  {engine} h = {h:g} s: max deviation {max(row[f'dev_{s}'] for s in SIGNALS):.2e} of range, "
+                      f"Q rel. error {row['Q_rel_error']:+.1e}, {r.timing['us_per_macro_step']:.1f} µs per step")
+
+    def passes(row):
+        return ("failed" not in row and max(row[f"dev_{s}"] for s in SIGNALS) <= ENGINE_SIGNAL_TOLERANCE
+                and abs(row["Q_rel_error"]) <= ENGINE_Q_TOLERANCE)
+
+    ok = [h for h in ENGINE_STEPS
+          if all(passes(r) for r in rows if r["h"] == h and r["engine"] in ("libcosim", "ecos"))]
+    if not ok:
+        raise ValueError(f"no step of {ENGINE_STEPS} passes in libcosim and Ecos")
+    h = max(ok)
+    path = ssp.write_ssp(out / f"{scenario.name}.ssp", scenario.with_(controller={"learning": True}), step_size=h)
+    learning = {}
+    for engine in ("libcosim", "ecos"):
+        if progress:
+            print(f"  {engine}: {scenario.cycles} learning cycles from {path.name} at h = {h:g} s")
+        r = engines.run(engine, path, scenario.cycles, h, progress=progress)
+        master.write(r, work / engine)
+        learning[engine] = r
+    return {"Q_reference": q_ref, "rows": rows, "step_size": h, "ssp": path.name, "learning": learning}
+
+
+def engines_figure(study: dict, runs: dict, scenario: Scenario, out: Path) -> str:
+    """Q per cycle: the fmpy master (output derivatives forwarded) next to libcosim and Ecos
+    (Jacobi, u held) on the engines' SSP."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, dx) = plt.subplots(2, 1, figsize=(7, 6), sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+    q = np.asarray(runs["learning"].q())
+    n = np.arange(1, len(q) + 1)
+    ax.semilogy(n, q, "o-", ms=4, label=f"fmpy master, derivatives, h = {scenario.step_size:g} s")
+    for engine, style in (("libcosim", "s--"), ("ecos", "x:")):
+        qe = np.asarray(study["learning"][engine].q())
+        label = f"{engine} ({study['ssp']}), Jacobi held, h = {study['step_size']:g} s"
+        ax.semilogy(n[: len(qe)], qe, style, ms=5, label=label)
+        m = min(len(qe), len(q))
+        dx.semilogy(n[:m], np.abs(qe[:m] - q[:m]) / q[:m], style, ms=4, label=engine)
+    ax.set_ylabel("cost Q")
+    ax.set_title("Learning in the co-simulation engines and in the fmpy master")
+    ax.legend(fontsize=8)
+    dx.set_ylabel("|Q - Q_fmpy master| / Q")
+    dx.set_xlabel("iteration (cycle)")
+    dx.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "engines.png", dpi=120)
+    plt.close(fig)
+    return "engines.png"
 
 
 def run_pair(scenario: Scenario, out: Path, progress: bool) -> dict:
@@ -236,7 +328,55 @@ def convergence_figure(study: dict, out: Path) -> str:
     return "convergence.png"
 
 
-def summarize(scenario, study, runs, timing_1e5, out: Path, wall: float) -> dict:
+def engines_summary(es: dict, runs: dict, scenario: Scenario) -> tuple[dict, list[str]]:
+    """The engines' part of summary.json and summary.md."""
+    def row_of(engine, h, cycle=1):
+        return next((r for r in es["rows"] if r["engine"] == engine and r["h"] == h and r["cycle"] == cycle), None)
+
+    q_master = runs["learning"].q()
+    learning = {e: {"Q": r.q(), "Q_last": r.q()[-1], "Q_min": min(r.q()),
+                    "us_per_macro_step": r.timing["us_per_macro_step"]} for e, r in es["learning"].items()}
+    data = {"Q_reference": es["Q_reference"], "rows": es["rows"], "step_size": es["step_size"], "ssp": es["ssp"],
+            "learning": learning}
+    lines = [
+        "## Co-simulation engines (Jacobi, u held: the SSP sets the controller's coupling to 2)",
+        "",
+        f"One passive cycle against the same reference (Q = {es['Q_reference']:.6g}); deviations of each signal's "
+        "range. fmpy's simulate_ssp runs three cycles (it does not pass the initial values: see its cycle 1).",
+        "",
+        "| engine | h [s] | cycle | max dev. x | v | i | u | rel. error of Q | µs per step |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in es["rows"]:
+        if "failed" in r:
+            lines.append(f"| {r['engine']} | {r['h']:g} | – | failed: {r['failed'][:80]} | | | | | |")
+            continue
+        lines.append(f"| {r['engine']} | {r['h']:g} | {r['cycle']} | {r['dev_x']:.1e} | {r['dev_v']:.1e} "
+                     f"| {r['dev_i']:.1e} | {r['dev_u']:.1e} | {r['Q_rel_error']:+.1e} | {r['us_per_macro_step']:.1f} |")
+    h = es["step_size"]
+    lines += [
+        "",
+        f"The engines' SSP `{es['ssp']}` uses h = {h:g} s: the largest step at which libcosim and Ecos keep every "
+        f"signal within {ENGINE_SIGNAL_TOLERANCE:g} of its range and Q within {ENGINE_Q_TOLERANCE:g}.",
+        "",
+        f"Learning, {scenario.cycles} cycles: Q(1) → Q(last), min Q "
+        f"(fmpy master with output derivatives at h = {scenario.step_size:g} s: {q_master[0]:.4g} → {q_master[-1]:.4g}, "
+        f"min {min(q_master):.4g})",
+        "",
+        "| engine | Q(1) | Q(last) | min Q | µs per step |",
+        "|---|---|---|---|---|",
+    ]
+    for e, d in learning.items():
+        lines.append(f"| {e} | {d['Q'][0]:.4g} | {d['Q_last']:.4g} | {d['Q_min']:.4g} | {d['us_per_macro_step']:.1f} |")
+    one = {e: row_of(e, 1e-5) for e in ("libcosim", "ecos")}
+    if all(one.values()):
+        lines += ["", "At h = 1e-5 s: " + "; ".join(
+            f"{e} x {r['dev_x']:.1e}, v {r['dev_v']:.1e}, i {r['dev_i']:.1e}, u {r['dev_u']:.1e}, Q {r['Q_rel_error']:+.1e}"
+            for e, r in one.items()) + "."]
+    return data, lines + [""]
+
+
+def summarize(scenario, study, runs, timing_1e5, out: Path, wall: float, engines_part=None) -> dict:
     def row(label):
         cyc = runs[label].cycles
         last = cyc[-1]
@@ -303,6 +443,10 @@ def summarize(scenario, study, runs, timing_1e5, out: Path, wall: float) -> dict
         )
     lines += ["", "Deviations are relative to each signal's range over the cycle; the criteria are "
               f"{Q_TOLERANCE:g} on Q and {SIGNAL_TOLERANCE:g} on the signals.", ""]
+    if engines_part is not None:
+        summary["engines"], more = engines_part
+        lines += more
+        (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (out / "summary.md").write_text("\n".join(lines))
     return summary
 
@@ -323,25 +467,23 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     progress = not args.quiet
-    print(f"[1/4] convergence study for {scenario.name} (one passive cycle per step size)")
+    print(f"[1/5] convergence study for {scenario.name} (one passive cycle per step size)")
     study = convergence_study(scenario, out, progress)
     chosen = next(r for r in study["rows"] if r["h"] == scenario.step_size)
     if not chosen["passes"]:
         print(f"experiment: step {scenario.step_size} s fails the convergence criteria: {chosen}", file=sys.stderr)
         return 1
-    print(f"[2/4] passive and learning runs, {scenario.cycles} cycles each at h = {scenario.step_size:g} s")
+    print(f"[2/5] passive and learning runs, {scenario.cycles} cycles each at h = {scenario.step_size:g} s")
     runs = run_pair(scenario, out, progress)
     timing_1e5 = timing_at(scenario, 1e-5)
-    print("[3/4] figures")
+    print("[3/5] figures")
     files = figures(runs, scenario, out) + [convergence_figure(study, out)]
-    print("[4/4] SSP file and summary")
-    try:
-        from . import ssp
-
-        ssp.write_ssp(out / f"{scenario.name}.ssp", scenario.with_(controller={"learning": True}))
-    except ImportError as e:
-        print(f"  (no SSP file written: {e})")
-    summary = summarize(scenario, study, runs, timing_1e5, out, time.perf_counter() - t0)
+    print("[4/5] the co-simulation engines: libcosim, Ecos, fmpy's simulate_ssp")
+    es = engine_study(scenario, out, progress)
+    files.append(engines_figure(es, runs, scenario, out))
+    print("[5/5] summary")
+    summary = summarize(scenario, study, runs, timing_1e5, out, time.perf_counter() - t0,
+                        engines_summary(es, runs, scenario))
     print((out / "summary.md").read_text())
     print(f"wrote {', '.join(files)} and summary.md to {out}")
     return 0 if summary else 1

@@ -406,8 +406,9 @@ def refused(s: Slave, call, *words, status: int = ERROR) -> str:
 
 
 def probe_input(s: Slave) -> str:
-    """A continuous Real input of the FMU (u of the plant, x of the controller)."""
-    return s.variables("input", "Real")[0]
+    """A continuous Real input of the FMU (u of the plant, x of the controller; the cycle
+    counter has no input: its first Real parameter, which the Error state refuses as well)."""
+    return (s.variables("input", "Real") + s.variables("parameter", "Real"))[0]
 
 
 def in_error_state(s: Slave, t: float = 0.0) -> None:
@@ -466,7 +467,7 @@ def continues_like(s: Slave, twin: Slave, t: float, n: int = 6, h: float = H) ->
     for k in range(n):
         for f in (s, twin):
             f.set_real(**wobble(f, k))
-            if k == n // 2:
+            if k == n // 2 and "cycle" in f.variables("input", "Integer"):
                 f.set_integer(cycle=event)
             f.fmu.doStep(t, h)
         t += h

@@ -435,8 +435,9 @@ def test_deserializing_a_state_of_another_guid_is_an_error(plant, twin):
     data = json.loads(plant.fmu.serializeFMUstate(state))
     plant.fmu.freeFMUstate(state)
     data["guid"] = "{00000000-0000-0000-0000-000000000000}"
-    with recovered(plant):
-        refused(plant, lambda: plant.fmu.deSerializeFMUstate(json.dumps(data).encode()), "fmi2DeSerializeFMUstate", "not by this FMU")
+    # Refused before it touches the instance: no Error state, the run goes on untouched.
+    refused(plant, lambda: plant.fmu.deSerializeFMUstate(json.dumps(data).encode()), "fmi2DeSerializeFMUstate",
+            "not by this FMU", "another build")
     continues_like(plant, twin, 0.0)
 
 
@@ -477,11 +478,13 @@ def test_error_state_and_both_recoveries_on_each_fmu(make_instance):
     t = continues_like(s, twin, 0.0, n=2)
     saved = s.fmu.getFMUstate()
     refused(s, lambda: s.fmu.getReal([999]), "fmi2GetReal", "999")
-    name = s.variables("input", "Real")[0]
+    # An input (the counter has none: a parameter, which Error refuses just the same).
+    name = (s.variables("input", "Real") + s.variables("parameter", "Real"))[0]
+    integer = (s.variables("input", "Integer") + s.variables("parameter", "Integer"))[0]
     for call, function in [
         (lambda: s.fmu.doStep(t, H), "fmi2DoStep"),
         (lambda: s.set_real(**{name: s.start(name)}), "fmi2SetReal"),
-        (lambda: s.set_integer(cycle=1), "fmi2SetInteger"),
+        (lambda: s.set_integer(**{integer: 1}), "fmi2SetInteger"),
         (lambda: s.fmu.terminate(), "fmi2Terminate"),
         (lambda: s.fmu.setupExperiment(startTime=0.0), "fmi2SetupExperiment"),
         (lambda: s.fmu.enterInitializationMode(), "fmi2EnterInitializationMode"),

@@ -10,7 +10,7 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 import state_driver
-from conftest import DISCARD, FMI2_TERMINATED, H, continues_like, in_error_state, recovered, refused
+from conftest import DISCARD, FMI2_TERMINATED, H, continues_like, in_error_state, refused
 
 K_SAVE, K_END = 20, 100  # save after step 20; the continuation crosses the resets at 30 and 75
 
@@ -146,12 +146,12 @@ def test_retry_after_discard_from_a_saved_state(make_slave):
     s.fmu.freeFMUstate(saved)
 
 
-def test_deserializing_garbage_is_an_error(make_slave, twin):
+def test_deserializing_garbage_is_an_error_that_leaves_the_instance_as_it_was(make_slave, twin):
+    """A serialized state is input from outside: refused with fmi2Error and a reason, before it
+    touches the instance, which stays exactly as it was (not even in the Error state)."""
     s = make_slave()
     s.initialize()
-    with recovered(s):
-        refused(s, lambda: s.fmu.deSerializeFMUstate(b'{"format": "something else"}'), "fmi2DeSerializeFMUstate")
-    # The instance is unharmed once restored.
+    refused(s, lambda: s.fmu.deSerializeFMUstate(b'{"format": "something else"}'), "fmi2DeSerializeFMUstate")
     continues_like(s, twin, 0.0)
 
 

@@ -7,6 +7,8 @@ use serde::{Deserialize, Serialize};
 use crate::instance::{Instance, LogSink};
 use crate::model::{InputPolynomial, Model, Values};
 use crate::state::{Call, CallResult, State};
+use crate::variables::{Causality, VarType, Variability};
+use crate::Num;
 
 /// Everything that an FMU state captures (fmi2GetFMUstate / fmi2SerializeFMUstate).
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -19,6 +21,10 @@ pub struct Snapshot<M> {
     /// An input was set at this communication point (Step Complete) since the last step.
     #[serde(default)]
     pub set_since_step: bool,
+    /// The outputs in `values` were recomputed for the inputs as set (a get after a set,
+    /// [`Model::outputs_after_set`]), not those of the last step.
+    #[serde(default)]
+    pub after_set: bool,
     pub values: Values,
     pub inputs: Vec<InputPolynomial>,
     pub model: M,
@@ -53,7 +59,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         // The whole state comes back, including whether inputs were set since the last step.
         self.snapshot = snap.clone();
         self.dirty = true;
-        self.outputs_after_set = false;
+        self.outputs_after_set = self.snapshot.after_set;
         Ok(())
     }
 
@@ -73,19 +79,193 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         const CALL: &str = "fmi2DeSerializeFMUstate";
         self.check_named(Call::FmuState, CALL)?;
         let env: SerializedState<M> = serde_json::from_slice(bytes)
-            .map_err(|e| self.error(format!("{CALL}: not a serialized state of this FMU: {e}")))?;
+            .map_err(|e| self.reject(format!("{CALL}: not a serialized state of this FMU: {e}")))?;
         if env.format != STATE_FORMAT || env.version != STATE_VERSION {
-            return Err(self.error(format!(
+            return Err(self.reject(format!(
                 "{CALL}: format '{}' version {} is not '{STATE_FORMAT}' version {STATE_VERSION}",
                 env.format, env.version
             )));
         }
         if env.model_identifier != M::INFO.model_identifier || env.guid != self.guid {
-            return Err(self.error(format!(
-                "{CALL}: the state was saved by '{}' {} , not by this FMU",
-                env.model_identifier, env.guid
+            return Err(self.reject(format!(
+                "{CALL}: the state was saved by '{}' {}, not by this FMU ({} {}): its model_identifier/guid \
+                 name another FMU or another build",
+                env.model_identifier, env.guid, M::INFO.model_identifier, self.guid
             )));
+        }
+        if let Err(why) = check_snapshot(&env.snapshot) {
+            return Err(self.reject(format!("{CALL}: the state is refused: {why}")));
         }
         Ok(env.snapshot)
     }
+}
+
+/// The checks of a state from outside: what the calls that could have produced it enforce
+/// (finite numbers, every parameter and input within its declared range, a time line the
+/// state machine allows, input polynomials that continue the inputs' values), then the model's
+/// own consistency with its values ([`Model::check_restored`]): every output and calculated
+/// parameter must be what the model computes.
+pub fn check_snapshot<M: Model>(snap: &Snapshot<M>) -> Result<(), String> {
+    let vars = M::INFO.variables;
+    let n = vars.len();
+    let v = &snap.values;
+    if v.real.len() != n || v.integer.len() != n || v.boolean.len() != n || v.string.len() != n {
+        return Err(format!("its values are not a table of {n} variables"));
+    }
+    if snap.inputs.len() != n {
+        return Err(format!("its input polynomials are not {n}"));
+    }
+    let initialized = match snap.state {
+        State::Instantiated | State::InitializationMode => false,
+        State::StepComplete | State::StepFailed | State::Terminated => true,
+        other => {
+            return Err(format!(
+                "its state machine state is {other:?}: a state saved there cannot be continued"
+            ))
+        }
+    };
+    if !(snap.time.is_finite() && snap.start_time.is_finite()) {
+        return Err(format!(
+            "time = {}, start_time = {}",
+            Num(snap.time),
+            Num(snap.start_time)
+        ));
+    }
+    let tol = 1e-9 * snap.time.abs().max(1.0);
+    if snap.time < snap.start_time - tol {
+        return Err(format!(
+            "time = {} is before start_time = {}",
+            Num(snap.time),
+            Num(snap.start_time)
+        ));
+    }
+    if let Some(stop) = snap.stop_time {
+        if !(stop.is_finite() && stop >= snap.start_time && snap.time <= stop + tol) {
+            return Err(format!(
+                "stop_time = {} with start_time = {} and time = {}",
+                Num(stop),
+                Num(snap.start_time),
+                Num(snap.time)
+            ));
+        }
+    }
+    if !initialized && snap.time != snap.start_time {
+        return Err(format!(
+            "time = {} before initialization (start_time = {})",
+            Num(snap.time),
+            Num(snap.start_time)
+        ));
+    }
+    if snap.set_since_step && snap.state != State::StepComplete {
+        return Err(format!("set_since_step in state {:?}", snap.state));
+    }
+    if snap.after_set && !snap.set_since_step {
+        return Err("after_set without an input set since the step".into());
+    }
+    // terminated is set by a discarded step (StepFailed) and kept through fmi2Terminate.
+    if snap.terminated && !matches!(snap.state, State::StepFailed | State::Terminated) {
+        return Err(format!("terminated in state {:?}", snap.state));
+    }
+    for var in vars {
+        let i = var.vr as usize;
+        let name = var.name;
+        match var.ty {
+            VarType::Real => {
+                let x = v.real[i];
+                if !x.is_finite() {
+                    return Err(format!("'{name}' = {x} is not finite"));
+                }
+                let settable = matches!(var.causality, Causality::Parameter | Causality::Input);
+                if settable && (var.min.is_some_and(|m| x < m) || var.max.is_some_and(|m| x > m)) {
+                    return Err(format!(
+                        "'{name}' = {} is outside [{}, {}]",
+                        Num(x),
+                        Num(var.min.unwrap_or(f64::NEG_INFINITY)),
+                        Num(var.max.unwrap_or(f64::INFINITY))
+                    ));
+                }
+                let p = &snap.inputs[i];
+                if !(p.value.is_finite()
+                    && p.t0.is_finite()
+                    && p.d1.is_finite()
+                    && p.d2.is_finite())
+                {
+                    return Err(format!(
+                        "the input polynomial of '{name}' is not finite: {p:?}"
+                    ));
+                }
+                if var.causality == Causality::Input && p.value != x {
+                    return Err(format!(
+                        "the input polynomial of '{name}' starts at {} but its value is {}",
+                        Num(p.value),
+                        Num(x)
+                    ));
+                }
+                if var.causality != Causality::Input && (p.d1 != 0.0 || p.d2 != 0.0) {
+                    return Err(format!(
+                        "'{name}' is not an input but has input derivatives"
+                    ));
+                }
+            }
+            VarType::Integer => {
+                let x = v.integer[i] as f64;
+                if matches!(var.causality, Causality::Parameter | Causality::Input)
+                    && (var.min.is_some_and(|m| x < m) || var.max.is_some_and(|m| x > m))
+                {
+                    return Err(format!(
+                        "'{name}' = {x} is outside [{}, {}]",
+                        Num(var.min.unwrap_or(f64::NEG_INFINITY)),
+                        Num(var.max.unwrap_or(f64::INFINITY))
+                    ));
+                }
+            }
+            VarType::Boolean | VarType::String => {}
+        }
+        if var.variability == Variability::Constant {
+            if let Some(start) = var.start {
+                if !start.equals(v, i) {
+                    return Err(format!("the constant '{name}' was changed"));
+                }
+            }
+        }
+    }
+    let mut derived = snap.model.check_restored(v, initialized)?;
+    if initialized {
+        if snap.after_set {
+            // After a get that followed a set the outputs are recomputed for the inputs as set.
+            snap.model.clone().outputs_after_set(&mut derived)?;
+        }
+        compare_derived(vars, v, &derived)?;
+    }
+    Ok(())
+}
+
+/// Every output and calculated parameter of `values` equal (bit for bit) to `derived`.
+fn compare_derived(
+    vars: &[crate::Variable],
+    values: &Values,
+    derived: &Values,
+) -> Result<(), String> {
+    for var in vars {
+        if !matches!(
+            var.causality,
+            Causality::Output | Causality::CalculatedParameter
+        ) {
+            continue;
+        }
+        let i = var.vr as usize;
+        let same = match var.ty {
+            VarType::Real => values.real[i].to_bits() == derived.real[i].to_bits(),
+            VarType::Integer => values.integer[i] == derived.integer[i],
+            VarType::Boolean => values.boolean[i] == derived.boolean[i],
+            VarType::String => values.string[i] == derived.string[i],
+        };
+        if !same {
+            return Err(format!(
+                "its value of '{}' is not what its model state gives (the values and the model disagree)",
+                var.name
+            ));
+        }
+    }
+    Ok(())
 }

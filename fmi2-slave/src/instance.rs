@@ -104,7 +104,8 @@ pub struct Instance<M: Model, L: LogSink> {
     /// read the variable table (see [`flags`]).
     flags: &'static [u8],
     pub(crate) dirty: bool,
-    /// The outputs were recomputed for the inputs set since the last step.
+    /// The outputs were recomputed for the inputs set since the last step, and no input
+    /// changed since (the snapshot's `after_set` then says the outputs are the recomputed ones).
     pub(crate) outputs_after_set: bool,
     /// The warning about a get after a set was given.
     after_set_warned: bool,
@@ -230,6 +231,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             stop_time: None,
             terminated: false,
             set_since_step: false,
+            after_set: false,
             model: M::new(&values),
             values,
             inputs,
@@ -298,6 +300,16 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             _ => {}
         }
         kind
+    }
+
+    /// fmi2Error for input that was refused before it touched the instance (a serialized FMU
+    /// state from outside): logged like any error, but the instance stays exactly as it was,
+    /// in its state-machine state too (docs/design.md, "The FMI state machine").
+    pub fn reject(&mut self, message: impl AsRef<str>) -> Refused {
+        let state = self.snapshot.state;
+        let r = self.refuse(Refused::Error, message);
+        self.snapshot.state = state;
+        r
     }
 
     /// [`Instance::refuse`] with fmi2Error.
@@ -464,6 +476,8 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         }
         self.snapshot.state = StepComplete;
         self.snapshot.set_since_step = false;
+        self.snapshot.after_set = false;
+        self.outputs_after_set = false;
         Ok(())
     }
 
@@ -477,7 +491,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         self.check(Call::Reset)?;
         self.snapshot = Self::fresh_snapshot();
         self.dirty = true;
-        self.snapshot.set_since_step = false;
+        self.outputs_after_set = false;
         Ok(())
     }
 
@@ -533,8 +547,10 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         if !self.outputs_after_set {
             let s = &mut self.snapshot;
             if let Err(e) = s.model.outputs_after_set(&mut s.values) {
+                s.after_set = false;
                 return Err(self.error(format!("{call} after fmi2SetXXX: {e}")));
             }
+            s.after_set = true;
             self.outputs_after_set = true;
         }
         Ok(())
@@ -574,6 +590,14 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         self.outputs_after_set = false;
         if self.snapshot.state == StepComplete {
             self.snapshot.set_since_step = true;
+            if self.snapshot.after_set {
+                // Once a get followed a set at this communication point, the outputs follow
+                // every further set at once, so that the values always match the inputs (an
+                // FMU state saved now is consistent). A failure is reported at the next get.
+                let s = &mut self.snapshot;
+                s.after_set = s.model.outputs_after_set(&mut s.values).is_ok();
+                self.outputs_after_set = s.after_set;
+            }
         }
     }
 
@@ -823,7 +847,9 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         match s.model.do_step(&mut s.values, &s.inputs, t, h, &events) {
             Ok(()) => {
                 s.time = t + h;
-                self.snapshot.set_since_step = false;
+                s.set_since_step = false;
+                s.after_set = false;
+                self.outputs_after_set = false;
                 Ok(())
             }
             Err(err) => match err {

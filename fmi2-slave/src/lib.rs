@@ -25,3 +25,60 @@ pub use model::{
 };
 pub use state::{Call, CallResult, Refused, State, Status, StatusKind};
 pub use variables::{Causality, Dependencies, Initial, Start, VarType, Variability, Variable, Vr};
+
+/// A number for a message, in short form: up to 6 significant digits, exponent form outside
+/// [1e-4, 1e6) (`1e300` stays `1e300`, not 301 digits).
+#[derive(Clone, Copy, Debug)]
+pub struct Num(pub f64);
+
+impl std::fmt::Display for Num {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let x = self.0;
+        if !x.is_finite() || x == 0.0 {
+            return write!(f, "{x}");
+        }
+        let a = x.abs();
+        if (1e-4..1e6).contains(&a) {
+            let s = format!("{:.*}", (5 - a.log10().floor() as i32).max(0) as usize, x);
+            let s = if s.contains('.') {
+                s.trim_end_matches('0').trim_end_matches('.').to_string()
+            } else {
+                s
+            };
+            f.write_str(&s)
+        } else {
+            let s = format!("{x:.5e}");
+            let (m, e) = s.split_once('e').unwrap_or((&s, "0"));
+            let m = if m.contains('.') {
+                m.trim_end_matches('0').trim_end_matches('.')
+            } else {
+                m
+            };
+            write!(f, "{m}e{e}")
+        }
+    }
+}
+
+#[cfg(test)]
+mod num_tests {
+    use super::Num;
+
+    #[test]
+    fn numbers_in_messages_are_short() {
+        for (x, s) in [
+            (1e300, "1e300"),
+            (1e-12, "1e-12"),
+            (5e-5, "5e-5"),
+            (0.1 + 0.2, "0.3"),
+            (123456.7, "123457"),
+            (1.5, "1.5"),
+            (-2.0, "-2"),
+            (0.0, "0"),
+            (f64::INFINITY, "inf"),
+            (1.0e6, "1e6"),
+            (-3.14159265e-7, "-3.14159e-7"),
+        ] {
+            assert_eq!(Num(x).to_string(), s, "{x:e}");
+        }
+    }
+}

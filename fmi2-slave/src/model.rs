@@ -208,6 +208,15 @@ pub trait Model: Clone + Serialize + DeserializeOwned + Sized + 'static {
         ))
     }
 
+    /// A state restored from outside (fmi2DeSerializeFMUstate) is input like any other: check
+    /// that this model is one the calls could have produced from `values`, whose parameters
+    /// and inputs the layer has already checked against the variable table. `initialized`:
+    /// the state is past Initialization Mode (before, initialization rebuilds the model from
+    /// the values). Return the values with every output and calculated parameter as this
+    /// model computes them; the layer refuses the state if they differ from the state's.
+    /// Errors name the field.
+    fn check_restored(&self, values: &Values, initialized: bool) -> Result<Values, String>;
+
     /// Outputs (and output derivatives) consistent with inputs set at the current
     /// communication point, for a master that reads them before the next doStep (FMI 2.0
     /// §4.2.1 does not allow the master to; some do). Must not change what the next doStep

@@ -94,6 +94,18 @@ pub enum Start {
     String(&'static str),
 }
 
+impl Start {
+    /// Whether variable `i` of `values` holds this start value.
+    pub fn equals(&self, values: &crate::Values, i: usize) -> bool {
+        match *self {
+            Start::Real(x) => values.real[i].to_bits() == x.to_bits(),
+            Start::Integer(x) => values.integer[i] == x,
+            Start::Boolean(x) => values.boolean[i] == x,
+            Start::String(x) => values.string[i] == x,
+        }
+    }
+}
+
 /// What an output depends on at a communication point (`<ModelStructure><Outputs>`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Dependencies {

@@ -787,6 +787,9 @@ impl Model for Other {
     ) -> Result<(), StepError> {
         self.0.do_step(values, inputs, t, h, log)
     }
+    fn check_restored(&self, values: &Values, initialized: bool) -> Result<Values, String> {
+        self.0.check_restored(values, initialized)
+    }
 }
 
 #[test]

@@ -162,6 +162,9 @@ impl Model for BadModel {
     ) -> Result<(), StepError> {
         Ok(())
     }
+    fn check_restored(&self, _: &Values, _: bool) -> Result<Values, String> {
+        Err("never instantiated".into())
+    }
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! The feedback gains, the error-dynamics matrix Ã of eq. `tildea_example`, its Hurwitz test
 //! and the Lyapunov matrix P of Theorem 1 (P·Ã + Ãᵀ·P = −I).
 
+use fmi2_slave::Num;
 use nalgebra::{Matrix3, SMatrix, SVector};
 use serde::{Deserialize, Serialize};
 
@@ -97,17 +98,24 @@ impl std::fmt::Display for Refusal {
             Refusal::NotFinite => f.write_str("a gain is not finite"),
             Refusal::NotHurwitz { a2, a1, a0 } => write!(
                 f,
-                "s^3 + {a2} s^2 + {a1} s + {a0} is not Hurwitz (needs -K3 > 0, -K1 > 0 and K3*K2 > -K1: {} vs {a0})",
-                a2 * a1
+                "s^3 + {} s^2 + {} s + {} is not Hurwitz (needs -K3 > 0, -K1 > 0 and K3*K2 > -K1: {} vs {})",
+                Num(a2),
+                Num(a1),
+                Num(a0),
+                Num(a2 * a1),
+                Num(a0)
             ),
-            Refusal::RobustGainNotPositive { k } => write!(f, "robust gain k = {k} is not positive"),
+            Refusal::RobustGainNotPositive { k } => write!(f, "robust gain k = {} is not positive", Num(k)),
             Refusal::NoSpectralRadius => f.write_str(
                 "the error dynamics with the robust term have no finite spectral radius (no Lyapunov matrix P, or the gains overflow)",
             ),
             Refusal::TooFastForStep { rate, h, margin } => write!(
                 f,
-                "the fastest error pole with the robust term at its bound, {rate:.4e} 1/s, times the step h = {h:e} s is {:.3}, above sampled_margin = {margin}: the sampled loop would not resolve it",
-                rate * h
+                "the fastest error pole with the robust term at its bound, {} 1/s, times the step h = {} s is {}, above sampled_margin = {}: the sampled loop would not resolve it",
+                Num(rate),
+                Num(h),
+                Num(rate * h),
+                Num(margin)
             ),
         }
     }

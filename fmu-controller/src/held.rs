@@ -312,6 +312,26 @@ impl Held {
         &self.reset
     }
 
+    /// A restored held-input state: every number finite, times non-negative.
+    pub fn check_restored(&self) -> Result<(), String> {
+        let m = |y: &Measurement| [y.x, y.v, y.acc, y.i];
+        let mut xs = vec![
+            self.tau,
+            self.u_run,
+            self.offset,
+            self.d_prev.unwrap_or(0.0),
+        ];
+        xs.extend(m(&self.reset));
+        if let Some((y, t, d)) = &self.last {
+            xs.extend(m(y));
+            xs.extend([*t, d.d0, d.d1]);
+        }
+        if !xs.iter().all(|x| x.is_finite()) || self.tau < 0.0 {
+            return Err(format!("the held-input state {self:?} is not finite"));
+        }
+        Ok(())
+    }
+
     /// The master held `u` over the first step instead of the value output at
     /// initialization. The first step's deviation from the continuous loop is carried into the
     /// virtual state as for the law's own first value (docs/design.md measures the

@@ -59,6 +59,37 @@ impl Normalised {
             Normalised::WindowLs(ls) => ls,
         }
     }
+
+    /// The running state of a restored learner: its counter the number of finished cycles,
+    /// its centre and applied θ inside the box, its step sizes positive.
+    fn check_state(&self, c: &Coords, iterations: u32) -> Result<(), String> {
+        let inside = |what: &str, th: &[f64; 4]| {
+            if (0..4).all(|j| th[j] >= c.lo[j] && th[j] <= c.hi[j]) {
+                Ok(())
+            } else {
+                Err(format!(
+                    "the learner's {what} θ = {th:?} is outside its box"
+                ))
+            }
+        };
+        let (i, centre, applied, scale, name) = match self {
+            Normalised::CycleEs(es) => (es.i, es.centre, es.applied, es.a, "dither amplitude"),
+            Normalised::WindowLs(ls) => (ls.i, ls.centre, ls.applied, ls.rho, "trust radius"),
+        };
+        // Learner 2 moves its dither every cycle; learner 3 not on its probe cycle.
+        let exact = matches!(self, Normalised::CycleEs(_));
+        if i > iterations || (exact && i != iterations) {
+            return Err(format!(
+                "the learner counts {i} cycles, the controller {iterations}"
+            ));
+        }
+        inside("centre", &centre)?;
+        inside("applied", &applied)?;
+        if !(scale.is_finite() && scale >= 0.0) {
+            return Err(format!("the learner's {name} = {scale}"));
+        }
+        Ok(())
+    }
 }
 
 /// A cycle cost that cannot be learned from.
@@ -99,6 +130,44 @@ impl Law {
                 }
             }
         })
+    }
+
+    /// A restored law: the same kind, parameters and box as the settings make (`fresh`), its
+    /// state within them after `iterations` finished cycles.
+    fn check_against(&self, fresh: &Law, iterations: u32) -> Result<(), String> {
+        match (self, fresh) {
+            (Law::Passive, Law::Passive) | (Law::External, Law::External) => Ok(()),
+            (Law::Paper(m), Law::Paper(f)) => {
+                if m.params != f.params {
+                    return Err("the MES parameters are not the settings'".into());
+                }
+                if m.level > 2 || (m.level > 0 && m.q_first.is_none()) {
+                    return Err(format!(
+                        "amplitude schedule level {} with Q(1) = {:?}",
+                        m.level, m.q_first
+                    ));
+                }
+                if m.q_first.is_some() != (iterations > 0) {
+                    return Err(format!(
+                        "the MES has Q(1) = {:?} after {iterations} cycles",
+                        m.q_first
+                    ));
+                }
+                if !(m.t.is_finite() && m.q_held.is_finite() && m.q_held >= 0.0) {
+                    return Err(format!("MES time {} and held Q {}", m.t, m.q_held));
+                }
+                Ok(())
+            }
+            (Law::Normalised(n), Law::Normalised(f)) => {
+                let (l, fl) = (n.learner_ref(), f.learner_ref());
+                let (c, fc) = (l.coords(), fl.coords());
+                if c.nominal != fc.nominal || c.lo != fc.lo || c.hi != fc.hi {
+                    return Err("the learner's box is not the settings'".into());
+                }
+                n.check_state(c, iterations)
+            }
+            _ => Err("the learning law is not the one the settings choose".into()),
+        }
     }
 
     /// The gains of the first cycle, if the law proposes them (the paper's: nominal + δ̂(t0)).
@@ -180,6 +249,10 @@ pub struct Learner {
     p: [f64; 9],
     /// The sampled-data limit, with the step of the last finished cycle.
     limit: SampledLimit,
+    /// The step the sampled-data limit had when the applied gains were installed (None:
+    /// installed at initialization, before any step).
+    #[serde(default)]
+    installed_at: Option<f64>,
 }
 
 impl Learner {
@@ -213,6 +286,7 @@ impl Learner {
             q_first: None,
             p: p.as_slice().try_into().expect("3x3"),
             limit,
+            installed_at: None,
             law,
         };
         if let Some(first) = learner.law.first(&settings.nominal, t0) {
@@ -239,6 +313,84 @@ impl Learner {
                 self.p = p.as_slice().try_into().expect("3x3");
             }
             self.applied = candidate;
+            self.installed_at = self.limit.step;
+        }
+        Ok(())
+    }
+
+    /// A learner restored from outside: its settings are those of its parameter values (the
+    /// caller checks), and this checks the rest against them: the law and its box as the
+    /// settings make them, the counters and costs consistent, P the Lyapunov matrix of the
+    /// applied gains, and the applied gains through the safeguard for the step they were
+    /// installed at (the documentation says non-admissible gains are never applied).
+    pub fn check_restored(&self) -> Result<(), String> {
+        let fresh = Learner::new(self.settings, 0.0)?;
+        let l = &fresh.limit;
+        if self.limit.margin.to_bits() != l.margin.to_bits()
+            || self.limit.bound.to_bits() != l.bound.to_bits()
+        {
+            return Err(format!(
+                "the sampled-data limit {:?} is not the settings' {:?}",
+                self.limit, l
+            ));
+        }
+        for (name, h) in [
+            ("limit.step", self.limit.step),
+            ("installed_at", self.installed_at),
+        ] {
+            if h.is_some_and(|h| !(h > 0.0 && h.is_finite())) {
+                return Err(format!("{name} = {h:?}"));
+            }
+        }
+        self.law.check_against(&fresh.law, self.iterations)?;
+        let n = self.iterations;
+        if self.rejections > n + 1 {
+            return Err(format!("{} refusals in {n} cycles", self.rejections));
+        }
+        if self.q_last.is_some() != (n > 0) || self.q_first.is_some() != (n > 0) {
+            return Err(format!(
+                "costs {:?}, {:?} after {n} cycles",
+                self.q_first, self.q_last
+            ));
+        }
+        for q in [self.q_last, self.q_first].into_iter().flatten() {
+            if !(q.is_finite() && q >= 0.0) {
+                return Err(format!("cost Q = {q}"));
+            }
+        }
+        if !self.candidate.as_array().iter().all(|g| g.is_finite()) {
+            return Err(format!("candidate gains {:?}", self.candidate));
+        }
+        let a = &self.applied;
+        if self.settings.safeguard {
+            a.admissibility()
+                .map_err(|why| format!("applied gains {a:?}: {why}"))?;
+            let limit = SampledLimit {
+                step: self.installed_at,
+                ..self.limit
+            };
+            limit
+                .check(a)
+                .map_err(|why| format!("applied gains {a:?}: {why}"))?;
+        } else if !a.as_array().iter().all(|g| g.is_finite()) {
+            return Err(format!("applied gains {a:?}"));
+        }
+        if self.law == Law::Passive && *a != self.settings.nominal {
+            return Err(format!(
+                "applied gains {a:?} without learning are not the nominal ones"
+            ));
+        }
+        if let Some(p) = lyapunov_p(a) {
+            if p.as_slice()
+                .iter()
+                .zip(&self.p)
+                .any(|(x, y)| x.to_bits() != y.to_bits())
+            {
+                return Err(format!(
+                    "P {:?} is not the Lyapunov matrix of the applied gains {a:?}",
+                    self.p
+                ));
+            }
         }
         Ok(())
     }

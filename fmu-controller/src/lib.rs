@@ -24,7 +24,8 @@ pub mod variables;
 pub mod window_ls;
 
 use fmi2_slave::{
-    Capabilities, DefaultExperiment, EventLog, InputPolynomial, Model, ModelInfo, StepError, Values,
+    Capabilities, DefaultExperiment, EventLog, InputPolynomial, Model, ModelInfo, Num, StepError,
+    Values,
 };
 use serde::{Deserialize, Serialize};
 
@@ -198,8 +199,9 @@ impl Controller {
             .map_err(|e| StepError::Discard(format!("cycle {cycle}: {e}")))?;
         if log.events_enabled() {
             log.event(&format!(
-                "cycle {} -> {cycle} at t = {t_end}: Q = {q}; candidate gains {:?}; applied {:?}{}",
+                "cycle {} -> {cycle} at t = {} s: Q = {q}; candidate gains {:?}; applied {:?}{}",
                 self.last_cycle,
+                Num(t_end),
                 outcome.candidate,
                 outcome.applied,
                 outcome
@@ -227,8 +229,9 @@ impl Controller {
         if let Err(why) = l.observe_step(h) {
             if log.events_enabled() {
                 log.event(&format!(
-                    "the gains applied at initialization {:?} fail the safeguard's sampled-data limit at h = {h}: {why}; they stay for the first cycle",
-                    l.gains()
+                    "the gains applied at initialization {:?} fail the safeguard's sampled-data limit at h = {} s: {why}; they stay for the first cycle",
+                    l.gains(),
+                    Num(h)
                 ));
             }
         }
@@ -260,18 +263,20 @@ impl Controller {
         let tau = if new_cycle { 0.0 } else { self.tau + h };
         let (u, r, z) = self
             .evaluate(&y, tau)
-            .map_err(|e| StepError::Discard(format!("control law at t = {t_end}: {e}")))?;
+            .map_err(|e| StepError::Discard(format!("control law at t = {} s: {e}", Num(t_end))))?;
         let rate = self.learner.settings.cost.rate(&z, u);
         let du = self
             .output_derivatives(&y, tau, u, Some(h), new_cycle)
             .map_err(|e| {
                 StepError::Discard(format!(
-                    "derivatives of u at t = {t_end} along the nominal closed loop: {e}"
+                    "derivatives of u at t = {} s along the nominal closed loop: {e}",
+                    Num(t_end)
                 ))
             })?;
         if !du.iter().all(|d| d.is_finite()) {
             return Err(StepError::Discard(format!(
-                "output derivatives of u {du:?} at t = {t_end}"
+                "output derivatives of u {du:?} at t = {} s",
+                Num(t_end)
             )));
         }
         // Nothing can fail from here on.
@@ -316,7 +321,8 @@ impl Controller {
         }
         let held_error = |e: held::HeldError| {
             StepError::Discard(format!(
-                "held voltage for the step after t = {t_end} ({}): {e}",
+                "held voltage for the step after t = {} s ({}): {e}",
+                Num(t_end),
                 coupling.name()
             ))
         };
@@ -537,19 +543,74 @@ impl Model for Controller {
         }
     }
 
+    /// A restored state (after initialization): its settings are its parameter values, its
+    /// learner consistent with them (see [`learner::Learner::check_restored`]), its own numbers
+    /// finite and in range, and its outputs what it computes.
+    fn check_restored(&self, values: &Values, initialized: bool) -> Result<Values, String> {
+        let mut derived = values.clone();
+        if !initialized {
+            return Ok(derived);
+        }
+        let settings = Settings::from_values(values).map_err(|e| e.to_string())?;
+        if settings != self.learner.settings {
+            return Err(format!(
+                "the controller's settings are not its parameter values: {}",
+                settings::first_difference(&self.learner.settings, &settings)
+            ));
+        }
+        self.learner.check_restored()?;
+        let tf = settings.reference.cycle_time;
+        let finite = |name: &str, xs: &[f64]| {
+            if xs.iter().all(|x| x.is_finite()) {
+                Ok(())
+            } else {
+                Err(format!("{name} = {xs:?} is not finite"))
+            }
+        };
+        finite("u", &[self.u, self.integral, self.rate_last])?;
+        finite("du", &self.du)?;
+        finite("init_du", &self.init_du)?;
+        finite("z", &self.z_last)?;
+        if let Some(d) = &self.after_set_du {
+            finite("after_set_du", d)?;
+        }
+        if !(self.tau >= 0.0 && self.tau <= tf * (1.0 + 1e-9)) {
+            return Err(format!(
+                "reference time tau = {} s outside [0, cycle_time = {} s]",
+                Num(self.tau),
+                Num(tf)
+            ));
+        }
+        if self.h_last.is_some_and(|h| !(h > 0.0 && h.is_finite())) {
+            return Err(format!("last step {:?}", self.h_last));
+        }
+        let configured = settings.coupling;
+        let decided_ok = self.coupling == configured
+            || (configured == Coupling::Auto
+                && self.h_last.is_some()
+                && self.coupling != Coupling::Auto);
+        if !decided_ok {
+            return Err(format!(
+                "coupling {:?} with the parameter coupling = {}",
+                self.coupling,
+                configured.code()
+            ));
+        }
+        self.held.check_restored()?;
+        let r = settings.reference.at(self.tau);
+        self.write_outputs(&mut derived, &r);
+        Ok(derived)
+    }
+
     /// A get after a set at a communication point: z from the inputs as set; with coupling 1
     /// also u and its derivatives from the law at them (with the gains in force and the
-    /// reference time of the communication point, 0 if the cycle input changed). In the held
-    /// and the automatic couplings u stays the value output at the last doStep (or at
-    /// initialization): it is what the master holds over the coming step. Nothing the next
-    /// doStep computes changes.
+    /// reference time of the communication point; a new cycle input is taken into account at
+    /// the next doStep). In the held and the automatic couplings u stays the value output at
+    /// the last doStep (or at initialization): it is what the master holds over the coming
+    /// step. Nothing the next doStep computes changes.
     fn outputs_after_set(&mut self, values: &mut Values) -> Result<(), String> {
         let y = measurement(values);
-        let tau = if values.i(vr::CYCLE) != self.last_cycle {
-            0.0
-        } else {
-            self.tau
-        };
+        let tau = self.tau;
         let r = self.learner.settings.reference.at(tau);
         let z = law::tracking_error(&y, &r);
         if self.coupling == Coupling::Derivatives {

@@ -269,3 +269,28 @@ pub fn external_gains(p: &Parameters) -> Gains {
         k: p.k_external,
     }
 }
+
+/// The first field in which two settings differ, for a message.
+pub fn first_difference(a: &Settings, b: &Settings) -> String {
+    macro_rules! fields {
+        ($($f:ident),*) => {
+            $(if a.$f != b.$f {
+                return format!("{} is {:?} in the model and {:?} from the values", stringify!($f), a.$f, b.$f);
+            })*
+        };
+    }
+    fields!(
+        model,
+        reference,
+        nominal,
+        cost,
+        learning,
+        mes,
+        safeguard,
+        sampled_margin,
+        tuner,
+        extrapolation,
+        coupling
+    );
+    "no field differs".into()
+}

@@ -76,6 +76,9 @@ divides it.</p>
 pub struct Counter {
     cycle_time: f64,
     lead_steps: i32,
+    /// The time and the step of the counter's output: the end of the last step and its length
+    /// (at initialization the start time and 0).
+    at: (f64, f64),
 }
 
 impl Counter {
@@ -112,6 +115,7 @@ impl Model for Counter {
         Counter {
             cycle_time: p.cycle_time,
             lead_steps: p.lead_steps,
+            at: (0.0, 0.0),
         }
     }
 
@@ -125,8 +129,33 @@ impl Model for Counter {
         }
         self.cycle_time = p.cycle_time;
         self.lead_steps = p.lead_steps;
+        self.at = (start_time, 0.0);
         values.set_i(vr::CYCLE, self.cycle_at(start_time, 0.0)?);
         Ok(())
+    }
+
+    fn check_restored(&self, values: &Values, initialized: bool) -> Result<Values, String> {
+        let mut derived = values.clone();
+        if initialized {
+            let p = Parameters::from_values(values);
+            if !(p.cycle_time > 0.0 && p.cycle_time.is_finite()) {
+                return Err(format!("cycle_time = {} s", fmi2_slave::Num(p.cycle_time)));
+            }
+            if self.cycle_time.to_bits() != p.cycle_time.to_bits()
+                || self.lead_steps != p.lead_steps
+            {
+                return Err(format!(
+                    "the model's cycle_time, lead_steps = {}, {} are not its parameter values {}, {}",
+                    self.cycle_time, self.lead_steps, p.cycle_time, p.lead_steps
+                ));
+            }
+            let (t, h) = self.at;
+            if !(t.is_finite() && h.is_finite() && h >= 0.0) {
+                return Err(format!("the counter's last step ({t}, {h})"));
+            }
+            derived.set_i(vr::CYCLE, self.cycle_at(t, h)?);
+        }
+        Ok(derived)
     }
 
     fn do_step(
@@ -143,6 +172,7 @@ impl Model for Counter {
             log.event(&format!("cycle {last} -> {c} at t = {}", t + h));
         }
         values.set_i(vr::CYCLE, c);
+        self.at = (t + h, h);
         Ok(())
     }
 }

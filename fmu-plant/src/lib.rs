@@ -4,7 +4,7 @@
 pub mod physics;
 
 use fmi2_slave::{
-    Capabilities, DefaultExperiment, EventLog, InputPolynomial, Model, ModelInfo, StepError,
+    Capabilities, DefaultExperiment, EventLog, InputPolynomial, Model, ModelInfo, Num, StepError,
     Values, Variable,
 };
 use serde::{Deserialize, Serialize};
@@ -148,6 +148,10 @@ use physical::Of::Plant as OF;
 /// substeps (the single-step accuracy of this choice is tested in tests/physics.rs).
 pub const DEFAULT_MAX_SUBSTEP: f64 = 5e-6;
 
+/// Default bound on the substeps of one doStep: 5 s of communication step at the default
+/// substep, about 0.1 s of work.
+pub const DEFAULT_MAX_SUBSTEPS: i32 = 1_000_000;
+
 /// The plant's reset state with the default parameters: x_start, v_start, the current that
 /// holds the true (= nominal, by default) spring there, and the acceleration at that state.
 pub const START: State = State {
@@ -195,6 +199,15 @@ fmi2_slave::variables! {
         I = Variable::output(VR, "i", "A", "Coil current");
         MAGNETIC_FORCE = Variable::output(VR, "magnetic_force", "N", "Electromagnetic force a i^2/(2(b+x)^2)");
         RESETS = Variable::output_integer(VR, "resets", "Number of cycle resets applied since initialization");
+        // Last, so that the value references above stay as they were.
+        MAX_SUBSTEPS = Variable::parameter_integer(
+            VR,
+            "max_substeps",
+            DEFAULT_MAX_SUBSTEPS,
+            "Most internal substeps one doStep may take: a communication step that needs more (h / max_substep) is \
+             refused with fmi2Error, so that no argument makes one call run for hours",
+        )
+        .with_min(1.0);
     }
 }
 
@@ -364,6 +377,81 @@ impl Model for Plant {
         Ok(())
     }
 
+    /// A restored state: after initialization its parameters, reset state and substep must be
+    /// those its values give (one source of truth: the values; the model's copies must agree),
+    /// its physics valid as initialization requires, its state finite with the gap open.
+    fn check_restored(&self, values: &Values, initialized: bool) -> Result<Values, String> {
+        let mut derived = values.clone();
+        if !initialized {
+            return Ok(derived);
+        }
+        let params = params_from(values);
+        params.validate()?;
+        let p = &self.params;
+        for (name, ours, theirs) in [
+            ("mass", p.mass, params.mass),
+            ("coil_resistance", p.coil_resistance, params.coil_resistance),
+            ("damping (with delta_damping)", p.damping, params.damping),
+            (
+                "spring_stiffness (with delta_stiffness)",
+                p.spring_stiffness,
+                params.spring_stiffness,
+            ),
+            (
+                "spring_rest_position",
+                p.spring_rest_position,
+                params.spring_rest_position,
+            ),
+            ("coil_a", p.coil_a, params.coil_a),
+            ("coil_b", p.coil_b, params.coil_b),
+        ] {
+            if ours.to_bits() != theirs.to_bits() {
+                return Err(format!(
+                    "the model's {name} = {} is not its parameter value {}",
+                    Num(ours),
+                    Num(theirs)
+                ));
+            }
+        }
+        let x = values.r(vr::X_START);
+        if params.coil_b + x <= 0.0 {
+            return Err(format!("x_start = {} m closes the gap", Num(x)));
+        }
+        let i = params
+            .holding_current(x)
+            .ok_or_else(|| format!("no current balances the spring at x_start = {} m", Num(x)))?;
+        let start = State {
+            x,
+            v: values.r(vr::V_START),
+            i,
+        };
+        if self.start != start {
+            return Err(format!(
+                "the model's reset state {:?} is not (x_start, v_start, i_start) = {start:?}",
+                self.start
+            ));
+        }
+        if self.max_substep.to_bits() != values.r(vr::MAX_SUBSTEP).to_bits() {
+            return Err(format!(
+                "the model's max_substep = {} s is not its parameter value {} s",
+                Num(self.max_substep),
+                Num(values.r(vr::MAX_SUBSTEP))
+            ));
+        }
+        let s = &self.state;
+        if !(s.is_finite() && params.coil_b + s.x > 0.0) {
+            return Err(format!(
+                "the plant state {s:?} is not finite or has the gap closed"
+            ));
+        }
+        if self.resets < 0 {
+            return Err(format!("resets = {}", self.resets));
+        }
+        derived.set_r(vr::I_START, i);
+        self.write_outputs(&mut derived);
+        Ok(derived)
+    }
+
     fn do_step(
         &mut self,
         values: &mut Values,
@@ -372,6 +460,16 @@ impl Model for Plant {
         h: f64,
         log: &dyn EventLog,
     ) -> Result<(), StepError> {
+        let substeps = (h / self.max_substep).ceil();
+        let bound = values.i(vr::MAX_SUBSTEPS);
+        if substeps > bound as f64 {
+            return Err(StepError::Error(format!(
+                "communicationStepSize {} s needs {} substeps of max_substep = {} s, more than max_substeps = {bound}",
+                Num(h),
+                Num(substeps),
+                Num(self.max_substep)
+            )));
+        }
         let u = inputs[vr::U as usize];
         // Time of the step start on the input polynomial's clock (0 when u was set now).
         let offset = t - u.t0;

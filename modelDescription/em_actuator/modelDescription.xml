@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="em_actuator" guid="{6712367a-8980-6667-e496-1cfb63432344}" description="Electromagnetic actuator (armature, spring, coil) of Benosman, CDC 2015, eq. nonlin_model, with its state reset at every cycle through the discrete input &apos;cycle&apos;" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="em_actuator" guid="{ff82fdf6-f54b-75a5-4cf4-845e45e3da70}" description="Electromagnetic actuator (armature, spring, coil) of Benosman, CDC 2015, eq. nonlin_model, with its state reset at every cycle through the discrete input &apos;cycle&apos;" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="em_actuator" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="true" maxOutputDerivativeOrder="0" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="A">
@@ -133,6 +133,10 @@
     <!-- index 21 -->
     <ScalarVariable name="resets" valueReference="20" description="Number of cycle resets applied since initialization" causality="output" variability="discrete" initial="calculated">
       <Integer/>
+    </ScalarVariable>
+    <!-- index 22 -->
+    <ScalarVariable name="max_substeps" valueReference="21" description="Most internal substeps one doStep may take: a communication step that needs more (h / max_substep) is refused with fmi2Error, so that no argument makes one call run for hours" causality="parameter" variability="fixed" initial="exact">
+      <Integer min="1" start="1000000"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>

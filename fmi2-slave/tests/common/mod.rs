@@ -166,6 +166,21 @@ impl Model for TestModel {
         Ok(())
     }
 
+    fn check_restored(&self, values: &Values, initialized: bool) -> Result<Values, String> {
+        let mut derived = values.clone();
+        if initialized {
+            if !(self.x.is_finite() && self.u_now.is_finite() && self.du_now.is_finite()) {
+                return Err(format!("model state {self:?} is not finite"));
+            }
+            if self.steps < 0 {
+                return Err(format!("steps = {}", self.steps));
+            }
+            derived.set_r(TWICE_GAIN, 2.0 * values.r(GAIN));
+            self.outputs(&mut derived);
+        }
+        Ok(derived)
+    }
+
     /// y = offset + gain·u feeds u through: a get after a set shows the u just set.
     fn outputs_after_set(&mut self, values: &mut Values) -> Result<(), String> {
         let y = values.r(OFFSET) + values.r(GAIN) * values.r(U);

@@ -1,0 +1,296 @@
+"""Serialized FMU states and arguments as input from outside (FMI 2.0 §2.1.8): a tampered state
+is refused by fmi2DeSerializeFMUstate with fmi2Error and a message naming the FMU, the function
+and the field, and leaves the instance exactly as it was; honest states are accepted and continue
+bit for bit; no argument makes one call run for long.
+
+The tampering works on the JSON a state serializes to (the format of fmi2-slave/src/fmu_state.rs):
+each case changes one thing that the calls could not have produced.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import resource
+import time
+
+import pytest
+
+from conftest import COUNTER_ID, H, continues_like, refused
+
+HC = 1e-4
+
+
+def serialized(s) -> dict:
+    st = s.fmu.getFMUstate()
+    data = json.loads(bytes(s.fmu.serializeFMUstate(st)))
+    s.fmu.freeFMUstate(st)
+    return data
+
+
+def restore(s, data: dict) -> None:
+    st = s.fmu.deSerializeFMUstate(json.dumps(data).encode())
+    s.fmu.setFMUstate(st)
+    s.fmu.freeFMUstate(st)
+
+
+def vr_of(s, name: str) -> int:
+    return s.vr[name]
+
+
+def stepped(s, n: int, h: float) -> float:
+    t = 0.0
+    for _ in range(n):
+        s.fmu.doStep(t, h)
+        t += h
+    return t
+
+
+def set_path(data: dict, path: str, value) -> None:
+    node = data["snapshot"]
+    keys = path.split(".")
+    for k in keys[:-1]:
+        node = node[int(k)] if isinstance(node, list) else node[k]
+    last = keys[-1]
+    if isinstance(node, list):
+        node[int(last)] = value
+    else:
+        node[last] = value
+
+
+# (name, how to tamper (data, slave) -> None, words the refusal must contain)
+PLANT_CASES = [
+    ("D1 max_substep 0 in values and model", lambda d, s: (set_path(d, f"values.real.{vr_of(s, 'max_substep')}", 0.0),
+                                                           set_path(d, "model.max_substep", 0.0)), ["max_substep", "outside"]),
+    ("D1 max_substep 1e-300", lambda d, s: (set_path(d, f"values.real.{vr_of(s, 'max_substep')}", 1e-300),
+                                           set_path(d, "model.max_substep", 1e-300)), ["max_substep", "1e-300"]),
+    ("D1 max_substep only in the model", lambda d, s: set_path(d, "model.max_substep", 1e-300), ["max_substep"]),
+    ("D2 coil_a -1 in the model", lambda d, s: set_path(d, "model.params.coil_a", -1.0), ["coil_a"]),
+    ("D2 mass -1 in values and model", lambda d, s: (set_path(d, f"values.real.{vr_of(s, 'mass')}", -1.0),
+                                                     set_path(d, "model.params.mass", -1.0)), ["mass", "outside"]),
+    ("D2 spring in the model only", lambda d, s: set_path(d, "model.params.spring_stiffness", 1.0), ["spring_stiffness"]),
+    ("D3 outputs 1e308", lambda d, s: [set_path(d, f"values.real.{vr_of(s, n)}", 1e308) for n in ("x", "v", "acc", "i")],
+     ["'x'", "model state"]),
+    ("D3 model state moved", lambda d, s: set_path(d, "model.state.x", 1e-4), ["'x'", "model state"]),
+    ("gap closed", lambda d, s: set_path(d, "model.state.x", -1.0), ["gap"]),
+    ("reset state", lambda d, s: set_path(d, "model.start.i", 0.1), ["reset state"]),
+    ("i_start", lambda d, s: set_path(d, f"values.real.{vr_of(s, 'i_start')}", 0.1), ["i_start"]),
+    ("resets negative", lambda d, s: (set_path(d, "model.resets", -3),
+                                      set_path(d, f"values.integer.{vr_of(s, 'resets')}", -3)), ["resets"]),
+    ("input polynomial", lambda d, s: set_path(d, f"inputs.{vr_of(s, 'u')}.value", 99.0), ["input polynomial", "'u'"]),
+    ("derivatives of an output", lambda d, s: set_path(d, f"inputs.{vr_of(s, 'x')}.d1", 1.0), ["'x'", "input derivatives"]),
+    ("time before start", lambda d, s: set_path(d, "time", -1.0), ["time"]),
+    ("stop time before time", lambda d, s: set_path(d, "stop_time", -1.0), ["stop_time"]),
+    ("state Error", lambda d, s: set_path(d, "state", "Error"), ["Error"]),
+    ("state unknown", lambda d, s: set_path(d, "state", "Flying"), ["not a serialized state"]),
+    ("terminated while running", lambda d, s: set_path(d, "terminated", True), ["terminated"]),
+    ("values of another table", lambda d, s: d["snapshot"]["values"]["real"].pop(), ["table"]),
+    ("another build", lambda d, s: d.update(guid="{00000000-0000-0000-0000-000000000000}"), ["another build"]),
+    ("another FMU", lambda d, s: d.update(model_identifier="mes_controller"), ["another FMU"]),
+    ("max_substeps 0", lambda d, s: set_path(d, f"values.integer.{vr_of(s, 'max_substeps')}", 0), ["max_substeps"]),
+    ("x_start closing the gap", lambda d, s: set_path(d, f"values.real.{vr_of(s, 'x_start')}", -1.0), ["x_start"]),
+]
+
+CONTROLLER_CASES = [
+    ("D2 non-Hurwitz applied gains", lambda d, s: set_path(d, "model.learner.applied",
+                                                           {"k1": 500.0, "k2": 125.0, "k3": 26.0, "k": 1.0}),
+     ["applied gains", "Hurwitz"]),
+    ("robust gain not positive", lambda d, s: set_path(d, "model.learner.applied.k", -1.0), ["applied gains"]),
+    ("settings not the values", lambda d, s: set_path(d, "model.learner.settings.reference.cycle_time", 2.0),
+     ["settings", "reference"]),
+    ("parameter out of range", lambda d, s: set_path(d, f"values.integer.{vr_of(s, 'cost_kind')}", 7), ["cost_kind"]),
+    ("coupling out of range", lambda d, s: set_path(d, f"values.integer.{vr_of(s, 'coupling')}", 9), ["coupling"]),
+    ("more refusals than cycles", lambda d, s: set_path(d, "model.learner.rejections", 10), ["refusals"]),
+    ("a negative cost", lambda d, s: set_path(d, "model.learner.q_last", -3.0), ["cost"]),
+    ("a cost before any cycle", lambda d, s: (set_path(d, "model.learner.iterations", 0),
+                                              set_path(d, "model.learner.rejections", 0)), ["cycles"]),
+    ("schedule level", lambda d, s: set_path(d, "model.learner.law.Paper.level", 7), ["schedule level"]),
+    ("P not the gains'", lambda d, s: set_path(d, "model.learner.p.0", 123.0), ["Lyapunov"]),
+    ("sampled-data limit", lambda d, s: set_path(d, "model.learner.limit.margin", 99.0), ["sampled-data limit"]),
+    ("reference time", lambda d, s: set_path(d, "model.tau", 5.0), ["tau"]),
+    ("outputs", lambda d, s: set_path(d, f"values.real.{vr_of(s, 'u')}", 1e308), ["'u'", "model state"]),
+    ("gains output", lambda d, s: set_path(d, f"values.real.{vr_of(s, 'K1')}", -1.0), ["'K1'"]),
+    ("coupling decided against the parameter", lambda d, s: set_path(d, "model.coupling", "Jacobi"), ["coupling"]),
+]
+
+
+def check_refused(s, twin, data, words, t, h):
+    text = refused(s, lambda: s.fmu.deSerializeFMUstate(json.dumps(data).encode()), "fmi2DeSerializeFMUstate", *words)
+    assert f"[{s.model_identifier}]" in text
+    # Exactly as it was: not in the Error state, and it continues like the untouched twin.
+    continues_like(s, twin, t, n=2, h=h)
+    return t + 2 * h
+
+
+def test_tampered_plant_states_are_refused_and_change_nothing(plant, twin):
+    t = 0.0
+    for f in (plant, twin):
+        stepped(f, 3, H)
+    t = 3 * H
+    for name, tamper, words in PLANT_CASES:
+        data = serialized(plant)
+        tamper(data, plant)
+        t = check_refused(plant, twin, data, words, t, H)
+    print(f"{len(PLANT_CASES)} tampered plant states refused")
+
+
+def test_tampered_controller_states_are_refused_and_change_nothing(make_controller):
+    s, twin = make_controller(), make_controller(name="twin")
+    for f in (s, twin):
+        f.initialize()
+        stepped(f, 3, HC)
+    t = 3 * HC
+    for name, tamper, words in CONTROLLER_CASES:
+        data = serialized(s)
+        tamper(data, s)
+        t = check_refused(s, twin, data, words, t, HC)
+
+
+def test_tampered_counter_states_are_refused(fmu_files):
+    from conftest import _factory
+
+    make, made = _factory(fmu_files[COUNTER_ID], "counter")
+    s = make()
+    s.initialize()
+    s.fmu.doStep(0.0, H)
+    for tamper, words in [
+        (lambda d: (set_path(d, f"values.real.{s.vr['cycle_time']}", 0.0), set_path(d, "model.cycle_time", 0.0)),
+         ["cycle_time"]),
+        (lambda d: set_path(d, f"values.integer.{s.vr['cycle']}", 5), ["'cycle'"]),
+        (lambda d: set_path(d, "model.lead_steps", 0), ["lead_steps"]),
+    ]:
+        data = serialized(s)
+        tamper(data)
+        refused(s, lambda: s.fmu.deSerializeFMUstate(json.dumps(data).encode()), "fmi2DeSerializeFMUstate", *words)
+    s.fmu.doStep(H, H)
+    for x in made:
+        x.free()
+
+
+@pytest.mark.parametrize("params", [
+    {},  # the paper's learner
+    {"learner": 2},
+    {"learner": 3},
+    {"external_gains": True},
+    {"learning": False},
+    {"coupling": 2},
+    {"coupling": 4},
+    {"cost_kind": 2, "mes_integration": 2},
+])
+def test_honest_controller_states_are_accepted_and_continue_bit_for_bit(make_controller, params):
+    """States saved at every kind of moment (before any step, mid-cycle, right after cycle ends
+    with learning, refusals and the schedule, after a get that followed a set) pass every check
+    and continue exactly as the instance they were saved from."""
+    s, other = make_controller(), make_controller(name="other")
+    s.fmu.setupExperiment(startTime=0.0)
+    s.fmu.enterInitializationMode()
+    s.set(cycle_time=0.01, **params)
+    s.fmu.exitInitializationMode()
+    other.fmu.setupExperiment(startTime=0.0)
+    other.fmu.enterInitializationMode()
+    other.set(cycle_time=0.01, **params)
+    other.fmu.exitInitializationMode()
+    t, cycle = 0.0, 0
+    saved = 0
+    for k in range(460):
+        x = s.real("x")
+        s.set_real(x=x * (1.0 + 1e-3 * ((k * 7919) % 13 - 6) / 6))
+        if k % 50 == 49:
+            _ = s.real("u")  # a get after the set (warned once, answered)
+        if k % 100 == 99:
+            cycle += 1
+            s.set_integer(cycle=cycle)
+        if k % 23 == 0:
+            data = serialized(s)
+            try:
+                st = other.fmu.deSerializeFMUstate(json.dumps(data).encode())  # checked: must pass
+            except Exception as e:
+                raise AssertionError(f"{params} step {k}: an honest state was refused: {other.messages()}") from e
+            other.fmu.setFMUstate(st)
+            other.fmu.freeFMUstate(st)
+            saved += 1
+            for f in (s, other):
+                f.fmu.doStep(t, HC)
+            assert s.outputs() == other.outputs(), f"{params} step {k}: the restored state continues differently"
+        else:
+            s.fmu.doStep(t, HC)
+        t += HC
+    assert saved >= 20
+    assert not s.errors() and not other.errors(), (s.messages(), other.messages())
+
+
+def test_honest_plant_states_at_every_moment_are_accepted(plant, make_slave):
+    other = make_slave(name="other")
+    t = 0.0
+    for k in range(40):
+        plant.set_real(u=3.9 + 0.01 * k)
+        if k in (10, 30):
+            plant.set_integer(cycle=k)
+        restore(other, serialized(plant))
+        for f in (plant, other):
+            f.fmu.doStep(t, H)
+        t += H
+        assert plant.outputs() == other.outputs()
+    # Before initialization too.
+    fresh, copy = make_slave(name="fresh"), make_slave(name="copy")
+    restore(copy, serialized(fresh))
+    assert not copy.errors()
+
+
+# --- bounded work ------------------------------------------------------------------------------
+
+def test_d4_a_step_that_needs_too_many_substeps_is_refused_at_once(make_slave):
+    """max_substep = 1e-12 (its declared minimum) and doStep(0, 1 s) would be 1e12 RK4 substeps
+    (about 15 h): refused with fmi2Error naming both, in well under a second."""
+    for max_substep, h in ((1e-12, 1.0), (5e-6, 1e5)):
+        s = make_slave()
+        s.fmu.setupExperiment(startTime=0.0)
+        s.fmu.enterInitializationMode()
+        s.set_real(max_substep=max_substep)
+        s.fmu.exitInitializationMode()
+        t0 = time.perf_counter()
+        text = refused(s, lambda: s.fmu.doStep(0.0, h), "fmi2DoStep", "max_substeps", "max_substep")
+        assert time.perf_counter() - t0 < 1.0
+        assert "e12" in text or "e10" in text, text  # short exponent form
+        s.free()
+
+
+def test_the_bound_is_a_parameter(make_slave):
+    s = make_slave()
+    s.fmu.setupExperiment(startTime=0.0)
+    s.fmu.enterInitializationMode()
+    s.set_integer(max_substeps=10)
+    s.fmu.exitInitializationMode()
+    s.fmu.doStep(0.0, 5e-5)  # 10 substeps of 5 µs: allowed
+    refused(s, lambda: s.fmu.doStep(5e-5, 5.5e-5), "max_substeps = 10")
+
+
+def test_numbers_in_messages_are_short(make_controller):
+    s = make_controller()
+    s.initialize()
+    s.fmu.setDebugLogging(True, ["logEvents"])
+    try:
+        s.fmu.doStep(0.0, 1e300)
+    except Exception:
+        pass
+    longest = max((len(w) for r in s.log for w in r.message.split()), default=0)
+    assert longest < 40, [r.message for r in s.log]
+
+
+def test_a_huge_nvr_allocates_nothing_proportional_to_it(make_slave):
+    """fmi2SetReal with nvr = 2^28 over zero-filled arrays (vr 0 = mass, value 0: legal before
+    initialization) in lazily mapped memory: the caller's pages are the kernel's zero page, so
+    peak RSS shows only what the FMU allocates: measured +0 MiB, against 3 GiB of arrays."""
+    import mmap
+
+    s = make_slave()  # Instantiated: the parameters are settable
+    n = 2**28
+    vrs = mmap.mmap(-1, 4 * n, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    vals = mmap.mmap(-1, 8 * n, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    f = s.fmu
+    status = f.dll.fmi2SetReal(f.component, (ctypes.c_uint * n).from_buffer(vrs), ctypes.c_size_t(n),
+                               (ctypes.c_double * n).from_buffer(vals))
+    after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    assert status == 0, s.messages()
+    assert after - before < 16 * 1024, (before, after)  # KiB

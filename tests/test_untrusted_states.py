@@ -107,7 +107,7 @@ CONTROLLER_CASES = [
     ("schedule level", lambda d, s: set_path(d, "model.learner.law.Paper.level", 7), ["schedule level"]),
     ("P not the gains'", lambda d, s: set_path(d, "model.learner.p.0", 123.0), ["Lyapunov"]),
     ("sampled-data limit", lambda d, s: set_path(d, "model.learner.limit.margin", 99.0), ["sampled-data limit"]),
-    ("reference time", lambda d, s: set_path(d, "model.tau", 5.0), ["tau"]),
+    ("reference time", lambda d, s: set_path(d, "model.tau", -5.0), ["tau"]),
     ("outputs", lambda d, s: set_path(d, f"values.real.{vr_of(s, 'u')}", 1e308), ["'u'", "model state"]),
     ("gains output", lambda d, s: set_path(d, f"values.real.{vr_of(s, 'K1')}", -1.0), ["'K1'"]),
     ("coupling decided against the parameter", lambda d, s: set_path(d, "model.coupling", "Jacobi"), ["coupling"]),
@@ -294,3 +294,18 @@ def test_a_huge_nvr_allocates_nothing_proportional_to_it(make_slave):
     after = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     assert status == 0, s.messages()
     assert after - before < 16 * 1024, (before, after)  # KiB
+
+
+def test_the_error_state_as_documented(plant):
+    """Minor defects of the adversarial test: in the Error state the status getters answer and
+    a setter of any length, 0 included, is refused."""
+    refused(plant, lambda: plant.fmu.getReal([999]), "fmi2GetReal", "999")
+    f = plant.fmu
+    assert f.getBooleanStatus(3) in (True, False)  # fmi2Terminated
+    assert isinstance(f.getRealStatus(2), float)  # fmi2LastSuccessfulTime
+    empty_vr = (ctypes.c_uint * 1)()
+    for setter, value in ((f.dll.fmi2SetReal, (ctypes.c_double * 1)()), (f.dll.fmi2SetInteger, (ctypes.c_int * 1)()),
+                          (f.dll.fmi2SetBoolean, (ctypes.c_int * 1)())):
+        n_before = len(plant.errors())
+        assert setter(f.component, empty_vr, ctypes.c_size_t(0), value) == 3  # fmi2Error
+        assert len(plant.errors()) == n_before + 1

@@ -10,6 +10,7 @@
 pub mod export;
 pub mod ffi;
 pub mod fmu_state;
+pub mod harness;
 pub mod instance;
 pub mod model;
 pub mod state;

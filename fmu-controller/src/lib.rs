@@ -222,6 +222,33 @@ impl Controller {
         Ok(())
     }
 
+    /// The integral cost after a step (trapezoid), and the check that the step leaves every
+    /// number of the state finite (a huge h can overflow the integral or the reference time).
+    fn next_integral(
+        &self,
+        new_cycle: bool,
+        rate: f64,
+        tau: f64,
+        h: f64,
+        t_end: f64,
+    ) -> Result<f64, StepError> {
+        let integral = if new_cycle {
+            0.0
+        } else {
+            self.integral + 0.5 * (self.rate_last + rate) * h
+        };
+        if !(integral.is_finite() && rate.is_finite() && tau.is_finite()) {
+            return Err(StepError::Discard(format!(
+                "a step of h = {} s to t = {} s overflows the cost integral or the reference time ({}, {})",
+                Num(h),
+                Num(t_end),
+                Num(integral),
+                Num(tau)
+            )));
+        }
+        Ok(integral)
+    }
+
     /// The first step tells the sampled-data limit; the gains applied at initialization that
     /// fail it stay for the first cycle, with a message.
     fn observe_step(&mut self, h: f64, log: &dyn EventLog) {
@@ -279,13 +306,10 @@ impl Controller {
                 Num(t_end)
             )));
         }
+        let integral = self.next_integral(new_cycle, rate, tau, h, t_end)?;
         // Nothing can fail from here on.
         self.observe_step(h, log);
-        self.integral = if new_cycle {
-            0.0
-        } else {
-            self.integral + 0.5 * (self.rate_last + rate) * h
-        };
+        self.integral = integral;
         self.rate_last = rate;
         self.tau = tau;
         self.u = u;
@@ -354,13 +378,10 @@ impl Controller {
                 u: c,
             })));
         }
+        let integral = self.next_integral(new_cycle, rate, tau, h, t_end)?;
         // Nothing can fail from here on.
         self.observe_step(h, log);
-        self.integral = if new_cycle {
-            0.0
-        } else {
-            self.integral + 0.5 * (self.rate_last + rate) * h
-        };
+        self.integral = integral;
         self.held = held;
         self.rate_last = rate;
         self.tau = tau;
@@ -559,7 +580,6 @@ impl Model for Controller {
             ));
         }
         self.learner.check_restored()?;
-        let tf = settings.reference.cycle_time;
         let finite = |name: &str, xs: &[f64]| {
             if xs.iter().all(|x| x.is_finite()) {
                 Ok(())
@@ -574,12 +594,9 @@ impl Model for Controller {
         if let Some(d) = &self.after_set_du {
             finite("after_set_du", d)?;
         }
-        if !(self.tau >= 0.0 && self.tau <= tf * (1.0 + 1e-9)) {
-            return Err(format!(
-                "reference time tau = {} s outside [0, cycle_time = {} s]",
-                Num(self.tau),
-                Num(tf)
-            ));
+        // Past t_f the reference holds: a master that raises no cycle event runs on there.
+        if !(self.tau >= 0.0 && self.tau.is_finite()) {
+            return Err(format!("reference time tau = {} s", Num(self.tau)));
         }
         if self.h_last.is_some_and(|h| !(h > 0.0 && h.is_finite())) {
             return Err(format!("last step {:?}", self.h_last));

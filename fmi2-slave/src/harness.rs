@@ -1,0 +1,831 @@
+//! A fuzz harness through the C ABI, for any [`Model`]: seeded random call sequences over the
+//! FMI 2.0 functions with random (often illegal) arguments and serialized FMU states, some
+//! honest, some tampered with. Each FMU's tests run it (`tests/fuzz.rs` of each model crate)
+//! with a fixed seed and budget; `FUZZ_SEED` and `FUZZ_CASES` run it longer (README).
+//!
+//! Invariants checked after every call:
+//! - no panic reaches the instance (a caught panic logs "internal error (panic)");
+//! - no call runs longer than [`Config::max_call`];
+//! - every fmi2Error is logged with a reason (a message of status Error during the call);
+//! - in the Error state nothing that changes the simulation is accepted (doStep, the setters
+//!   of any length, the mode changes);
+//! - every Real a getter returns with fmi2OK is finite;
+//! - an honest serialized state is accepted, and continues in a fresh instance exactly like
+//!   the instance it was saved from; a tampered one that is accepted continues without
+//!   breaking any of the above.
+
+use std::collections::BTreeMap;
+use std::ffi::{c_char, c_int, c_uint, c_void, CStr, CString};
+use std::ptr::{null, null_mut};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use crate::ffi::{
+    self, Fmi2CallbackFunctions, Fmi2Component, Fmi2FmuState, Fmi2Logger, Fmi2String,
+};
+use crate::variables::{Causality, VarType};
+use crate::{Model, Status};
+
+/// How much to fuzz.
+#[derive(Clone, Debug)]
+pub struct Config {
+    pub seed: u64,
+    pub cases: usize,
+    /// Calls per case: uniformly in this range.
+    pub calls: (usize, usize),
+    /// The longest any one call may take.
+    pub max_call: Duration,
+}
+
+impl Config {
+    /// The CI budget, or `FUZZ_SEED` / `FUZZ_CASES` from the environment.
+    pub fn from_env(default_cases: usize) -> Config {
+        let var = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<u64>().ok());
+        Config {
+            seed: var("FUZZ_SEED").unwrap_or(0x5eed_f0a1),
+            cases: var("FUZZ_CASES").map_or(default_cases, |n| n as usize),
+            calls: (60, 150),
+            max_call: Duration::from_secs(2),
+        }
+    }
+}
+
+/// What a run did, by kind.
+#[derive(Clone, Debug, Default)]
+pub struct Report {
+    pub cases: usize,
+    pub calls: usize,
+    pub by_function: BTreeMap<&'static str, usize>,
+    pub errors: usize,
+    /// Calls refused while the instance was in the Error state (all of them must be).
+    pub refused_in_error: usize,
+    pub honest_states: usize,
+    pub honest_continued: usize,
+    pub tampered_states: usize,
+    pub tampered_refused: usize,
+    pub tampered_accepted: usize,
+    pub slowest_call: Duration,
+}
+
+impl std::fmt::Display for Report {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} cases, {} calls ({} fmi2Error, each logged; {} refused in the Error state); serialized states: {} honest \
+             (all accepted, {} continued bit for bit in a fresh instance), {} tampered ({} refused, {} accepted as \
+             consistent states and run on); slowest call {:.1} ms",
+            self.cases,
+            self.calls,
+            self.errors,
+            self.refused_in_error,
+            self.honest_states,
+            self.honest_continued,
+            self.tampered_states,
+            self.tampered_refused,
+            self.tampered_accepted,
+            self.slowest_call.as_secs_f64() * 1e3
+        )
+    }
+}
+
+/// The log of one instance (the logger's environment).
+#[derive(Default)]
+pub struct Recorder {
+    pub messages: Mutex<Vec<(c_int, String)>>,
+}
+
+unsafe fn text(p: *const c_char) -> String {
+    if p.is_null() {
+        String::new()
+    } else {
+        CStr::from_ptr(p).to_string_lossy().into_owned()
+    }
+}
+
+/// `fmi2CallbackLogger` is C-variadic, which stable Rust cannot define: this has its five fixed
+/// parameters and is called through the variadic pointer type. The layer passes no variadic
+/// arguments (its messages are pre-formatted), and on the supported targets' C calling
+/// conventions the fixed arguments of a variadic call are passed as for a non-variadic one.
+unsafe extern "C" fn record(
+    env: *mut c_void,
+    _instance: Fmi2String,
+    status: c_int,
+    _category: Fmi2String,
+    message: Fmi2String,
+) {
+    if let Some(rec) = (env as *const Recorder).as_ref() {
+        if let Ok(mut m) = rec.messages.lock() {
+            m.push((status, text(message)));
+        }
+    }
+}
+
+/// The recording logger as the FMU's callback type.
+pub fn logger() -> Fmi2Logger {
+    type Fixed = unsafe extern "C" fn(*mut c_void, Fmi2String, c_int, Fmi2String, Fmi2String);
+    // SAFETY: see `record`.
+    unsafe { std::mem::transmute::<Fixed, Fmi2Logger>(record) }
+}
+
+/// Callbacks that record into `rec` (which must outlive the instance).
+pub fn callbacks(rec: &Recorder) -> Fmi2CallbackFunctions {
+    Fmi2CallbackFunctions {
+        logger: Some(logger()),
+        allocate_memory: None,
+        free_memory: None,
+        step_finished: None,
+        component_environment: rec as *const Recorder as *mut c_void,
+    }
+}
+
+/// splitmix64: a small deterministic generator (no dependency).
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+    fn below(&mut self, n: usize) -> usize {
+        (self.next() % n.max(1) as u64) as usize
+    }
+    fn chance(&mut self, p: f64) -> bool {
+        (self.next() >> 11) as f64 / (1u64 << 53) as f64 <= p
+    }
+    fn pick<T: Copy>(&mut self, xs: &[T]) -> T {
+        xs[self.below(xs.len())]
+    }
+}
+
+const STEPS: [f64; 11] = [
+    1e-5,
+    1e-5,
+    5e-5,
+    1e-4,
+    1e-6,
+    1e-3,
+    0.0,
+    -1e-5,
+    f64::NAN,
+    f64::INFINITY,
+    1e300,
+];
+const WILD: [f64; 12] = [
+    0.0,
+    -1.0,
+    1.0,
+    1e-300,
+    1e308,
+    -1e308,
+    f64::NAN,
+    f64::INFINITY,
+    f64::NEG_INFINITY,
+    3.9,
+    1e-5,
+    2.0,
+];
+
+/// One instance under test with its log and what the harness knows of it.
+struct Subject<'a, M: Model> {
+    c: Fmi2Component,
+    rec: &'a Recorder,
+    /// A call returned fmi2Error (or Fatal) and nothing since recovered it.
+    in_error: bool,
+    /// The communication point after the last successful doStep (or the start time).
+    t: f64,
+    stepping: bool,
+    states: Vec<Fmi2FmuState>,
+    _m: std::marker::PhantomData<M>,
+}
+
+fn vrs_of<M: Model>(ty: VarType, f: impl Fn(Causality) -> bool) -> Vec<u32> {
+    M::INFO
+        .variables
+        .iter()
+        .filter(|v| v.ty == ty && f(v.causality))
+        .map(|v| v.vr)
+        .collect()
+}
+
+/// Fuzz `M` with `cfg`; Err names the invariant, the case and the call (reproduce with the seed).
+pub fn fuzz<M: Model>(cfg: &Config) -> Result<Report, String> {
+    let mut report = Report::default();
+    let guid = CString::new(crate::instance::guid_of::<M>()).expect("guid");
+    let name = CString::new("fuzz").expect("name");
+    for case in 0..cfg.cases {
+        let mut rng = Rng(cfg.seed ^ (case as u64).wrapping_mul(0x2545_f491_4f6c_dd1d));
+        let rec = Recorder::default();
+        let cb = callbacks(&rec);
+        let logging = rng.chance(0.5) as c_int;
+        let c = unsafe {
+            ffi::instantiate::<M>(name.as_ptr(), 1, guid.as_ptr(), null(), &cb, 0, logging)
+        };
+        if c.is_null() {
+            return Err(format!(
+                "case {case}: fmi2Instantiate with the right GUID returned NULL"
+            ));
+        }
+        let mut s = Subject::<M> {
+            c,
+            rec: &rec,
+            in_error: false,
+            t: 0.0,
+            stepping: false,
+            states: vec![],
+            _m: std::marker::PhantomData,
+        };
+        if rng.chance(0.8) {
+            // Most cases start the way a master does, so that the random calls also reach Step
+            // Mode (the initial inputs are the start values).
+            s.initialize(cfg, &mut report)
+                .map_err(|e| format!("seed {:#x} case {case}: {e}", cfg.seed))?;
+        }
+        let n = cfg.calls.0 + rng.below(cfg.calls.1 - cfg.calls.0 + 1);
+        for k in 0..n {
+            s.call(&mut rng, cfg, &mut report)
+                .map_err(|e| format!("seed {:#x} case {case} call {k}: {e}", cfg.seed))?;
+        }
+        for mut st in std::mem::take(&mut s.states) {
+            unsafe { ffi::free_fmu_state::<M>(c, &mut st) };
+        }
+        unsafe { ffi::free_instance::<M>(c) };
+        check_no_panic(&rec).map_err(|e| format!("case {case}: {e}"))?;
+        report.cases += 1;
+    }
+    Ok(report)
+}
+
+fn check_no_panic(rec: &Recorder) -> Result<(), String> {
+    let m = rec.messages.lock().map_err(|_| "log poisoned")?;
+    match m.iter().find(|(_, t)| t.contains("internal error (panic)")) {
+        Some((_, t)) => Err(format!("a panic reached the instance: {t}")),
+        None => Ok(()),
+    }
+}
+
+impl<M: Model> Subject<'_, M> {
+    fn errors_logged(&self) -> usize {
+        self.rec
+            .messages
+            .lock()
+            .map(|m| {
+                m.iter()
+                    .filter(|(s, _)| *s >= Status::Error as c_int)
+                    .count()
+            })
+            .unwrap_or(0)
+    }
+
+    /// Run one call with the timing, logging and Error-state invariants.
+    fn checked(
+        &mut self,
+        cfg: &Config,
+        report: &mut Report,
+        function: &'static str,
+        changes_simulation: bool,
+        call: impl FnOnce(Fmi2Component) -> c_int,
+    ) -> Result<c_int, String> {
+        let before = self.errors_logged();
+        let t0 = Instant::now();
+        let status = call(self.c);
+        let took = t0.elapsed();
+        report.calls += 1;
+        *report.by_function.entry(function).or_default() += 1;
+        report.slowest_call = report.slowest_call.max(took);
+        if took > cfg.max_call {
+            return Err(format!(
+                "{function} took {took:?}, more than {:?}",
+                cfg.max_call
+            ));
+        }
+        if !(0..=5).contains(&status) {
+            return Err(format!("{function} returned status {status}"));
+        }
+        if status >= Status::Error as c_int {
+            report.errors += 1;
+            if self.errors_logged() == before {
+                return Err(format!(
+                    "{function} returned {status} without logging a reason"
+                ));
+            }
+        }
+        if self.in_error && changes_simulation {
+            if status < Status::Error as c_int {
+                return Err(format!("{function} returned {status} in the Error state"));
+            }
+            report.refused_in_error += 1;
+        }
+        if status >= Status::Error as c_int && !function.starts_with("fmi2DeSerialize") {
+            // A refused serialized state leaves the instance as it was (documented); every
+            // other fmi2Error puts it in the Error state.
+            self.in_error = true;
+            self.stepping = false;
+        }
+        Ok(status)
+    }
+
+    fn initialize(&mut self, cfg: &Config, r: &mut Report) -> Result<(), String> {
+        let ok = self.checked(cfg, r, "fmi2SetupExperiment", true, |c| unsafe {
+            ffi::setup_experiment::<M>(c, 0, 0.0, 0.0, 0, 0.0)
+        })? == 0
+            && self.checked(cfg, r, "fmi2EnterInitializationMode", true, |c| unsafe {
+                ffi::enter_initialization_mode::<M>(c)
+            })? == 0
+            && self.checked(cfg, r, "fmi2ExitInitializationMode", true, |c| unsafe {
+                ffi::exit_initialization_mode::<M>(c)
+            })? == 0;
+        if !ok {
+            return Err("the start values do not initialize".into());
+        }
+        self.stepping = true;
+        self.t = 0.0;
+        Ok(())
+    }
+
+    fn call(&mut self, rng: &mut Rng, cfg: &Config, r: &mut Report) -> Result<(), String> {
+        if self.in_error && rng.chance(0.3) {
+            // Recover the way FMI 2.0 allows, to spend the calls in every state.
+            if self.checked(cfg, r, "fmi2Reset", false, |c| unsafe {
+                ffi::reset::<M>(c)
+            })? == 0
+            {
+                self.in_error = false;
+                self.stepping = false;
+                self.t = 0.0;
+                if rng.chance(0.8) {
+                    self.initialize(cfg, r)?;
+                }
+            }
+            return Ok(());
+        }
+        let nvars = M::INFO.variables.len() as u32;
+        let reals = vrs_of::<M>(VarType::Real, |_| true);
+        let any_vr = |rng: &mut Rng| {
+            if rng.chance(0.05) {
+                rng.pick(&[nvars, nvars + 7, u32::MAX])
+            } else if rng.chance(0.8) && !reals.is_empty() {
+                rng.pick(&reals)
+            } else {
+                rng.below(nvars as usize) as u32
+            }
+        };
+        match rng.below(24) {
+            0 => {
+                let (tol, start, stop) = (
+                    rng.pick(&WILD),
+                    rng.pick(&[0.0, 0.0, 1.0, -1.0, f64::NAN]),
+                    rng.pick(&[1.0, 10.0, 0.5, -1.0, f64::NAN]),
+                );
+                let stop_defined = rng.chance(0.5) as c_int;
+                let st = self.checked(cfg, r, "fmi2SetupExperiment", true, |c| unsafe {
+                    ffi::setup_experiment::<M>(
+                        c,
+                        rng.chance(0.3) as c_int,
+                        tol,
+                        start,
+                        stop_defined,
+                        stop,
+                    )
+                })?;
+                if st == 0 {
+                    self.t = start;
+                }
+            }
+            1 => {
+                self.checked(cfg, r, "fmi2EnterInitializationMode", true, |c| unsafe {
+                    ffi::enter_initialization_mode::<M>(c)
+                })?;
+            }
+            2 | 3 => {
+                let st = self.checked(cfg, r, "fmi2ExitInitializationMode", true, |c| unsafe {
+                    ffi::exit_initialization_mode::<M>(c)
+                })?;
+                self.stepping |= st == 0;
+            }
+            4..=7 => {
+                let h = if rng.chance(0.8) {
+                    1e-5
+                } else {
+                    rng.pick(&STEPS)
+                };
+                let tc = if rng.chance(0.9) {
+                    self.t
+                } else {
+                    rng.pick(&[self.t + 1.0, -1.0, f64::NAN, self.t + 0.5 * h])
+                };
+                let st = self.checked(cfg, r, "fmi2DoStep", true, |c| unsafe {
+                    ffi::do_step::<M>(c, tc, h, 1)
+                })?;
+                if st == 0 {
+                    self.t = tc + h;
+                    if rng.chance(0.15) {
+                        self.honest_state(rng, cfg, r)?;
+                    }
+                }
+                if st == Status::Discard as c_int {
+                    self.stepping = false;
+                }
+            }
+            8 | 9 => {
+                let n = rng.pick(&[0usize, 1, 1, 2, 4]);
+                let inputs = vrs_of::<M>(VarType::Real, |c| c == Causality::Input);
+                let vrs: Vec<c_uint> = (0..n)
+                    .map(|_| {
+                        if !inputs.is_empty() && rng.chance(0.7) {
+                            rng.pick(&inputs)
+                        } else {
+                            any_vr(rng)
+                        }
+                    })
+                    .collect();
+                let vals: Vec<f64> = (0..n)
+                    .map(|_| {
+                        if rng.chance(0.6) {
+                            1e-5 * (1.0 + rng.below(100) as f64)
+                        } else {
+                            rng.pick(&WILD)
+                        }
+                    })
+                    .collect();
+                self.checked(cfg, r, "fmi2SetReal", true, |c| unsafe {
+                    ffi::set_real::<M>(c, vrs.as_ptr(), n, vals.as_ptr())
+                })?;
+            }
+            10 => {
+                let n = rng.pick(&[0usize, 1, 2]);
+                let vrs: Vec<c_uint> = (0..n).map(|_| any_vr(rng)).collect();
+                let vals: Vec<c_int> = (0..n)
+                    .map(|_| rng.pick(&[0, 1, 2, 3, -1, i32::MAX, i32::MIN, 7]))
+                    .collect();
+                self.checked(cfg, r, "fmi2SetInteger", true, |c| unsafe {
+                    ffi::set_integer::<M>(c, vrs.as_ptr(), n, vals.as_ptr())
+                })?;
+            }
+            11 => {
+                let vrs = [any_vr(rng)];
+                let vals = [rng.pick(&[0, 1, 2, -7])];
+                self.checked(cfg, r, "fmi2SetBoolean", true, |c| unsafe {
+                    ffi::set_boolean::<M>(c, vrs.as_ptr(), 1, vals.as_ptr())
+                })?;
+            }
+            12..=14 => {
+                let n = rng.pick(&[1usize, 3, 8]);
+                let vrs: Vec<c_uint> = (0..n).map(|_| any_vr(rng)).collect();
+                let mut out = vec![0.0; n];
+                let st = self.checked(cfg, r, "fmi2GetReal", false, |c| unsafe {
+                    ffi::get_real::<M>(c, vrs.as_ptr(), n, out.as_mut_ptr())
+                })?;
+                if st == 0 && !out.iter().all(|x| x.is_finite()) {
+                    return Err(format!("fmi2GetReal({vrs:?}) returned fmi2OK with {out:?}"));
+                }
+                let mut i = [0 as c_int];
+                self.checked(cfg, r, "fmi2GetInteger", false, |c| unsafe {
+                    ffi::get_integer::<M>(c, vrs.as_ptr(), 1, i.as_mut_ptr())
+                })?;
+            }
+            15 => {
+                let vrs = [any_vr(rng)];
+                let orders = [rng.pick(&[1, 2, 3, 0, -1])];
+                let vals = [rng.pick(&WILD)];
+                self.checked(cfg, r, "fmi2SetRealInputDerivatives", true, |c| unsafe {
+                    ffi::set_real_input_derivatives::<M>(
+                        c,
+                        vrs.as_ptr(),
+                        1,
+                        orders.as_ptr(),
+                        vals.as_ptr(),
+                    )
+                })?;
+                let mut out = [0.0];
+                let st =
+                    self.checked(cfg, r, "fmi2GetRealOutputDerivatives", false, |c| unsafe {
+                        ffi::get_real_output_derivatives::<M>(
+                            c,
+                            vrs.as_ptr(),
+                            1,
+                            orders.as_ptr(),
+                            out.as_mut_ptr(),
+                        )
+                    })?;
+                if st == 0 && !out[0].is_finite() {
+                    return Err(format!(
+                        "fmi2GetRealOutputDerivatives returned fmi2OK with {}",
+                        out[0]
+                    ));
+                }
+            }
+            16 => {
+                let mut st: Fmi2FmuState = null_mut();
+                if self.checked(cfg, r, "fmi2GetFMUstate", false, |c| unsafe {
+                    ffi::get_fmu_state::<M>(c, &mut st)
+                })? == 0
+                {
+                    self.states.push(st);
+                }
+            }
+            17 => {
+                if let Some(&st) = self.states.get(rng.below(self.states.len().max(1))) {
+                    let status = self.checked(cfg, r, "fmi2SetFMUstate", false, |c| unsafe {
+                        ffi::set_fmu_state::<M>(c, st)
+                    })?;
+                    if status == 0 {
+                        // The saved state's own situation: unknown here; be conservative.
+                        self.in_error = false;
+                        self.stepping = false;
+                    }
+                }
+            }
+            18 => self.tampered_state(rng, cfg, r)?,
+            19 => {
+                let st = self.checked(cfg, r, "fmi2Reset", false, |c| unsafe {
+                    ffi::reset::<M>(c)
+                })?;
+                if st == 0 {
+                    self.in_error = false;
+                    self.stepping = false;
+                    self.t = 0.0;
+                }
+            }
+            20 => {
+                self.checked(cfg, r, "fmi2Terminate", true, |c| unsafe {
+                    ffi::terminate::<M>(c)
+                })?;
+            }
+            21 => {
+                let mut v = 0 as c_int;
+                let kind = rng.pick(&[0, 1, 2, 3, 9, -1]);
+                self.checked(cfg, r, "fmi2GetStatus", false, |c| unsafe {
+                    ffi::get_status::<M>(c, kind, &mut v)
+                })?;
+                let mut x = 0.0;
+                self.checked(cfg, r, "fmi2GetRealStatus", false, |c| unsafe {
+                    ffi::get_real_status::<M>(c, kind, &mut x)
+                })?;
+                let mut b = 0 as c_int;
+                self.checked(cfg, r, "fmi2GetBooleanStatus", false, |c| unsafe {
+                    ffi::get_boolean_status::<M>(c, kind, &mut b)
+                })?;
+            }
+            22 => {
+                let cats = [CString::new(rng.pick(&[
+                    "logEvents",
+                    "logAll",
+                    "logCalls",
+                    "nonsense",
+                    "logStatusError",
+                ]))
+                .expect("c")];
+                let ptrs: Vec<Fmi2String> = cats.iter().map(|c| c.as_ptr()).collect();
+                let n = rng.below(2);
+                self.checked(cfg, r, "fmi2SetDebugLogging", false, |c| unsafe {
+                    ffi::set_debug_logging::<M>(c, rng.chance(0.5) as c_int, n, ptrs.as_ptr())
+                })?;
+            }
+            _ => {
+                self.checked(cfg, r, "fmi2CancelStep", false, |c| unsafe {
+                    ffi::cancel_step::<M>(c)
+                })?;
+                self.checked(cfg, r, "fmi2GetDirectionalDerivative", false, |c| unsafe {
+                    ffi::get_directional_derivative::<M>(c)
+                })?;
+            }
+        }
+        Ok(())
+    }
+
+    fn serialized(&mut self, cfg: &Config, r: &mut Report) -> Result<Option<Vec<u8>>, String> {
+        let mut st: Fmi2FmuState = null_mut();
+        if self.checked(cfg, r, "fmi2GetFMUstate", false, |c| unsafe {
+            ffi::get_fmu_state::<M>(c, &mut st)
+        })? != 0
+        {
+            return Ok(None);
+        }
+        let mut size = 0usize;
+        let ok = self.checked(cfg, r, "fmi2SerializedFMUstateSize", false, |c| unsafe {
+            ffi::serialized_fmu_state_size::<M>(c, st, &mut size)
+        })? == 0;
+        let mut bytes = vec![0u8; if ok { size } else { 0 }];
+        let ok = ok
+            && self.checked(cfg, r, "fmi2SerializeFMUstate", false, |c| unsafe {
+                ffi::serialize_fmu_state::<M>(c, st, bytes.as_mut_ptr() as *mut c_char, size)
+            })? == 0;
+        unsafe { ffi::free_fmu_state::<M>(self.c, &mut st) };
+        Ok(ok.then_some(bytes))
+    }
+
+    /// A state saved right after a successful doStep: a fresh instance must accept it and
+    /// continue bit for bit like this one.
+    fn honest_state(&mut self, rng: &mut Rng, cfg: &Config, r: &mut Report) -> Result<(), String> {
+        if self.in_error {
+            return Ok(());
+        }
+        let Some(bytes) = self.serialized(cfg, r)? else {
+            return Ok(());
+        };
+        r.honest_states += 1;
+        let rec = Recorder::default();
+        let other = Twin::<M>::new(&rec)?;
+        let mut st: Fmi2FmuState = null_mut();
+        let status = unsafe {
+            ffi::deserialize_fmu_state::<M>(
+                other.c,
+                bytes.as_ptr() as *const c_char,
+                bytes.len(),
+                &mut st,
+            )
+        };
+        if status != 0 {
+            let why = rec
+                .messages
+                .lock()
+                .map(|m| m.last().map(|x| x.1.clone()))
+                .ok()
+                .flatten()
+                .unwrap_or_default();
+            // Where in the JSON, if the parser said so.
+            let at = why
+                .rsplit("column ")
+                .next()
+                .and_then(|c| c.trim().parse::<usize>().ok());
+            let excerpt = at.map(|c| {
+                String::from_utf8_lossy(&bytes[c.saturating_sub(160)..(c + 40).min(bytes.len())])
+                    .into_owned()
+            });
+            return Err(format!(
+                "an honest state was refused: {why} {}",
+                excerpt.unwrap_or_default()
+            ));
+        }
+        let set = unsafe { ffi::set_fmu_state::<M>(other.c, st) };
+        unsafe { ffi::free_fmu_state::<M>(other.c, &mut st) };
+        if set != 0 {
+            return Err("fmi2SetFMUstate of an honest state failed".into());
+        }
+        let inputs = vrs_of::<M>(VarType::Real, |c| c == Causality::Input);
+        let outputs = vrs_of::<M>(VarType::Real, |c| c == Causality::Output);
+        for _ in 0..3 {
+            let vals: Vec<f64> = inputs
+                .iter()
+                .map(|_| 1e-5 * (1.0 + rng.below(50) as f64))
+                .collect();
+            let mut outs = [vec![0.0; outputs.len()], vec![0.0; outputs.len()]];
+            let mut statuses = [0; 3];
+            for (k, c) in [self.c, other.c].into_iter().enumerate() {
+                unsafe {
+                    statuses[0] =
+                        ffi::set_real::<M>(c, inputs.as_ptr(), inputs.len(), vals.as_ptr());
+                    statuses[1] = ffi::do_step::<M>(c, self.t, 1e-5, 1);
+                    statuses[2] = ffi::get_real::<M>(
+                        c,
+                        outputs.as_ptr(),
+                        outputs.len(),
+                        outs[k].as_mut_ptr(),
+                    );
+                }
+                if k == 0 && statuses != [0; 3] {
+                    // The original itself cannot go on (e.g. the plant discards): nothing to compare.
+                    self.in_error |= statuses.iter().any(|&s| s >= Status::Error as c_int);
+                    self.stepping = false;
+                    return Ok(());
+                }
+            }
+            if outs[0]
+                .iter()
+                .zip(&outs[1])
+                .any(|(a, b)| a.to_bits() != b.to_bits())
+            {
+                return Err(format!(
+                    "a restored honest state continues differently: {:?} vs {:?}",
+                    outs[0], outs[1]
+                ));
+            }
+            self.t += 1e-5;
+        }
+        r.honest_continued += 1;
+        Ok(())
+    }
+
+    /// A serialized state with one thing changed: refused, or accepted and run on.
+    fn tampered_state(
+        &mut self,
+        rng: &mut Rng,
+        cfg: &Config,
+        r: &mut Report,
+    ) -> Result<(), String> {
+        let Some(mut bytes) = self.serialized(cfg, r)? else {
+            return Ok(());
+        };
+        tamper(rng, &mut bytes);
+        r.tampered_states += 1;
+        let mut st: Fmi2FmuState = null_mut();
+        let status = self.checked(cfg, r, "fmi2DeSerializeFMUstate", false, |c| unsafe {
+            ffi::deserialize_fmu_state::<M>(
+                c,
+                bytes.as_ptr() as *const c_char,
+                bytes.len(),
+                &mut st,
+            )
+        })?;
+        if status != 0 {
+            r.tampered_refused += 1;
+            return Ok(());
+        }
+        r.tampered_accepted += 1;
+        let set = self.checked(cfg, r, "fmi2SetFMUstate", false, |c| unsafe {
+            ffi::set_fmu_state::<M>(c, st)
+        })?;
+        unsafe { ffi::free_fmu_state::<M>(self.c, &mut st) };
+        if set == 0 {
+            self.in_error = false;
+            self.stepping = false;
+        }
+        Ok(())
+    }
+}
+
+/// Change one thing in a serialized state: a number (to a wild value or a nearby one), a
+/// boolean, a key removed, or a byte.
+fn tamper(rng: &mut Rng, bytes: &mut Vec<u8>) {
+    let Ok(mut v) = serde_json::from_slice::<serde_json::Value>(bytes) else {
+        return;
+    };
+    let mut leaves: Vec<String> = vec![];
+    collect(&v, String::new(), &mut leaves);
+    if leaves.is_empty() || rng.chance(0.1) {
+        let k = rng.below(bytes.len());
+        bytes[k] ^= 1 << rng.below(8);
+        return;
+    }
+    let path = leaves[rng.below(leaves.len())].clone();
+    if let Some(leaf) = v.pointer_mut(&path) {
+        *leaf = match leaf {
+            serde_json::Value::Number(n) => {
+                let x = n.as_f64().unwrap_or(0.0);
+                let y = match rng.below(4) {
+                    0 => rng.pick(&[0.0, -1.0, 1e-300, 1e308, -1e308, 2147483648.0, 0.5]),
+                    1 => x * (1.0 + 1e-3),
+                    2 => -x,
+                    _ => x + 1.0,
+                };
+                if n.is_f64() {
+                    serde_json::json!(y)
+                } else {
+                    serde_json::json!(y as i64)
+                }
+            }
+            serde_json::Value::Bool(b) => serde_json::Value::Bool(!*b),
+            serde_json::Value::String(_) => {
+                serde_json::Value::String(rng.pick(&["Error", "StepComplete", "x", ""]).into())
+            }
+            serde_json::Value::Null => serde_json::json!(1.0),
+            _ => serde_json::Value::Null,
+        };
+    }
+    *bytes = serde_json::to_vec(&v).unwrap_or_default();
+}
+
+fn collect(v: &serde_json::Value, path: String, out: &mut Vec<String>) {
+    match v {
+        serde_json::Value::Object(m) => m
+            .iter()
+            .for_each(|(k, x)| collect(x, format!("{path}/{k}"), out)),
+        serde_json::Value::Array(a) => a
+            .iter()
+            .enumerate()
+            .for_each(|(i, x)| collect(x, format!("{path}/{i}"), out)),
+        _ => out.push(path),
+    }
+}
+
+/// A second instance for the continuation check.
+struct Twin<M: Model> {
+    c: Fmi2Component,
+    _m: std::marker::PhantomData<M>,
+}
+
+impl<M: Model> Twin<M> {
+    fn new(rec: &Recorder) -> Result<Twin<M>, String> {
+        let guid = CString::new(crate::instance::guid_of::<M>()).expect("guid");
+        let name = CString::new("twin").expect("name");
+        let cb = callbacks(rec);
+        let c =
+            unsafe { ffi::instantiate::<M>(name.as_ptr(), 1, guid.as_ptr(), null(), &cb, 0, 0) };
+        if c.is_null() {
+            return Err("fmi2Instantiate of the twin failed".into());
+        }
+        Ok(Twin {
+            c,
+            _m: std::marker::PhantomData,
+        })
+    }
+}
+
+impl<M: Model> Drop for Twin<M> {
+    fn drop(&mut self) {
+        unsafe { ffi::free_instance::<M>(self.c) };
+    }
+}

@@ -210,6 +210,21 @@ fn vrs_of<M: Model>(ty: VarType, f: impl Fn(Causality) -> bool) -> Vec<u32> {
         .collect()
 }
 
+/// The fuzz test of an FMU: [`fuzz`] with [`Config::from_env`], the report printed; panics
+/// naming the broken invariant, or if the run did not reach what it is for (honest states
+/// continued, tampered ones refused, calls refused in the Error state).
+pub fn check<M: Model>(what: &str, default_cases: usize) -> Report {
+    let cfg = Config::from_env(default_cases);
+    let report = fuzz::<M>(&cfg).unwrap_or_else(|e| panic!("{what}: {e}"));
+    println!("{what}: {report}");
+    assert_eq!(report.cases, cfg.cases);
+    assert!(
+        report.honest_continued > 0 && report.tampered_refused > 0 && report.refused_in_error > 0,
+        "{what}: {report}"
+    );
+    report
+}
+
 /// Fuzz `M` with `cfg`; Err names the invariant, the case and the call (reproduce with the seed).
 pub fn fuzz<M: Model>(cfg: &Config) -> Result<Report, String> {
     let mut report = Report::default();

@@ -222,8 +222,9 @@ impl Controller {
         Ok(())
     }
 
-    /// The integral cost after a step (trapezoid), and the check that the step leaves every
-    /// number of the state finite (a huge h can overflow the integral or the reference time).
+    /// The integral cost after a step (trapezoid) and its integrand now, with the check that
+    /// the step leaves every number of the state finite (a huge h or input can overflow the
+    /// integral or the reference time). Only the integral cost keeps them (0 otherwise).
     fn next_integral(
         &self,
         new_cycle: bool,
@@ -231,7 +232,18 @@ impl Controller {
         tau: f64,
         h: f64,
         t_end: f64,
-    ) -> Result<f64, StepError> {
+    ) -> Result<(f64, f64), StepError> {
+        if self.learner.settings.cost.kind != CostKind::Integral {
+            return if tau.is_finite() {
+                Ok((0.0, 0.0))
+            } else {
+                Err(StepError::Discard(format!(
+                    "a step of h = {} s to t = {} s overflows the reference time",
+                    Num(h),
+                    Num(t_end)
+                )))
+            };
+        }
         let integral = if new_cycle {
             0.0
         } else {
@@ -246,7 +258,7 @@ impl Controller {
                 Num(tau)
             )));
         }
-        Ok(integral)
+        Ok((integral, rate))
     }
 
     /// The first step tells the sampled-data limit; the gains applied at initialization that
@@ -306,8 +318,24 @@ impl Controller {
                 Num(t_end)
             )));
         }
-        let integral = self.next_integral(new_cycle, rate, tau, h, t_end)?;
-        // Nothing can fail from here on.
+        let (integral, rate) = self.next_integral(new_cycle, rate, tau, h, t_end)?;
+        self.commit(h, log, integral, rate, tau, u, du, z);
+        Ok(r)
+    }
+
+    /// The end of a successful step: nothing can fail from here on.
+    #[allow(clippy::too_many_arguments)]
+    fn commit(
+        &mut self,
+        h: f64,
+        log: &dyn EventLog,
+        integral: f64,
+        rate: f64,
+        tau: f64,
+        u: f64,
+        du: [f64; 2],
+        z: nalgebra::Vector3<f64>,
+    ) {
         self.observe_step(h, log);
         self.integral = integral;
         self.rate_last = rate;
@@ -315,7 +343,6 @@ impl Controller {
         self.u = u;
         self.du = du;
         self.z_last = z.into();
-        Ok(r)
     }
 
     /// One step with u held by the master (couplings 2 and 3, see [`held`]): at a new cycle,
@@ -378,17 +405,10 @@ impl Controller {
                 u: c,
             })));
         }
-        let integral = self.next_integral(new_cycle, rate, tau, h, t_end)?;
-        // Nothing can fail from here on.
-        self.observe_step(h, log);
-        self.integral = integral;
+        let (integral, rate) = self.next_integral(new_cycle, rate, tau, h, t_end)?;
         self.held = held;
-        self.rate_last = rate;
-        self.tau = tau;
-        self.u = c;
         // A held value has no derivatives.
-        self.du = [0.0; 2];
-        self.z_last = z.into();
+        self.commit(h, log, integral, rate, tau, c, [0.0; 2], z);
         Ok(r)
     }
 
@@ -494,7 +514,19 @@ impl Model for Controller {
             .map_err(|e| format!("at the initial inputs {y:?}: {e}"))?;
         self.u = u;
         self.z_last = z.into();
-        self.rate_last = self.learner.settings.cost.rate(&z, u);
+        // Only the integral cost keeps its integrand (see `next_integral`).
+        self.rate_last = match self.learner.settings.cost.kind {
+            CostKind::Integral => {
+                let rate = self.learner.settings.cost.rate(&z, u);
+                if !rate.is_finite() {
+                    return Err(format!(
+                        "the integral cost's integrand at the initial inputs {y:?} is {rate}"
+                    ));
+                }
+                rate
+            }
+            CostKind::Terminal => 0.0,
+        };
         self.du = self
             .output_derivatives(&y, 0.0, u, None, false)
             .map_err(|e| e.to_string())?;

@@ -181,10 +181,7 @@ def engines_figure(study: dict, runs: dict, scenario: Scenario, out: Path) -> st
     dx.set_ylabel("|Q - Q_fmpy master| / Q")
     dx.set_xlabel("iteration (cycle)")
     dx.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "engines.png", dpi=120)
-    plt.close(fig)
-    return "engines.png"
+    return _save(fig, out, "engines.png")
 
 
 def run_pair(scenario: Scenario, out: Path, progress: bool) -> dict:
@@ -214,6 +211,15 @@ def last_cycle(trace: dict, cycle: int) -> dict:
     return {k: np.asarray([v[n] for n in idx]) for k, v in trace.items()}
 
 
+def _save(fig, out: Path, name: str) -> str:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(out / name, dpi=120)
+    plt.close(fig)
+    return name
+
+
 def figures(runs: dict, scenario: Scenario, out: Path) -> list:
     import matplotlib
 
@@ -228,10 +234,7 @@ def figures(runs: dict, scenario: Scenario, out: Path) -> list:
     files = []
 
     def save(fig, name):
-        fig.tight_layout()
-        fig.savefig(out / name, dpi=120)
-        plt.close(fig)
-        files.append(name)
+        files.append(_save(fig, out, name))
 
     # Paper figures test1_x and test1_v: position and velocity vs reference, last cycle.
     fig, ax = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
@@ -322,10 +325,7 @@ def convergence_figure(study: dict, out: Path) -> str:
     ax.set_ylabel("relative error")
     ax.set_title("One passive cycle: co-simulation vs continuous loop")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "convergence.png", dpi=120)
-    plt.close(fig)
-    return "convergence.png"
+    return _save(fig, out, "convergence.png")
 
 
 def engines_summary(es: dict, runs: dict, scenario: Scenario) -> tuple[dict, list[str]]:

@@ -240,18 +240,20 @@ def test_honest_plant_states_at_every_moment_are_accepted(plant, make_slave):
 # --- bounded work ------------------------------------------------------------------------------
 
 def test_d4_a_step_that_needs_too_many_substeps_is_refused_at_once(make_slave):
-    """max_substep = 1e-12 (its declared minimum) and doStep(0, 1 s) would be 1e12 RK4 substeps
-    (about 15 h): refused with fmi2Error naming both, in well under a second."""
-    for max_substep, h in ((1e-12, 1.0), (5e-6, 1e5)):
+    """max_substep = 1e-12 (its declared minimum) with the fixed-step RK4 and doStep(0, 1 s)
+    would be 1e12 substeps (about 15 h); the error-controlled default with doStep(0, 1e5 s) at
+    least 2e8 substeps of 0.5 ms: both refused with fmi2Error naming the bound, at once."""
+    for integrator, max_substep, h in ((2, 1e-12, 1.0), (1, 5e-6, 1e5)):
         s = make_slave()
         s.fmu.setupExperiment(startTime=0.0)
         s.fmu.enterInitializationMode()
         s.set_real(max_substep=max_substep)
+        s.set_integer(integrator=integrator)
         s.fmu.exitInitializationMode()
         t0 = time.perf_counter()
-        text = refused(s, lambda: s.fmu.doStep(0.0, h), "fmi2DoStep", "max_substeps", "max_substep")
+        text = refused(s, lambda: s.fmu.doStep(0.0, h), "fmi2DoStep", "max_substeps", "substeps of at most")
         assert time.perf_counter() - t0 < 1.0
-        assert "e12" in text or "e10" in text, text  # short exponent form
+        assert "1e12" in text or "2e8" in text, text  # short exponent form
         s.free()
 
 
@@ -261,8 +263,8 @@ def test_the_bound_is_a_parameter(make_slave):
     s.fmu.enterInitializationMode()
     s.set_integer(max_substeps=10)
     s.fmu.exitInitializationMode()
-    s.fmu.doStep(0.0, 5e-5)  # 10 substeps of 5 µs: allowed
-    refused(s, lambda: s.fmu.doStep(5e-5, 5.5e-5), "max_substeps = 10")
+    s.fmu.doStep(0.0, 1e-3)  # two substeps of 0.5 ms at least: within the bound
+    refused(s, lambda: s.fmu.doStep(1e-3, 5.5e-3), "max_substeps = 10")  # at least 11
 
 
 def test_numbers_in_messages_are_short(make_controller):

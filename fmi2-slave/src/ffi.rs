@@ -1,6 +1,10 @@
 //! The FMI 2.0 Co-Simulation C ABI, generic over the model. [`export_fmi2!`] instantiates it
 //! for one model type in the FMU's cdylib. Every entry point checks its pointers, catches
 //! panics (none crosses the C boundary) and answers misuse with fmi2Error and a logged reason.
+//!
+//! One concern, the 34 functions of fmi2Functions.h side by side with their argument checks and
+//! call-log descriptions, kept in one file on purpose (about 900 lines): reading one function
+//! next to the others is how a reviewer checks that they treat pointers and lengths alike.
 
 use std::ffi::{c_char, c_int, c_uint, c_void, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};

@@ -13,6 +13,9 @@
 //! - an honest serialized state is accepted, and continues in a fresh instance exactly like
 //!   the instance it was saved from; a tampered one that is accepted continues without
 //!   breaking any of the above.
+//!
+//! One concern in one file (about 850 lines formatted): the call generator, the invariants and
+//! the state tampering read together.
 
 use std::collections::BTreeMap;
 use std::ffi::{c_char, c_int, c_uint, c_void, CStr, CString};

@@ -12,6 +12,7 @@ pub mod ffi;
 pub mod fmu_state;
 pub mod harness;
 pub mod instance;
+pub mod log;
 pub mod model;
 pub mod state;
 pub mod status;

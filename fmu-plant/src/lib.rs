@@ -1,6 +1,7 @@
 //! The electromagnetic actuator FMU (`em_actuator`): the variable table and the equations.
 //! The C ABI comes from the shared `fmi2-slave` layer, instantiated in `fmu-plant/cdylib`.
 
+pub mod adaptive;
 pub mod physics;
 
 use fmi2_slave::{
@@ -144,13 +145,14 @@ pub mod physical {
 
 use physical::Of::Plant as OF;
 
-/// Default bound on the internal RK4 substep [s]: a communication step of 1e-5 s is two
+/// Default bound on the substep of the fixed-step RK4 (integrator 2) [s]: a communication step of 1e-5 s is two
 /// substeps (the single-step accuracy of this choice is tested in tests/physics.rs).
 pub const DEFAULT_MAX_SUBSTEP: f64 = 5e-6;
 
-/// Default bound on the substeps of one doStep: 5 s of communication step at the default
-/// substep, about 0.1 s of work.
-pub const DEFAULT_MAX_SUBSTEPS: i32 = 1_000_000;
+/// Default bound on the substeps of one doStep: 1 s of communication step with the fixed-step
+/// RK4 at its default substep; with the adaptive integrator 100 s of smooth motion, or a few
+/// tens of milliseconds of work in the worst case (2.4e6 evaluations of the right-hand side).
+pub const DEFAULT_MAX_SUBSTEPS: i32 = 200_000;
 
 /// The plant's reset state with the default parameters: x_start, v_start, the current that
 /// holds the true (= nominal, by default) spring there, and the acceleration at that state.
@@ -180,7 +182,8 @@ fmi2_slave::variables! {
             "max_substep",
             DEFAULT_MAX_SUBSTEP,
             "s",
-            "Largest internal RK4 substep; each communication step is split into equal substeps no longer than this",
+            "With integrator = 2 (fixed-step RK4): the largest substep; each communication step is split into equal \
+             substeps no longer than this",
         )
         .with_min(1e-12);
     }
@@ -208,6 +211,25 @@ fmi2_slave::variables! {
              refused with fmi2Error, so that no argument makes one call run for hours",
         )
         .with_min(1.0);
+        INTEGRATOR = Variable::parameter_integer(
+            VR,
+            "integrator",
+            1,
+            "1: error-controlled Dormand-Prince 8(5) at relative tolerance rtol, substeps of at most 0.5 ms (default); \
+             2: classical RK4 on equal substeps of at most max_substep",
+        )
+        .with_min(1.0)
+        .with_max(2.0);
+        RTOL = Variable::parameter(
+            VR,
+            "rtol",
+            adaptive::DEFAULT_RTOL,
+            "1",
+            "With integrator = 1: relative tolerance per substep (absolute: rtol times 0.1 mm, 1 mm/s, 1 A); the default \
+             keeps one communication step within 1e-9 relative of the exact solution",
+        )
+        .with_min(1e-14)
+        .with_max(1e-3);
     }
 }
 
@@ -255,8 +277,14 @@ value on the same step computes its first voltage of the new cycle from the rese
 step of stale control. Nothing else changes the state; the output <code>resets</code> counts the
 resets applied.</p>
 <h2>Integration and inputs</h2>
-<p>fmi2DoStep integrates exactly to t + h with the classical Runge-Kutta method on equal
-substeps no longer than <code>max_substep</code>. The voltage is extrapolated over the step
+<p>fmi2DoStep integrates exactly to t + h. By default (<code>integrator</code> = 1) with
+Dormand and Prince's 8th-order Runge-Kutta method, its error estimated per substep by the
+embedded 5th-order solution and kept within <code>rtol</code> (relative; absolute rtol times
+0.1 mm, 1 mm/s, 1 A), on substeps of at most 0.5 ms: at the default rtol = 1e-8 one
+communication step is within 1e-9 relative of the exact solution at every step from 10 us to
+1 ms. <code>integrator</code> = 2 is the classical Runge-Kutta method on equal substeps no
+longer than <code>max_substep</code>. A step that needs more than <code>max_substeps</code>
+substeps is refused with fmi2Error. The voltage is extrapolated over the step
 from the derivatives given by fmi2SetRealInputDerivatives (orders 1 and 2):
 u(t) = u + u' (t - t_set) + u'' (t - t_set)^2 / 2. Setting u again without derivatives
 makes them zero (a held voltage). The plant is open-loop unstable near the magnet: a controller
@@ -321,7 +349,7 @@ impl Model for Plant {
         version: env!("CARGO_PKG_VERSION"),
         variables: VARIABLES,
         capabilities: Capabilities { can_interpolate_inputs: true, max_output_derivative_order: 0 },
-        default_experiment: DefaultExperiment { start_time: 0.0, stop_time: 1.0, tolerance: 1e-10, step_size: 1e-5 },
+        default_experiment: DefaultExperiment { start_time: 0.0, stop_time: 1.0, tolerance: adaptive::DEFAULT_RTOL, step_size: 1e-5 },
         extra_log_categories: &[],
         documentation_html: DOCUMENTATION,
     };
@@ -358,6 +386,20 @@ impl Model for Plant {
                 params.spring_stiffness * (params.spring_rest_position - x)
             )
         })?;
+        let start = State {
+            x,
+            v: values.r(vr::V_START),
+            i,
+        };
+        let acc = params.acceleration(&start);
+        if !(i.is_finite() && acc.is_finite() && params.magnetic_force(x, i).is_finite()) {
+            return Err(format!(
+                "i_start = {} A, acceleration {} m/s2 at x_start = {} m: the parameters give no finite start state",
+                Num(i),
+                Num(acc),
+                Num(x)
+            ));
+        }
         let max_substep = values.r(vr::MAX_SUBSTEP);
         if !(max_substep > 0.0) {
             return Err(format!("max_substep = {max_substep} s must be positive"));
@@ -460,28 +502,49 @@ impl Model for Plant {
         h: f64,
         log: &dyn EventLog,
     ) -> Result<(), StepError> {
-        let substeps = (h / self.max_substep).ceil();
         let bound = values.i(vr::MAX_SUBSTEPS);
-        if substeps > bound as f64 {
-            return Err(StepError::Error(format!(
-                "communicationStepSize {} s needs {} substeps of max_substep = {} s, more than max_substeps = {bound}",
-                Num(h),
-                Num(substeps),
-                Num(self.max_substep)
-            )));
-        }
         let u = inputs[vr::U as usize];
         // Time of the step start on the input polynomial's clock (0 when u was set now).
         let offset = t - u.t0;
-        let next = physics::integrate(
-            &self.params,
-            &self.state,
-            &|tau| u.at_offset(offset + tau),
-            t,
-            h,
-            self.max_substep,
-        )
-        .map_err(|f| StepError::Discard(f.to_string()))?;
+        let u_of = |tau: f64| u.at_offset(offset + tau);
+        let fixed = values.i(vr::INTEGRATOR) == 2;
+        let substep = if fixed {
+            self.max_substep
+        } else {
+            adaptive::MAX_SUBSTEP
+        };
+        let least = (h / substep).ceil();
+        if least > bound as f64 {
+            return Err(StepError::Error(format!(
+                "communicationStepSize {} s needs at least {} substeps of at most {} s, more than max_substeps = {bound}",
+                Num(h),
+                Num(least),
+                Num(substep)
+            )));
+        }
+        let next = if fixed {
+            physics::integrate(&self.params, &self.state, &u_of, t, h, self.max_substep)
+                .map_err(|f| StepError::Discard(f.to_string()))?
+        } else {
+            let rtol = values.r(vr::RTOL);
+            match adaptive::integrate(&self.params, &self.state, &u_of, t, h, rtol, bound as u32) {
+                Ok((next, _)) => next,
+                Err(adaptive::StepFailure::Physics(f)) => {
+                    return Err(StepError::Discard(f.to_string()))
+                }
+                Err(e) => return Err(StepError::Error(e.to_string())),
+            }
+        };
+        // The state may be finite while the force is not: the gap all but closed.
+        let acc = self.params.acceleration(&next);
+        if !(acc.is_finite() && self.params.magnetic_force(next.x, next.i).is_finite()) {
+            return Err(StepError::Discard(format!(
+                "at t = {} s the magnetic force is not finite (x = {} m, i = {} A): the armature reached the magnet",
+                Num(t + h),
+                Num(next.x),
+                Num(next.i)
+            )));
+        }
         let cycle = values.i(vr::CYCLE);
         if cycle != self.last_cycle {
             // The reset takes effect at the end of the step in which the new cycle is seen.

@@ -1,7 +1,10 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="em_actuator" guid="{ff82fdf6-f54b-75a5-4cf4-845e45e3da70}" description="Electromagnetic actuator (armature, spring, coil) of Benosman, CDC 2015, eq. nonlin_model, with its state reset at every cycle through the discrete input &apos;cycle&apos;" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="em_actuator" guid="{f95da3a7-088a-b4a9-aec1-ddcdc596d99c}" description="Electromagnetic actuator (armature, spring, coil) of Benosman, CDC 2015, eq. nonlin_model, with its state reset at every cycle through the discrete input &apos;cycle&apos;" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="em_actuator" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="true" maxOutputDerivativeOrder="0" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
+    <Unit name="1">
+      <BaseUnit/>
+    </Unit>
     <Unit name="A">
       <BaseUnit A="1"/>
     </Unit>
@@ -48,7 +51,7 @@
     <Category name="logCalls" description="Every FMI call with its arguments and the status it returned; off unless named in fmi2SetDebugLogging (alone or through logAll) or FMI2_LOG_CALLS is set in the environment"/>
     <Category name="logAll" description="Every message"/>
   </LogCategories>
-  <DefaultExperiment startTime="0.0" stopTime="1.0" tolerance="1e-10" stepSize="1e-5"/>
+  <DefaultExperiment startTime="0.0" stopTime="1.0" tolerance="1e-8" stepSize="1e-5"/>
   <ModelVariables>
     <!-- index 1 -->
     <ScalarVariable name="mass" valueReference="0" description="Armature mass m" causality="parameter" variability="fixed" initial="exact">
@@ -95,7 +98,7 @@
       <Real unit="m/s" start="0.0001"/>
     </ScalarVariable>
     <!-- index 12 -->
-    <ScalarVariable name="max_substep" valueReference="11" description="Largest internal RK4 substep; each communication step is split into equal substeps no longer than this" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="max_substep" valueReference="11" description="With integrator = 2 (fixed-step RK4): the largest substep; each communication step is split into equal substeps no longer than this" causality="parameter" variability="fixed" initial="exact">
       <Real unit="s" min="1e-12" start="5e-6"/>
     </ScalarVariable>
     <!-- index 13 -->
@@ -136,7 +139,15 @@
     </ScalarVariable>
     <!-- index 22 -->
     <ScalarVariable name="max_substeps" valueReference="21" description="Most internal substeps one doStep may take: a communication step that needs more (h / max_substep) is refused with fmi2Error, so that no argument makes one call run for hours" causality="parameter" variability="fixed" initial="exact">
-      <Integer min="1" start="1000000"/>
+      <Integer min="1" start="200000"/>
+    </ScalarVariable>
+    <!-- index 23 -->
+    <ScalarVariable name="integrator" valueReference="22" description="1: error-controlled Dormand-Prince 8(5) at relative tolerance rtol, substeps of at most 0.5 ms (default); 2: classical RK4 on equal substeps of at most max_substep" causality="parameter" variability="fixed" initial="exact">
+      <Integer min="1" max="2" start="1"/>
+    </ScalarVariable>
+    <!-- index 24 -->
+    <ScalarVariable name="rtol" valueReference="23" description="With integrator = 1: relative tolerance per substep (absolute: rtol times 0.1 mm, 1 mm/s, 1 A); the default keeps one communication step within 1e-9 relative of the exact solution" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" min="1e-14" max="0.001" start="1e-8"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>

@@ -92,12 +92,21 @@ def test_equilibrium_holds(make_slave):
     assert worst < 1e-10, worst
 
 
-def test_one_step_matches_an_independent_rk4(plant):
+def test_one_step_matches_an_independent_rk4(plant, make_slave):
+    """The default error-controlled integrator against RK4 on 0.1 µs substeps (an independent,
+    far finer solution) within the plant's 1e-9; the fixed-step option (integrator = 2) against
+    the same RK4 on its 5 µs substeps, to the last digits."""
     x0 = plant.state()
     plant.set_real(u=3.0)
     plant.fmu.doStep(0.0, 1e-4)
-    ref = rk4(P, x0, lambda t: 3.0, 0.0, 1e-4)
-    for got, want in zip(plant.state(), ref):
+    fine = rk4(P, x0, lambda t: 3.0, 0.0, 1e-4, max_substep=1e-7)
+    for got, want in zip(plant.state(), fine):
+        assert got == pytest.approx(want, rel=1e-9, abs=1e-15)
+    fixed = make_slave(name="rk4")
+    fixed.initialize(integrator=2)
+    fixed.set_real(u=3.0)
+    fixed.fmu.doStep(0.0, 1e-4)
+    for got, want in zip(fixed.state(), rk4(P, x0, lambda t: 3.0, 0.0, 1e-4)):
         assert got == pytest.approx(want, rel=1e-11, abs=1e-15)
 
 
@@ -209,10 +218,10 @@ def test_input_derivatives_extrapolate_u_over_the_step(make_slave, orders):
         tau = tt - t
         return u_eq + d1 * tau + 0.5 * d2 * tau * tau
 
-    want = rk4(P, x0, u, t, HH)
-    held = rk4(P, x0, lambda tt: u_eq, t, HH)
+    want = rk4(P, x0, u, t, HH, max_substep=1e-7)
+    held = rk4(P, x0, lambda tt: u_eq, t, HH, max_substep=1e-7)
     for g, w, c in zip(got, want, held):
-        assert g == pytest.approx(w, rel=1e-10, abs=1e-16)
+        assert g == pytest.approx(w, rel=1e-9, abs=1e-16)
     # The derivatives matter: far more than the agreement above.
     assert abs(got[2] - held[2]) > 1e3 * abs(got[2] - want[2]) + 1e-6
 

@@ -22,7 +22,7 @@
 //! 1. The continuous closed loop (the law at the four RK4 stages, one step) over the interval
 //!    from the *virtual* state ṽ: ŝ with the current that makes the nominal acceleration larger
 //!    by the carried offset o. End state s*, RK4 mean ū of u. 4 law evaluations.
-//! 2. The model under a held value c from ŝ (RK4 on ⌈h / 5 µs⌉ substeps, no law evaluation):
+//! 2. The model under a held value c from ŝ (the plant FMU's integrator at rtol 1e-10, no law evaluation):
 //!    end state s_c. c solves the force-consistent condition
 //!      r(c) = (a_c − a*) + 2·(v_c − v*)/h + o = 0
 //!    ((v_c − v*)/h is the mean acceleration error over the interval, since ŝ and ṽ share v): the
@@ -39,15 +39,20 @@
 use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
+use fmu_plant::adaptive;
 use fmu_plant::physics::State;
 
 use crate::gains::Gains;
 use crate::law::{tracking_error, LawError, Measurement, NominalModel};
 use crate::reference::Reference;
 
-/// The substep of the controller's own held-voltage predictions [s] (the plant's default RK4
-/// substep): the held-voltage plant has the fast open-loop modes.
+/// The substep of the controller's fallback RK4 predictions and of the automatic coupling's
+/// test [s] (the plant's RK4 substep): the held-voltage plant has the fast open-loop modes.
 const PREDICTION_SUBSTEP: f64 = 5e-6;
+/// The tolerance and the substep bound of the held-voltage predictions (the plant's default
+/// tolerance is 1e-8).
+const PREDICTION_RTOL: f64 = 1e-10;
+const PREDICTION_MAX_SUBSTEPS: u32 = 100_000;
 
 /// How the master passes the controller's output to the plant (the `coupling` parameter).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -179,8 +184,34 @@ impl Law<'_> {
         )
     }
 
-    /// The model under the constant voltage c from s over [s0, s0 + h]: its end state.
+    /// The model under the constant voltage c from s over [s0, s0 + h]: its end state, with the
+    /// plant FMU's own error-controlled integrator (`fmu_plant::adaptive`) at a tighter
+    /// tolerance, so that the prediction is at least as accurate as the plant it predicts (with
+    /// a cruder one the plan's error floor is the prediction's: x 8e-8 of its range at 1e-5 s
+    /// with RK4 on 5 µs substeps against 3.8e-8 with the pair). If it fails (the model leaves
+    /// its domain within the step), RK4 on ⌈h / 5 µs⌉ substeps gives the state it reaches.
     fn held(&self, s: &State, c: f64, dist: &Disturbance, s0: f64, h: f64) -> State {
+        let f = |tau: f64, y: &[f64; 3]| {
+            let st = State {
+                x: y[0],
+                v: y[1],
+                i: y[2],
+            };
+            let r = self.rate(&st, c, dist.at(s0 + tau));
+            [r.x, r.v, r.i]
+        };
+        let plant = &self.model.plant;
+        if let Ok((end, _)) = adaptive::integrate_rhs(
+            &f,
+            plant.coil_b,
+            s,
+            0.0,
+            h,
+            PREDICTION_RTOL,
+            PREDICTION_MAX_SUBSTEPS,
+        ) {
+            return end;
+        }
         let n = substeps(h);
         let dt = h / n as f64;
         let mut st = *s;

@@ -53,10 +53,13 @@ fn q_converges_to_the_monolithic_value() {
             "h = {h:e}: |Q_h - Q_ref| = {err:e} did not decrease from {last:e}"
         );
         last = err;
-        // Measured: the rest is -8.0e-8 at h = 1e-4 (1.7 % of the offset), -1.4e-8 at 5e-5,
-        // -9.3e-9 at 2e-5, +2.5e-8 at 1e-5 (5 %), -1.8e-9 at 5e-6. Allow 25 % of the offset.
+        // Measured with the error-controlled plant: the rest is -5.6e-8 at h = 1e-4 (1.2 % of the
+        // offset), +7.7e-9 at 5e-5, +1.4e-8 at 2e-5, -5.9e-9 at 1e-5, -6.8e-8 at 5e-6. Allow 25 %
+        // of the offset plus a floor of 1e-7 (4e-6 of Q): below it the rest moves with the
+        // details of the plant's integration (the fixed-step RK4 instead of the pair changes Q by
+        // 1.0e-7 at 5e-6 s, although both are far more accurate per step).
         assert!(
-            rest.abs() <= 0.25 * offset.abs(),
+            rest.abs() <= 0.25 * offset.abs() + 1e-7,
             "h = {h:e}: Q_h - Q_ref = {:e} is not explained by the sampling offset {offset:e}",
             q - q_ref
         );

@@ -312,8 +312,7 @@ const NAMES: [&str; 3] = ["x", "v", "i"];
 #[inline(always)]
 #[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 fn trial(
-    p: &Params,
-    u: &impl Fn(f64) -> f64,
+    f: &impl Fn(f64, &Y) -> Y,
     y0: &Y,
     k: &mut [Y; S],
     tau: f64,
@@ -341,7 +340,7 @@ fn trial(
         } else {
             tau + C[s] * dt
         };
-        k[s] = rhs(p, &y_stage, u(ts));
+        k[s] = f(ts, &y_stage);
     }
     let (mut acc, mut err) = ([0.0; 3], [0.0; 3]);
     for j in 0..S {
@@ -377,10 +376,33 @@ pub fn integrate(
     rtol: f64,
     max_substeps: u32,
 ) -> Result<(State, Stats), StepFailure> {
+    integrate_rhs(
+        &|tau, y| rhs(p, y, u(tau)),
+        p.coil_b,
+        s,
+        t,
+        h,
+        rtol,
+        max_substeps,
+    )
+}
+
+/// [`integrate`] for any right-hand side f(τ, (x, v, i)) of the plant's form (the controller's
+/// predictions add a disturbance to the acceleration); `coil_b` for the gap check.
+#[allow(clippy::too_many_arguments)]
+pub fn integrate_rhs(
+    f: &impl Fn(f64, &[f64; 3]) -> [f64; 3],
+    coil_b: f64,
+    s: &State,
+    t: f64,
+    h: f64,
+    rtol: f64,
+    max_substeps: u32,
+) -> Result<(State, Stats), StepFailure> {
     let mut stats = Stats::default();
     let mut y = [s.x, s.v, s.i];
     let mut k = [[0.0; 3]; S];
-    k[0] = rhs(p, &y, u(0.0));
+    k[0] = f(0.0, &y);
     stats.evaluations += 1;
     let mut dt = h.min(MAX_SUBSTEP);
     let mut tau = 0.0;
@@ -400,7 +422,7 @@ pub fn integrate(
                 substep: dt_use,
             });
         }
-        let (y_new, err) = trial(p, u, &y, &mut k, tau, dt_use, tau_end, rtol);
+        let (y_new, err) = trial(f, &y, &mut k, tau, dt_use, tau_end, rtol);
         stats.evaluations += S as u32 - 1;
         if err <= 1.0 {
             stats.accepted += 1;
@@ -417,7 +439,7 @@ pub fn integrate(
                     .into());
                 }
             }
-            if p.coil_b + y[0] <= 0.0 {
+            if coil_b + y[0] <= 0.0 {
                 return Err(Failure::GapClosed { t: t_end, x: y[0] }.into());
             }
             if last {
@@ -442,7 +464,7 @@ pub fn integrate(
             dt = (dt_use * fac).min(MAX_SUBSTEP);
             // f at the new point: the next substep's first stage.
             stats.evaluations += 1;
-            k[0] = rhs(p, &y, u(tau));
+            k[0] = f(tau, &y);
         } else {
             stats.rejected += 1;
             rejected_before = true;
@@ -477,8 +499,9 @@ pub fn fixed_steps(p: &Params, s: &State, u: &impl Fn(f64) -> f64, h: f64, n: u3
     let mut k = [[0.0; 3]; S];
     for m in 0..n {
         let tau = m as f64 * dt;
-        k[0] = rhs(p, &y, u(tau));
-        y = trial(p, u, &y, &mut k, tau, dt, tau + dt, 1.0).0;
+        let f = |tau: f64, y: &Y| rhs(p, y, u(tau));
+        k[0] = f(tau, &y);
+        y = trial(&f, &y, &mut k, tau, dt, tau + dt, 1.0).0;
     }
     State {
         x: y[0],

@@ -28,17 +28,18 @@ import numpy as np
 from . import master, paths
 from .scenario import Scenario
 
-STUDY_STEPS = (1e-4, 5e-5, 2e-5, 1e-5)
-#: The engines' convergence table (fmpy's simulate_ssp, pure Python, stops at 2e-5 and runs
+STUDY_STEPS = (1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5, 1e-5)
+#: The engines' convergence table (fmpy's simulate_ssp, pure Python, at three steps and for
 #: three cycles: it does not pass the initial values, the first two cycles show it).
-ENGINE_STEPS = (2e-4, 1e-4, 5e-5, 2e-5, 1e-5)
-FMPY_SSP_STEPS, FMPY_SSP_CYCLES = (1e-4, 5e-5, 2e-5), 3
-#: The engines' SSP takes the largest step at which libcosim and Ecos keep every signal within
-#: ENGINE_SIGNAL_TOLERANCE of its range and Q within ENGINE_Q_TOLERANCE of the reference.
-ENGINE_SIGNAL_TOLERANCE, ENGINE_Q_TOLERANCE = 1e-3, 1e-4
+ENGINE_STEPS = (5e-4, 2e-4, 1e-4, 5e-5, 2e-5, 1e-5)
+FMPY_SSP_STEPS, FMPY_SSP_CYCLES = (2e-4, 1e-4, 5e-5), 3
 SIGNALS = ("x", "v", "i", "u")
 Q_TOLERANCE = 1e-3
 SIGNAL_TOLERANCE = 5e-3
+#: The engines' SSP takes the largest step at which libcosim and Ecos meet the project's
+#: criteria (the convergence study's): every signal within ENGINE_SIGNAL_TOLERANCE of its
+#: range, Q within ENGINE_Q_TOLERANCE of the reference.
+ENGINE_SIGNAL_TOLERANCE, ENGINE_Q_TOLERANCE = SIGNAL_TOLERANCE, Q_TOLERANCE
 
 
 def reference_binary() -> Path:
@@ -376,7 +377,7 @@ def engines_summary(es: dict, runs: dict, scenario: Scenario) -> tuple[dict, lis
     return data, lines + [""]
 
 
-def summarize(scenario, study, runs, timing_1e5, out: Path, wall: float, engines_part=None) -> dict:
+def summarize(scenario, study, runs, timing_1e5, out: Path, wall: float, engines_part=None, stages=None) -> dict:
     def row(label):
         cyc = runs[label].cycles
         last = cyc[-1]
@@ -400,6 +401,7 @@ def summarize(scenario, study, runs, timing_1e5, out: Path, wall: float, engines
         "learning": row("learning"),
         "fmpy_master_at_1e-5": {k: timing_1e5[k] for k in ("us_per_macro_step", "seconds_per_cycle")},
         "wall_seconds": wall,
+        "stage_seconds": stages or {},
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     p, l = summary["passive"], summary["learning"]
@@ -407,7 +409,8 @@ def summarize(scenario, study, runs, timing_1e5, out: Path, wall: float, engines
         f"# {scenario.name}: passive vs learning controller",
         "",
         f"Scenario `{scenario.name}`: {scenario.cycles} cycles at h = {scenario.step_size:g} s. "
-        f"Machine: {summary['machine']}. Wall time {wall:.0f} s.",
+        f"Machine: {summary['machine']}. Wall time {wall:.0f} s"
+        + (" (" + ", ".join(f"{k} {v:.0f} s" for k, v in (stages or {}).items()) + ")" if stages else "") + ".",
         "",
         "| | without learning | with learning |",
         "|---|---|---|",
@@ -467,8 +470,18 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     progress = not args.quiet
+    stages = {}
+    mark = time.perf_counter()
+
+    def stage(name):
+        nonlocal mark
+        now = time.perf_counter()
+        stages[name] = now - mark
+        mark = now
+
     print(f"[1/5] convergence study for {scenario.name} (one passive cycle per step size)")
     study = convergence_study(scenario, out, progress)
+    stage("convergence study")
     chosen = next(r for r in study["rows"] if r["h"] == scenario.step_size)
     if not chosen["passes"]:
         print(f"experiment: step {scenario.step_size} s fails the convergence criteria: {chosen}", file=sys.stderr)
@@ -476,14 +489,17 @@ def main(argv=None) -> int:
     print(f"[2/5] passive and learning runs, {scenario.cycles} cycles each at h = {scenario.step_size:g} s")
     runs = run_pair(scenario, out, progress)
     timing_1e5 = timing_at(scenario, 1e-5)
+    stage("passive and learning runs")
     print("[3/5] figures")
     files = figures(runs, scenario, out) + [convergence_figure(study, out)]
+    stage("figures")
     print("[4/5] the co-simulation engines: libcosim, Ecos, fmpy's simulate_ssp")
     es = engine_study(scenario, out, progress)
     files.append(engines_figure(es, runs, scenario, out))
+    stage("engines")
     print("[5/5] summary")
     summary = summarize(scenario, study, runs, timing_1e5, out, time.perf_counter() - t0,
-                        engines_summary(es, runs, scenario))
+                        engines_summary(es, runs, scenario), stages)
     print((out / "summary.md").read_text())
     print(f"wrote {', '.join(files)} and summary.md to {out}")
     return 0 if summary else 1

@@ -10,7 +10,7 @@ benchmark does not mix versions (their sha256 are written to runs.json).
 Scenarios: the README's (scenarios/paper.json: dk = +158 N/m, deta = +0.0753 kg/s, bounds twice
 that) plus the robustness campaign's draws of the model uncertainty (tools/campaign_dask.py, the
 same as `native-master campaign`: |dk| <= 1e-3 k, |deta| <= 1e-2 eta uniform from seed 1,
-bounds = those limits; em_mes.campaign), at the coarse step h = 1e-4 s.
+bounds = those limits; em_mes.campaign), at the step `em-mes step-study` chooses for learners 1-3, h = 5e-4 s.
 
 Learners:
   paper       the paper-exact MES law with its amplitude schedule and the safeguard (learner = 1)
@@ -276,7 +276,7 @@ def main(argv=None):
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--draws", type=int, default=5, help="scenarios: the README's plus draws-1 random ones")
     ap.add_argument("--cycles", type=int, default=100)
-    ap.add_argument("--step", type=float, default=1e-4)
+    ap.add_argument("--step", type=float, default=5e-4, help="communication step [s] (em-mes step-study)")
     ap.add_argument("--seed", type=int, default=6, help="scenario i's random tuners get seed + i")
     ap.add_argument("--campaign-seed", type=int, default=1, help="seed of the robustness campaign's draws")
     ap.add_argument("--peer-seed", type=int, default=0,

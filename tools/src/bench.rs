@@ -9,7 +9,10 @@
 //!   bookkeeping but no C ABI, no dynamic loading.
 //! - `native`: the native master through the FMUs' C ABI ([`crate::native`]).
 //! - `reference`: the adaptive continuous-time reference `monolithic::run` (Dop853, rtol
-//!   1e-11), for information: it does not sample at h.
+//!   1e-11); `reference:RTOL` the same at another tolerance. The `bench` command also times the
+//!   reference at the loosest tolerance of a ladder whose Q is as close to the rtol-1e-11 one as
+//!   the native master's ("reference at equal accuracy"): the co-simulation's target is a
+//!   ratio against that one.
 //!
 //! Each phase reports the wall time of its loop only (setup excluded), the cost Q per cycle
 //! (so the phases can be checked to compute the same thing) and the peak resident memory of
@@ -38,6 +41,9 @@ pub struct PhaseResult {
     pub us_per_macro_step: f64,
     pub q: Vec<f64>,
     pub peak_rss_kib: Option<u64>,
+    /// The reference's tolerance (reference phases only).
+    #[serde(default)]
+    pub rtol: Option<f64>,
 }
 
 fn result(phase: &str, sc: &Scenario, steps: u64, loop_s: f64, q: Vec<f64>) -> PhaseResult {
@@ -51,6 +57,7 @@ fn result(phase: &str, sc: &Scenario, steps: u64, loop_s: f64, q: Vec<f64>) -> P
         us_per_macro_step: 1e6 * loop_s / steps.max(1) as f64,
         q,
         peak_rss_kib: vm_hwm_kib(),
+        rtol: None,
     }
 }
 
@@ -125,21 +132,37 @@ pub fn native(
 }
 
 /// The adaptive continuous-time reference (no sampling at h).
-pub fn reference(sc: &Scenario) -> Result<PhaseResult> {
+pub fn reference(sc: &Scenario, rtol: f64) -> Result<PhaseResult> {
     let (params, start, settings) = crate::reference_setup(sc)?;
-    let opts = monolithic::Options::default();
+    let opts = monolithic::Options {
+        rtol,
+        ..monolithic::Options::default()
+    };
     let t = Instant::now();
     let cycles = monolithic::run(&params, &start, &settings, sc.cycles, &opts)?;
     let loop_s = t.elapsed().as_secs_f64();
     let steps = cycles.iter().map(|c| c.steps as u64).sum();
-    Ok(result(
+    let mut r = result(
         "reference",
         sc,
         steps,
         loop_s,
         cycles.iter().map(|c| c.q).collect(),
-    ))
+    );
+    r.rtol = Some(rtol);
+    Ok(r)
 }
+
+/// The largest relative difference of two Q sequences (over their common cycles).
+pub fn q_error(q: &[f64], reference: &[f64]) -> f64 {
+    q.iter()
+        .zip(reference)
+        .map(|(a, b)| ((a - b) / b).abs())
+        .fold(0.0, f64::max)
+}
+
+/// The tolerances tried for the reference at equal accuracy, loosest first.
+pub const RTOL_LADDER: [f64; 9] = [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11];
 
 fn mib(kib: Option<u64>) -> String {
     kib.map_or("-".into(), |k| format!("{:.1}", k as f64 / 1024.0))
@@ -159,6 +182,9 @@ pub fn report(
         _ => None,
     };
     let native_over_model = ratio("native", "model");
+    let native_over_equal = ratio("native", "reference-equal");
+    let native_over_reference = ratio("native", "reference");
+    let q_ref = get("reference").map(|p| p.q.clone()).unwrap_or_default();
     let native_over_instance = ratio("native", "instance");
     let instance_over_model = ratio("instance", "model");
     let fmpy_over_native = ratio("fmpy", "native");
@@ -167,7 +193,7 @@ pub fn report(
     let q_native = get("native").map(|p| p.q.clone()).unwrap_or_default();
     let q_agree: Vec<(String, bool)> = phases
         .iter()
-        .filter(|p| p.phase != "reference" && p.phase != "native")
+        .filter(|p| !p.phase.starts_with("reference") && p.phase != "native")
         .map(|p| {
             let k = p.q.len().min(q_native.len());
             (p.phase.clone(), p.q[..k] == q_native[..k])
@@ -177,8 +203,8 @@ pub fn report(
         "# Benchmark: wall time per cycle at h = {} s\n\nScenario `{}` ({} macro steps per cycle), \
          learning on; each phase in its own process, loop time only (setup excluded), no trace \
          recorded. Machine: {} cores.\n\n\
-         | phase | what runs | cycles | s per cycle | µs per macro step | peak RSS [MiB] | Q(1) |\n\
-         |---|---|---|---|---|---|---|\n",
+         | phase | what runs | cycles | s per cycle | µs per macro step | peak RSS [MiB] | Q(1) | Q: max rel. difference from the rtol-1e-11 reference |\n\
+         |---|---|---|---|---|---|---|---|\n",
         fmt_g(h, 6),
         scenario.display(),
         phases
@@ -192,29 +218,44 @@ pub fn report(
         "native" => "native master through the FMUs' C ABI (fmi crate import, raw binding)",
         "fmpy" => "fmpy master (em_mes.master, ctypes, preallocated arrays)",
         "reference" => "adaptive continuous-time reference monolithic::run (Dop853, rtol 1e-11)",
+        "reference-equal" => {
+            "the same reference at the loosest tolerance as accurate as the native master"
+        }
         _ => "",
     };
     for p in phases {
+        let what = match (p.phase.as_str(), p.rtol) {
+            ("reference-equal", Some(r)) => format!("{} (rtol {})", what(&p.phase), fmt_g(r, 2)),
+            _ => what(&p.phase).to_string(),
+        };
         md += &format!(
-            "| {} | {} | {} | {:.4} | {} | {} | {} |\n",
+            "| {} | {} | {} | {:.4} | {} | {} | {} | {} |\n",
             p.phase,
-            what(&p.phase),
+            what,
             p.cycles,
             p.seconds_per_cycle,
-            if p.phase == "reference" {
+            if p.phase.starts_with("reference") {
                 "-".to_string()
             } else {
                 format!("{:.3}", p.us_per_macro_step)
             },
             mib(p.peak_rss_kib),
             p.q.first().map_or("-".into(), |q| fmt_g(*q, 8)),
+            if q_ref.is_empty() || p.phase == "reference" {
+                "-".to_string()
+            } else {
+                format!("{:.1e}", q_error(&p.q, &q_ref))
+            },
         );
     }
     let r = |x: Option<f64>| x.map_or("-".into(), |x| format!("{x:.2}"));
     md += &format!(
-        "\nRatios (per cycle): native / monolithic floor = {} (target ≤ 2), native / FMI layer = {}, \
+        "\nRatios (per cycle): native / reference at equal accuracy = {} (target ≤ 3), native / reference at \
+         rtol 1e-11 = {}, native / monolithic floor = {} (target ≤ 2), native / FMI layer = {}, \
          FMI layer / floor = {}, fmpy / native = {} (target ≥ 20).\n\n\
          Q per cycle bit-identical to the native master's: {}.\n",
+        r(native_over_equal),
+        r(native_over_reference),
         r(native_over_model),
         r(native_over_instance),
         r(instance_over_model),
@@ -228,6 +269,7 @@ pub fn report(
     let json = serde_json::json!({
         "scenario": scenario.display().to_string(), "step_size": h, "phases": phases,
         "ratios": {
+            "native_over_reference_equal": native_over_equal, "native_over_reference": native_over_reference,
             "native_over_model": native_over_model, "native_over_instance": native_over_instance,
             "instance_over_model": instance_over_model, "fmpy_over_native": fmpy_over_native,
         },

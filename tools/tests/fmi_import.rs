@@ -311,7 +311,7 @@ fn model_description_is_parsed() {
 
     // Every variable of the table, in order, with its value reference.
     assert_eq!(md.num_variables(), fmu_plant::VARIABLES.len());
-    assert_eq!(md.num_variables(), 22);
+    assert_eq!(md.num_variables(), 24);
     for (sv, var) in md.get_model_variables().zip(fmu_plant::VARIABLES) {
         assert_eq!(sv.name, var.name);
         assert_eq!(sv.value_reference, var.vr, "{}", var.name);

@@ -95,8 +95,10 @@ enum Cmd {
         cycles: usize,
         #[arg(long, default_value_t = 1)]
         fmpy_cycles: usize,
-        #[arg(long, default_value_t = 1)]
-        reference_cycles: usize,
+        /// Cycles of the reference phases (their Q is compared with the native master's over the
+        /// common cycles; default: --cycles).
+        #[arg(long)]
+        reference_cycles: Option<usize>,
         /// Leave out the fmpy phase.
         #[arg(long)]
         no_fmpy: bool,
@@ -390,6 +392,10 @@ fn run_phase(
     serde_json::from_slice(&out.stdout).map_err(|e| format!("phase {phase}: {e}"))
 }
 
+fn monolithic_default_rtol() -> f64 {
+    fmu_controller::monolithic::Options::default().rtol
+}
+
 fn cmd_bench_phase(phase: &str, common: &Common) -> Result<(), String> {
     let sc = Scenario {
         record_every: 0,
@@ -401,7 +407,13 @@ fn cmd_bench_phase(phase: &str, common: &Common) -> Result<(), String> {
         "model" => bench::model(&sc),
         "instance" => bench::instance(&sc),
         "native" => bench::native(&sc, &p, &c),
-        "reference" => bench::reference(&sc),
+        "reference" => bench::reference(&sc, monolithic_default_rtol()),
+        other if other.starts_with("reference:") => {
+            let rtol: f64 = other["reference:".len()..]
+                .parse()
+                .map_err(|e| format!("phase {other}: {e}"))?;
+            bench::reference(&sc, rtol)
+        }
         other => return Err(format!("unknown phase {other}")),
     }
     .map_err(|e| e.to_string())?;
@@ -470,6 +482,22 @@ fn cmd_bench(a: &BenchArgs) -> Result<(), String> {
             serde_json::from_slice(&out.stdout).map_err(|e| format!("fmpy phase: {e}"))?;
         phases.push(r);
     }
+    // The reference at equal accuracy: the loosest tolerance whose Q is as close to the
+    // rtol-1e-11 reference's as the native master's.
+    let q = |name: &str| phases.iter().find(|p| p.phase == name).map(|p| p.q.clone());
+    if let (Some(q_native), Some(q_ref)) = (q("native"), q("reference")) {
+        let target = bench::q_error(&q_native, &q_ref);
+        for rtol in bench::RTOL_LADDER {
+            let phase = format!("reference:{rtol:e}");
+            let mut r = run_phase(&exe, &phase, &scenario, a.reference_cycles, a.h, &a.fmus)?;
+            if bench::q_error(&r.q, &q_ref) <= target {
+                eprintln!("bench: reference at equal accuracy: rtol {rtol:e}");
+                r.phase = "reference-equal".into();
+                phases.push(r);
+                break;
+            }
+        }
+    }
     let (md, json) = bench::report(&scenario, a.h, &phases);
     let dir = out_dir(a.out, "bench");
     std::fs::create_dir_all(&dir).map_err(|e| e.to_string())?;
@@ -527,7 +555,7 @@ fn main() -> ExitCode {
             h: *step_size,
             cycles: *cycles,
             fmpy_cycles: *fmpy_cycles,
-            reference_cycles: *reference_cycles,
+            reference_cycles: reference_cycles.unwrap_or(*cycles),
             no_fmpy: *no_fmpy,
             python: python.as_deref(),
             out: out.as_deref(),

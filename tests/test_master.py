@@ -131,9 +131,10 @@ def test_scenario_files_round_trip_and_reject_unknown_keys(tmp_path):
 
 
 def test_the_main_job_writes_csv_json_figures_and_summary(fmus, tmp_path):
-    assert experiment.main([str(ROOT / "scenarios" / "paper.json"), "--out", str(tmp_path), "--cycles", "2", "--quiet"]) == 0
+    assert experiment.main([str(ROOT / "scenarios" / "paper_regime.json"), "--large", str(ROOT / "scenarios" / "paper.json"),
+                            "--out", str(tmp_path), "--cycles", "2", "--quiet"]) == 0
     for name in ("position_velocity.png", "velocity_zoom.png", "current_voltage.png", "cost.png", "gains.png",
-                 "convergence.png"):
+                 "convergence.png", "large_uncertainty.png", "engines.png"):
         data = (tmp_path / name).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000, name
     for run in ("passive", "learning"):
@@ -142,11 +143,16 @@ def test_the_main_job_writes_csv_json_figures_and_summary(fmus, tmp_path):
         trace = master.read_trace(tmp_path / run / "trace.csv")
         assert set(TRACE_COLUMNS) <= set(trace) and len(trace["t"]) > 1000
         info = json.loads((tmp_path / run / "run.json").read_text())
-        assert info["scenario"]["plant"]["delta_stiffness"] == 158.0
+        assert info["scenario"]["plant"]["delta_stiffness"] == 2.0  # the paper's regime leads
         assert info["fmus"]["plant"]["guid"].startswith("{")
+    for k in (1, 2, 3):
+        assert len(master.read_cycles(tmp_path / "large" / f"learner{k}" / "cycles.csv")) == 2
     summary = json.loads((tmp_path / "summary.json").read_text())
-    assert summary["passive"]["Q_first"] == pytest.approx(74.0, rel=1e-3)
-    assert "| Q(1) |" in (tmp_path / "summary.md").read_text()
+    assert summary["passive"]["Q_first"] == pytest.approx(0.7043, rel=1e-3)
+    assert len(summary["claims"]) == 6 and "paper_exact" in summary
+    text = (tmp_path / "summary.md").read_text()
+    assert "| Q(1) |" in text and "## The paper's claims in the paper's regime" in text
+    assert "## The large uncertainty" in text and "## Co-simulation engines" in text
 
 
 @pytest.mark.slow

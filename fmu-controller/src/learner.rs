@@ -8,7 +8,7 @@ use crate::coords::Coords;
 use crate::cycle_es::CycleEs;
 use crate::gains::{lyapunov_p, Gains, Refusal, SampledLimit};
 use crate::mes::Mes;
-use crate::settings::{LearnerKind, Settings};
+use crate::settings::{Envelope, LearnerKind, SafeguardMode, Settings};
 use crate::window_ls::WindowLs;
 
 /// The learning law that proposes each cycle's gains.
@@ -91,6 +91,10 @@ impl Normalised {
         Ok(())
     }
 }
+
+/// Bisections of the safeguard's projection: λ to 2⁻¹², each costing a verdict (with the
+/// envelope, four predicted cycles of about 1 ms).
+const PROJECTION_BISECTIONS: u32 = 12;
 
 /// A cycle cost that cannot be learned from.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -199,9 +203,11 @@ impl Law {
         })
     }
 
-    /// The dither-free centre of the normalised learners.
-    fn centre(&self) -> Option<Gains> {
+    /// The dither-free centre: of the paper's law nominal + x (its integrator states), of the
+    /// normalised learners their centre.
+    fn centre(&self, nominal: &Gains) -> Option<Gains> {
         match self {
+            Law::Paper(mes) => Some(offset(nominal, mes.x)),
             Law::Normalised(n) => {
                 let l = n.learner_ref();
                 Some(l.coords().gains(&l.centre()))
@@ -253,6 +259,21 @@ pub struct Learner {
     /// installed at initialization, before any step).
     #[serde(default)]
     installed_at: Option<f64>,
+    /// The plant's reset state (x, v) the envelope check predicts cycles from.
+    #[serde(default = "default_reset")]
+    reset: [f64; 2],
+    /// How far toward its candidate the safeguard moved this cycle's gains (1: the candidate
+    /// itself; 0: the last applied gains kept).
+    #[serde(default = "one")]
+    fraction: f64,
+}
+
+fn default_reset() -> [f64; 2] {
+    [fmu_plant::START.x, fmu_plant::START.v]
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 impl Learner {
@@ -287,35 +308,170 @@ impl Learner {
             p: p.as_slice().try_into().expect("3x3"),
             limit,
             installed_at: None,
+            reset: default_reset(),
+            fraction: 1.0,
             law,
         };
         if let Some(first) = learner.law.first(&settings.nominal, t0) {
-            // A refusal keeps the nominal gains; it is reported in the outputs.
-            let _ = learner.install(first);
+            // A refusal keeps the nominal gains (in every safeguard mode: cycle 1 then measures
+            // the nominal loop, whose Q(1) the paper's amplitude schedule scales by; projecting
+            // the printed first gains instead made Q(1) 8 times larger in the paper's regime and
+            // the schedule's amplitudes with it); it is reported in the outputs.
+            let _ = learner.install_as(first, SafeguardMode::Keep);
         }
         Ok(learner)
     }
 
-    /// Apply `candidate` unless the safeguard refuses it (`Err`: the last applied gains stay).
-    fn install(&mut self, candidate: Gains) -> Result<(), Refusal> {
-        self.candidate = candidate;
-        let verdict = candidate.applicability(&self.limit);
-        let refuse = self.settings.safeguard && verdict.is_err();
-        self.rejected = refuse;
-        if refuse {
-            self.rejections += 1;
-            return verdict;
-        }
-        if candidate != self.applied {
-            // P is recomputed only when the gains change. No unique P exists only for gains
-            // with λi + λj = 0, which the safeguard excludes; without it the previous P stays.
-            if let Some(p) = lyapunov_p(&candidate) {
-                self.p = p.as_slice().try_into().expect("3x3");
+    /// The safeguard's verdict on gains: Routh–Hurwitz and k > 0, the sampled-data limit, then
+    /// (if on) the physical envelope at the corners in `corners` (see [`Learner::corners`]).
+    pub fn verdict(&self, gains: &Gains, corners: &[(f64, f64)]) -> Result<(), Refusal> {
+        gains.applicability(&self.limit)?;
+        if let Some(env) = &self.settings.envelope {
+            for &c in corners {
+                env.check_corner(&self.settings, gains, self.reset, c)?;
             }
-            self.applied = candidate;
-            self.installed_at = self.limit.step;
         }
         Ok(())
+    }
+
+    /// The corners of the uncertainty bounds the envelope holds a candidate to: those where the
+    /// gains in force keep the predicted cycle inside it. The plant runs with those gains, so a
+    /// corner they already fail is not where it is (measured: the nominal gains close the gap
+    /// in the predicted cycle at delta_stiffness = -158 N/m, and paper.json's bounds reach -316
+    /// N/m); a candidate must not break the envelope where the gains in force keep it.
+    fn corners(&self) -> Vec<(f64, f64)> {
+        let Some(env) = &self.settings.envelope else {
+            return vec![];
+        };
+        Envelope::corners(&self.settings)
+            .iter()
+            .copied()
+            .filter(|&c| {
+                env.check_corner(&self.settings, &self.applied, self.reset, c)
+                    .is_ok()
+            })
+            .collect()
+    }
+
+    /// Apply `candidate`, or what the safeguard makes of it (`Err`: why the candidate itself
+    /// was refused). Mode Keep: the last applied gains stay. Mode Project: the admissible point
+    /// closest to the candidate on the segments toward it from the learner's dither-free centre
+    /// (the dither shrunk until it passes), from the last applied gains and from the nominal
+    /// ones (bisection; every point applied passes every check). From the last
+    /// gains alone the projection sticks at a boundary the candidates lie beyond (measured on
+    /// paper.json: k pushed to 0.002 with every later candidate at k < 0, 26 cycles frozen);
+    /// the nominal gains are always a way back. If neither passes now (the step changed),
+    /// nothing moves and the refusal says why.
+    fn install(&mut self, candidate: Gains) -> Result<(), Refusal> {
+        self.install_as(candidate, self.settings.safeguard_mode)
+    }
+
+    fn install_as(&mut self, candidate: Gains, mode: SafeguardMode) -> Result<(), Refusal> {
+        self.candidate = candidate;
+        self.fraction = 1.0;
+        let corners = if self.settings.safeguard {
+            self.corners()
+        } else {
+            vec![]
+        };
+        let verdict = if self.settings.safeguard {
+            self.verdict(&candidate, &corners)
+        } else {
+            Ok(())
+        };
+        self.rejected = verdict.is_err();
+        let Err(why) = verdict else {
+            self.apply(candidate);
+            return Ok(());
+        };
+        self.rejections += 1;
+        self.fraction = 0.0;
+        if mode == SafeguardMode::Keep {
+            return Err(why);
+        }
+        // The dither shrunk toward the learner's centre, else the segment from the nominal
+        // gains, else from the gains in force: the first anchor that passes. (Preferring the
+        // point closest to the candidate picks the gains in force whenever they sit on the
+        // boundary the candidates lie beyond, and the gains freeze: measured on paper.json.)
+        let centre = self.law.centre(&self.settings.nominal);
+        let anchors: Vec<Gains> = centre
+            .into_iter()
+            .chain([self.settings.nominal, self.applied])
+            .collect();
+        let mut best = None;
+        let mut last_refusal = None;
+        for anchor in anchors {
+            match self.verdict(&anchor, &corners) {
+                Err(r) => {
+                    last_refusal.get_or_insert(r);
+                }
+                Ok(()) => {
+                    best = Some(self.project(&anchor, &candidate, &corners).1);
+                    break;
+                }
+            }
+        }
+        match best {
+            None => Err(Refusal::NoAdmissiblePoint {
+                last: Box::new(last_refusal.unwrap_or(why)),
+            }),
+            Some(g) => {
+                // How far toward the candidate, measured from the last applied gains.
+                let (a, c) = (self.applied.as_array(), candidate.as_array());
+                let (num, den) = (0..4).fold((0.0, 0.0), |(n, d), j| {
+                    (
+                        n + (g.as_array()[j] - a[j]) * (c[j] - a[j]),
+                        d + (c[j] - a[j]).powi(2),
+                    )
+                });
+                self.fraction = if den > 0.0 {
+                    (num / den).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                };
+                self.apply(g);
+                Err(why)
+            }
+        }
+    }
+
+    /// The admissible point furthest toward `candidate` on the segment from `anchor` (which
+    /// passes): λ and the gains at λ.
+    fn project(&self, anchor: &Gains, candidate: &Gains, corners: &[(f64, f64)]) -> (f64, Gains) {
+        let (a, c) = (anchor.as_array(), candidate.as_array());
+        let at = |l: f64| Gains::from_array(std::array::from_fn(|j| a[j] + l * (c[j] - a[j])));
+        let (mut lo, mut hi) = (0.0, 1.0);
+        for _ in 0..PROJECTION_BISECTIONS {
+            let mid = 0.5 * (lo + hi);
+            if self.verdict(&at(mid), corners).is_ok() {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        (lo, if lo == 0.0 { *anchor } else { at(lo) })
+    }
+
+    fn apply(&mut self, gains: Gains) {
+        if gains != self.applied {
+            // P is recomputed only when the gains change. No unique P exists only for gains
+            // with λi + λj = 0, which the safeguard excludes; without it the previous P stays.
+            if let Some(p) = lyapunov_p(&gains) {
+                self.p = p.as_slice().try_into().expect("3x3");
+            }
+            self.applied = gains;
+            self.installed_at = self.limit.step;
+        }
+    }
+
+    /// The plant's reset state (x, v) for the envelope check (default: the plant's start values).
+    pub fn set_reset(&mut self, x: f64, v: f64) {
+        self.reset = [x, v];
+    }
+
+    /// How far toward the candidate this cycle's gains are (1 the candidate, 0 the last kept).
+    pub fn fraction(&self) -> f64 {
+        self.fraction
     }
 
     /// A learner restored from outside: its settings are those of its parameter values (the
@@ -360,6 +516,12 @@ impl Learner {
         }
         if !self.candidate.as_array().iter().all(|g| g.is_finite()) {
             return Err(format!("candidate gains {:?}", self.candidate));
+        }
+        if !((0.0..=1.0).contains(&self.fraction) && self.reset.iter().all(|x| x.is_finite())) {
+            return Err(format!(
+                "gains fraction {} and reset state {:?}",
+                self.fraction, self.reset
+            ));
         }
         let a = &self.applied;
         if self.settings.safeguard {
@@ -456,7 +618,9 @@ impl Learner {
 
     /// The dither-free centre of the normalised learners; the applied gains otherwise.
     pub fn centre(&self) -> Gains {
-        self.law.centre().unwrap_or(self.applied)
+        self.law
+            .centre(&self.settings.nominal)
+            .unwrap_or(self.applied)
     }
 
     pub fn candidate(&self) -> &Gains {

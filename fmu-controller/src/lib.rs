@@ -144,6 +144,7 @@ impl Controller {
         }
         values.set_i(vr::ITERATION, l.iterations() as i32);
         values.set_i(vr::REJECTIONS, l.rejections() as i32);
+        values.set_r(vr::GAINS_FRACTION, l.fraction());
         values.set_i(vr::AMPLITUDE_LEVEL, l.schedule_level() as i32);
         values.set_b(vr::GAINS_REJECTED, l.rejected());
         values.set_b(vr::GAINS_ADMISSIBLE, g.is_admissible());
@@ -500,6 +501,8 @@ impl Model for Controller {
         let parameters = Parameters::from_values(values);
         let settings = Settings::from_parameters(&parameters, values).map_err(|e| e.to_string())?;
         let mut learner = Learner::new(settings, start_time)?;
+        // The plant resets to the state it starts in: the inputs now.
+        learner.set_reset(values.r(vr::X), values.r(vr::V));
         if learner.is_external() {
             // A refusal keeps the nominal gains and is reported in the outputs.
             let _ = learner.apply_external(settings::external_gains(&parameters));

@@ -41,6 +41,33 @@ pub struct MesParams {
     /// The paper's piecewise-constant amplitudes: ×Q(1)/2 once Q ≤ Q(1)/2, ×Q(1)/3 once Q ≤ Q(1)/3.
     pub amplitude_schedule: bool,
     pub integration: Integration,
+    /// How the schedule scales the amplitudes.
+    #[serde(default)]
+    pub schedule: Schedule,
+}
+
+/// The amplitude schedule's factors at levels 1 and 2.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Schedule {
+    /// The paper's formula as printed: a·Q(1)/2, then a·Q(1)/3 (a reduction only if Q(1) < 2 in
+    /// the units of Q; the printed a_K3 = 2·Q(1)/3 is read as 20·Q(1)/3, the same rule as the
+    /// other three).
+    #[default]
+    Literal,
+    /// What the text says the schedule does, whatever the units of Q: a/2, then a/3 (a
+    /// deviation from the printed formula).
+    Relative,
+}
+
+impl Schedule {
+    /// The value of the `amplitude_schedule_mode` parameter.
+    pub fn from_code(code: i32) -> Option<Schedule> {
+        match code {
+            1 => Some(Schedule::Literal),
+            2 => Some(Schedule::Relative),
+            _ => None,
+        }
+    }
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -72,7 +99,11 @@ impl Mes {
 
     /// The amplitudes in force now.
     pub fn amplitudes(&self) -> [f64; 4] {
-        let factor = match (self.level, self.q_first) {
+        let q1 = match self.params.schedule {
+            Schedule::Literal => self.q_first,
+            Schedule::Relative => self.q_first.map(|_| 1.0),
+        };
+        let factor = match (self.level, q1) {
             (1, Some(q1)) => q1 / 2.0,
             (2, Some(q1)) => q1 / 3.0,
             _ => 1.0,
@@ -144,6 +175,7 @@ mod tests {
             amplitudes: [200.0, 120.0, 20.0, 0.2],
             frequencies: [7.5, 5.3, 5.1, 6.1],
             amplitude_schedule: schedule,
+            schedule: Schedule::Literal,
             integration,
         }
     }
@@ -232,6 +264,7 @@ mod tests {
             amplitudes: [20.0, 12.0, 2.0, 0.02],
             frequencies: [75.0, 53.0, 51.0, 61.0],
             amplitude_schedule: false,
+            schedule: Schedule::Literal,
             integration: Integration::FinishedCycle,
         };
         let mut m = Mes::new(p, 0.0);

@@ -125,6 +125,7 @@ pub fn run(
 ) -> Result<Vec<CycleResult>, String> {
     let tf = settings.reference.cycle_time;
     let mut learner = Learner::new(*settings, 0.0)?;
+    learner.set_reset(start.x, start.v);
     let mut results = Vec::with_capacity(cycles);
     let sys_for = |learner: &Learner| Loop {
         plant,
@@ -219,4 +220,79 @@ pub fn run(
             .map_err(|e| e.to_string())?;
     }
     Ok(results)
+}
+
+/// The extremes of one predicted cycle (the safeguard's envelope check).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Extremes {
+    /// The smallest air gap b + x [m].
+    pub min_gap: f64,
+    /// The largest |i| [A].
+    pub max_current: f64,
+}
+
+/// One cycle of the continuous loop with `gains` on the plant `plant` from `start`, sampled
+/// every millisecond (the solver's largest step): the smallest gap and the largest current.
+/// `Err` if the loop leaves the model's domain on the way (the gap closes, the law fails).
+pub fn cycle_extremes(
+    plant: &Params,
+    start: &State,
+    model: &NominalModel,
+    reference: &Reference,
+    gains: &Gains,
+    rtol: f64,
+) -> Result<Extremes, String> {
+    let p = crate::gains::lyapunov_p(gains).ok_or("no Lyapunov matrix for the gains")?;
+    let sys = Loop {
+        plant,
+        model,
+        reference,
+        gains: *gains,
+        p,
+        cost: crate::cost::Cost {
+            kind: CostKind::Terminal,
+            weights: [0.0; 3],
+            control_weight: 0.0,
+            scale: 1.0,
+        },
+    };
+    let tf = reference.cycle_time;
+    let y0 = Y::new(start.x, start.v, start.i, 0.0, 0.0);
+    let mut solver = Dop853::from_param(
+        sys,
+        0.0,
+        tf,
+        1e-3,
+        y0,
+        rtol,
+        1e-12,
+        0.9,
+        0.0,
+        0.333,
+        6.0,
+        1e-3,
+        0.0,
+        1_000_000,
+        u32::MAX,
+        OutputType::Dense,
+    );
+    solver
+        .integrate()
+        .map_err(|e| format!("the predicted cycle fails: {e:?}"))?;
+    let mut ex = Extremes {
+        min_gap: f64::INFINITY,
+        max_current: 0.0,
+    };
+    for y in solver.y_out() {
+        if !(y[0].is_finite() && y[2].is_finite()) {
+            return Err("the predicted cycle leaves the finite numbers".into());
+        }
+        ex.min_gap = ex.min_gap.min(plant.coil_b + y[0]);
+        ex.max_current = ex.max_current.max(y[2].abs());
+    }
+    let end = solver.x_out().last().copied().unwrap_or(0.0);
+    if (end - tf).abs() > 1e-9 * tf {
+        return Err(format!("the predicted cycle stops at t = {end} s"));
+    }
+    Ok(ex)
 }

@@ -8,14 +8,15 @@ use serde::{Deserialize, Serialize};
 
 use crate::cost::{Cost, CostKind};
 use crate::cycle_es::CycleEsParams;
-use crate::gains::Gains;
+use crate::gains::{Gains, Refusal};
 use crate::held::Coupling;
 use crate::law::NominalModel;
-use crate::mes::{Integration, MesParams};
+use crate::mes::{Integration, MesParams, Schedule};
 use crate::prediction::Extrapolation;
 use crate::reference::Reference;
 use crate::variables::{Parameters, PHYSICAL};
 use crate::window_ls::WindowLsParams;
+use fmu_plant::physics::{Params, State};
 
 /// Everything fixed for a run (the controller FMU's parameters).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -39,7 +40,104 @@ pub struct Settings {
     pub extrapolation: Extrapolation,
     /// What the master does with u.
     pub coupling: Coupling,
+    /// What the safeguard applies instead of a refused candidate.
+    pub safeguard_mode: SafeguardMode,
+    /// The safeguard's physical envelope check (None: off).
+    pub envelope: Option<Envelope>,
 }
+
+/// What the safeguard applies when it refuses a candidate.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SafeguardMode {
+    /// The last applied gains stay (the gains and Q freeze until a candidate passes).
+    Keep,
+    /// The admissible point furthest toward the candidate on the segment from the last
+    /// applied gains: the gains, and Q with them, keep moving with the dither.
+    Project,
+}
+
+/// The safeguard's envelope: a candidate's cycle, predicted with the nominal model at the four
+/// corners of the uncertainty bounds (delta_stiffness_max, delta_damping_max) from the reset
+/// state, must keep the gap b + x above `gap_margin` and |i| below `current_max`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Envelope {
+    pub gap_margin: f64,
+    pub current_max: f64,
+}
+
+impl Envelope {
+    /// The plants the envelope predicts: the corners of the uncertainty bounds and points
+    /// between along delta_stiffness (fractions of delta_stiffness_max, delta_damping_max); the
+    /// nominal plant alone when the bounds are 0. The points between matter: the gains in
+    /// force often fail at the softest corner, which then cannot protect a plant between
+    /// (measured: a campaign draw at delta_stiffness = -68 N/m with bounds 158 N/m).
+    pub fn corners(settings: &Settings) -> &'static [(f64, f64)] {
+        let m = &settings.model;
+        if m.delta_stiffness_max == 0.0 && m.delta_damping_max == 0.0 {
+            &[(0.0, 0.0)]
+        } else {
+            &[
+                (1.0, 1.0),
+                (1.0, -1.0),
+                (0.5, 1.0),
+                (0.0, 1.0),
+                (-0.25, 1.0),
+                (-0.5, 1.0),
+                (-0.5, -1.0),
+                (-0.75, 1.0),
+                (-1.0, 1.0),
+                (-1.0, -1.0),
+            ]
+        }
+    }
+
+    /// The check at one corner (`reset`: the plant's reset position and velocity).
+    pub fn check_corner(
+        &self,
+        settings: &Settings,
+        gains: &Gains,
+        reset: [f64; 2],
+        (sk, se): (f64, f64),
+    ) -> Result<(), Refusal> {
+        let m = &settings.model;
+        let (dk, de) = (sk * m.delta_stiffness_max, se * m.delta_damping_max);
+        let plant = Params {
+            spring_stiffness: m.plant.spring_stiffness + dk,
+            damping: m.plant.damping + de,
+            ..m.plant
+        };
+        let refusal = |extremes| Refusal::Envelope {
+            delta_stiffness: dk,
+            delta_damping: de,
+            extremes,
+            gap_margin: self.gap_margin,
+            current_max: self.current_max,
+        };
+        let Some(i) = plant.holding_current(reset[0]) else {
+            return Err(refusal(None));
+        };
+        let start = State {
+            x: reset[0],
+            v: reset[1],
+            i,
+        };
+        match crate::monolithic::cycle_extremes(
+            &plant,
+            &start,
+            m,
+            &settings.reference,
+            gains,
+            ENVELOPE_RTOL,
+        ) {
+            Ok(e) if e.min_gap >= self.gap_margin && e.max_current <= self.current_max => Ok(()),
+            Ok(e) => Err(refusal(Some(e))),
+            Err(_) => Err(refusal(None)),
+        }
+    }
+}
+
+/// The predicted cycles' tolerance: the envelope is a margin, not a measurement.
+const ENVELOPE_RTOL: f64 = 1e-6;
 
 /// The learning law: the paper's (default) or one of the normalised per-cycle learners.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -193,12 +291,35 @@ impl Settings {
                 frequencies,
                 amplitude_schedule: p.amplitude_schedule,
                 integration,
+                schedule: Schedule::from_code(p.amplitude_schedule_mode).ok_or_else(|| {
+                    refuse(
+                        "amplitude_schedule_mode",
+                        format!(
+                            "{} must be 1 (the paper's a Q(1)/2, a Q(1)/3) or 2 (a/2, a/3)",
+                            p.amplitude_schedule_mode
+                        ),
+                    )
+                })?,
             },
             safeguard: p.safeguard,
             sampled_margin: p.sampled_margin,
             tuner: TunerSettings::from_parameters(p)?,
             extrapolation,
             coupling,
+            safeguard_mode: match p.safeguard_mode {
+                1 => SafeguardMode::Keep,
+                2 => SafeguardMode::Project,
+                other => {
+                    return Err(refuse(
+                        "safeguard_mode",
+                        format!("{other} must be 1 (keep the last gains) or 2 (project)"),
+                    ))
+                }
+            },
+            envelope: p.envelope.then_some(Envelope {
+                gap_margin: p.gap_margin,
+                current_max: p.current_max,
+            }),
         })
     }
 }

@@ -97,6 +97,16 @@ fmi2_slave::variables! {
             true,
             "Learner 1: the paper's amplitude schedule, amplitudes x Q(1)/2 once Q <= Q(1)/2, x Q(1)/3 once Q <= Q(1)/3",
         );
+        AMPLITUDE_SCHEDULE_MODE amplitude_schedule_mode: Integer = Variable::parameter_integer(
+            VR,
+            "amplitude_schedule_mode",
+            1,
+            "Learner 1's schedule factors: 1 the paper's formula, a Q(1)/2 then a Q(1)/3 (default; a reduction only if \
+             Q(1) < 2, the printed a_K3 = 2 Q(1)/3 read as 20 Q(1)/3); 2 a/2 then a/3 whatever the units of Q (a \
+             deviation: what the paper's text says the schedule does)",
+        )
+        .with_min(1.0)
+        .with_max(2.0);
         MES_INTEGRATION mes_integration: Integer = Variable::parameter_integer(
             VR,
             "mes_integration",
@@ -193,6 +203,40 @@ fmi2_slave::variables! {
              along the reference) times the communication step h exceeds this; 0: Routh-Hurwitz only",
         )
         .with_min(0.0);
+        SAFEGUARD_MODE safeguard_mode: Integer = Variable::parameter_integer(
+            VR,
+            "safeguard_mode",
+            1,
+            "What the safeguard applies instead of a refused candidate: 1 the last applied gains (default; they and Q \
+             then stay until a candidate passes); 2 the candidate's dither shrunk toward the learner's centre until it \
+             passes (else the segment from the nominal gains, else from the last applied ones), so that the gains keep \
+             moving with the dither; gains_fraction says how far",
+        )
+        .with_min(1.0)
+        .with_max(2.0);
+        ENVELOPE envelope: Boolean = Variable::parameter_boolean(
+            VR,
+            "envelope",
+            true,
+            "Safeguard, physical part: a candidate's cycle predicted with the nominal model at the four corners of the \
+             uncertainty bounds from the reset state must keep the gap b + x above gap_margin and |i| below current_max",
+        );
+        GAP_MARGIN gap_margin: Real = Variable::parameter(
+            VR,
+            "gap_margin",
+            1e-5,
+            "m",
+            "Safeguard envelope: the smallest air gap b + x a predicted cycle may reach",
+        )
+        .with_min(0.0);
+        CURRENT_MAX current_max: Real = Variable::parameter(
+            VR,
+            "current_max",
+            20.0,
+            "A",
+            "Safeguard envelope: the largest coil current a predicted cycle may reach",
+        )
+        .with_min(0.0);
 
         // --- The interface to the master: how it passes u to the plant.
         COUPLING coupling: Integer = Variable::parameter_integer(
@@ -251,8 +295,15 @@ fmi2_slave::variables! {
         K_CANDIDATE = Variable::output(VR, "k_candidate", "1", "k the learner proposed for this cycle");
         GAINS_REJECTED = Variable::output_boolean(VR, "gains_rejected", "The safeguard refused this cycle's candidate gains");
         REJECTIONS = Variable::output_integer(VR, "rejections", "Number of cycles whose candidate gains the safeguard refused");
+        GAINS_FRACTION = Variable::output(
+            VR,
+            "gains_fraction",
+            "1",
+            "How far toward this cycle's candidate the gains in use are: 1 the candidate itself, 0 the last applied gains \
+             kept (safeguard_mode 1 or no admissible point), in between the projected point",
+        );
         AMPLITUDE_LEVEL = Variable::output_integer(VR, "amplitude_level", "Learner 1's amplitude schedule: 0 initial, 1 x Q(1)/2, 2 x Q(1)/3");
-        K1_CENTRE = Variable::output(VR, "K1_centre", "1/s3", "Learners 2, 3: dither-free centre of K1 (the learned gain); else K1");
+        K1_CENTRE = Variable::output(VR, "K1_centre", "1/s3", "Dither-free centre of K1, the learned gain (learner 1: nominal + its integrator state; 2, 3: the centre); else K1");
         K2_CENTRE = Variable::output(VR, "K2_centre", "1/s2", "Learners 2, 3: dither-free centre of K2; else K2");
         K3_CENTRE = Variable::output(VR, "K3_centre", "1/s", "Learners 2, 3: dither-free centre of K3; else K3");
         K_CENTRE = Variable::output(VR, "k_centre", "1", "Learners 2, 3: dither-free centre of k; else k");

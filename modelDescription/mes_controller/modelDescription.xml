@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="mes_controller" guid="{ab0d0923-aba3-2abb-9cf1-d20f8cd999de}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="mes_controller" guid="{1aaa0351-121a-bad3-0d69-705128fd9f7e}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="mes_controller" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="2" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="1">
@@ -214,261 +214,280 @@
       <Boolean start="true"/>
     </ScalarVariable>
     <!-- index 38 -->
-    <ScalarVariable name="mes_integration" valueReference="37" description="Learner 1: 1 during a cycle integrate the MES with Q held at the last finished cycle&apos;s value (causal, default); 2 at a cycle end integrate over the finished cycle with its own Q" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="amplitude_schedule_mode" valueReference="37" description="Learner 1&apos;s schedule factors: 1 the paper&apos;s formula, a Q(1)/2 then a Q(1)/3 (default; a reduction only if Q(1) &lt; 2, the printed a_K3 = 2 Q(1)/3 read as 20 Q(1)/3); 2 a/2 then a/3 whatever the units of Q (a deviation: what the paper&apos;s text says the schedule does)" causality="parameter" variability="fixed" initial="exact">
       <Integer min="1" max="2" start="1"/>
     </ScalarVariable>
     <!-- index 39 -->
-    <ScalarVariable name="theta_min" valueReference="38" description="Learners 2, 3: lower bound of every ln(gain/nominal)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" max="0.0" start="-2.0"/>
+    <ScalarVariable name="mes_integration" valueReference="38" description="Learner 1: 1 during a cycle integrate the MES with Q held at the last finished cycle&apos;s value (causal, default); 2 at a cycle end integrate over the finished cycle with its own Q" causality="parameter" variability="fixed" initial="exact">
+      <Integer min="1" max="2" start="1"/>
     </ScalarVariable>
     <!-- index 40 -->
-    <ScalarVariable name="theta_max_K1" valueReference="39" description="Learners 2, 3: upper bound of ln(K1/K1_nominal)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="6.0"/>
+    <ScalarVariable name="theta_min" valueReference="39" description="Learners 2, 3: lower bound of every ln(gain/nominal)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" max="0.0" start="-2.0"/>
     </ScalarVariable>
     <!-- index 41 -->
-    <ScalarVariable name="theta_max_K2" valueReference="40" description="Learners 2, 3: upper bound of ln(K2/K2_nominal)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="7.0"/>
+    <ScalarVariable name="theta_max_K1" valueReference="40" description="Learners 2, 3: upper bound of ln(K1/K1_nominal)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="6.0"/>
     </ScalarVariable>
     <!-- index 42 -->
-    <ScalarVariable name="theta_max_K3" valueReference="41" description="Learners 2, 3: upper bound of ln(K3/K3_nominal)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="5.0"/>
+    <ScalarVariable name="theta_max_K2" valueReference="41" description="Learners 2, 3: upper bound of ln(K2/K2_nominal)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="7.0"/>
     </ScalarVariable>
     <!-- index 43 -->
-    <ScalarVariable name="theta_max_k" valueReference="42" description="Learners 2, 3: upper bound of ln(k/k_nominal)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="4.0"/>
+    <ScalarVariable name="theta_max_K3" valueReference="42" description="Learners 2, 3: upper bound of ln(K3/K3_nominal)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="5.0"/>
     </ScalarVariable>
     <!-- index 44 -->
-    <ScalarVariable name="es_w_K1" valueReference="43" description="Learner 2: dither frequency of ln K1, in rad per cycle" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="0.35"/>
+    <ScalarVariable name="theta_max_k" valueReference="43" description="Learners 2, 3: upper bound of ln(k/k_nominal)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="4.0"/>
     </ScalarVariable>
     <!-- index 45 -->
-    <ScalarVariable name="es_w_K2" valueReference="44" description="Learner 2: dither frequency of ln K2, in rad per cycle" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="1.15"/>
+    <ScalarVariable name="es_w_K1" valueReference="44" description="Learner 2: dither frequency of ln K1, in rad per cycle" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="0.35"/>
     </ScalarVariable>
     <!-- index 46 -->
-    <ScalarVariable name="es_w_K3" valueReference="45" description="Learner 2: dither frequency of ln K3, in rad per cycle" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="1.95"/>
+    <ScalarVariable name="es_w_K2" valueReference="45" description="Learner 2: dither frequency of ln K2, in rad per cycle" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="1.15"/>
     </ScalarVariable>
     <!-- index 47 -->
-    <ScalarVariable name="es_w_k" valueReference="46" description="Learner 2: dither frequency of ln k, in rad per cycle" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="2.75"/>
+    <ScalarVariable name="es_w_K3" valueReference="46" description="Learner 2: dither frequency of ln K3, in rad per cycle" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="1.95"/>
     </ScalarVariable>
     <!-- index 48 -->
-    <ScalarVariable name="es_amplitude" valueReference="47" description="Learner 2: dither amplitude a0 in ln(gain)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" min="0.0" start="0.8"/>
+    <ScalarVariable name="es_w_k" valueReference="47" description="Learner 2: dither frequency of ln k, in rad per cycle" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="2.75"/>
     </ScalarVariable>
     <!-- index 49 -->
-    <ScalarVariable name="es_amplitude_floor" valueReference="48" description="Learner 2: the amplitude is a0 max(floor, min(1, sqrt(J))), J the low-passed Q/Q(1)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" min="0.0" start="0.3"/>
+    <ScalarVariable name="es_amplitude" valueReference="48" description="Learner 2: dither amplitude a0 in ln(gain)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" min="0.0" start="0.8"/>
     </ScalarVariable>
     <!-- index 50 -->
-    <ScalarVariable name="es_gain" valueReference="49" description="Learner 2: centre step per unit of demodulated high-passed ln(Q/Q(1))" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" min="0.0" start="4.0"/>
+    <ScalarVariable name="es_amplitude_floor" valueReference="49" description="Learner 2: the amplitude is a0 max(floor, min(1, sqrt(J))), J the low-passed Q/Q(1)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" min="0.0" start="0.3"/>
     </ScalarVariable>
     <!-- index 51 -->
-    <ScalarVariable name="es_washout" valueReference="50" description="Learner 2: coefficient beta in (0, 1] of the washout high-pass filter on ln(Q/Q(1))" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="0.3"/>
+    <ScalarVariable name="es_gain" valueReference="50" description="Learner 2: centre step per unit of demodulated high-passed ln(Q/Q(1))" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" min="0.0" start="4.0"/>
     </ScalarVariable>
     <!-- index 52 -->
-    <ScalarVariable name="es_frequency_margin" valueReference="51" description="Learner 2: refuse dither frequencies whose aliases, or sums/differences of two, come closer than this to a third (rad per cycle)" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="es_washout" valueReference="51" description="Learner 2: coefficient beta in (0, 1] of the washout high-pass filter on ln(Q/Q(1))" causality="parameter" variability="fixed" initial="exact">
       <Real unit="1" start="0.3"/>
     </ScalarVariable>
     <!-- index 53 -->
-    <ScalarVariable name="ls_window" valueReference="52" description="Learner 3: number of past cycles in the least-squares gradient (5..64)" causality="parameter" variability="fixed" initial="exact">
-      <Integer min="5" max="64" start="8"/>
-    </ScalarVariable>
-    <!-- index 54 -->
-    <ScalarVariable name="ls_step" valueReference="53" description="Learner 3: initial trust radius in ln(gain)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="2.0"/>
-    </ScalarVariable>
-    <!-- index 55 -->
-    <ScalarVariable name="ls_step_max" valueReference="54" description="Learner 3: largest trust radius in ln(gain)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="4.0"/>
-    </ScalarVariable>
-    <!-- index 56 -->
-    <ScalarVariable name="ls_step_min" valueReference="55" description="Learner 3: smallest trust radius in ln(gain)" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="0.02"/>
-    </ScalarVariable>
-    <!-- index 57 -->
-    <ScalarVariable name="ls_grow" valueReference="56" description="Learner 3: trust radius factor after a step that achieved at least half the decrease of ln Q its linear model predicted" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="2.0"/>
-    </ScalarVariable>
-    <!-- index 58 -->
-    <ScalarVariable name="ls_shrink" valueReference="57" description="Learner 3: trust radius factor after a step that achieved less than a tenth of the predicted decrease" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="0.5"/>
-    </ScalarVariable>
-    <!-- index 59 -->
-    <ScalarVariable name="ls_dither" valueReference="58" description="Learner 3: amplitude of the orthogonal +-1 dither in ln(gain)" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="es_frequency_margin" valueReference="52" description="Learner 2: refuse dither frequencies whose aliases, or sums/differences of two, come closer than this to a third (rad per cycle)" causality="parameter" variability="fixed" initial="exact">
       <Real unit="1" start="0.3"/>
     </ScalarVariable>
+    <!-- index 54 -->
+    <ScalarVariable name="ls_window" valueReference="53" description="Learner 3: number of past cycles in the least-squares gradient (5..64)" causality="parameter" variability="fixed" initial="exact">
+      <Integer min="5" max="64" start="8"/>
+    </ScalarVariable>
+    <!-- index 55 -->
+    <ScalarVariable name="ls_step" valueReference="54" description="Learner 3: initial trust radius in ln(gain)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="2.0"/>
+    </ScalarVariable>
+    <!-- index 56 -->
+    <ScalarVariable name="ls_step_max" valueReference="55" description="Learner 3: largest trust radius in ln(gain)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="4.0"/>
+    </ScalarVariable>
+    <!-- index 57 -->
+    <ScalarVariable name="ls_step_min" valueReference="56" description="Learner 3: smallest trust radius in ln(gain)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="0.02"/>
+    </ScalarVariable>
+    <!-- index 58 -->
+    <ScalarVariable name="ls_grow" valueReference="57" description="Learner 3: trust radius factor after a step that achieved at least half the decrease of ln Q its linear model predicted" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="2.0"/>
+    </ScalarVariable>
+    <!-- index 59 -->
+    <ScalarVariable name="ls_shrink" valueReference="58" description="Learner 3: trust radius factor after a step that achieved less than a tenth of the predicted decrease" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="0.5"/>
+    </ScalarVariable>
     <!-- index 60 -->
-    <ScalarVariable name="ls_dither_floor" valueReference="59" description="Learner 3: the dither is ls_dither max(floor, min(1, sqrt(best Q/Q(1)))), at most the trust radius" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" start="0.1"/>
+    <ScalarVariable name="ls_dither" valueReference="59" description="Learner 3: amplitude of the orthogonal +-1 dither in ln(gain)" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="0.3"/>
     </ScalarVariable>
     <!-- index 61 -->
-    <ScalarVariable name="ls_probe" valueReference="60" description="Learner 3: run the second cycle at the centre of the theta box (one space-filling point) before the local search" causality="parameter" variability="fixed" initial="exact">
-      <Boolean start="true"/>
+    <ScalarVariable name="ls_dither_floor" valueReference="60" description="Learner 3: the dither is ls_dither max(floor, min(1, sqrt(best Q/Q(1)))), at most the trust radius" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" start="0.1"/>
     </ScalarVariable>
     <!-- index 62 -->
-    <ScalarVariable name="safeguard" valueReference="61" description="Never apply gains with a non-Hurwitz s^3 - K3 s^2 - K2 s - K1, k &lt;= 0, or beyond sampled_margin; keep the last applied gains instead" causality="parameter" variability="fixed" initial="exact">
+    <ScalarVariable name="ls_probe" valueReference="61" description="Learner 3: run the second cycle at the centre of the theta box (one space-filling point) before the local search" causality="parameter" variability="fixed" initial="exact">
       <Boolean start="true"/>
     </ScalarVariable>
     <!-- index 63 -->
-    <ScalarVariable name="sampled_margin" valueReference="62" description="Safeguard, sampled-data part: refuse gains whose fastest error pole (the robust term at its largest bound along the reference) times the communication step h exceeds this; 0: Routh-Hurwitz only" causality="parameter" variability="fixed" initial="exact">
-      <Real unit="1" min="0.0" start="0.5"/>
+    <ScalarVariable name="safeguard" valueReference="62" description="Never apply gains with a non-Hurwitz s^3 - K3 s^2 - K2 s - K1, k &lt;= 0, or beyond sampled_margin; keep the last applied gains instead" causality="parameter" variability="fixed" initial="exact">
+      <Boolean start="true"/>
     </ScalarVariable>
     <!-- index 64 -->
-    <ScalarVariable name="coupling" valueReference="63" description="What the master does with u: 1 plant first, u&apos;s output derivatives forwarded to the plant&apos;s input derivatives (default; the project&apos;s masters); 2 Jacobi with u held over the step (libcosim, Ecos, fmpy&apos;s simulate_ssp); 3 plant first with u held; 4 automatic: decided at the first doStep from the inputs" causality="parameter" variability="fixed" initial="exact">
-      <Integer min="1" max="4" start="1"/>
+    <ScalarVariable name="sampled_margin" valueReference="63" description="Safeguard, sampled-data part: refuse gains whose fastest error pole (the robust term at its largest bound along the reference) times the communication step h exceeds this; 0: Routh-Hurwitz only" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="1" min="0.0" start="0.5"/>
     </ScalarVariable>
     <!-- index 65 -->
-    <ScalarVariable name="u_derivative" valueReference="64" description="With coupling 1, the output derivatives of u for the plant&apos;s input extrapolation: 1 quadratic through the voltage predicted along the nominal closed loop over the next step (orders 1 and 2, default); 2 tangent along the nominal closed loop (order 1); 3 backward difference of u over the last step (order 1)" causality="parameter" variability="fixed" initial="exact">
-      <Integer min="1" max="3" start="1"/>
+    <ScalarVariable name="safeguard_mode" valueReference="64" description="What the safeguard applies instead of a refused candidate: 1 the last applied gains (default; they and Q then stay until a candidate passes); 2 the candidate&apos;s dither shrunk toward the learner&apos;s centre until it passes (else the segment from the nominal gains, else from the last applied ones), so that the gains keep moving with the dither; gains_fraction says how far" causality="parameter" variability="fixed" initial="exact">
+      <Integer min="1" max="2" start="1"/>
     </ScalarVariable>
     <!-- index 66 -->
-    <ScalarVariable name="x" valueReference="65" description="Measured armature position" causality="input" variability="continuous">
-      <Real unit="m" start="1e-5"/>
+    <ScalarVariable name="envelope" valueReference="65" description="Safeguard, physical part: a candidate&apos;s cycle predicted with the nominal model at the four corners of the uncertainty bounds from the reset state must keep the gap b + x above gap_margin and |i| below current_max" causality="parameter" variability="fixed" initial="exact">
+      <Boolean start="true"/>
     </ScalarVariable>
     <!-- index 67 -->
-    <ScalarVariable name="v" valueReference="66" description="Measured armature velocity" causality="input" variability="continuous">
-      <Real unit="m/s" start="0.0001"/>
+    <ScalarVariable name="gap_margin" valueReference="66" description="Safeguard envelope: the smallest air gap b + x a predicted cycle may reach" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="m" min="0.0" start="1e-5"/>
     </ScalarVariable>
     <!-- index 68 -->
-    <ScalarVariable name="acc" valueReference="67" description="Measured armature acceleration" causality="input" variability="continuous">
-      <Real unit="m/s2" start="-0.002788888889847806"/>
+    <ScalarVariable name="current_max" valueReference="67" description="Safeguard envelope: the largest coil current a predicted cycle may reach" causality="parameter" variability="fixed" initial="exact">
+      <Real unit="A" min="0.0" start="20.0"/>
     </ScalarVariable>
     <!-- index 69 -->
-    <ScalarVariable name="i" valueReference="68" description="Measured coil current" causality="input" variability="continuous">
-      <Real unit="A" start="0.649562790022503"/>
+    <ScalarVariable name="coupling" valueReference="68" description="What the master does with u: 1 plant first, u&apos;s output derivatives forwarded to the plant&apos;s input derivatives (default; the project&apos;s masters); 2 Jacobi with u held over the step (libcosim, Ecos, fmpy&apos;s simulate_ssp); 3 plant first with u held; 4 automatic: decided at the first doStep from the inputs" causality="parameter" variability="fixed" initial="exact">
+      <Integer min="1" max="4" start="1"/>
     </ScalarVariable>
     <!-- index 70 -->
-    <ScalarVariable name="cycle" valueReference="69" description="Cycle counter, the same on both FMUs: a doStep that sees a new value ends the cycle; the plant integrates that step and resets its state to (x_start, v_start, i_start) at the END of the step, so raise it for the step that ends at the cycle boundary" causality="input" variability="discrete">
-      <Integer start="0"/>
+    <ScalarVariable name="u_derivative" valueReference="69" description="With coupling 1, the output derivatives of u for the plant&apos;s input extrapolation: 1 quadratic through the voltage predicted along the nominal closed loop over the next step (orders 1 and 2, default); 2 tangent along the nominal closed loop (order 1); 3 backward difference of u over the last step (order 1)" causality="parameter" variability="fixed" initial="exact">
+      <Integer min="1" max="3" start="1"/>
     </ScalarVariable>
     <!-- index 71 -->
-    <ScalarVariable name="u" valueReference="70" description="Coil voltage of eq. example_u" causality="output" variability="continuous" initial="calculated">
-      <Real unit="V"/>
+    <ScalarVariable name="x" valueReference="70" description="Measured armature position" causality="input" variability="continuous">
+      <Real unit="m" start="1e-5"/>
     </ScalarVariable>
     <!-- index 72 -->
-    <ScalarVariable name="K1" valueReference="71" description="Gain K1 in use this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s3"/>
+    <ScalarVariable name="v" valueReference="71" description="Measured armature velocity" causality="input" variability="continuous">
+      <Real unit="m/s" start="0.0001"/>
     </ScalarVariable>
     <!-- index 73 -->
-    <ScalarVariable name="K2" valueReference="72" description="Gain K2 in use this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s2"/>
+    <ScalarVariable name="acc" valueReference="72" description="Measured armature acceleration" causality="input" variability="continuous">
+      <Real unit="m/s2" start="-0.002788888889847806"/>
     </ScalarVariable>
     <!-- index 74 -->
-    <ScalarVariable name="K3" valueReference="73" description="Gain K3 in use this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s"/>
+    <ScalarVariable name="i" valueReference="73" description="Measured coil current" causality="input" variability="continuous">
+      <Real unit="A" start="0.649562790022503"/>
     </ScalarVariable>
     <!-- index 75 -->
-    <ScalarVariable name="k" valueReference="74" description="Robust gain k in use this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1"/>
+    <ScalarVariable name="cycle" valueReference="74" description="Cycle counter, the same on both FMUs: a doStep that sees a new value ends the cycle; the plant integrates that step and resets its state to (x_start, v_start, i_start) at the END of the step, so raise it for the step that ends at the cycle boundary" causality="input" variability="discrete">
+      <Integer start="0"/>
     </ScalarVariable>
     <!-- index 76 -->
-    <ScalarVariable name="gains_admissible" valueReference="75" description="The gains in use satisfy Theorem 1 (Hurwitz error polynomial, k &gt; 0), whether or not the safeguard is on" causality="output" variability="discrete" initial="calculated">
-      <Boolean/>
+    <ScalarVariable name="u" valueReference="75" description="Coil voltage of eq. example_u" causality="output" variability="continuous" initial="calculated">
+      <Real unit="V"/>
     </ScalarVariable>
     <!-- index 77 -->
-    <ScalarVariable name="Q" valueReference="76" description="Cost of the last finished cycle, in the units set by cost_scale (0 before the first)" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1"/>
+    <ScalarVariable name="K1" valueReference="76" description="Gain K1 in use this cycle" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s3"/>
     </ScalarVariable>
     <!-- index 78 -->
-    <ScalarVariable name="Q_first" valueReference="77" description="Q(1), the cost of the first finished cycle (0 before)" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1"/>
+    <ScalarVariable name="K2" valueReference="77" description="Gain K2 in use this cycle" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s2"/>
     </ScalarVariable>
     <!-- index 79 -->
-    <ScalarVariable name="iteration" valueReference="78" description="Number of finished cycles" causality="output" variability="discrete" initial="calculated">
-      <Integer/>
+    <ScalarVariable name="K3" valueReference="78" description="Gain K3 in use this cycle" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s"/>
     </ScalarVariable>
     <!-- index 80 -->
-    <ScalarVariable name="z1" valueReference="79" description="Position tracking error x - x_ref" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m"/>
-    </ScalarVariable>
-    <!-- index 81 -->
-    <ScalarVariable name="z2" valueReference="80" description="Velocity tracking error v - v_ref" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m/s"/>
-    </ScalarVariable>
-    <!-- index 82 -->
-    <ScalarVariable name="z3" valueReference="81" description="Acceleration tracking error acc - a_ref" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m/s2"/>
-    </ScalarVariable>
-    <!-- index 83 -->
-    <ScalarVariable name="x_ref" valueReference="82" description="Reference position" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m"/>
-    </ScalarVariable>
-    <!-- index 84 -->
-    <ScalarVariable name="v_ref" valueReference="83" description="Reference velocity" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m/s"/>
-    </ScalarVariable>
-    <!-- index 85 -->
-    <ScalarVariable name="a_ref" valueReference="84" description="Reference acceleration" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m/s2"/>
-    </ScalarVariable>
-    <!-- index 86 -->
-    <ScalarVariable name="K1_candidate" valueReference="85" description="K1 the learner proposed for this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s3"/>
-    </ScalarVariable>
-    <!-- index 87 -->
-    <ScalarVariable name="K2_candidate" valueReference="86" description="K2 the learner proposed for this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s2"/>
-    </ScalarVariable>
-    <!-- index 88 -->
-    <ScalarVariable name="K3_candidate" valueReference="87" description="K3 the learner proposed for this cycle" causality="output" variability="continuous" initial="calculated">
-      <Real unit="1/s"/>
-    </ScalarVariable>
-    <!-- index 89 -->
-    <ScalarVariable name="k_candidate" valueReference="88" description="k the learner proposed for this cycle" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="k" valueReference="79" description="Robust gain k in use this cycle" causality="output" variability="continuous" initial="calculated">
       <Real unit="1"/>
     </ScalarVariable>
-    <!-- index 90 -->
-    <ScalarVariable name="gains_rejected" valueReference="89" description="The safeguard refused this cycle&apos;s candidate gains" causality="output" variability="discrete" initial="calculated">
+    <!-- index 81 -->
+    <ScalarVariable name="gains_admissible" valueReference="80" description="The gains in use satisfy Theorem 1 (Hurwitz error polynomial, k &gt; 0), whether or not the safeguard is on" causality="output" variability="discrete" initial="calculated">
       <Boolean/>
     </ScalarVariable>
+    <!-- index 82 -->
+    <ScalarVariable name="Q" valueReference="81" description="Cost of the last finished cycle, in the units set by cost_scale (0 before the first)" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1"/>
+    </ScalarVariable>
+    <!-- index 83 -->
+    <ScalarVariable name="Q_first" valueReference="82" description="Q(1), the cost of the first finished cycle (0 before)" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1"/>
+    </ScalarVariable>
+    <!-- index 84 -->
+    <ScalarVariable name="iteration" valueReference="83" description="Number of finished cycles" causality="output" variability="discrete" initial="calculated">
+      <Integer/>
+    </ScalarVariable>
+    <!-- index 85 -->
+    <ScalarVariable name="z1" valueReference="84" description="Position tracking error x - x_ref" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <!-- index 86 -->
+    <ScalarVariable name="z2" valueReference="85" description="Velocity tracking error v - v_ref" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m/s"/>
+    </ScalarVariable>
+    <!-- index 87 -->
+    <ScalarVariable name="z3" valueReference="86" description="Acceleration tracking error acc - a_ref" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m/s2"/>
+    </ScalarVariable>
+    <!-- index 88 -->
+    <ScalarVariable name="x_ref" valueReference="87" description="Reference position" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m"/>
+    </ScalarVariable>
+    <!-- index 89 -->
+    <ScalarVariable name="v_ref" valueReference="88" description="Reference velocity" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m/s"/>
+    </ScalarVariable>
+    <!-- index 90 -->
+    <ScalarVariable name="a_ref" valueReference="89" description="Reference acceleration" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m/s2"/>
+    </ScalarVariable>
     <!-- index 91 -->
-    <ScalarVariable name="rejections" valueReference="90" description="Number of cycles whose candidate gains the safeguard refused" causality="output" variability="discrete" initial="calculated">
-      <Integer/>
-    </ScalarVariable>
-    <!-- index 92 -->
-    <ScalarVariable name="amplitude_level" valueReference="91" description="Learner 1&apos;s amplitude schedule: 0 initial, 1 x Q(1)/2, 2 x Q(1)/3" causality="output" variability="discrete" initial="calculated">
-      <Integer/>
-    </ScalarVariable>
-    <!-- index 93 -->
-    <ScalarVariable name="K1_centre" valueReference="92" description="Learners 2, 3: dither-free centre of K1 (the learned gain); else K1" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="K1_candidate" valueReference="90" description="K1 the learner proposed for this cycle" causality="output" variability="continuous" initial="calculated">
       <Real unit="1/s3"/>
     </ScalarVariable>
-    <!-- index 94 -->
-    <ScalarVariable name="K2_centre" valueReference="93" description="Learners 2, 3: dither-free centre of K2; else K2" causality="output" variability="continuous" initial="calculated">
+    <!-- index 92 -->
+    <ScalarVariable name="K2_candidate" valueReference="91" description="K2 the learner proposed for this cycle" causality="output" variability="continuous" initial="calculated">
       <Real unit="1/s2"/>
     </ScalarVariable>
-    <!-- index 95 -->
-    <ScalarVariable name="K3_centre" valueReference="94" description="Learners 2, 3: dither-free centre of K3; else K3" causality="output" variability="continuous" initial="calculated">
+    <!-- index 93 -->
+    <ScalarVariable name="K3_candidate" valueReference="92" description="K3 the learner proposed for this cycle" causality="output" variability="continuous" initial="calculated">
       <Real unit="1/s"/>
     </ScalarVariable>
+    <!-- index 94 -->
+    <ScalarVariable name="k_candidate" valueReference="93" description="k the learner proposed for this cycle" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1"/>
+    </ScalarVariable>
+    <!-- index 95 -->
+    <ScalarVariable name="gains_rejected" valueReference="94" description="The safeguard refused this cycle&apos;s candidate gains" causality="output" variability="discrete" initial="calculated">
+      <Boolean/>
+    </ScalarVariable>
     <!-- index 96 -->
-    <ScalarVariable name="k_centre" valueReference="95" description="Learners 2, 3: dither-free centre of k; else k" causality="output" variability="continuous" initial="calculated">
+    <ScalarVariable name="rejections" valueReference="95" description="Number of cycles whose candidate gains the safeguard refused" causality="output" variability="discrete" initial="calculated">
+      <Integer/>
+    </ScalarVariable>
+    <!-- index 97 -->
+    <ScalarVariable name="gains_fraction" valueReference="96" description="How far toward this cycle&apos;s candidate the gains in use are: 1 the candidate itself, 0 the last applied gains kept (safeguard_mode 1 or no admissible point), in between the projected point" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1"/>
+    </ScalarVariable>
+    <!-- index 98 -->
+    <ScalarVariable name="amplitude_level" valueReference="97" description="Learner 1&apos;s amplitude schedule: 0 initial, 1 x Q(1)/2, 2 x Q(1)/3" causality="output" variability="discrete" initial="calculated">
+      <Integer/>
+    </ScalarVariable>
+    <!-- index 99 -->
+    <ScalarVariable name="K1_centre" valueReference="98" description="Dither-free centre of K1, the learned gain (learner 1: nominal + its integrator state; 2, 3: the centre); else K1" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s3"/>
+    </ScalarVariable>
+    <!-- index 100 -->
+    <ScalarVariable name="K2_centre" valueReference="99" description="Learners 2, 3: dither-free centre of K2; else K2" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s2"/>
+    </ScalarVariable>
+    <!-- index 101 -->
+    <ScalarVariable name="K3_centre" valueReference="100" description="Learners 2, 3: dither-free centre of K3; else K3" causality="output" variability="continuous" initial="calculated">
+      <Real unit="1/s"/>
+    </ScalarVariable>
+    <!-- index 102 -->
+    <ScalarVariable name="k_centre" valueReference="101" description="Learners 2, 3: dither-free centre of k; else k" causality="output" variability="continuous" initial="calculated">
       <Real unit="1"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
-      <Unknown index="71" dependencies="66 67 68 69"/>
-      <Unknown index="72" dependencies=""/>
-      <Unknown index="73" dependencies=""/>
-      <Unknown index="74" dependencies=""/>
-      <Unknown index="75" dependencies=""/>
-      <Unknown index="76" dependencies=""/>
+      <Unknown index="76" dependencies="71 72 73 74"/>
       <Unknown index="77" dependencies=""/>
       <Unknown index="78" dependencies=""/>
       <Unknown index="79" dependencies=""/>
-      <Unknown index="80" dependencies="66"/>
-      <Unknown index="81" dependencies="67"/>
-      <Unknown index="82" dependencies="68"/>
+      <Unknown index="80" dependencies=""/>
+      <Unknown index="81" dependencies=""/>
+      <Unknown index="82" dependencies=""/>
       <Unknown index="83" dependencies=""/>
       <Unknown index="84" dependencies=""/>
-      <Unknown index="85" dependencies=""/>
-      <Unknown index="86" dependencies=""/>
-      <Unknown index="87" dependencies=""/>
+      <Unknown index="85" dependencies="71"/>
+      <Unknown index="86" dependencies="72"/>
+      <Unknown index="87" dependencies="73"/>
       <Unknown index="88" dependencies=""/>
       <Unknown index="89" dependencies=""/>
       <Unknown index="90" dependencies=""/>
@@ -478,13 +497,14 @@
       <Unknown index="94" dependencies=""/>
       <Unknown index="95" dependencies=""/>
       <Unknown index="96" dependencies=""/>
+      <Unknown index="97" dependencies=""/>
+      <Unknown index="98" dependencies=""/>
+      <Unknown index="99" dependencies=""/>
+      <Unknown index="100" dependencies=""/>
+      <Unknown index="101" dependencies=""/>
+      <Unknown index="102" dependencies=""/>
     </Outputs>
     <InitialUnknowns>
-      <Unknown index="71"/>
-      <Unknown index="72"/>
-      <Unknown index="73"/>
-      <Unknown index="74"/>
-      <Unknown index="75"/>
       <Unknown index="76"/>
       <Unknown index="77"/>
       <Unknown index="78"/>
@@ -506,6 +526,12 @@
       <Unknown index="94"/>
       <Unknown index="95"/>
       <Unknown index="96"/>
+      <Unknown index="97"/>
+      <Unknown index="98"/>
+      <Unknown index="99"/>
+      <Unknown index="100"/>
+      <Unknown index="101"/>
+      <Unknown index="102"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

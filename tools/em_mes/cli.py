@@ -5,6 +5,7 @@
     em-mes ssp SCENARIO.json [-o FILE] [--step-size H]               the loop as an SSP file for the engines
     em-mes engine ENGINE FILE.ssp --step-size H [--cycles N]        that SSP in libcosim, ecos or fmpy
     em-mes step-study [--draws N] [--cycles N]                      the communication step, measured
+    em-mes safeguard-study [--draws N]                              the safeguard modes over the campaign draws
     em-mes campaign SCENARIO.json [--draws N] [--scheduler ADDR]    robustness campaign on Dask
     em-mes campaign-plot CAMPAIGN.csv [PNG]                         its figure
     em-mes learner-bench [--draws N] [--cycles N]                   the learners against their peers
@@ -25,6 +26,7 @@ VERBS = {
     "ssp": "em_mes.ssp",
     "engine": "em_mes.engines",
     "step-study": "em_mes.step_study",
+    "safeguard-study": "em_mes.safeguard_study",
     "campaign": "em_mes.campaign",
     "campaign-plot": "em_mes.campaign_plot",
     "learner-bench": "em_mes.learner_bench",

@@ -1,22 +1,29 @@
 """The paper's experiment end to end: the project's main job.
 
-    em-mes experiment [scenarios/paper.json] [--out results] [--cycles N]
+    em-mes experiment [scenarios/paper_regime.json] [--large scenarios/paper.json] [--out results] [--cycles N]
 
-1. Convergence study: one passive cycle of the scenario through the fmpy master at several
+It leads with the paper's regime (paper_regime.json: an uncertainty small enough that Q(1) < 2,
+so that the amplitude schedule tunes down as the paper's text says), then the paper-exact run of
+the same scenario (safeguard off) and what happens, then paper.json, the large-uncertainty case
+where the paper's law struggles, with the project's learners next to it:
+
+1. Convergence study: one passive cycle of the lead scenario through the fmpy master at several
    communication steps against the monolithic continuous-time reference (Rust, no FMI);
    the scenario's step must pass it (Q within 0.1 %, x, v, i, u within 0.5 % of their range).
-2. The passive controller (learning off) and the learning controller on the same scenario.
-3. Figures (PNG), summary.md / summary.json.
+2. The passive controller (learning off) and the learning controller (the paper's law) on it;
+   the paper-exact run (safeguard off); the large case with learners 1, 2 and 3.
+3. Figures (PNG), summary.md / summary.json with the paper's claims next to what was measured.
 4. The co-simulation engines (libcosim, Ecos, fmpy's simulate_ssp; em_mes.engines): the loop's
-   SSP in each, one passive cycle per step against the same reference, the step of the
-   engines' SSP chosen from that table (`results/<name>.ssp`), and the learning controller for
-   the scenario's cycles in libcosim and Ecos from that file (engines.png, engines/).
+   SSP of the large case in each, one passive cycle per step against the same reference, the
+   step of the engines' SSP chosen from that table (`results/paper.ssp`), and the learning
+   controller for its cycles in libcosim and Ecos from that file (engines.png, engines/).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import platform
 import subprocess
 import sys
@@ -183,6 +190,113 @@ def engines_figure(study: dict, runs: dict, scenario: Scenario, out: Path) -> st
     dx.set_xlabel("iteration (cycle)")
     dx.legend(fontsize=8)
     return _save(fig, out, "engines.png")
+
+
+def paper_exact(scenario: Scenario, out: Path, progress: bool) -> dict:
+    """The lead scenario as the paper prints it: no safeguard, so cycle 1 runs the printed first
+    gains (-300, -5, -6, 1.2), which are not Hurwitz. Returns its cycles, or where it failed."""
+    import re
+
+    from .fmu import FmuCallError
+
+    sc = scenario.with_(name=f"{scenario.name}-paper-exact", controller={"safeguard": False})
+    try:
+        res = master.run(sc, progress=progress, out_dir=out / "paper_exact")
+        return {"q": res.q(), "failed": None}
+    except FmuCallError as e:
+        m = re.search(r"at t = ([0-9.eE+-]+)", str(e))
+        t = float(m.group(1)) if m else math.nan
+        tf = float(scenario.controller.get("cycle_time", 1.0))
+        return {"q": [], "failed": str(e).splitlines()[0][:300], "t": t,
+                "cycle": int(t // tf) + 1 if math.isfinite(t) else None}
+
+
+LEARNER_NAMES = {1: "paper's law", 2: "per-cycle ES", 3: "window least squares"}
+
+
+def large_case(scenario: Scenario, out: Path, progress: bool) -> dict:
+    """The large-uncertainty scenario with learners 1, 2 and 3 (the fmpy master)."""
+    return {k: master.run(scenario.with_(name=f"{scenario.name}-learner{k}", controller={"learner": k, "learning": True}),
+                          progress=progress, out_dir=out / "large" / f"learner{k}")
+            for k in LEARNER_NAMES}
+
+
+def large_figure(large: dict, scenario: Scenario, out: Path) -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for k, res in large.items():
+        q = res.q()
+        ax.semilogy(range(1, len(q) + 1), q, "o-", ms=3, label=f"learner {k}: {LEARNER_NAMES[k]}")
+    ax.set_xlabel("iteration (cycle)")
+    ax.set_ylabel("cost Q")
+    ax.set_title(f"{scenario.name}: the large uncertainty, learners 1-3")
+    ax.legend(fontsize=8)
+    return _save(fig, out, "large_uncertainty.png")
+
+
+def schedule_levels(q: list[float]) -> list[int]:
+    """The paper's schedule levels per cycle (0, 1 from Q <= Q(1)/2, 2 from Q <= Q(1)/3, latched):
+    the level in force during each cycle."""
+    levels, level = [], 0
+    for x in q:
+        levels.append(level)
+        level = max(level, 2 if x <= q[0] / 3 else 1 if x <= q[0] / 2 else 0)
+    return levels
+
+
+def claims(runs: dict, exact: dict, large: dict) -> tuple[list[dict], list[str]]:
+    """The paper's qualitative claims next to what the lead scenario's runs show."""
+    lc = runs["learning"].cycles
+    q = [c.Q for c in lc]
+    lv = schedule_levels(q)
+    first = {lev: next((n + 1 for n, x in enumerate(lv) if x >= lev), None) for lev in (1, 2)}
+    med10 = float(np.median(q[-10:]))
+    flat_from = next((n + 1 for n in range(len(q)) if max(q[n:]) <= 3 * med10), None)
+    z2 = [1e3 * c.z2_end for c in lc]
+    z2_passive = 1e3 * runs["passive"].cycles[-1].z2_end
+    refused = [c.cycle for c in lc if c.gains_rejected]
+    gains = np.array([[c.K1, c.K2, c.K3, c.k] for c in lc[-10:]])
+    centre = np.median(gains, axis=0)
+    rows = [
+        {"claim": "the amplitudes are tuned down to a·Q(1)/2 once Q ≤ Q(1)/2 and to a·Q(1)/3 once Q ≤ Q(1)/3",
+         "measured": f"Q(1) = {q[0]:.3g}: the factors are {q[0] / 2:.3g} and {q[0] / 3:.3g}, in force from cycles "
+                     f"{first[1]} and {first[2]}", "holds": bool(q[0] < 2 and first[1])},
+        {"claim": "the cost decreases over the iterations (the figure shows about 40)",
+         "measured": f"Q {q[0]:.3g} → median of the last 10 cycles {med10:.3g} ({q[0] / med10:.2g}× lower), within 3× "
+                     f"of that from cycle {flat_from} on", "holds": bool(med10 < q[0] and (flat_from or 99) > 20)},
+        {"claim": "the landing velocity error goes to zero",
+         "measured": f"z2(t_f) {z2[0]:+.3g} mm/s in cycle 1 (passive {z2_passive:+.3g}), median |z2| of the last 10 "
+                     f"cycles {np.median(np.abs(z2[-10:])):.3g} mm/s", "holds": bool(np.median(np.abs(z2[-10:])) < 0.2 * abs(z2[0]))},
+        {"claim": "the learned gains settle",
+         "measured": f"the last 10 cycles' gains oscillate with the dither around ({', '.join(f'{g:.4g}' for g in centre)})",
+         "holds": bool(np.all(np.std(gains, axis=0) < np.abs(centre)))},
+        {"claim": "the printed law runs as it is (no safeguard: the printed first gains)",
+         "measured": ("completes" if exact["failed"] is None else
+                      f"the air gap closes in cycle {exact.get('cycle')} (t = {exact.get('t'):.4g} s): the first gains "
+                      "(-300, -5, -6, 1.2) are not Hurwitz, Q(1) is large, the schedule multiplies the amplitudes up"),
+         "holds": exact["failed"] is None},
+        {"claim": "(not the paper's: the project's safeguard checks every candidate)",
+         "measured": f"refused in cycles {refused if refused else 'none'}", "holds": None},
+    ]
+    lines = ["## The paper's claims in the paper's regime", "",
+             "| the paper | measured here | reproduced |", "|---|---|---|"]
+    for r in rows:
+        verdict = "–" if r["holds"] is None else "yes" if r["holds"] else "no"
+        lines.append(f"| {r['claim']} | {r['measured']} | {verdict} |")
+    lq = {k: res.q() for k, res in large.items()}
+    lines += ["", "## The large uncertainty (paper.json): the paper's law and the project's learners", "",
+              "| learner | Q(1) | median Q of the last 10 | / Q(1) | cycles to 0.1·Q(1) | cycles whose candidate was refused |",
+              "|---|---|---|---|---|---|"]
+    for k, qs in lq.items():
+        m = float(np.median(qs[-10:]))
+        to = next((n + 1 for n, x in enumerate(qs) if x <= 0.1 * qs[0]), None)
+        rej = sum(1 for c in large[k].cycles if c.gains_rejected)
+        lines.append(f"| {k} {LEARNER_NAMES[k]} | {qs[0]:.4g} | {m:.4g} | {m / qs[0]:.3g} | {to} | {rej} |")
+    return rows, lines + [""]
 
 
 def run_pair(scenario: Scenario, out: Path, progress: bool) -> dict:
@@ -377,7 +491,8 @@ def engines_summary(es: dict, runs: dict, scenario: Scenario) -> tuple[dict, lis
     return data, lines + [""]
 
 
-def summarize(scenario, study, runs, timing_1e5, out: Path, wall: float, engines_part=None, stages=None) -> dict:
+def summarize(scenario, study, runs, timing_1e5, out: Path, wall: float, engines_part=None, stages=None,
+              claims_part=None) -> dict:
     def row(label):
         cyc = runs[label].cycles
         last = cyc[-1]
@@ -446,6 +561,10 @@ def summarize(scenario, study, runs, timing_1e5, out: Path, wall: float, engines
         )
     lines += ["", "Deviations are relative to each signal's range over the cycle; the criteria are "
               f"{Q_TOLERANCE:g} on Q and {SIGNAL_TOLERANCE:g} on the signals.", ""]
+    if claims_part is not None:
+        rows, more, exact = claims_part
+        summary["claims"], summary["paper_exact"] = rows, exact
+        lines += more
     if engines_part is not None:
         summary["engines"], more = engines_part
         lines += more
@@ -457,16 +576,21 @@ def summarize(scenario, study, runs, timing_1e5, out: Path, wall: float, engines
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="em-mes experiment",
                                  description="The paper's experiment: passive vs learning controller.")
-    default = paths.ROOT / "scenarios" / "paper.json" if paths.ROOT else None
+    default = paths.ROOT / "scenarios" / "paper_regime.json" if paths.ROOT else None
+    large_default = paths.ROOT / "scenarios" / "paper.json" if paths.ROOT else None
     ap.add_argument("scenario", nargs="?" if default else None, default=str(default) if default else None)
+    ap.add_argument("--large", default=str(large_default) if large_default else None,
+                    help="the large-uncertainty scenario (learners 1-3, the engines)")
     ap.add_argument("--out", default=str(paths.results_dir()))
     ap.add_argument("--cycles", type=int, default=None)
     ap.add_argument("--quiet", action="store_true")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     scenario = Scenario.load(args.scenario)
+    large = Scenario.load(args.large)
     if args.cycles:
         scenario = scenario.with_(cycles=args.cycles, record_cycles=[1, args.cycles])
+        large = large.with_(cycles=args.cycles, record_cycles=[1, args.cycles])
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     progress = not args.quiet
@@ -479,27 +603,34 @@ def main(argv=None) -> int:
         stages[name] = now - mark
         mark = now
 
-    print(f"[1/5] convergence study for {scenario.name} (one passive cycle per step size)")
+    print(f"[1/6] convergence study for {scenario.name} (one passive cycle per step size)")
     study = convergence_study(scenario, out, progress)
     stage("convergence study")
     chosen = next(r for r in study["rows"] if r["h"] == scenario.step_size)
     if not chosen["passes"]:
         print(f"experiment: step {scenario.step_size} s fails the convergence criteria: {chosen}", file=sys.stderr)
         return 1
-    print(f"[2/5] passive and learning runs, {scenario.cycles} cycles each at h = {scenario.step_size:g} s")
+    print(f"[2/6] {scenario.name}: passive and learning runs, {scenario.cycles} cycles each at h = {scenario.step_size:g} s;"
+          " the paper-exact run")
     runs = run_pair(scenario, out, progress)
+    exact = paper_exact(scenario, out, progress)
     timing_1e5 = timing_at(scenario, 1e-5)
-    stage("passive and learning runs")
-    print("[3/5] figures")
-    files = figures(runs, scenario, out) + [convergence_figure(study, out)]
+    stage("the paper's regime")
+    print(f"[3/6] {large.name}: learners 1-3, {large.cycles} cycles each")
+    large_runs = large_case(large, out, progress)
+    stage("the large uncertainty")
+    print("[4/6] figures")
+    files = figures(runs, scenario, out) + [convergence_figure(study, out), large_figure(large_runs, large, out)]
     stage("figures")
-    print("[4/5] the co-simulation engines: libcosim, Ecos, fmpy's simulate_ssp")
-    es = engine_study(scenario, out, progress)
-    files.append(engines_figure(es, runs, scenario, out))
+    print("[5/6] the co-simulation engines: libcosim, Ecos, fmpy's simulate_ssp")
+    es = engine_study(large, out, progress)
+    large_pair = {"learning": large_runs[1]}
+    files.append(engines_figure(es, large_pair, large, out))
     stage("engines")
-    print("[5/5] summary")
+    print("[6/6] summary")
+    claim_rows, claim_lines = claims(runs, exact, large_runs)
     summary = summarize(scenario, study, runs, timing_1e5, out, time.perf_counter() - t0,
-                        engines_summary(es, runs, scenario), stages)
+                        engines_summary(es, large_pair, large), stages, (claim_rows, claim_lines, exact))
     print((out / "summary.md").read_text())
     print(f"wrote {', '.join(files)} and summary.md to {out}")
     return 0 if summary else 1

@@ -12,6 +12,7 @@ use fmu_controller::{vr as cvr, Controller};
 use fmu_plant::{vr as pvr, Plant};
 
 /// A controller parameter by name.
+#[derive(Clone, Copy, Debug)]
 pub enum P {
     R(&'static str, f64),
     I(&'static str, i32),

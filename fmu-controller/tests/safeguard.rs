@@ -1,0 +1,163 @@
+//! The safeguard's modes and envelope: what it applies instead of a refused candidate, the
+//! physical envelope at the corners of the uncertainty bounds, and the amplitude schedule's
+//! modes. The candidates come from outside (external_gains), so each case is exact.
+
+mod common;
+use common::*;
+use fmu_controller::gains::{Gains, Refusal};
+use fmu_controller::learner::Learner;
+use fmu_controller::settings::{Envelope, SafeguardMode};
+
+fn learner(params: &[P]) -> Learner {
+    let settings = controller_settings(&with(vec![P::B("external_gains", true)], params.to_vec()));
+    Learner::new(settings, 0.0).unwrap()
+}
+
+const NOMINAL: Gains = Gains {
+    k1: -500.0,
+    k2: -125.0,
+    k3: -26.0,
+    k: 1.0,
+};
+/// Not Hurwitz: K3 > 0.
+const UNSTABLE: Gains = Gains {
+    k1: -500.0,
+    k2: -125.0,
+    k3: 26.0,
+    k: 1.0,
+};
+
+fn between(a: &Gains, b: &Gains, g: &Gains) -> bool {
+    let (a, b, g) = (a.as_array(), b.as_array(), g.as_array());
+    (0..4).all(|j| (g[j] - a[j]) * (g[j] - b[j]) <= 1e-9 * (a[j].abs() + b[j].abs()))
+}
+
+#[test]
+fn mode_keep_keeps_the_last_gains_and_mode_project_applies_an_admissible_point_toward_the_candidate(
+) {
+    let mut keep = learner(&[P::I("safeguard_mode", 1), P::B("envelope", false)]);
+    assert!(keep.apply_external(UNSTABLE).is_err());
+    assert_eq!(*keep.gains(), NOMINAL);
+    assert_eq!(keep.fraction(), 0.0);
+    assert!(keep.rejected() && keep.rejections() == 1);
+
+    let mut project = learner(&[P::I("safeguard_mode", 2), P::B("envelope", false)]);
+    let why = project.apply_external(UNSTABLE).unwrap_err();
+    assert!(matches!(why, Refusal::NotHurwitz { .. }), "{why}");
+    let g = *project.gains();
+    // Moved toward the candidate, on the segment, and admissible: Routh-Hurwitz needs
+    // K3·K2 > −K1, i.e. K3 < −4 here; the furthest point is just inside (bisection to 2⁻¹²).
+    assert!(g != NOMINAL && between(&NOMINAL, &UNSTABLE, &g), "{g:?}");
+    assert!(g.admissibility().is_ok(), "{g:?}");
+    assert!(
+        g.k3 < -4.0 && g.k3 > -4.03,
+        "the furthest admissible point: {g:?}"
+    );
+    let f = project.fraction();
+    assert!((f - 22.0 / 52.0).abs() < 1e-3, "{f}");
+    // The candidate is what it was: reported, not applied.
+    assert_eq!(*project.candidate(), UNSTABLE);
+    // An admissible candidate is applied as it is.
+    let fine = Gains {
+        k1: -600.0,
+        ..NOMINAL
+    };
+    assert!(project.apply_external(fine).is_ok());
+    assert_eq!((*project.gains(), project.fraction()), (fine, 1.0));
+}
+
+#[test]
+fn with_no_admissible_start_the_projection_keeps_the_gains_and_says_why() {
+    // Gains fast enough for no sampled step: once a step is seen, the nominal and the applied
+    // gains fail the sampled-data limit themselves.
+    let mut l = learner(&[
+        P::I("safeguard_mode", 2),
+        P::B("envelope", false),
+        P::R("sampled_margin", 1e-9),
+    ]);
+    let _ = l.observe_step(1e-3);
+    let before = *l.gains();
+    let why = l.apply_external(UNSTABLE).unwrap_err();
+    assert!(matches!(why, Refusal::NoAdmissiblePoint { .. }), "{why}");
+    assert!(why.to_string().contains("they stay"), "{why}");
+    assert_eq!(*l.gains(), before, "an unchecked gain was applied");
+    assert_eq!(l.rejections(), 1);
+}
+
+#[test]
+fn the_envelope_refuses_a_corner_where_the_predicted_cycle_closes_the_gap() {
+    // paper.json's bounds (316 N/m, 0.1506 kg/s): with the nominal gains the cycle predicted on
+    // the softest corner reaches the magnet (measured: the nominal loop on a plant 316 N/m
+    // softer closes the gap at t = 0.39 s), the stiffest corner stays inside.
+    let settings = controller_settings(&with(uncertain_bounds(), vec![]));
+    let env = settings.envelope.expect("on by default");
+    let reset = [fmu_plant::START.x, fmu_plant::START.v];
+    let soft = env.check_corner(&settings, &NOMINAL, reset, (-1.0, 1.0));
+    assert!(
+        matches!(soft, Err(Refusal::Envelope { extremes: None, .. })),
+        "{soft:?}"
+    );
+    assert!(env
+        .check_corner(&settings, &NOMINAL, reset, (1.0, 1.0))
+        .is_ok());
+    // A tight current bound refuses the nominal gains everywhere, naming the current.
+    let tight = Envelope {
+        current_max: 1.0,
+        ..env
+    };
+    let e = tight
+        .check_corner(&settings, &NOMINAL, reset, (1.0, 1.0))
+        .unwrap_err();
+    assert!(e.to_string().contains("largest current"), "{e}");
+    assert_eq!(Envelope::corners(&settings).len(), 10);
+    assert_eq!(settings.safeguard_mode, SafeguardMode::Keep);
+}
+
+#[test]
+fn the_envelope_holds_a_candidate_to_the_corners_the_gains_in_force_keep() {
+    // Bounds where the nominal gains pass every corner: a candidate that leaves the envelope
+    // is refused, the nominal gains stay. (The reference ends at 0.5 mm, where the holding
+    // current is 6.78 A; measured peak currents: nominal 6.784 A, this candidate 6.797 A.)
+    let mut l = learner(&[P::R("delta_stiffness_max", 4.0), P::R("current_max", 6.79)]);
+    let strong = Gains {
+        k1: -50_000.0,
+        k2: -5_000.0,
+        k3: -200.0,
+        k: 1.0,
+    };
+    let why = l.apply_external(strong).unwrap_err();
+    assert!(matches!(why, Refusal::Envelope { .. }), "{why}");
+    assert_eq!(*l.gains(), NOMINAL);
+}
+
+#[test]
+fn the_relative_schedule_tunes_down_whatever_q1_is() {
+    use fmu_controller::mes::{Mes, MesParams, Schedule};
+    let params = |schedule| MesParams {
+        amplitudes: [200.0, 120.0, 20.0, 0.2],
+        frequencies: [7.5, 5.3, 5.1, 6.1],
+        amplitude_schedule: true,
+        integration: fmu_controller::mes::Integration::HeldQ,
+        schedule,
+    };
+    for (schedule, q1, want) in [
+        (Schedule::Literal, 74.0, [74.0 / 2.0, 74.0 / 3.0]),
+        (Schedule::Relative, 74.0, [0.5, 1.0 / 3.0]),
+        (Schedule::Relative, 0.7, [0.5, 1.0 / 3.0]),
+    ] {
+        let mut m = Mes::new(params(schedule), 0.0);
+        m.finish_cycle(1.0, q1).unwrap();
+        m.finish_cycle(2.0, 0.45 * q1).unwrap();
+        assert_eq!(m.level, 1);
+        assert!(
+            (m.amplitudes()[0] / 200.0 - want[0]).abs() < 1e-12,
+            "{schedule:?}"
+        );
+        m.finish_cycle(3.0, 0.3 * q1).unwrap();
+        assert_eq!(m.level, 2);
+        assert!(
+            (m.amplitudes()[2] / 20.0 - want[1]).abs() < 1e-12,
+            "{schedule:?}"
+        );
+    }
+}

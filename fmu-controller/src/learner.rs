@@ -266,6 +266,10 @@ pub struct Learner {
     /// itself; 0: the last applied gains kept).
     #[serde(default = "one")]
     fraction: f64,
+    /// The envelope's plants where the applied gains stay inside, for those gains (a cache:
+    /// each costs a predicted cycle; not part of the state, recomputed when missing).
+    #[serde(skip)]
+    corners_of: Option<(Gains, Vec<(f64, f64)>)>,
 }
 
 fn default_reset() -> [f64; 2] {
@@ -310,6 +314,7 @@ impl Learner {
             installed_at: None,
             reset: default_reset(),
             fraction: 1.0,
+            corners_of: None,
             law,
         };
         if let Some(first) = learner.law.first(&settings.nominal, t0) {
@@ -382,6 +387,8 @@ impl Learner {
         self.rejected = verdict.is_err();
         let Err(why) = verdict else {
             self.apply(candidate);
+            // It passed at every plant the gains before it kept inside: those still hold (the
+            // others are recomputed for it only when the next candidate comes).
             return Ok(());
         };
         self.rejections += 1;
@@ -467,6 +474,7 @@ impl Learner {
     /// The plant's reset state (x, v) for the envelope check (default: the plant's start values).
     pub fn set_reset(&mut self, x: f64, v: f64) {
         self.reset = [x, v];
+        self.corners_of = None;
     }
 
     /// How far toward the candidate this cycle's gains are (1 the candidate, 0 the last kept).

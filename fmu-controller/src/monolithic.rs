@@ -231,8 +231,12 @@ pub struct Extremes {
     pub max_current: f64,
 }
 
+/// The envelope's predictions: the solver's largest step [s] (its dense output samples every
+/// millisecond): ten times the reference's, so that a predicted cycle costs about a tenth.
+const ENVELOPE_MAX_STEP: f64 = 1e-2;
+
 /// One cycle of the continuous loop with `gains` on the plant `plant` from `start`, sampled
-/// every millisecond (the solver's largest step): the smallest gap and the largest current.
+/// every millisecond (dense output): the smallest gap and the largest current.
 /// `Err` if the loop leaves the model's domain on the way (the gap closes, the law fails).
 pub fn cycle_extremes(
     plant: &Params,
@@ -270,7 +274,7 @@ pub fn cycle_extremes(
         0.0,
         0.333,
         6.0,
-        1e-3,
+        ENVELOPE_MAX_STEP,
         0.0,
         1_000_000,
         u32::MAX,

@@ -504,7 +504,7 @@ pub fn markdown(c: &Campaign, a: &Aggregate, figure: Option<&str>) -> String {
           Every run is independent (its own FMU instances, no shared state), so the campaign is \
           an embarrassingly parallel map over (draw, passive|learning). Here `std::thread` \
           spreads the runs over this machine's cores. On a cluster the same map runs on an \
-          existing engine with the fmpy master as the task: `tools/campaign_dask.py` submits \
+          existing engine with the fmpy master as the task: `em-mes campaign` (em_mes.campaign) submits \
           one task per draw (a passive and a learning run of `master.run`) to a \
           `dask.distributed` client — a `LocalCluster` on one machine; pointing the client at a \
           `dask-scheduler` address (or a `dask-jobqueue` SLURMCluster/PBSCluster) spreads the \

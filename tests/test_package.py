@@ -274,7 +274,7 @@ def test_expected_controller_interface(controller_md):
         "k_candidate": ("Real", "1"), "K1_centre": ("Real", "1/s3"), "K2_centre": ("Real", "1/s2"),
         "K3_centre": ("Real", "1/s"), "k_centre": ("Real", "1"),
         "iteration": ("Integer", None), "rejections": ("Integer", None), "amplitude_level": ("Integer", None),
-        "gains_rejected": ("Boolean", None), "gains_admissible": ("Boolean", None),
+        "gains_rejected": ("Boolean", None), "gains_admissible": ("Boolean", None), "gains_fraction": ("Real", "1"),
     }
     assert {v.name for v in controller_md.modelVariables if v.causality == "output"} == set(outputs)
     for n, (ty, unit) in outputs.items():
@@ -282,7 +282,10 @@ def test_expected_controller_interface(controller_md):
     for n in ("cycle_time", "stroke", "K1_nominal", "K2_nominal", "K3_nominal", "k_nominal", "C1", "C2", "C3",
               "cost_scale", "a_K1", "w_K1", "delta_stiffness_max", "delta_damping_max"):
         assert (by_name[n].causality, by_name[n].variability, by_name[n].type) == ("parameter", "fixed", "Real"), n
-    for n in ("cost_kind", "mes_integration", "u_derivative", "learner", "ls_window"):
+    for n in ("gap_margin", "current_max"):
+        assert (by_name[n].causality, by_name[n].variability, by_name[n].type) == ("parameter", "fixed", "Real"), n
+    for n in ("cost_kind", "mes_integration", "u_derivative", "learner", "ls_window", "coupling", "safeguard_mode",
+              "amplitude_schedule_mode"):
         assert (by_name[n].causality, by_name[n].variability, by_name[n].type) == ("parameter", "fixed", "Integer"), n
     for n in ("learning", "safeguard", "amplitude_schedule", "external_gains"):
         assert (by_name[n].causality, by_name[n].variability, by_name[n].type) == ("parameter", "fixed", "Boolean"), n

@@ -122,28 +122,26 @@ def check_refused(s, twin, data, words, t, h):
     return t + 2 * h
 
 
+def refuse_all(s, twin, cases, h) -> None:
+    """Three steps on both, then every case: tampered, refused, and the run goes on untouched."""
+    for f in (s, twin):
+        stepped(f, 3, h)
+    t = 3 * h
+    for name, tamper, words in cases:
+        data = serialized(s)
+        tamper(data, s)
+        t = check_refused(s, twin, data, words, t, h)
+
+
 def test_tampered_plant_states_are_refused_and_change_nothing(plant, twin):
-    t = 0.0
-    for f in (plant, twin):
-        stepped(f, 3, H)
-    t = 3 * H
-    for name, tamper, words in PLANT_CASES:
-        data = serialized(plant)
-        tamper(data, plant)
-        t = check_refused(plant, twin, data, words, t, H)
-    print(f"{len(PLANT_CASES)} tampered plant states refused")
+    refuse_all(plant, twin, PLANT_CASES, H)
 
 
 def test_tampered_controller_states_are_refused_and_change_nothing(make_controller):
     s, twin = make_controller(), make_controller(name="twin")
     for f in (s, twin):
         f.initialize()
-        stepped(f, 3, HC)
-    t = 3 * HC
-    for name, tamper, words in CONTROLLER_CASES:
-        data = serialized(s)
-        tamper(data, s)
-        t = check_refused(s, twin, data, words, t, HC)
+    refuse_all(s, twin, CONTROLLER_CASES, HC)
 
 
 def test_tampered_counter_states_are_refused(fmu_files):

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+import statistics
 import subprocess
 import sys
 from pathlib import Path
@@ -118,11 +119,16 @@ def test_forty_learning_cycles_run_and_equal_our_master_under_the_same_exchange(
     assert len(r.cycles) == 40
     ours = jacobi_master_run.cycles
     # Ecos passes t and h exactly as our master: bit for bit. libcosim keeps time in integer
-    # nanoseconds (h wobbles in the last bits): measured within 6.6e-8 of Q over the 40 cycles.
-    rel = 1e-6 if engine == "libcosim" else 0
+    # nanoseconds (h wobbles in the last bits): measured with safeguard_mode 3 (the default)
+    # 2e-7 of Q in a typical cycle and 2.4e-5 in the worst (cycle 38: the safeguard's bisections
+    # decide in steps, and a step taken in one run and not the other moves the next gains);
+    # 6.6e-8 everywhere with mode 1, which only keeps or applies.
+    rel = 1e-4 if engine == "libcosim" else 0
     for a, b in zip(r.cycles, ours):
         assert a.Q == pytest.approx(b.Q, rel=rel), (a, b)
         assert (a.K1, a.K2, a.K3, a.k) == pytest.approx((b.K1, b.K2, b.K3, b.k), rel=rel)
+    if engine == "libcosim":
+        assert statistics.median(abs(a.Q / b.Q - 1) for a, b in zip(r.cycles, ours)) < 1e-6
     assert min(c.Q for c in r.cycles) < 0.1 * r.cycles[0].Q  # it learns
 
 

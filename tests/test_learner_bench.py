@@ -103,7 +103,9 @@ def test_external_gains_take_effect_in_the_next_cycle(scenario, plant_fmu, contr
     """The master's hook sets K*_external at the cycle's last step; the event step applies them
     (or the safeguard refuses them, and the FMU's rejections count says so)."""
     plant, bounds = scenario
-    ctrl = dict(bounds, learning=False, external_gains=True)
+    # safeguard_mode 1: a refused proposal leaves the last gains in force (mode 3 would apply a
+    # point toward it).
+    ctrl = dict(bounds, learning=False, external_gains=True, safeguard_mode=1)
     loop = TunedLoop(plant, ctrl, H, initial_gains=NOMINAL, plant_fmu=str(plant_fmu),
                      controller_fmu=str(controller_fmu))
     try:

@@ -229,11 +229,59 @@ pub fn check<M: Model>(what: &str, default_cases: usize) -> Report {
 }
 
 /// Fuzz `M` with `cfg`; Err names the invariant, the case and the call (reproduce with the seed).
+/// The cases are independent (each is seeded by its number), so they are shared out over the
+/// machine's cores, one instance per thread at a time; the report is the same whatever the
+/// number of threads, except `slowest_call`.
 pub fn fuzz<M: Model>(cfg: &Config) -> Result<Report, String> {
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .clamp(1, cfg.cases.max(1));
+    let chunk = cfg.cases.div_ceil(threads);
+    let parts: Vec<Result<Report, String>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..threads)
+            .map(|k| {
+                let cases = (k * chunk).min(cfg.cases)..((k + 1) * chunk).min(cfg.cases);
+                scope.spawn(move || fuzz_cases::<M>(cfg, cases))
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err("a fuzz thread panicked".into()))
+            })
+            .collect()
+    });
+    let mut report = Report::default();
+    for part in parts {
+        report.add(part?);
+    }
+    Ok(report)
+}
+
+impl Report {
+    fn add(&mut self, o: Report) {
+        self.cases += o.cases;
+        self.calls += o.calls;
+        for (f, n) in o.by_function {
+            *self.by_function.entry(f).or_default() += n;
+        }
+        self.errors += o.errors;
+        self.refused_in_error += o.refused_in_error;
+        self.honest_states += o.honest_states;
+        self.honest_continued += o.honest_continued;
+        self.tampered_states += o.tampered_states;
+        self.tampered_refused += o.tampered_refused;
+        self.tampered_accepted += o.tampered_accepted;
+        self.slowest_call = self.slowest_call.max(o.slowest_call);
+    }
+}
+
+fn fuzz_cases<M: Model>(cfg: &Config, cases: std::ops::Range<usize>) -> Result<Report, String> {
     let mut report = Report::default();
     let guid = CString::new(crate::instance::guid_of::<M>()).expect("guid");
     let name = CString::new("fuzz").expect("name");
-    for case in 0..cfg.cases {
+    for case in cases {
         let mut rng = Rng(cfg.seed ^ (case as u64).wrapping_mul(0x2545_f491_4f6c_dd1d));
         let rec = Recorder::default();
         let cb = callbacks(&rec);

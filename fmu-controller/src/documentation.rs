@@ -20,18 +20,23 @@ cost). The extremum seeking of eq. partial_para_estimat, dx_j/dt = a_j sin(w_j t
 dhat_j = x_j + a_j sin(w_j t + pi/2), runs in FMU time with the sine integrated exactly, and the
 gains of the next cycle are nominal + dhat sampled at the cycle start (eq. gains_update). With
 <code>safeguard</code> on, gains that make s^3 - K3 s^2 - K2 s - K1 non-Hurwitz or k &lt;= 0 are
-never applied: the last applied gains are kept, the output <code>gains_rejected</code> says so and
-the candidate is in <code>K1_candidate</code>..<code>k_candidate</code>. With
-<code>safeguard_mode</code> = 2 the controller applies instead the refused candidate's dither
-shrunk toward the learner's dither-free centre until it passes (else the point on the segment
-from the nominal gains, else from the last applied ones; bisection, every applied point passes
-every check), and <code>gains_fraction</code> says how far toward the candidate the gains in use
-are. With <code>envelope</code> on (default) a candidate is also refused if the cycle predicted
+never applied: the output <code>gains_rejected</code> says so and the refused candidate is in
+<code>K1_candidate</code>..<code>k_candidate</code>. What is applied instead is
+<code>safeguard_mode</code>'s: 1 the last applied gains; 2 the refused candidate's dither shrunk
+toward the learner's dither-free centre until it passes (else the point on the segment from the
+nominal gains, else from the last applied ones; bisection, every applied point passes every
+check); 3 (default) as 2, and first a centre that has left the admissible set is pulled back
+inside (anti-windup: the paper's integrator states are set to the furthest admissible point from
+the nominal gains toward the centre, backed off by a tenth of that distance; the centre's and the
+candidate's k are held at a tenth of the nominal k or more), so the dither about it has room and
+the gains, and Q with them, move every cycle. <code>gains_fraction</code> says how far toward the
+candidate the gains in use are. With <code>envelope</code> on (default) a candidate is also refused if the cycle predicted
 with the nominal model (the continuous loop, about 1 ms per cycle) from the reset state, at the
 corners of the uncertainty bounds and at points between along delta_stiffness, brings the gap
 b + x below <code>gap_margin</code> or the current above <code>current_max</code>, at the
 plants where the gains in force keep it inside (a plant the gains in force already fail is not
-where the true plant is). The schedule's factors are the paper's a Q(1)/2, a Q(1)/3
+where the true plant is) and at the softest plant between two such points where they still do
+(bisection). The schedule's factors are the paper's a Q(1)/2, a Q(1)/3
 (<code>amplitude_schedule_mode</code> = 1) or a/2, a/3 (2). Routh-Hurwitz is a
 continuous-time test; the controller is sampled once per communication step h, so the safeguard
 also refuses gains whose fastest error pole, with the robust term at its largest bound along the

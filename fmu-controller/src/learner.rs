@@ -92,9 +92,20 @@ impl Normalised {
     }
 }
 
-/// Bisections of the safeguard's projection: λ to 2⁻¹², each costing a verdict (with the
-/// envelope, four predicted cycles of about 1 ms).
-const PROJECTION_BISECTIONS: u32 = 12;
+/// Bisections of the safeguard's projection: λ to 2⁻²⁴, each costing a verdict (with the
+/// envelope, up to a dozen predicted cycles of about 1 ms). The applied point moves in steps of
+/// 2⁻²⁴ of the segment as the candidate moves: with 2⁻¹² a 6.6e-8 difference between two masters'
+/// costs (libcosim's and ours) became a 1.3e-6 difference of the gains a cycle later.
+const PROJECTION_BISECTIONS: u32 = 24;
+/// Safeguard mode 3: how far back toward its anchor a centre pulled inside the admissible set
+/// is put, as a fraction of the anchor-to-boundary distance.
+const CENTRE_BACKOFF: f64 = 0.1;
+/// Safeguard mode 3: the smallest k of a centre or a candidate, as a fraction of the nominal k.
+const K_FLOOR: f64 = 0.1;
+/// Bisections for the softest plant between two envelope points where the gains in force pass
+/// (to 2⁻²⁰ of the points' spacing, 4e-5 N/m at paper.json's: with 2⁻⁶, 0.6 N/m, gains 1e-8
+/// apart moved that plant by a step and the next candidate's projection with it, 1.2e-5 of Q).
+const ENVELOPE_BISECTIONS: u32 = 20;
 
 /// A cycle cost that cannot be learned from.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -213,6 +224,15 @@ impl Law {
                 Some(l.coords().gains(&l.centre()))
             }
             _ => None,
+        }
+    }
+
+    /// Move the dither-free centre to `g` (the paper's law: its integrator states become
+    /// g − nominal; the normalised learners keep theirs, which their box already bounds).
+    fn set_centre(&mut self, nominal: &Gains, g: &Gains) {
+        if let Law::Paper(mes) = self {
+            let (g, n) = (g.as_array(), nominal.as_array());
+            mes.x = std::array::from_fn(|j| g[j] - n[j]);
         }
     }
 
@@ -344,18 +364,52 @@ impl Learner {
     /// corner they already fail is not where it is (measured: the nominal gains close the gap
     /// in the predicted cycle at delta_stiffness = -158 N/m, and paper.json's bounds reach -316
     /// N/m); a candidate must not break the envelope where the gains in force keep it.
+    ///
+    /// Along each damping level, the points are in order of delta_stiffness: where the gains in
+    /// force pass one point and fail the next softer one, the softest plant between where they
+    /// still pass is found by bisection and added. A plant between two points is otherwise held
+    /// to neither (measured: the campaign draw at delta_stiffness = -68 N/m, between the points
+    /// at -39.5 and -79 N/m, closed the gap under projected gains that passed every point).
     fn corners(&self) -> Vec<(f64, f64)> {
         let Some(env) = &self.settings.envelope else {
             return vec![];
         };
-        Envelope::corners(&self.settings)
+        let passes = |c: (f64, f64)| {
+            env.check_corner(&self.settings, &self.applied, self.reset, c)
+                .is_ok()
+        };
+        let all = Envelope::corners(&self.settings);
+        let verdicts: Vec<bool> = all.iter().map(|&c| passes(c)).collect();
+        let mut kept: Vec<(f64, f64)> = all
             .iter()
-            .copied()
-            .filter(|&c| {
-                env.check_corner(&self.settings, &self.applied, self.reset, c)
-                    .is_ok()
-            })
-            .collect()
+            .zip(&verdicts)
+            .filter(|(_, &ok)| ok)
+            .map(|(&c, _)| c)
+            .collect();
+        for level in [1.0, -1.0] {
+            let mut series: Vec<((f64, f64), bool)> = all
+                .iter()
+                .zip(&verdicts)
+                .filter(|((_, se), _)| *se == level)
+                .map(|(&c, &ok)| (c, ok))
+                .collect();
+            series.sort_by(|a, b| b.0 .0.total_cmp(&a.0 .0));
+            if let Some(w) = series.windows(2).find(|w| w[0].1 && !w[1].1) {
+                let (mut inside, mut outside) = (w[0].0 .0, w[1].0 .0);
+                for _ in 0..ENVELOPE_BISECTIONS {
+                    let mid = 0.5 * (inside + outside);
+                    if passes((mid, level)) {
+                        inside = mid;
+                    } else {
+                        outside = mid;
+                    }
+                }
+                if inside != w[0].0 .0 {
+                    kept.push((inside, level));
+                }
+            }
+        }
+        kept
     }
 
     /// Apply `candidate`, or what the safeguard makes of it (`Err`: why the candidate itself
@@ -400,7 +454,36 @@ impl Learner {
         // gains, else from the gains in force: the first anchor that passes. (Preferring the
         // point closest to the candidate picks the gains in force whenever they sit on the
         // boundary the candidates lie beyond, and the gains freeze: measured on paper.json.)
-        let centre = self.law.centre(&self.settings.nominal);
+        let mut centre = self.law.centre(&self.settings.nominal);
+        let mut candidate = candidate;
+        if mode == SafeguardMode::ProjectCentre {
+            // k ≤ 0 is the one constraint a coordinate bounds by itself: the centre's and the
+            // candidate's k are first held at K_FLOOR of the nominal k (the integrator state of
+            // k winds up below 0 as the others do; measured: 10 cycles at k ≈ 3e-6 otherwise).
+            let floor = K_FLOOR * self.settings.nominal.k;
+            candidate.k = candidate.k.max(floor);
+            if let Some(c) = centre.as_mut() {
+                c.k = c.k.max(floor);
+            }
+            if let Some(c) = centre.filter(|c| self.verdict(c, &corners).is_err()) {
+                if let Some(pulled) = self.pull_back(&c, &corners) {
+                    // The candidate is the centre plus the dither: the same dither about the
+                    // centre pulled back.
+                    let (cand, (old, new)) =
+                        (candidate.as_array(), (c.as_array(), pulled.as_array()));
+                    candidate =
+                        Gains::from_array(std::array::from_fn(|j| cand[j] - old[j] + new[j]));
+                    centre = Some(pulled);
+                }
+            }
+            if let Some(c) = centre {
+                self.law.set_centre(&self.settings.nominal, &c);
+            }
+            if self.verdict(&candidate, &corners).is_ok() {
+                self.apply_toward(candidate);
+                return Err(why);
+            }
+        }
         let anchors: Vec<Gains> = centre
             .into_iter()
             .chain([self.settings.nominal, self.applied])
@@ -413,7 +496,15 @@ impl Learner {
                     last_refusal.get_or_insert(r);
                 }
                 Ok(()) => {
-                    best = Some(self.project(&anchor, &candidate, &corners).1);
+                    let (lambda, g) = self.project(&anchor, &candidate, &corners);
+                    best = Some(if mode == SafeguardMode::ProjectCentre {
+                        // Backed off the boundary, so that the next cycle's anchors have room.
+                        let (a, c) = (anchor.as_array(), candidate.as_array());
+                        let l = lambda * (1.0 - CENTRE_BACKOFF);
+                        Gains::from_array(std::array::from_fn(|j| a[j] + l * (c[j] - a[j])))
+                    } else {
+                        g
+                    });
                     break;
                 }
             }
@@ -423,23 +514,48 @@ impl Learner {
                 last: Box::new(last_refusal.unwrap_or(why)),
             }),
             Some(g) => {
-                // How far toward the candidate, measured from the last applied gains.
-                let (a, c) = (self.applied.as_array(), candidate.as_array());
-                let (num, den) = (0..4).fold((0.0, 0.0), |(n, d), j| {
-                    (
-                        n + (g.as_array()[j] - a[j]) * (c[j] - a[j]),
-                        d + (c[j] - a[j]).powi(2),
-                    )
-                });
-                self.fraction = if den > 0.0 {
-                    (num / den).clamp(0.0, 1.0)
-                } else {
-                    0.0
-                };
-                self.apply(g);
+                self.apply_toward(g);
                 Err(why)
             }
         }
+    }
+
+    /// The centre of a law pulled back inside the admissible set (safeguard mode 3): the
+    /// furthest admissible point from the nominal gains (else from the gains in force) toward
+    /// `centre`, backed off by `CENTRE_BACKOFF` of that distance so that a dither about it has
+    /// room in every direction. None if neither anchor passes.
+    fn pull_back(&self, centre: &Gains, corners: &[(f64, f64)]) -> Option<Gains> {
+        [self.settings.nominal, self.applied]
+            .into_iter()
+            .find(|a| self.verdict(a, corners).is_ok())
+            .map(|anchor| {
+                let (lambda, _) = self.project(&anchor, centre, corners);
+                let (a, c) = (anchor.as_array(), centre.as_array());
+                let l = lambda * (1.0 - CENTRE_BACKOFF);
+                Gains::from_array(std::array::from_fn(|j| a[j] + l * (c[j] - a[j])))
+            })
+    }
+
+    /// Apply `g` in place of the refused candidate, recording how far toward the candidate it is.
+    fn apply_toward(&mut self, g: Gains) {
+        // How far toward the candidate, measured from the last applied gains.
+        let (a, c, g_) = (
+            self.applied.as_array(),
+            self.candidate.as_array(),
+            g.as_array(),
+        );
+        let (num, den) = (0..4).fold((0.0, 0.0), |(n, d), j| {
+            (
+                n + (g_[j] - a[j]) * (c[j] - a[j]),
+                d + (c[j] - a[j]).powi(2),
+            )
+        });
+        self.fraction = if den > 0.0 {
+            (num / den).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        self.apply(g);
     }
 
     /// The admissible point furthest toward `candidate` on the segment from `anchor` (which

@@ -54,6 +54,10 @@ pub enum SafeguardMode {
     /// The admissible point furthest toward the candidate on the segment from the last
     /// applied gains: the gains, and Q with them, keep moving with the dither.
     Project,
+    /// As `Project`, and first the learner's centre (the paper's law: nominal + its integrator
+    /// states) is pulled back inside the admissible set when it has left it (anti-windup), so
+    /// that the dither shrunk toward it always has room to move.
+    ProjectCentre,
 }
 
 /// The safeguard's envelope: a candidate's cycle, predicted with the nominal model at the four
@@ -309,10 +313,13 @@ impl Settings {
             safeguard_mode: match p.safeguard_mode {
                 1 => SafeguardMode::Keep,
                 2 => SafeguardMode::Project,
+                3 => SafeguardMode::ProjectCentre,
                 other => {
                     return Err(refuse(
                         "safeguard_mode",
-                        format!("{other} must be 1 (keep the last gains) or 2 (project)"),
+                        format!(
+                            "{other} must be 1 (keep the last gains), 2 (project) or 3 (project, the centre pulled back inside)"
+                        ),
                     ))
                 }
             },

@@ -206,14 +206,17 @@ fmi2_slave::variables! {
         SAFEGUARD_MODE safeguard_mode: Integer = Variable::parameter_integer(
             VR,
             "safeguard_mode",
-            1,
-            "What the safeguard applies instead of a refused candidate: 1 the last applied gains (default; they and Q \
-             then stay until a candidate passes); 2 the candidate's dither shrunk toward the learner's centre until it \
+            3,
+            "What the safeguard applies instead of a refused candidate: 1 the last applied gains (they and Q then stay \
+             until a candidate passes); 2 the candidate's dither shrunk toward the learner's centre until it \
              passes (else the segment from the nominal gains, else from the last applied ones), so that the gains keep \
-             moving with the dither; gains_fraction says how far",
+             moving with the dither; 3 as 2, and first a centre that has left the admissible set is pulled back inside \
+             (anti-windup of the paper's integrator states: the furthest admissible point from the nominal gains toward \
+             it, backed off by a tenth, its k and the candidate's at least a tenth of the nominal k; the default); \
+             gains_fraction says how far",
         )
         .with_min(1.0)
-        .with_max(2.0);
+        .with_max(3.0);
         ENVELOPE envelope: Boolean = Variable::parameter_boolean(
             VR,
             "envelope",

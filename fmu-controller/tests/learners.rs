@@ -134,6 +134,7 @@ fn external_gains_apply_at_the_next_cycle_through_the_safeguard() {
             P::B("learning", false),
             P::B("external_gains", true),
             P::R("K1_external", -600.0),
+            P::I("safeguard_mode", 1),
         ],
     );
     let mut l = Loop::new(H, UNCERTAIN_PLANT, &params);
@@ -187,6 +188,8 @@ fn external_cycle(g: [f64; 4], margin: f64) -> (Result<f64, fmi2_slave::Status>,
             P::B("learning", false),
             P::B("external_gains", true),
             P::R("sampled_margin", margin),
+            // The refusal keeps the last gains (safeguard mode 1): Q of a cycle that ran them.
+            P::I("safeguard_mode", 1),
         ],
     );
     let mut l = Loop::new(H, UNCERTAIN_PLANT, &params);

@@ -290,7 +290,15 @@ fn the_amplitude_schedule_switches_at_a_half_and_a_third_of_q1() {
 /// candidates of cycles 4..11 are refused, Q(12) = 0.745 ≤ Q(1)/3 switches straight to level 2.
 #[test]
 fn the_closed_loop_learns_by_the_law_and_reaches_the_schedule() {
-    let mut lp = Loop::new(5e-5, UNCERTAIN_PLANT, &uncertain_bounds());
+    // The law exactly as printed, against an independent copy whose safeguard is Routh–Hurwitz:
+    // refusals keep the last gains and leave the integrator states alone (safeguard mode 1;
+    // mode 3 pulls the centre back), and no envelope (its softest plant where the nominal gains
+    // pass refuses the second candidate, whose cycle there comes closer to the magnet).
+    let params = with(
+        uncertain_bounds(),
+        vec![P::I("safeguard_mode", 1), P::B("envelope", false)],
+    );
+    let mut lp = Loop::new(5e-5, UNCERTAIN_PLANT, &params);
     let law = LearningLaw::paper(true);
     let (mut qs, mut ends) = (vec![], vec![]);
     let mut rejections = 0;

@@ -110,7 +110,7 @@ fn the_envelope_refuses_a_corner_where_the_predicted_cycle_closes_the_gap() {
         .unwrap_err();
     assert!(e.to_string().contains("largest current"), "{e}");
     assert_eq!(Envelope::corners(&settings).len(), 10);
-    assert_eq!(settings.safeguard_mode, SafeguardMode::Keep);
+    assert_eq!(settings.safeguard_mode, SafeguardMode::ProjectCentre);
 }
 
 #[test]
@@ -159,5 +159,66 @@ fn the_relative_schedule_tunes_down_whatever_q1_is() {
             (m.amplitudes()[2] / 20.0 - want[1]).abs() < 1e-12,
             "{schedule:?}"
         );
+    }
+}
+
+/// The paper's law fed a large, constant cost (no plant: the cycle costs are given): its
+/// integrator states wind up and the centre leaves the admissible set. Mode 1 then holds the
+/// last gains cycle after cycle; mode 3 pulls the centre back inside and applies the dither
+/// about it, so the applied gains move every cycle, and every one passes the checks.
+#[test]
+fn mode_3_pulls_a_wound_up_centre_back_and_keeps_the_gains_moving() {
+    let run = |mode: i32| {
+        let settings = controller_settings(&with(
+            uncertain_bounds(),
+            vec![P::I("safeguard_mode", mode), P::B("envelope", false)],
+        ));
+        let mut l = Learner::new(settings, 0.0).unwrap();
+        let mut applied = vec![];
+        for n in 1..=20 {
+            let out = l.finish_cycle(n as f64, 70.0, Some(5e-4)).unwrap();
+            assert!(
+                l.verdict(&out.applied, &[]).is_ok(),
+                "mode {mode}, cycle {n}: {:?} applied",
+                out.applied
+            );
+            applied.push((out.applied, l.centre(), out.refused.is_some()));
+        }
+        applied
+    };
+    let longest = |a: &[(Gains, Gains, bool)]| {
+        let (mut run, mut best) = (1, 1);
+        for w in a[2..].windows(2) {
+            run = if w[0].0 == w[1].0 { run + 1 } else { 1 };
+            best = best.max(run);
+        }
+        best
+    };
+    let keep = run(1);
+    let pulled = run(3);
+    assert!(
+        keep.iter().filter(|c| c.2).count() > 10,
+        "mode 1 refuses the wound-up candidates"
+    );
+    assert!(
+        longest(&keep) >= 4,
+        "mode 1 holds the gains: {}",
+        longest(&keep)
+    );
+    assert!(
+        pulled.iter().any(|c| c.2),
+        "mode 3 refused nothing: no test"
+    );
+    assert_eq!(longest(&pulled), 1, "mode 3: the gains moved every cycle");
+    for (n, (_, centre, refused)) in pulled.iter().enumerate() {
+        // After a refusal the centre is inside the admissible set, k at least a tenth of the
+        // nominal one.
+        if *refused {
+            assert!(
+                centre.admissibility().is_ok() && centre.k >= 0.1,
+                "cycle {}: centre {centre:?}",
+                n + 1
+            );
+        }
     }
 }

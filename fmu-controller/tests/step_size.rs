@@ -20,9 +20,16 @@ struct Run {
 }
 
 fn learn(h: f64, mes_integration: i32) -> Run {
+    // The law as printed with the Routh–Hurwitz safeguard only (refusals keep the last gains, no
+    // envelope), as the independent copy of it in tests/common models: the default's projection
+    // and envelope decide by bisection, which a 2.2e-5 change of Q moves by one bisection step.
     let ctrl = with(
         uncertain_bounds(),
-        vec![P::I("mes_integration", mes_integration)],
+        vec![
+            P::I("mes_integration", mes_integration),
+            P::I("safeguard_mode", 1),
+            P::B("envelope", false),
+        ],
     );
     let mut lp = Loop::new(h, UNCERTAIN_PLANT, &ctrl);
     let mut run = Run {

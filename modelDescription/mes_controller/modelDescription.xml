@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="mes_controller" guid="{1aaa0351-121a-bad3-0d69-705128fd9f7e}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="mes_controller" guid="{f36c09c5-c47d-fc2e-eb87-1d7eb0d935bf}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi2-slave 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="mes_controller" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="2" canGetAndSetFMUstate="true" canSerializeFMUstate="true" canNotUseMemoryManagementFunctions="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="1">
@@ -322,8 +322,8 @@
       <Real unit="1" min="0.0" start="0.5"/>
     </ScalarVariable>
     <!-- index 65 -->
-    <ScalarVariable name="safeguard_mode" valueReference="64" description="What the safeguard applies instead of a refused candidate: 1 the last applied gains (default; they and Q then stay until a candidate passes); 2 the candidate&apos;s dither shrunk toward the learner&apos;s centre until it passes (else the segment from the nominal gains, else from the last applied ones), so that the gains keep moving with the dither; gains_fraction says how far" causality="parameter" variability="fixed" initial="exact">
-      <Integer min="1" max="2" start="1"/>
+    <ScalarVariable name="safeguard_mode" valueReference="64" description="What the safeguard applies instead of a refused candidate: 1 the last applied gains (they and Q then stay until a candidate passes); 2 the candidate&apos;s dither shrunk toward the learner&apos;s centre until it passes (else the segment from the nominal gains, else from the last applied ones), so that the gains keep moving with the dither; 3 as 2, and first a centre that has left the admissible set is pulled back inside (anti-windup of the paper&apos;s integrator states: the furthest admissible point from the nominal gains toward it, backed off by a tenth, its k and the candidate&apos;s at least a tenth of the nominal k; the default); gains_fraction says how far" causality="parameter" variability="fixed" initial="exact">
+      <Integer min="1" max="3" start="3"/>
     </ScalarVariable>
     <!-- index 66 -->
     <ScalarVariable name="envelope" valueReference="65" description="Safeguard, physical part: a candidate&apos;s cycle predicted with the nominal model at the four corners of the uncertainty bounds from the reset state must keep the gap b + x above gap_margin and |i| below current_max" causality="parameter" variability="fixed" initial="exact">

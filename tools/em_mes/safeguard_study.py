@@ -4,7 +4,7 @@ safeguard on, 40 cycles, the scenario's step):
     em-mes safeguard-study [--draws 8] [--cycles 40] [--out results/safeguard_study]
 
 Per draw (the campaign's: |dk| <= 1e-3 k, |deta| <= 1e-2 eta from seed 1, the controller's bounds
-those limits; plus dk = +-15.8 N/m) and per mode (safeguard_mode 1 keep / 2 project, with the
+those limits; plus dk = +-15.8 N/m; then scenarios/paper_regime.json and paper.json as they are) and per mode (safeguard_mode 1 keep / 2 project, with the
 literal and the relative amplitude schedule), through the native master: the longest stretch of
 cycles with the same applied gains after cycle 2, the median of the last 10 cycles' Q over Q(1),
 whether learning ends below Q(1), cycles run with non-Hurwitz gains, and runs that failed (the
@@ -30,6 +30,7 @@ MODES = {
     "1 keep, literal schedule": {"safeguard_mode": 1},
     "2 project, literal schedule": {"safeguard_mode": 2},
     "2 project, relative schedule": {"safeguard_mode": 2, "amplitude_schedule_mode": 2},
+    "3 project, centre pulled back, literal schedule (default)": {"safeguard_mode": 3},
 }
 
 
@@ -68,18 +69,26 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     base = Scenario.load(paths.ROOT / "scenarios" / "paper.json")
     bk, beta = 158.0, 0.0753
-    cases = [(f"draw{d['index']}", d["delta_stiffness"], d["delta_damping"]) for d in draws(args.draws, 1, bk, beta)]
-    cases += [("plus15.8", 15.8, beta), ("minus15.8", -15.8, beta)]
+    bounds = {"delta_stiffness_max": bk, "delta_damping_max": beta}
+    # (name, scenario, plant deviations, controller bounds): the campaign's draws and
+    # dk = +-15.8 N/m with the campaign's bounds, then the two scenarios of the main job as they are.
+    cases = [(f"draw{d['index']}", base, {"delta_stiffness": d["delta_stiffness"], "delta_damping": d["delta_damping"]},
+              bounds) for d in draws(args.draws, 1, bk, beta)]
+    cases += [(n, base, {"delta_stiffness": dk, "delta_damping": beta}, bounds) for n, dk in (("plus15.8", 15.8),
+                                                                                            ("minus15.8", -15.8))]
+    for file in ("paper_regime.json", "paper.json"):
+        sc = Scenario.load(paths.ROOT / "scenarios" / file)
+        cases.append((file.removesuffix(".json"), sc, {}, {}))
     exe = native_master()
     results = {m: {} for m in MODES}
     with tempfile.TemporaryDirectory(prefix="em_mes_safeguard_") as tmp:
         work = Path(tmp)
-        for name, dk, de in cases:
+        for name, scenario, plant, ctrl_bounds in cases:
+            dk = plant.get("delta_stiffness", scenario.plant.get("delta_stiffness", 0.0))
             for mode, ctrl in MODES.items():
-                sc = base.with_(name=f"{name}-{mode.split()[0]}{'r' if 'relative' in mode else ''}", cycles=args.cycles,
-                                plant={"delta_stiffness": dk, "delta_damping": de},
-                                controller={"delta_stiffness_max": bk, "delta_damping_max": beta, **ctrl},
-                                record_every=0, record_cycles=[])
+                sc = scenario.with_(name=f"{name}-{mode.split()[0]}{'r' if 'relative' in mode else ''}",
+                                    cycles=args.cycles, plant=plant, controller={**ctrl_bounds, **ctrl},
+                                    record_every=0, record_cycles=[])
                 rows, err = run(exe, work, sc)
                 results[mode][name] = {"delta_stiffness": dk, **(metrics(rows) if rows else {"failed": err})}
                 r = results[mode][name]

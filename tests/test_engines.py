@@ -120,13 +120,16 @@ def test_forty_learning_cycles_run_and_equal_our_master_under_the_same_exchange(
     ours = jacobi_master_run.cycles
     # Ecos passes t and h exactly as our master: bit for bit. libcosim keeps time in integer
     # nanoseconds (h wobbles in the last bits): measured with safeguard_mode 3 (the default)
-    # 2e-7 of Q in a typical cycle and 2.4e-5 in the worst (cycle 38: the safeguard's bisections
-    # decide in steps, and a step taken in one run and not the other moves the next gains);
-    # 6.6e-8 everywhere with mode 1, which only keeps or applies.
-    rel = 1e-4 if engine == "libcosim" else 0
+    # a median of 4.6e-7 of Q over the 40 cycles and 3.2e-5 in the worst (the safeguard's
+    # bisections decide in steps, and a step taken in one run and not the other moves the next
+    # gains); 6.6e-8 everywhere with mode 1, which only keeps or applies.
+    # The gains, relative to the largest of the four: the projection's step is 2^-16 of a
+    # segment between gain vectors (measured: K1 0.10 apart at K1 = -9 with K2 = -8000).
+    rel, rel_gains = (1e-4, 1e-4) if engine == "libcosim" else (0, 0)
     for a, b in zip(r.cycles, ours):
         assert a.Q == pytest.approx(b.Q, rel=rel), (a, b)
-        assert (a.K1, a.K2, a.K3, a.k) == pytest.approx((b.K1, b.K2, b.K3, b.k), rel=rel)
+        ga, gb = (a.K1, a.K2, a.K3, a.k), (b.K1, b.K2, b.K3, b.k)
+        assert max(abs(x - y) for x, y in zip(ga, gb)) <= rel_gains * max(map(abs, gb)), (a, b)
     if engine == "libcosim":
         assert statistics.median(abs(a.Q / b.Q - 1) for a, b in zip(r.cycles, ours)) < 1e-6
     assert min(c.Q for c in r.cycles) < 0.1 * r.cycles[0].Q  # it learns

@@ -92,11 +92,12 @@ impl Normalised {
     }
 }
 
-/// Bisections of the safeguard's projection: λ to 2⁻²⁴, each costing a verdict (with the
-/// envelope, up to a dozen predicted cycles of about 1 ms). The applied point moves in steps of
-/// 2⁻²⁴ of the segment as the candidate moves: with 2⁻¹² a 6.6e-8 difference between two masters'
-/// costs (libcosim's and ours) became a 1.3e-6 difference of the gains a cycle later.
-const PROJECTION_BISECTIONS: u32 = 24;
+/// Bisections of the safeguard's projection: λ to 2⁻¹⁶, each costing a verdict (with the
+/// envelope, up to a dozen predicted cycles of 0.1–1 ms). The applied point moves in steps of
+/// 2⁻¹⁶ of the segment as the candidate moves: with 2⁻¹² a 6.6e-8 difference between two
+/// masters' costs (libcosim's and ours) became a 1.3e-6 difference of the gains a cycle later;
+/// 2⁻²⁴ cost 40 ms per learning cycle of paper.json at 5e-4 s against 4 ms for mode 1.
+const PROJECTION_BISECTIONS: u32 = 16;
 /// Safeguard mode 3: how far back toward its anchor a centre pulled inside the admissible set
 /// is put, as a fraction of the anchor-to-boundary distance.
 const CENTRE_BACKOFF: f64 = 0.1;
@@ -245,6 +246,12 @@ impl Law {
     }
 }
 
+/// The point a + l·(c − a) of the segment from `a` to `c`.
+fn along(a: &Gains, c: &Gains, l: f64) -> Gains {
+    let (a, c) = (a.as_array(), c.as_array());
+    Gains::from_array(std::array::from_fn(|j| a[j] + l * (c[j] - a[j])))
+}
+
 fn offset(nominal: &Gains, delta: [f64; 4]) -> Gains {
     let n = nominal.as_array();
     Gains::from_array(std::array::from_fn(|j| n[j] + delta[j]))
@@ -286,10 +293,12 @@ pub struct Learner {
     /// itself; 0: the last applied gains kept).
     #[serde(default = "one")]
     fraction: f64,
-    /// The envelope's plants where the applied gains stay inside, for those gains (a cache:
-    /// each costs a predicted cycle; not part of the state, recomputed when missing).
-    #[serde(skip)]
-    corners_of: Option<(Gains, Vec<(f64, f64)>)>,
+    /// The envelope's softest plants between points, per damping level (+1, −1) as a fraction
+    /// of delta_stiffness_max: found by bisection for the gains in force when first needed and
+    /// kept while the gains in force pass there (every gain applied since was held to it; see
+    /// [`Learner::corners`]). Part of the state: a restored instance continues bit for bit.
+    #[serde(default)]
+    edges: [Option<f64>; 2],
 }
 
 fn default_reset() -> [f64; 2] {
@@ -334,7 +343,7 @@ impl Learner {
             installed_at: None,
             reset: default_reset(),
             fraction: 1.0,
-            corners_of: None,
+            edges: [None; 2],
             law,
         };
         if let Some(first) = learner.law.first(&settings.nominal, t0) {
@@ -370,15 +379,19 @@ impl Learner {
     /// still pass is found by bisection and added. A plant between two points is otherwise held
     /// to neither (measured: the campaign draw at delta_stiffness = -68 N/m, between the points
     /// at -39.5 and -79 N/m, closed the gap under projected gains that passed every point).
-    fn corners(&self) -> Vec<(f64, f64)> {
-        let Some(env) = &self.settings.envelope else {
+    ///
+    /// The plant the gains in force run on lies where every gain applied so far kept it inside.
+    /// The edge found for the first gains is therefore kept while the gains in force still pass
+    /// there (they do by construction: each was held to it), which also spares 20 predicted
+    /// cycles a cycle (measured: a learning cycle of paper.json at 5e-4 s cost 40 ms instead of
+    /// 4 ms when the edge was bisected anew for every change of the gains).
+    fn corners(&mut self) -> Vec<(f64, f64)> {
+        let Some(env) = self.settings.envelope else {
             return vec![];
         };
-        let passes = |c: (f64, f64)| {
-            env.check_corner(&self.settings, &self.applied, self.reset, c)
-                .is_ok()
-        };
-        let all = Envelope::corners(&self.settings);
+        let (settings, applied, reset) = (self.settings, self.applied, self.reset);
+        let passes = |c: (f64, f64)| env.check_corner(&settings, &applied, reset, c).is_ok();
+        let all = Envelope::corners(&settings);
         let verdicts: Vec<bool> = all.iter().map(|&c| passes(c)).collect();
         let mut kept: Vec<(f64, f64)> = all
             .iter()
@@ -386,7 +399,12 @@ impl Learner {
             .filter(|(_, &ok)| ok)
             .map(|(&c, _)| c)
             .collect();
-        for level in [1.0, -1.0] {
+        for (n, level) in [1.0, -1.0].into_iter().enumerate() {
+            if let Some(e) = self.edges[n].filter(|&e| passes((e, level))) {
+                kept.push((e, level));
+                continue;
+            }
+            self.edges[n] = None;
             let mut series: Vec<((f64, f64), bool)> = all
                 .iter()
                 .zip(&verdicts)
@@ -405,10 +423,14 @@ impl Learner {
                     }
                 }
                 if inside != w[0].0 .0 {
+                    self.edges[n] = Some(inside);
                     kept.push((inside, level));
                 }
             }
         }
+        // Softest first: where a candidate fails, it mostly fails there, and a verdict stops at
+        // the first failing plant (the projection's bisection makes a dozen verdicts a cycle).
+        kept.sort_by(|a, b| a.0.total_cmp(&b.0).then(b.1.total_cmp(&a.1)));
         kept
     }
 
@@ -499,9 +521,7 @@ impl Learner {
                     let (lambda, g) = self.project(&anchor, &candidate, &corners);
                     best = Some(if mode == SafeguardMode::ProjectCentre {
                         // Backed off the boundary, so that the next cycle's anchors have room.
-                        let (a, c) = (anchor.as_array(), candidate.as_array());
-                        let l = lambda * (1.0 - CENTRE_BACKOFF);
-                        Gains::from_array(std::array::from_fn(|j| a[j] + l * (c[j] - a[j])))
+                        along(&anchor, &candidate, lambda * (1.0 - CENTRE_BACKOFF))
                     } else {
                         g
                     });
@@ -530,9 +550,7 @@ impl Learner {
             .find(|a| self.verdict(a, corners).is_ok())
             .map(|anchor| {
                 let (lambda, _) = self.project(&anchor, centre, corners);
-                let (a, c) = (anchor.as_array(), centre.as_array());
-                let l = lambda * (1.0 - CENTRE_BACKOFF);
-                Gains::from_array(std::array::from_fn(|j| a[j] + l * (c[j] - a[j])))
+                along(&anchor, centre, lambda * (1.0 - CENTRE_BACKOFF))
             })
     }
 
@@ -561,8 +579,7 @@ impl Learner {
     /// The admissible point furthest toward `candidate` on the segment from `anchor` (which
     /// passes): λ and the gains at λ.
     fn project(&self, anchor: &Gains, candidate: &Gains, corners: &[(f64, f64)]) -> (f64, Gains) {
-        let (a, c) = (anchor.as_array(), candidate.as_array());
-        let at = |l: f64| Gains::from_array(std::array::from_fn(|j| a[j] + l * (c[j] - a[j])));
+        let at = |l: f64| along(anchor, candidate, l);
         let (mut lo, mut hi) = (0.0, 1.0);
         for _ in 0..PROJECTION_BISECTIONS {
             let mid = 0.5 * (lo + hi);
@@ -590,7 +607,7 @@ impl Learner {
     /// The plant's reset state (x, v) for the envelope check (default: the plant's start values).
     pub fn set_reset(&mut self, x: f64, v: f64) {
         self.reset = [x, v];
-        self.corners_of = None;
+        self.edges = [None; 2];
     }
 
     /// How far toward the candidate this cycle's gains are (1 the candidate, 0 the last kept).
@@ -645,6 +662,19 @@ impl Learner {
             return Err(format!(
                 "gains fraction {} and reset state {:?}",
                 self.fraction, self.reset
+            ));
+        }
+        // An edge is a point the gains in force are held to; one where they fail is recomputed
+        // at the next check, so only its range matters here.
+        if self
+            .edges
+            .iter()
+            .flatten()
+            .any(|e| !(-1.0..=1.0).contains(e))
+        {
+            return Err(format!(
+                "envelope edges {:?} outside [-1, 1] of the bounds",
+                self.edges
             ));
         }
         let a = &self.applied;

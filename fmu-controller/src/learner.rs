@@ -484,8 +484,10 @@ impl Learner {
             // k winds up below 0 as the others do; measured: 10 cycles at k ≈ 3e-6 otherwise).
             let floor = K_FLOOR * self.settings.nominal.k;
             candidate.k = candidate.k.max(floor);
-            if let Some(c) = centre.as_mut() {
-                c.k = c.k.max(floor);
+            let mut moved = false;
+            if let Some(c) = centre.as_mut().filter(|c| c.k < floor) {
+                c.k = floor;
+                moved = true;
             }
             if let Some(c) = centre.filter(|c| self.verdict(c, &corners).is_err()) {
                 if let Some(pulled) = self.pull_back(&c, &corners) {
@@ -496,9 +498,10 @@ impl Learner {
                     candidate =
                         Gains::from_array(std::array::from_fn(|j| cand[j] - old[j] + new[j]));
                     centre = Some(pulled);
+                    moved = true;
                 }
             }
-            if let Some(c) = centre {
+            if let Some(c) = centre.filter(|_| moved) {
                 self.law.set_centre(&self.settings.nominal, &c);
             }
             if self.verdict(&candidate, &corners).is_ok() {
@@ -519,12 +522,19 @@ impl Learner {
                 }
                 Ok(()) => {
                     let (lambda, g) = self.project(&anchor, &candidate, &corners);
-                    best = Some(if mode == SafeguardMode::ProjectCentre {
-                        // Backed off the boundary, so that the next cycle's anchors have room.
-                        along(&anchor, &candidate, lambda * (1.0 - CENTRE_BACKOFF))
-                    } else {
-                        g
-                    });
+                    // Mode 3: backed off the boundary, so that the next cycle's anchors have
+                    // room, if that point passes too (the admissible part of the segment need
+                    // not be an interval); every applied point passes every check.
+                    let backed = along(&anchor, &candidate, lambda * (1.0 - CENTRE_BACKOFF));
+                    best = Some(
+                        if mode == SafeguardMode::ProjectCentre
+                            && self.verdict(&backed, &corners).is_ok()
+                        {
+                            backed
+                        } else {
+                            g
+                        },
+                    );
                     break;
                 }
             }

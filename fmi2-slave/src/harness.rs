@@ -248,7 +248,7 @@ pub fn fuzz<M: Model>(cfg: &Config) -> Result<Report, String> {
             .into_iter()
             .map(|h| {
                 h.join()
-                    .unwrap_or_else(|_| Err("a fuzz thread panicked".into()))
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
             })
             .collect()
     });

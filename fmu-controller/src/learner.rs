@@ -228,12 +228,15 @@ impl Law {
         }
     }
 
-    /// Move the dither-free centre to `g` (the paper's law: its integrator states become
-    /// g − nominal; the normalised learners keep theirs, which their box already bounds).
-    fn set_centre(&mut self, nominal: &Gains, g: &Gains) {
+    /// Move the dither-free centre to `g` in the components `which` (the paper's law: its
+    /// integrator states become g − nominal there, the others are left bit for bit; the
+    /// normalised learners keep theirs, which their box already bounds).
+    fn set_centre(&mut self, nominal: &Gains, g: &Gains, which: std::ops::Range<usize>) {
         if let Law::Paper(mes) = self {
             let (g, n) = (g.as_array(), nominal.as_array());
-            mes.x = std::array::from_fn(|j| g[j] - n[j]);
+            for j in which {
+                mes.x[j] = g[j] - n[j];
+            }
         }
     }
 
@@ -400,11 +403,6 @@ impl Learner {
             .map(|(&c, _)| c)
             .collect();
         for (n, level) in [1.0, -1.0].into_iter().enumerate() {
-            if let Some(e) = self.edges[n].filter(|&e| passes((e, level))) {
-                kept.push((e, level));
-                continue;
-            }
-            self.edges[n] = None;
             let mut series: Vec<((f64, f64), bool)> = all
                 .iter()
                 .zip(&verdicts)
@@ -412,7 +410,21 @@ impl Learner {
                 .map(|(&c, &ok)| (c, ok))
                 .collect();
             series.sort_by(|a, b| b.0 .0.total_cmp(&a.0 .0));
-            if let Some(w) = series.windows(2).find(|w| w[0].1 && !w[1].1) {
+            let Some(w) = series.windows(2).find(|w| w[0].1 && !w[1].1) else {
+                // The gains in force pass every point of this level, or none: no edge between.
+                self.edges[n] = None;
+                continue;
+            };
+            // The kept edge must still lie between the points where the gains in force pass and
+            // fail (they may have come to pass softer points) and they must pass there.
+            if let Some(e) =
+                self.edges[n].filter(|&e| w[1].0 .0 < e && e <= w[0].0 .0 && passes((e, level)))
+            {
+                kept.push((e, level));
+                continue;
+            }
+            self.edges[n] = None;
+            {
                 let (mut inside, mut outside) = (w[0].0 .0, w[1].0 .0);
                 for _ in 0..ENVELOPE_BISECTIONS {
                     let mid = 0.5 * (inside + outside);
@@ -482,12 +494,15 @@ impl Learner {
             // k ≤ 0 is the one constraint a coordinate bounds by itself: the centre's and the
             // candidate's k are first held at K_FLOOR of the nominal k (the integrator state of
             // k winds up below 0 as the others do; measured: 10 cycles at k ≈ 3e-6 otherwise).
+            // (External gains have no centre: their k is theirs.)
             let floor = K_FLOOR * self.settings.nominal.k;
-            candidate.k = candidate.k.max(floor);
-            let mut moved = false;
-            if let Some(c) = centre.as_mut().filter(|c| c.k < floor) {
-                c.k = floor;
-                moved = true;
+            let mut moved = None;
+            if let Some(c) = centre.as_mut() {
+                candidate.k = candidate.k.max(floor);
+                if c.k < floor {
+                    c.k = floor;
+                    moved = Some(3..4);
+                }
             }
             if let Some(c) = centre.filter(|c| self.verdict(c, &corners).is_err()) {
                 if let Some(pulled) = self.pull_back(&c, &corners) {
@@ -498,11 +513,11 @@ impl Learner {
                     candidate =
                         Gains::from_array(std::array::from_fn(|j| cand[j] - old[j] + new[j]));
                     centre = Some(pulled);
-                    moved = true;
+                    moved = Some(0..4);
                 }
             }
-            if let Some(c) = centre.filter(|_| moved) {
-                self.law.set_centre(&self.settings.nominal, &c);
+            if let (Some(c), Some(which)) = (centre, moved) {
+                self.law.set_centre(&self.settings.nominal, &c, which);
             }
             if self.verdict(&candidate, &corners).is_ok() {
                 self.apply_toward(candidate);
@@ -559,8 +574,15 @@ impl Learner {
             .into_iter()
             .find(|a| self.verdict(a, corners).is_ok())
             .map(|anchor| {
-                let (lambda, _) = self.project(&anchor, centre, corners);
-                along(&anchor, centre, lambda * (1.0 - CENTRE_BACKOFF))
+                let (lambda, g) = self.project(&anchor, centre, corners);
+                let backed = along(&anchor, centre, lambda * (1.0 - CENTRE_BACKOFF));
+                // The admissible part of the segment need not be an interval: the bisection's
+                // point passes, the backed-off one is checked.
+                if self.verdict(&backed, corners).is_ok() {
+                    backed
+                } else {
+                    g
+                }
             })
     }
 
@@ -674,8 +696,9 @@ impl Learner {
                 self.fraction, self.reset
             ));
         }
-        // An edge is a point the gains in force are held to; one where they fail is recomputed
-        // at the next check, so only its range matters here.
+        // An edge outside the bracket of grid points where the gains in force pass and fail, or
+        // where they fail, is recomputed at the next check (`corners`); one inside, where they
+        // pass, is a point some run could have found, so the range is what is checked here.
         if self
             .edges
             .iter()

@@ -101,38 +101,49 @@ def test_fmpy_simulate_ssp_runs_the_loop_and_is_exact_from_the_third_cycle(passi
 
 
 @pytest.fixture(scope="module")
-def learning_ssp(tmp_path_factory):
-    return ssp.write_ssp(tmp_path_factory.mktemp("engines") / "learning.ssp", PAPER, step_size=1e-4)
+def learning_runs(tmp_path_factory):
+    """Per safeguard_mode: the SSP of paper.json at 1e-4 s and our fmpy master's run with the
+    engines' exchange (Jacobi, u held) at the same step."""
+    cache = {}
+
+    def get(mode: int):
+        if mode not in cache:
+            sc = PAPER.with_(controller={"safeguard_mode": mode})
+            path = ssp.write_ssp(tmp_path_factory.mktemp("engines") / f"learning{mode}.ssp", sc, step_size=1e-4)
+            ours = master.run(sc.with_(step_size=1e-4, exchange="jacobi", record_every=0, record_cycles=[]),
+                              progress=False)
+            cache[mode] = (path, ours.cycles)
+        return cache[mode]
+
+    return get
 
 
-@pytest.fixture(scope="module")
-def jacobi_master_run():
-    """Our fmpy master with the engines' exchange (Jacobi, u held) at the SSP's step."""
-    return master.run(PAPER.with_(step_size=1e-4, exchange="jacobi", record_every=0, record_cycles=[]),
-                      progress=False)
-
-
-@pytest.mark.parametrize("engine", ["libcosim", "ecos"])
-def test_forty_learning_cycles_run_and_equal_our_master_under_the_same_exchange(engine, learning_ssp,
-                                                                                jacobi_master_run):
-    r = engines.run(engine, learning_ssp, 40, 1e-4)
+# Ecos passes t and h exactly as our master: bit for bit, with the default safeguard (mode 3).
+# libcosim keeps time in integer nanoseconds, so h wobbles in the last bits: with safeguard_mode 1
+# (keep or apply) that stays within 6.6e-8 of Q over the 40 cycles (measured). With mode 3 the
+# safeguard's bisections decide in steps: a step taken in one run and not in the other moves the
+# next gains, and from then on the runs differ by about 1e-5 of Q (measured: up to 7.8e-5 in one
+# cycle, cycles 17-40). Engine-against-master equality is therefore checked for libcosim with
+# mode 1; that the default learns in libcosim is checked on top.
+@pytest.mark.parametrize("engine, mode, rel", [("libcosim", 1, 1e-6), ("ecos", 3, 0.0)])
+def test_forty_learning_cycles_run_and_equal_our_master_under_the_same_exchange(engine, mode, rel, learning_runs):
+    path, ours = learning_runs(mode)
+    r = engines.run(engine, path, 40, 1e-4)
     assert len(r.cycles) == 40
-    ours = jacobi_master_run.cycles
-    # Ecos passes t and h exactly as our master: bit for bit. libcosim keeps time in integer
-    # nanoseconds (h wobbles in the last bits): measured with safeguard_mode 3 (the default)
-    # a median of 4.6e-7 of Q over the 40 cycles and 3.2e-5 in the worst (the safeguard's
-    # bisections decide in steps, and a step taken in one run and not the other moves the next
-    # gains); 6.6e-8 everywhere with mode 1, which only keeps or applies.
-    # The gains, relative to the largest of the four: the projection's step is 2^-16 of a
-    # segment between gain vectors (measured: K1 0.10 apart at K1 = -9 with K2 = -8000).
-    rel, rel_gains = (1e-4, 1e-4) if engine == "libcosim" else (0, 0)
     for a, b in zip(r.cycles, ours):
         assert a.Q == pytest.approx(b.Q, rel=rel), (a, b)
-        ga, gb = (a.K1, a.K2, a.K3, a.k), (b.K1, b.K2, b.K3, b.k)
-        assert max(abs(x - y) for x, y in zip(ga, gb)) <= rel_gains * max(map(abs, gb)), (a, b)
-    if engine == "libcosim":
-        assert statistics.median(abs(a.Q / b.Q - 1) for a, b in zip(r.cycles, ours)) < 1e-6
+        assert (a.K1, a.K2, a.K3, a.k) == pytest.approx((b.K1, b.K2, b.K3, b.k), rel=rel), (a, b)
     assert min(c.Q for c in r.cycles) < 0.1 * r.cycles[0].Q  # it learns
+
+
+def test_the_default_safeguard_learns_in_libcosim_as_under_our_master(learning_runs):
+    path, ours = learning_runs(3)
+    r = engines.run("libcosim", path, 40, 1e-4)
+    assert len(r.cycles) == 40
+    rel = [abs(a.Q / b.Q - 1) for a, b in zip(r.cycles, ours)]
+    assert max(rel[:10]) < 1e-5, rel  # measured: at most 1.6e-7 in cycles 1-10
+    assert statistics.median(r_.Q for r_ in r.cycles[-10:]) < 0.05 * r.cycles[0].Q
+    assert statistics.median(b.Q for b in ours[-10:]) < 0.05 * ours[0].Q
 
 
 @pytest.mark.parametrize("engine", ["libcosim", "ecos"])

@@ -385,7 +385,8 @@ impl Learner {
     ///
     /// The plant the gains in force run on lies where every gain applied so far kept it inside.
     /// The edge found for the first gains is therefore kept while the gains in force still pass
-    /// there (they do by construction: each was held to it), which also spares 20 predicted
+    /// there (they do by construction: each was held to it) and it still lies between the points
+    /// where they pass and fail (else it is bisected again), which also spares 20 predicted
     /// cycles a cycle (measured: a learning cycle of paper.json at 5e-4 s cost 40 ms instead of
     /// 4 ms when the edge was bisected anew for every change of the gains).
     fn corners(&mut self) -> Vec<(f64, f64)> {
@@ -424,20 +425,18 @@ impl Learner {
                 continue;
             }
             self.edges[n] = None;
-            {
-                let (mut inside, mut outside) = (w[0].0 .0, w[1].0 .0);
-                for _ in 0..ENVELOPE_BISECTIONS {
-                    let mid = 0.5 * (inside + outside);
-                    if passes((mid, level)) {
-                        inside = mid;
-                    } else {
-                        outside = mid;
-                    }
+            let (mut inside, mut outside) = (w[0].0 .0, w[1].0 .0);
+            for _ in 0..ENVELOPE_BISECTIONS {
+                let mid = 0.5 * (inside + outside);
+                if passes((mid, level)) {
+                    inside = mid;
+                } else {
+                    outside = mid;
                 }
-                if inside != w[0].0 .0 {
-                    self.edges[n] = Some(inside);
-                    kept.push((inside, level));
-                }
+            }
+            if inside != w[0].0 .0 {
+                self.edges[n] = Some(inside);
+                kept.push((inside, level));
             }
         }
         // Softest first: where a candidate fails, it mostly fails there, and a verdict stops at
@@ -536,20 +535,12 @@ impl Learner {
                     last_refusal.get_or_insert(r);
                 }
                 Ok(()) => {
-                    let (lambda, g) = self.project(&anchor, &candidate, &corners);
-                    // Mode 3: backed off the boundary, so that the next cycle's anchors have
-                    // room, if that point passes too (the admissible part of the segment need
-                    // not be an interval); every applied point passes every check.
-                    let backed = along(&anchor, &candidate, lambda * (1.0 - CENTRE_BACKOFF));
-                    best = Some(
-                        if mode == SafeguardMode::ProjectCentre
-                            && self.verdict(&backed, &corners).is_ok()
-                        {
-                            backed
-                        } else {
-                            g
-                        },
-                    );
+                    // Mode 3: backed off the boundary, so that the next cycle's anchors have room.
+                    best = Some(if mode == SafeguardMode::ProjectCentre {
+                        self.project_inside(&anchor, &candidate, &corners)
+                    } else {
+                        self.project(&anchor, &candidate, &corners).1
+                    });
                     break;
                 }
             }
@@ -573,17 +564,20 @@ impl Learner {
         [self.settings.nominal, self.applied]
             .into_iter()
             .find(|a| self.verdict(a, corners).is_ok())
-            .map(|anchor| {
-                let (lambda, g) = self.project(&anchor, centre, corners);
-                let backed = along(&anchor, centre, lambda * (1.0 - CENTRE_BACKOFF));
-                // The admissible part of the segment need not be an interval: the bisection's
-                // point passes, the backed-off one is checked.
-                if self.verdict(&backed, corners).is_ok() {
-                    backed
-                } else {
-                    g
-                }
-            })
+            .map(|anchor| self.project_inside(&anchor, centre, corners))
+    }
+
+    /// [`Learner::project`]'s point backed off the boundary by `CENTRE_BACKOFF` of the
+    /// anchor-to-boundary distance, if that point passes too (the admissible part of the segment
+    /// need not be an interval), else the bisection's point: either passes every check.
+    fn project_inside(&self, anchor: &Gains, target: &Gains, corners: &[(f64, f64)]) -> Gains {
+        let (lambda, g) = self.project(anchor, target, corners);
+        let backed = along(anchor, target, lambda * (1.0 - CENTRE_BACKOFF));
+        if self.verdict(&backed, corners).is_ok() {
+            backed
+        } else {
+            g
+        }
     }
 
     /// Apply `g` in place of the refused candidate, recording how far toward the candidate it is.

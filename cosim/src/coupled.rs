@@ -84,7 +84,7 @@ impl Coupling {
 }
 
 impl Signals {
-    fn resolve(plant: &impl Slave, controller: &impl Slave) -> Result<Signals> {
+    pub(crate) fn resolve(plant: &impl Slave, controller: &impl Slave) -> Result<Signals> {
         use VarType::*;
         Ok(Signals {
             y_plant: plant.group(&MEASURED, Real)?,
@@ -97,6 +97,19 @@ impl Signals {
             cycle_controller: controller.group(&[CYCLE], Integer)?,
         })
     }
+}
+
+/// Set parameters by name (before Initialization Mode); the names set, in order.
+pub(crate) fn set_parameters<'a>(
+    s: &mut impl Slave,
+    parameters: impl IntoIterator<Item = (&'a str, &'a crate::Value)>,
+) -> Result<Vec<&'a str>> {
+    let mut names = Vec::new();
+    for (name, value) in parameters {
+        s.set_parameter(name, value)?;
+        names.push(name);
+    }
+    Ok(names)
 }
 
 /// The number of steps of h in a cycle (round half to even, as Python's `round`), and the
@@ -199,17 +212,11 @@ impl<P: Slave, C: Slave> Loop<P, C> {
     ) -> Result<Loop<P, C>> {
         let signals = Signals::resolve(&plant, &controller)?;
         plant.setup_experiment(0.0, None)?;
-        for (name, value) in plant_parameters {
-            plant.set_parameter(name, value)?;
-        }
+        set_parameters(&mut plant, plant_parameters)?;
         plant.enter_initialization_mode()?;
         controller.setup_experiment(0.0, None)?;
-        let mut coupling_given = false;
-        for (name, value) in controller_parameters {
-            coupling_given |= name == COUPLING;
-            controller.set_parameter(name, value)?;
-        }
-        if !coupling_given {
+        let given = set_parameters(&mut controller, controller_parameters)?;
+        if !given.contains(&COUPLING) {
             let code = crate::Value::Number(coupling.code() as f64);
             controller.set_parameter(COUPLING, &code)?;
         }

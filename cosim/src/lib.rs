@@ -5,6 +5,9 @@
 //!   the implementation for the FMI layer's safe `Instance` ([`Safe`]).
 //! - [`bare`]: the benchmark's floor, a model driven without the FMI layer.
 //! - [`coupled`]: the loop ([`Loop`]) with its [`Hooks`].
+//! - [`me`]: the Model Exchange loop ([`MeLoop`]): both FMUs' states integrated by one
+//!   error-controlled solver, the cycle end a time event, what it needs of an instance
+//!   ([`MeSlave`]).
 //! - [`records`]: the rows the masters write (`cycles.csv`, `trace.csv`) and the hook that
 //!   records them.
 //!
@@ -13,11 +16,13 @@
 
 pub mod bare;
 pub mod coupled;
+pub mod me;
 pub mod records;
 pub mod scenario;
 pub mod slave;
 
 pub use coupled::{steps_per_cycle, Clock, Coupling, Hooks, Loop, NoHooks, Signals};
+pub use me::{MeLoop, MeOptions, MeSlave, MeStats};
 pub use records::{fmt_g, py_repr, CycleRow, Recorder, TraceRow};
 pub use scenario::{Scenario, Value};
 pub use slave::{Error, Group, Log, Messages, Result, Safe, Silent, Slave};

@@ -153,13 +153,14 @@ pub struct Recorder {
 }
 
 impl Recorder {
-    /// A recorder for `lp`, reading the gains the first cycle runs with.
-    pub fn new<P: Slave, C: Slave>(
-        lp: &mut Loop<P, C>,
+    /// A recorder of the loop whose controller is `controller`, reading the gains the first
+    /// cycle runs with.
+    pub fn new(
+        controller: &mut impl Slave,
         record_every: usize,
         record_cycles: &[usize],
     ) -> Result<Recorder> {
-        let c = &lp.controller;
+        let c = &*controller;
         let signals = RecorderSignals {
             gains: c.group(gain_outputs(), VarType::Real)?,
             q: c.group(&["Q"], VarType::Real)?,
@@ -181,8 +182,8 @@ impl Recorder {
             signals,
             on_cycle: None,
         };
-        r.carry.gains = r.read_gains(&mut lp.controller)?;
-        r.carry.rejected = r.read_rejected(&mut lp.controller)?;
+        r.carry.gains = r.read_gains(controller)?;
+        r.carry.rejected = r.read_rejected(controller)?;
         Ok(r)
     }
 
@@ -198,7 +199,8 @@ impl Recorder {
         Ok(b[0])
     }
 
-    fn records(&self, cycle: usize) -> bool {
+    /// Whether trace rows are recorded in `cycle`.
+    pub fn records(&self, cycle: usize) -> bool {
         self.record_every > 0
             && (self.record_cycles.is_empty() || self.record_cycles.contains(&cycle))
     }
@@ -207,45 +209,50 @@ impl Recorder {
     pub fn q(&self) -> Vec<f64> {
         self.cycles.iter().map(|c| c.q).collect()
     }
-}
 
-impl<P: Slave, C: Slave> Hooks<P, C> for Recorder {
-    fn step_finished(&mut self, lp: &mut Loop<P, C>, cycle: usize, k: usize) -> Result<()> {
-        let steps = lp.clock.steps;
-        if k + 2 == steps || steps == 1 {
-            // The last communication point before the reset: the cycle's end.
-            let mut z = [0.0; 3];
-            lp.controller.get_real(&self.signals.z, &mut z)?;
-            self.carry.z_end = z;
-            self.carry.y_end = lp.y;
-        }
-        if self.records(cycle) && (k + 1) % self.record_every == 0 && k + 1 != steps {
-            let mut r = [0.0; 7];
-            lp.controller.get_real(&self.signals.trace, &mut r)?;
-            let y = lp.y;
-            self.trace.push(TraceRow {
-                t: lp.step_start + lp.clock.h,
-                cycle,
-                x: y[0],
-                v: y[1],
-                acc: y[2],
-                i: y[3],
-                u: r[0],
-                x_ref: r[1],
-                v_ref: r[2],
-                a_ref: r[3],
-                z1: r[4],
-                z2: r[5],
-                z3: r[6],
-            });
-        }
+    /// At the cycle's last instant before the reset: the tracking error and the plant
+    /// outputs `y` there.
+    pub fn end_of_cycle(&mut self, controller: &mut impl Slave, y: [f64; 4]) -> Result<()> {
+        let mut z = [0.0; 3];
+        controller.get_real(&self.signals.z, &mut z)?;
+        self.carry.z_end = z;
+        self.carry.y_end = y;
         Ok(())
     }
 
-    fn cycle_finished(&mut self, lp: &mut Loop<P, C>, cycle: usize) -> Result<()> {
-        let after = self.read_gains(&mut lp.controller)?;
+    /// One trace row at time `t` of cycle `cycle` with the plant outputs `y`.
+    pub fn sample(
+        &mut self,
+        controller: &mut impl Slave,
+        t: f64,
+        cycle: usize,
+        y: [f64; 4],
+    ) -> Result<()> {
+        let mut r = [0.0; 7];
+        controller.get_real(&self.signals.trace, &mut r)?;
+        self.trace.push(TraceRow {
+            t,
+            cycle,
+            x: y[0],
+            v: y[1],
+            acc: y[2],
+            i: y[3],
+            u: r[0],
+            x_ref: r[1],
+            v_ref: r[2],
+            a_ref: r[3],
+            z1: r[4],
+            z2: r[5],
+            z3: r[6],
+        });
+        Ok(())
+    }
+
+    /// After the controller has finished cycle `cycle` (Q, the next gains): its row.
+    pub fn finish_cycle(&mut self, controller: &mut impl Slave, cycle: usize) -> Result<()> {
+        let after = self.read_gains(controller)?;
         let mut q = [0.0];
-        lp.controller.get_real(&self.signals.q, &mut q)?;
+        controller.get_real(&self.signals.q, &mut q)?;
         let (g, c) = (self.carry.gains, &self.carry);
         let row = CycleRow {
             cycle,
@@ -265,13 +272,32 @@ impl<P: Slave, C: Slave> Hooks<P, C> for Recorder {
             x_end: c.y_end[0],
             v_end: c.y_end[1],
         };
-        self.carry.rejected = self.read_rejected(&mut lp.controller)?;
+        self.carry.rejected = self.read_rejected(controller)?;
         self.carry.gains = after;
         if let Some(f) = self.on_cycle.as_mut() {
             f(&row);
         }
         self.cycles.push(row);
         Ok(())
+    }
+}
+
+impl<P: Slave, C: Slave> Hooks<P, C> for Recorder {
+    fn step_finished(&mut self, lp: &mut Loop<P, C>, cycle: usize, k: usize) -> Result<()> {
+        let steps = lp.clock.steps;
+        if k + 2 == steps || steps == 1 {
+            // The last communication point before the reset: the cycle's end.
+            self.end_of_cycle(&mut lp.controller, lp.y)?;
+        }
+        if self.records(cycle) && (k + 1) % self.record_every == 0 && k + 1 != steps {
+            let t = lp.step_start + lp.clock.h;
+            self.sample(&mut lp.controller, t, cycle, lp.y)?;
+        }
+        Ok(())
+    }
+
+    fn cycle_finished(&mut self, lp: &mut Loop<P, C>, cycle: usize) -> Result<()> {
+        self.finish_cycle(&mut lp.controller, cycle)
     }
 }
 

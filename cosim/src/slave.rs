@@ -269,7 +269,20 @@ impl<M: Model, L: LogSink + Messages> Safe<M, L> {
             .map_err(|(_, message)| Error::master(format!("{name}: {message}")))
     }
 
-    fn check(&self, r: CallResult, call: &str, g: Option<&Group>) -> Result<()> {
+    /// fmi2Instantiate as fmi2ModelExchange with the model's own GUID.
+    pub fn instantiate_me(name: &str, sink: L, logging_on: bool) -> Result<Self> {
+        Instance::new_for(
+            fmi2_slave::Interface::ModelExchange,
+            name,
+            fmi2_slave::instance::guid_of::<M>(),
+            sink,
+            logging_on,
+        )
+        .map(|instance| Safe { instance })
+        .map_err(|(_, message)| Error::master(format!("{name}: {message}")))
+    }
+
+    fn check<T>(&self, r: CallResult<T>, call: &str, g: Option<&Group>) -> Result<T> {
         r.map_err(|refused| Error {
             fmu: self.instance.instance_name.clone(),
             call: call.to_string(),
@@ -373,5 +386,64 @@ impl<M: Model, L: LogSink + Messages> Slave for Safe<M, L> {
             return self.check(r, &call, None);
         }
         Ok(())
+    }
+}
+
+impl<M: Model, L: LogSink + Messages> crate::me::MeSlave for Safe<M, L> {
+    fn number_of_states(&self) -> usize {
+        fmi2_slave::me::nx::<M>()
+    }
+
+    fn number_of_event_indicators(&self) -> usize {
+        fmi2_slave::me::ni::<M>()
+    }
+
+    fn set_time(&mut self, t: f64) -> Result<()> {
+        let r = self.instance.set_time(t);
+        self.check(r, "fmi2SetTime", None)
+    }
+
+    fn set_continuous_states(&mut self, x: &[f64]) -> Result<()> {
+        let r = self.instance.set_continuous_states(x);
+        self.check(r, "fmi2SetContinuousStates", None)
+    }
+
+    fn get_continuous_states(&mut self, x: &mut [f64]) -> Result<()> {
+        let r = self.instance.get_continuous_states(x);
+        self.check(r, "fmi2GetContinuousStates", None)
+    }
+
+    fn get_derivatives(&mut self, dx: &mut [f64]) -> Result<()> {
+        let r = self.instance.get_derivatives(dx);
+        self.check(r, "fmi2GetDerivatives", None)
+    }
+
+    fn get_event_indicators(&mut self, z: &mut [f64]) -> Result<()> {
+        let r = self.instance.get_event_indicators(z);
+        self.check(r, "fmi2GetEventIndicators", None)
+    }
+
+    fn enter_event_mode(&mut self) -> Result<()> {
+        let r = self.instance.enter_event_mode();
+        self.check(r, "fmi2EnterEventMode", None)
+    }
+
+    fn new_discrete_states(&mut self) -> Result<fmi2_slave::EventInfo> {
+        let r = self.instance.new_discrete_states();
+        self.check(r, "fmi2NewDiscreteStates", None)
+    }
+
+    fn enter_continuous_time_mode(&mut self) -> Result<()> {
+        let r = self.instance.enter_continuous_time_mode();
+        self.check(r, "fmi2EnterContinuousTimeMode", None)
+    }
+
+    fn completed_integrator_step(&mut self, _no_set_prior: bool) -> Result<(bool, bool)> {
+        let r = self.instance.completed_integrator_step();
+        self.check(r, "fmi2CompletedIntegratorStep", None)
+    }
+
+    fn recent_messages(&self) -> Vec<String> {
+        self.instance.sink().recent(QUOTED_MESSAGES)
     }
 }

@@ -38,6 +38,9 @@ pub struct Instance<M: Model, L: LogSink> {
     flags: &'static [u8],
     /// The Real outputs with a declared range.
     pub(crate) bounded_outputs: &'static [&'static crate::Variable],
+    /// The continuous states and their derivatives ([`states_of`]), kept here so that the
+    /// calls of Continuous-Time Mode do not look them up.
+    pub(crate) states: &'static [(Vr, Vr)],
     pub(crate) dirty: bool,
     /// The outputs were recomputed for the inputs set since the last step, and no input
     /// changed since (the snapshot's `after_set` then says the outputs are the recomputed ones).
@@ -204,6 +207,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             categories,
             flags: &derived.flags,
             bounded_outputs: &derived.bounded_outputs,
+            states: &derived.states,
             dirty: true,
             outputs_after_set: false,
             after_set_warned: false,

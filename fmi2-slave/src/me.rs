@@ -125,8 +125,8 @@ impl<M: Model, L: LogSink> Instance<M, L> {
 
     /// In Continuous-Time Mode fmi2SetReal may set continuous states by their variables.
     pub(crate) fn set_states_by_variable(&mut self, vrs: &[Vr], vals: &[f64]) {
-        let states = states_of::<M>();
-        if !vrs.iter().any(|vr| states.iter().any(|(s, _)| s == vr)) {
+        let states = self.states;
+        if states.is_empty() || !vrs.iter().any(|vr| states.iter().any(|(s, _)| s == vr)) {
             return;
         }
         let mut x = vec![0.0; states.len()];
@@ -227,11 +227,11 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         }
         if s.state == State::EventMode {
             // Footnote 8 of the table: only a pure discrete-time FMU, after the event iteration.
-            if nx::<M>() > 0 {
+            if !self.states.is_empty() {
                 return Err(self.error(format!(
                     "{CALL} in Event Mode: allowed only for an FMU without continuous states (this one has {}; \
                      FMI 2.0.5 §3.2.3, footnote 8)",
-                    nx::<M>()
+                    self.states.len()
                 )));
             }
             if !s.me.discrete_done {
@@ -253,9 +253,9 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     pub fn set_continuous_states(&mut self, x: &[f64]) -> CallResult {
         const CALL: &str = "fmi2SetContinuousStates";
         self.check(Call::SetContinuousStates)?;
-        self.check_len(CALL, "nx", x.len(), nx::<M>())?;
+        self.check_len(CALL, "nx", x.len(), self.states.len())?;
         if let Some(k) = x.iter().position(|v| !v.is_finite()) {
-            let name = M::INFO.variables[states_of::<M>()[k].0 as usize].name;
+            let name = M::INFO.variables[self.states[k].0 as usize].name;
             return Err(self.error(format!(
                 "{CALL}: x[{k}] ('{name}') = {} is not finite",
                 x[k]
@@ -269,7 +269,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     pub fn get_continuous_states(&mut self, out: &mut [f64]) -> CallResult {
         const CALL: &str = "fmi2GetContinuousStates";
         self.check(Call::GetContinuousStates)?;
-        self.check_len(CALL, "nx", out.len(), nx::<M>())?;
+        self.check_len(CALL, "nx", out.len(), self.states.len())?;
         if self.snapshot.state == State::InitializationMode {
             self.refresh(CALL)?;
         }
@@ -280,10 +280,10 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     pub fn get_nominals_of_continuous_states(&mut self, out: &mut [f64]) -> CallResult {
         const CALL: &str = "fmi2GetNominalsOfContinuousStates";
         self.check(Call::GetNominalsOfContinuousStates)?;
-        self.check_len(CALL, "nx", out.len(), nx::<M>())?;
+        self.check_len(CALL, "nx", out.len(), self.states.len())?;
         self.snapshot.model.me_nominals(out);
         if let Some(k) = out.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
-            let name = M::INFO.variables[states_of::<M>()[k].0 as usize].name;
+            let name = M::INFO.variables[self.states[k].0 as usize].name;
             return Err(self.error(format!(
                 "{CALL}: the nominal of '{name}' is {}, not positive (a fault of this FMU)",
                 out[k]
@@ -295,7 +295,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     pub fn get_derivatives(&mut self, out: &mut [f64]) -> CallResult {
         const CALL: &str = "fmi2GetDerivatives";
         self.check(Call::GetDerivatives)?;
-        self.check_len(CALL, "nx", out.len(), nx::<M>())?;
+        self.check_len(CALL, "nx", out.len(), self.states.len())?;
         if self.snapshot.state == State::InitializationMode {
             self.refresh(CALL)?;
         }
@@ -305,7 +305,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             return Err(self.refuse(Refused::Discard, format!("{CALL} at t = {}: {e}", Num(t))));
         }
         if let Some(k) = out.iter().position(|v| !v.is_finite()) {
-            let name = M::INFO.variables[states_of::<M>()[k].1 as usize].name;
+            let name = M::INFO.variables[self.states[k].1 as usize].name;
             let v = out[k];
             // Nothing that is not finite is passed on.
             out.fill(0.0);

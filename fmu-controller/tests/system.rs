@@ -14,6 +14,7 @@ mod fuzz;
 mod held;
 mod learners;
 mod learning;
+mod me_loop;
 mod model_exchange;
 mod output_derivatives;
 mod ranges;

@@ -101,6 +101,10 @@ def deviation(trace: dict, ref: dict) -> dict:
     return out
 
 
+#: The Model Exchange loop's criteria against the reference: Q and every signal within 1e-6.
+ME_TOLERANCE = 1e-6
+
+
 def convergence_study(scenario: Scenario, out: Path, progress: bool) -> dict:
     passive = scenario.with_(cycles=1, controller={"learning": False}, record_cycles=[])
     ref = monolithic(passive, out / "reference", output_dt=1e-3)
@@ -120,7 +124,20 @@ def convergence_study(scenario: Scenario, out: Path, progress: bool) -> dict:
         if progress:
             print(f"  h = {h:g} s: Q = {q:.6g} (reference {q_ref:.6g}, rel. error {rows[-1]['Q_rel_error']:.1e}), "
                   f"max deviation {max(dev.values()):.2e} of range")
-    return {"Q_reference": q_ref, "rows": rows}
+    # The same cycle with both FMUs as Model Exchange: no communication step, the accuracy is
+    # the solver's (scipy DOP853 at the reference's rtol; the trace sampled every millisecond).
+    sc = passive.with_(record_every=max(1, round(1e-3 / passive.step_size)))
+    res = master.run(sc, progress=False, interface="me")
+    q = res.cycles[0].Q
+    dev = deviation(res.trace, ref["trace"])
+    me = {"Q": q, "Q_rel_error": abs(q - q_ref) / q_ref, **{f"dev_{s}": dev[s] for s in SIGNALS},
+          "seconds_per_cycle": res.timing["seconds_per_cycle"], "stats": res.timing["stats"],
+          "rtol": res.timing["solver"]["rtol"],
+          "passes": abs(q - q_ref) / q_ref <= ME_TOLERANCE and max(dev.values()) <= ME_TOLERANCE}
+    if progress:
+        print(f"  Model Exchange (scipy DOP853, rtol {me['rtol']:g}): Q = {q:.9g}, rel. error {me['Q_rel_error']:.1e}, "
+              f"max deviation {max(dev.values()):.2e} of range, {me['seconds_per_cycle']:.2f} s per cycle")
+    return {"Q_reference": q_ref, "rows": rows, "model_exchange": me}
 
 
 def engine_study(scenario: Scenario, out: Path, progress: bool) -> dict:
@@ -323,11 +340,11 @@ def large_lines(large: dict, file_name: str) -> list[str]:
     return lines + [""]
 
 
-def run_pair(scenario: Scenario, out: Path, progress: bool) -> dict:
+def run_pair(scenario: Scenario, out: Path, progress: bool, interface: str = "cs") -> dict:
     runs = {}
     for label, learning in (("passive", False), ("learning", True)):
         sc = scenario.with_(name=f"{scenario.name}-{label}", controller={"learning": learning})
-        runs[label] = master.run(sc, progress=progress, out_dir=out / label)
+        runs[label] = master.run(sc, progress=progress, out_dir=out / label, interface=interface)
     return runs
 
 
@@ -582,8 +599,17 @@ def summarize(scenario, study, runs, timing_1e5, out: Path, wall: float, engines
             f"| {r['h']:g} | {r['Q']:.6g} | {r['Q_rel_error']:.1e} | {r['dev_x']:.1e} | {r['dev_v']:.1e} "
             f"| {r['dev_i']:.1e} | {r['dev_u']:.1e} | {'yes' if r['passes'] else 'no'} |"
         )
+    me = study.get("model_exchange")
+    if me is not None:
+        lines.append(
+            f"| Model Exchange (scipy DOP853, rtol {me['rtol']:g}) | {me['Q']:.9g} | {me['Q_rel_error']:.1e} "
+            f"| {me['dev_x']:.1e} | {me['dev_v']:.1e} | {me['dev_i']:.1e} | {me['dev_u']:.1e} "
+            f"| {'yes' if me['passes'] else 'no'} |")
     lines += ["", "Deviations are relative to each signal's range over the cycle; the criteria are "
-              f"{Q_TOLERANCE:g} on Q and {SIGNAL_TOLERANCE:g} on the signals.", ""]
+              f"{Q_TOLERANCE:g} on Q and {SIGNAL_TOLERANCE:g} on the signals"
+              + (f" ({ME_TOLERANCE:g} on both for Model Exchange, whose samples are the solver's dense output: "
+                 f"{me['seconds_per_cycle']:.2f} s per cycle, {me['stats']['accepted_steps']} steps)"
+                 if me is not None else "") + ".", ""]
     if claims_part is not None:
         rows, more, exact = claims_part
         summary["claims"], summary["paper_exact"] = rows, exact
@@ -609,6 +635,9 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None, help="output directory (default ./experiment-<scenario name>)")
     ap.add_argument("--cycles", type=positive_int, default=None, help="override the cycles of every run")
     ap.add_argument("--quiet", action="store_true")
+    ap.add_argument("--interface", choices=("cs", "me"), default="cs",
+                    help="the passive and learning runs through Co-Simulation (default) or Model Exchange (scipy "
+                         "DOP853 over both FMUs' states, rtol 1e-11)")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     scenario = Scenario.load(args.scenario)
@@ -644,7 +673,7 @@ def main(argv=None) -> int:
         return 1
     print(f"[2/{n}] {scenario.name}: passive and learning runs, {scenario.cycles} cycles each at "
           f"h = {scenario.step_size:g} s" + ("; the paper-exact run" if paper_law else ""))
-    runs = run_pair(scenario, out, progress)
+    runs = run_pair(scenario, out, progress, args.interface)
     exact = paper_exact(scenario, out, progress) if paper_law else None
     timing_1e5 = timing_at(scenario, 1e-5)
     stage("the paper's regime" if paper_law else scenario.name)

@@ -14,6 +14,7 @@ from typing import Callable, Iterable, Sequence
 
 from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi2 import (
+    FMU2Model,
     FMU2Slave,
     fmi2CallbackAllocateMemoryTYPE,
     fmi2CallbackFreeMemoryTYPE,
@@ -113,19 +114,30 @@ class StateMachine:
 
 class Fmu:
     """One FMU instance with name-based access and fast preallocated C calls. `path` is a .fmu
-    file or the directory it was extracted to."""
+    file or the directory it was extracted to. `interface` is "cs" (Co-Simulation, fmpy's
+    FMU2Slave) or "me" (Model Exchange, FMU2Model; its calls are em_mes.me_loop's)."""
 
-    def __init__(self, path, instance_name: str, strict: bool = False, logging: bool = False):
+    def __init__(self, path, instance_name: str, strict: bool = False, logging: bool = False,
+                 interface: str = "cs"):
         path = Path(path)
         if not path.exists():
             raise FileNotFoundError(f"{path} does not exist: build the FMUs with `bash tools/setup.sh`")
+        if interface not in ("cs", "me"):
+            raise ValueError(f"interface {interface!r} is not 'cs' or 'me'")
         md = read_model_description(str(path))
+        if interface == "me" and md.modelExchange is None:
+            raise ValueError(f"{path}: the FMU does not declare <ModelExchange>")
+        if interface == "me" and strict:
+            raise ValueError("strict mode checks the Co-Simulation state machine only")
         self._describe(path, md, instance_name, strict)
+        self.interface = interface
         self.unzip = str(self.path) if self.path.is_dir() else extract(str(self.path))
-        self.slave = FMU2Slave(
+        kind, identifier = ((FMU2Slave, md.coSimulation.modelIdentifier) if interface == "cs"
+                            else (FMU2Model, md.modelExchange.modelIdentifier))
+        self.slave = kind(
             guid=self.md.guid,
             unzipDirectory=self.unzip,
-            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            modelIdentifier=identifier,
             instanceName=instance_name,
         )
         # Keep the callbacks alive as long as the instance.
@@ -149,6 +161,7 @@ class Fmu:
         quoted in the errors). Closing it is theirs too."""
         self = cls.__new__(cls)
         self._describe(Path(slave.unzipDirectory), md, instance_name, strict)
+        self.interface = "cs"
         self.unzip, self.slave, self._callbacks = slave.unzipDirectory, slave, None
         self.dll, self.c = slave.dll, slave.component
         return self
@@ -308,7 +321,9 @@ class Fmu:
 
     def close(self) -> None:
         try:
-            if self.checker is None or self.checker.state == "stepComplete":
+            if getattr(self, "interface", "cs") == "me":
+                self.dll.fmi2Terminate(self.c)
+            elif self.checker is None or self.checker.state == "stepComplete":
                 self.dll.fmi2Terminate(self.c)
         finally:
             self.slave.freeInstance()

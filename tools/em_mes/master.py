@@ -58,12 +58,16 @@ def _progress(total: int, enabled: bool, desc: str):
 
 
 def run(scenario: Scenario, plant_fmu=None, controller_fmu=None, strict: bool = False, progress: bool = True,
-        out_dir=None) -> Result:
+        out_dir=None, interface: str = "cs", rtol: float | None = None) -> Result:
     """Run the scenario; write trace.csv, cycles.csv and run.json to out_dir if given. The FMUs
-    default to those of `em_mes.paths`."""
-    plant = Fmu(plant_fmu or paths.plant_fmu(), "plant", strict=strict)
-    controller = Fmu(controller_fmu or paths.controller_fmu(), "controller", strict=strict)
+    default to those of `em_mes.paths`. interface "me": both FMUs as Model Exchange in
+    em_mes.me_loop (scipy DOP853 at `rtol`, default 1e-11; the scenario's step_size only sets
+    the trace's sampling, record_every*step_size seconds)."""
+    plant = Fmu(plant_fmu or paths.plant_fmu(), "plant", strict=strict, interface=interface)
+    controller = Fmu(controller_fmu or paths.controller_fmu(), "controller", strict=strict, interface=interface)
     try:
+        if interface == "me":
+            return _run_me(scenario, plant, controller, progress, out_dir, rtol)
         return _run(scenario, plant, controller, progress, out_dir)
     finally:
         plant.close()
@@ -113,6 +117,48 @@ def _run(scenario: Scenario, plant: Fmu, controller: Fmu, progress: bool, out_di
     if plant.checker is not None:
         strict_calls = {"plant": dict(plant.checker.calls), "controller": dict(controller.checker.calls)}
     result = Result(scenario, rec.cycles, rec.trace, timing, strict_calls)
+    if out_dir is not None:
+        write(result, out_dir, plant, controller)
+    return result
+
+
+def _run_me(scenario: Scenario, plant: Fmu, controller: Fmu, progress: bool, out_dir, rtol) -> Result:
+    from . import me_loop
+
+    t_wall = time.perf_counter()
+    check_parameters(scenario, plant.md, controller.md)
+    rtol = me_loop.RTOL if rtol is None else float(rtol)
+    loop = me_loop.MeLoop.initialize(plant, controller, scenario.plant, scenario.controller, rtol=rtol,
+                                     atol=rtol * 1e-3)
+    record_dt = scenario.record_every * float(scenario.step_size) if scenario.record_every else None
+    rec = loop.recorder = me_loop.MeRecorder(controller, record_dt, scenario.record_cycles)
+    bar = _progress(scenario.cycles, progress, scenario.name + " (ME)")
+    if bar is not None:
+        def show(row: CycleRow) -> None:
+            bar.set_postfix(Q=f"{row.Q:.4g}", K1=f"{row.K1:.4g}")
+            bar.update(1)
+
+        rec.on_cycle = show
+    t_loop = time.perf_counter()
+    try:
+        loop.run_cycles(scenario.cycles)
+    finally:
+        if bar is not None:
+            bar.close()
+    loop_s = time.perf_counter() - t_loop
+    steps = max(loop.stats["accepted_steps"], 1)
+    timing = {
+        "interface": "ModelExchange",
+        "solver": {"method": "scipy DOP853", "rtol": rtol, "atol": rtol * 1e-3, "max_step": loop.max_step},
+        "stats": loop.stats,
+        "macro_steps": loop.stats["accepted_steps"],
+        "loop_seconds": loop_s,
+        "us_per_macro_step": 1e6 * loop_s / steps,
+        "seconds_per_cycle": loop_s / scenario.cycles,
+        "total_seconds": time.perf_counter() - t_wall,
+        "strict": False,
+    }
+    result = Result(scenario, rec.cycles, rec.trace, timing, None)
     if out_dir is not None:
         write(result, out_dir, plant, controller)
     return result
@@ -191,8 +237,14 @@ def main(argv=None) -> int:
     ap.add_argument("--cycles", type=positive_int, default=None, help="override the number of cycles")
     ap.add_argument("--step-size", type=positive_float, default=None, help="override the communication step [s]")
     ap.add_argument("--quiet", action="store_true", help="no progress bar")
+    ap.add_argument("--interface", choices=("cs", "me"), default="cs",
+                    help="cs: Co-Simulation (default); me: Model Exchange, both FMUs' states integrated by scipy's "
+                         "DOP853, the cycle end a time event (the step size then only sets the trace's sampling)")
+    ap.add_argument("--rtol", type=positive_float, default=None, help="Model Exchange: the solver's rtol (1e-11)")
     add_fmu_arguments(ap)
     args = ap.parse_args(argv)
+    if args.strict and args.interface == "me":
+        ap.error("--strict checks the Co-Simulation state machine; it does not apply to --interface me")
     sc = Scenario.load(args.scenario)
     if args.cycles is not None:
         sc = sc.with_(cycles=args.cycles)
@@ -200,7 +252,7 @@ def main(argv=None) -> int:
         sc = sc.with_(step_size=args.step_size)
     plant_fmu, controller_fmu = fmus_of(args)
     res = run(sc, plant_fmu, controller_fmu, strict=args.strict, progress=not args.quiet,
-              out_dir=args.out or paths.results_dir() / sc.name)
+              out_dir=args.out or paths.results_dir() / sc.name, interface=args.interface, rtol=args.rtol)
     print(json.dumps(res.timing, indent=2))
     for c in res.cycles[-3:]:
         print(f"cycle {c.cycle}: Q = {c.Q:.6g}, K = ({c.K1:.5g}, {c.K2:.5g}, {c.K3:.5g}, {c.k:.4g})")

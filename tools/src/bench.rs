@@ -131,6 +131,31 @@ pub fn native(
     time_loop("native", sc, p, c)
 }
 
+/// The native master on the FMUs as Model Exchange (`cosim::MeLoop`: DOP853 at the
+/// reference's tolerance over both FMUs' states, through their C ABI).
+pub fn native_me(
+    sc: &Scenario,
+    plant_fmu: &std::path::Path,
+    controller_fmu: &std::path::Path,
+) -> Result<PhaseResult> {
+    let plant = FmuLib::load(plant_fmu)?;
+    let controller = FmuLib::load(controller_fmu)?;
+    let opts = crate::native::Options {
+        progress: false,
+        ..crate::native::Options::default()
+    };
+    let mut lp =
+        crate::native::initialize_me(&plant, &controller, sc, &opts, cosim::MeOptions::default())?;
+    lp.recorder = Some(cosim::Recorder::new(&mut lp.controller, 0, &[])?);
+    let t = Instant::now();
+    lp.run_cycles(sc.cycles)?;
+    let loop_s = t.elapsed().as_secs_f64();
+    let q = lp.recorder.as_ref().map(|r| r.q()).unwrap_or_default();
+    let mut r = result("native-me", sc, lp.stats.accepted_steps, loop_s, q);
+    r.rtol = Some(lp.options.rtol);
+    Ok(r)
+}
+
 /// The adaptive continuous-time reference (no sampling at h).
 pub fn reference(sc: &Scenario, rtol: f64) -> Result<PhaseResult> {
     let (params, start, settings) = crate::reference_setup(sc)?;
@@ -188,12 +213,15 @@ pub fn report(
     let native_over_instance = ratio("native", "instance");
     let instance_over_model = ratio("instance", "model");
     let fmpy_over_native = ratio("fmpy", "native");
+    let me_over_reference = ratio("native-me", "reference");
     // The same cycles in the same order: the cost per cycle must agree bit for bit between the
     // floor, the FMI layer, the native master and the fmpy master.
     let q_native = get("native").map(|p| p.q.clone()).unwrap_or_default();
     let q_agree: Vec<(String, bool)> = phases
         .iter()
-        .filter(|p| !p.phase.starts_with("reference") && p.phase != "native")
+        .filter(|p| {
+            !p.phase.starts_with("reference") && p.phase != "native" && p.phase != "native-me"
+        })
         .map(|p| {
             let k = p.q.len().min(q_native.len());
             (p.phase.clone(), p.q[..k] == q_native[..k])
@@ -212,16 +240,21 @@ pub fn report(
             .map_or(0, |p| p.macro_steps / p.cycles.max(1) as u64),
         std::thread::available_parallelism().map_or(1, |n| n.get()),
     );
-    let what = |p: &str| match p {
+    let what = |p: &str| {
+        match p {
         "model" => "monolithic floor: Plant/Controller model structs in one Rust loop, no FMI",
         "instance" => "fmi2_slave::Instance (FMI layer in safe Rust), no C ABI",
         "native" => "native master through the FMUs' C ABI (fmi crate import, raw binding)",
         "fmpy" => "fmpy master (em_mes.master, ctypes, preallocated arrays)",
+        "native-me" => {
+            "native master, FMUs as Model Exchange: one DOP853 over both FMUs' states (rtol 1e-11), no step h"
+        }
         "reference" => "adaptive continuous-time reference monolithic::run (Dop853, rtol 1e-11)",
         "reference-equal" => {
             "the same reference at the loosest tolerance as accurate as the native master"
         }
         _ => "",
+    }
     };
     for p in phases {
         let what = match (p.phase.as_str(), p.rtol) {
@@ -234,7 +267,7 @@ pub fn report(
             what,
             p.cycles,
             p.seconds_per_cycle,
-            if p.phase.starts_with("reference") {
+            if p.phase.starts_with("reference") || p.phase == "native-me" {
                 "-".to_string()
             } else {
                 format!("{:.3}", p.us_per_macro_step)
@@ -252,7 +285,8 @@ pub fn report(
     md += &format!(
         "\nRatios (per cycle): native / reference at equal accuracy = {} (target ≤ 3), native / reference at \
          rtol 1e-11 = {}, native / monolithic floor = {} (target ≤ 2), native / FMI layer = {}, \
-         FMI layer / floor = {}, fmpy / native = {} (target ≥ 20).\n\n\
+         FMI layer / floor = {}, fmpy / native = {} (target ≥ 20), Model Exchange native / reference at \
+         the same rtol = {} (target ≤ 1.5).\n\n\
          Q per cycle bit-identical to the native master's: {}.\n",
         r(native_over_equal),
         r(native_over_reference),
@@ -260,6 +294,7 @@ pub fn report(
         r(native_over_instance),
         r(instance_over_model),
         r(fmpy_over_native),
+        r(me_over_reference),
         q_agree
             .iter()
             .map(|(p, ok)| format!("{p} {}", if *ok { "yes" } else { "NO" }))
@@ -272,6 +307,7 @@ pub fn report(
             "native_over_reference_equal": native_over_equal, "native_over_reference": native_over_reference,
             "native_over_model": native_over_model, "native_over_instance": native_over_instance,
             "instance_over_model": instance_over_model, "fmpy_over_native": fmpy_over_native,
+            "native_me_over_reference": me_over_reference,
         },
         "q_bit_identical_to_native": q_agree.iter().map(|(p, ok)| (p.clone(), *ok)).collect::<std::collections::BTreeMap<_, _>>(),
     });

@@ -160,6 +160,13 @@ struct Common {
     /// Output directory.
     #[arg(long)]
     out: Option<PathBuf>,
+    /// The FMI interface: cs (Co-Simulation, the scenario's step and coupling) or me (Model
+    /// Exchange: both FMUs' states integrated by one DOP853, the cycle end a time event).
+    #[arg(long, default_value = "cs", value_parser = ["cs", "me"])]
+    interface: String,
+    /// Model Exchange: the solver's relative tolerance (absolute: 1e-3 of it).
+    #[arg(long, default_value_t = 1e-11)]
+    rtol: f64,
 }
 
 impl Common {
@@ -181,6 +188,11 @@ impl Common {
             progress: !self.quiet,
             fmu_logging: self.fmu_logging,
             no_set_prior: true,
+            model_exchange: (self.interface == "me").then(|| cosim::MeOptions {
+                rtol: self.rtol,
+                atol: self.rtol * 1e-3,
+                ..cosim::MeOptions::default()
+            }),
         }
     }
 
@@ -411,6 +423,7 @@ fn cmd_bench_phase(phase: &str, common: &Common) -> Result<(), String> {
         "model" => bench::model(&sc),
         "instance" => bench::instance(&sc),
         "native" => bench::native(&sc, &p, &c),
+        "native-me" => bench::native_me(&sc, &p, &c),
         "reference" => bench::reference(&sc, monolithic_default_rtol()),
         other if other.starts_with("reference:") => {
             let rtol: f64 = other["reference:".len()..]
@@ -449,6 +462,7 @@ fn cmd_bench(a: &BenchArgs) -> Result<(), String> {
         ("model", a.cycles),
         ("instance", a.cycles),
         ("native", a.cycles),
+        ("native-me", a.reference_cycles),
         ("reference", a.reference_cycles),
     ] {
         eprintln!("bench: {phase}, {cycles} cycles at h = {}", fmt_g(a.h, 6));

@@ -168,6 +168,9 @@ pub fn branch_loaded(
     opts: &Options,
 ) -> Result<BranchOutput> {
     let t_wall = Instant::now();
+    if opts.model_exchange.is_some() {
+        return Err("branch runs Co-Simulation only (the FMU states of a Model Exchange run are not branched here)".into());
+    }
     let opts = Options {
         no_set_prior: false,
         ..opts.clone()
@@ -180,7 +183,11 @@ pub fn branch_loaded(
         }
     }
     let mut lp = initialize(plant, controller, scenario, &opts)?;
-    let mut rec = Recorder::new(&mut lp, scenario.record_every, &scenario.record_cycles)?;
+    let mut rec = Recorder::new(
+        &mut lp.controller,
+        scenario.record_every,
+        &scenario.record_cycles,
+    )?;
     let name = format!("{} warm-up", scenario.name);
     let loop_s = run_recorded(&mut lp, &mut rec, warmup, &name, opts.progress)?;
     let warm = RunOutput {
@@ -191,6 +198,7 @@ pub fn branch_loaded(
         cycles: std::mem::take(&mut rec.cycles),
         trace: std::mem::take(&mut rec.trace),
         timing: Timing::of(warmup, lp.clock.k, loop_s, t_wall.elapsed().as_secs_f64()),
+        model_exchange: None,
     };
     let t = Instant::now();
     let saved = save(&mut lp, &rec)?;
@@ -223,6 +231,7 @@ pub fn branch_loaded(
                 cycles: std::mem::take(&mut rec.cycles),
                 trace: std::mem::take(&mut rec.trace),
                 timing: Timing::of(v.cycles, lp.clock.k - k_start, loop_s, loop_s),
+                model_exchange: None,
             },
         ));
     }

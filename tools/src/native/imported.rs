@@ -267,3 +267,93 @@ impl Slave for Imported<'_> {
         Ok(())
     }
 }
+
+/// One call with an array argument of length n, the status checked.
+macro_rules! me_array {
+    ($self:ident, $f:ident, $ptr:expr, $n:expr) => {{
+        let st = unsafe { $self.lib.binding.$f($self.c, $ptr, $n) };
+        $self.check(st, stringify!($f), &[])
+    }};
+}
+
+impl cosim::MeSlave for Imported<'_> {
+    fn number_of_states(&self) -> usize {
+        self.lib.model_exchange.map_or(0, |(nx, _)| nx)
+    }
+
+    fn number_of_event_indicators(&self) -> usize {
+        self.lib.model_exchange.map_or(0, |(_, ni)| ni)
+    }
+
+    #[inline]
+    fn set_time(&mut self, t: f64) -> Result<()> {
+        let st = unsafe { self.lib.binding.fmi2SetTime(self.c, t) };
+        self.check(st, "fmi2SetTime", &[])
+    }
+
+    #[inline]
+    fn set_continuous_states(&mut self, x: &[f64]) -> Result<()> {
+        me_array!(self, fmi2SetContinuousStates, x.as_ptr(), x.len())
+    }
+
+    fn get_continuous_states(&mut self, x: &mut [f64]) -> Result<()> {
+        me_array!(self, fmi2GetContinuousStates, x.as_mut_ptr(), x.len())
+    }
+
+    #[inline]
+    fn get_derivatives(&mut self, dx: &mut [f64]) -> Result<()> {
+        me_array!(self, fmi2GetDerivatives, dx.as_mut_ptr(), dx.len())
+    }
+
+    fn get_event_indicators(&mut self, z: &mut [f64]) -> Result<()> {
+        me_array!(self, fmi2GetEventIndicators, z.as_mut_ptr(), z.len())
+    }
+
+    fn enter_event_mode(&mut self) -> Result<()> {
+        let st = unsafe { self.lib.binding.fmi2EnterEventMode(self.c) };
+        self.check(st, "fmi2EnterEventMode", &[])
+    }
+
+    fn new_discrete_states(&mut self) -> Result<fmi2_slave::EventInfo> {
+        let mut e = b::fmi2EventInfo {
+            newDiscreteStatesNeeded: 0,
+            terminateSimulation: 0,
+            nominalsOfContinuousStatesChanged: 0,
+            valuesOfContinuousStatesChanged: 0,
+            nextEventTimeDefined: 0,
+            nextEventTime: 0.0,
+        };
+        let st = unsafe { self.lib.binding.fmi2NewDiscreteStates(self.c, &mut e) };
+        self.check(st, "fmi2NewDiscreteStates", &[])?;
+        Ok(fmi2_slave::EventInfo {
+            new_discrete_states_needed: e.newDiscreteStatesNeeded != 0,
+            terminate_simulation: e.terminateSimulation != 0,
+            nominals_of_continuous_states_changed: e.nominalsOfContinuousStatesChanged != 0,
+            values_of_continuous_states_changed: e.valuesOfContinuousStatesChanged != 0,
+            next_event_time: (e.nextEventTimeDefined != 0).then_some(e.nextEventTime),
+        })
+    }
+
+    fn enter_continuous_time_mode(&mut self) -> Result<()> {
+        let st = unsafe { self.lib.binding.fmi2EnterContinuousTimeMode(self.c) };
+        self.check(st, "fmi2EnterContinuousTimeMode", &[])
+    }
+
+    fn completed_integrator_step(&mut self, no_set_prior: bool) -> Result<(bool, bool)> {
+        let (mut enter, mut terminate) = (0, 0);
+        let st = unsafe {
+            self.lib.binding.fmi2CompletedIntegratorStep(
+                self.c,
+                no_set_prior as b::fmi2Boolean,
+                &mut enter,
+                &mut terminate,
+            )
+        };
+        self.check(st, "fmi2CompletedIntegratorStep", &[])?;
+        Ok((enter != 0, terminate != 0))
+    }
+
+    fn recent_messages(&self) -> Vec<String> {
+        messages(&self.name)
+    }
+}

@@ -40,6 +40,10 @@ pub struct FmuLib {
     pub guid: String,
     pub generation_tool: String,
     pub can_get_and_set_fmu_state: bool,
+    /// numberOfContinuousStates and numberOfEventIndicators when the FMU declares
+    /// `<ModelExchange>` (with the same modelIdentifier as `<CoSimulation>`, so one binary
+    /// serves both), None otherwise.
+    pub model_exchange: Option<(usize, usize)>,
     vars: Vec<Var>,
     by_name: HashMap<String, usize>,
     resource_uri: CString,
@@ -117,6 +121,51 @@ impl FmuLib {
             )
             .into());
         }
+        let model_exchange = md
+            .model_exchange
+            .as_ref()
+            .filter(|me| me.model_identifier == model_identifier)
+            .map(|_| (md.num_states(), md.num_event_indicators()));
+        if model_exchange.is_some() {
+            let me = [
+                ("fmi2SetTime", binding.fmi2SetTime.is_ok()),
+                (
+                    "fmi2SetContinuousStates",
+                    binding.fmi2SetContinuousStates.is_ok(),
+                ),
+                (
+                    "fmi2GetContinuousStates",
+                    binding.fmi2GetContinuousStates.is_ok(),
+                ),
+                ("fmi2GetDerivatives", binding.fmi2GetDerivatives.is_ok()),
+                (
+                    "fmi2GetEventIndicators",
+                    binding.fmi2GetEventIndicators.is_ok(),
+                ),
+                ("fmi2EnterEventMode", binding.fmi2EnterEventMode.is_ok()),
+                (
+                    "fmi2NewDiscreteStates",
+                    binding.fmi2NewDiscreteStates.is_ok(),
+                ),
+                (
+                    "fmi2EnterContinuousTimeMode",
+                    binding.fmi2EnterContinuousTimeMode.is_ok(),
+                ),
+                (
+                    "fmi2CompletedIntegratorStep",
+                    binding.fmi2CompletedIntegratorStep.is_ok(),
+                ),
+            ];
+            let missing: Vec<&str> = me.iter().filter(|(_, ok)| !ok).map(|(n, _)| *n).collect();
+            if !missing.is_empty() {
+                return Err(format!(
+                    "{}: declares <ModelExchange> but the binary does not export {}",
+                    path.display(),
+                    missing.join(", ")
+                )
+                .into());
+            }
+        }
         let mut vars = Vec::new();
         for sv in md.get_model_variables() {
             let (ty, start) = match &sv.elem {
@@ -154,6 +203,7 @@ impl FmuLib {
             guid: md.guid.clone(),
             generation_tool: md.generation_tool.clone().unwrap_or_default(),
             can_get_and_set_fmu_state: cs.can_get_and_set_fmu_state.unwrap_or(false),
+            model_exchange,
             vars,
             by_name,
             resource_uri,
@@ -185,6 +235,27 @@ impl FmuLib {
 
     /// fmi2Instantiate a Co-Simulation instance named `name` (on this thread: it stays here).
     pub fn instantiate(&self, name: &str, logging_on: bool) -> Result<Imported<'_>> {
+        self.instantiate_as(name, logging_on, b::fmi2Type_fmi2CoSimulation)
+    }
+
+    /// fmi2Instantiate a Model Exchange instance named `name`.
+    pub fn instantiate_me(&self, name: &str, logging_on: bool) -> Result<Imported<'_>> {
+        if self.model_exchange.is_none() {
+            return Err(format!(
+                "{}: the FMU does not declare <ModelExchange>",
+                self.path.display()
+            )
+            .into());
+        }
+        self.instantiate_as(name, logging_on, b::fmi2Type_fmi2ModelExchange)
+    }
+
+    fn instantiate_as(
+        &self,
+        name: &str,
+        logging_on: bool,
+        fmu_type: b::fmi2Type,
+    ) -> Result<Imported<'_>> {
         clear_messages(name);
         let cname = CString::new(name).map_err(|e| format!("instance name: {e}"))?;
         let guid = CString::new(self.guid.as_str()).map_err(|e| format!("guid: {e}"))?;
@@ -200,7 +271,7 @@ impl FmuLib {
         let c = unsafe {
             self.binding.fmi2Instantiate(
                 cname.as_ptr(),
-                b::fmi2Type_fmi2CoSimulation,
+                fmu_type,
                 guid.as_ptr(),
                 self.resource_uri.as_ptr(),
                 &*callbacks,

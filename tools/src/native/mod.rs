@@ -23,6 +23,6 @@ pub use library::{FmuLib, Var};
 pub use messages::{echo_fmu_messages, install_logger};
 pub use output::{write, FmuInfo};
 pub use run::{
-    default_fmus, initialize, progress_bar, run, run_loaded, vm_hwm_kib, NativeLoop, Options,
-    RunOutput, Timing,
+    default_fmus, initialize, initialize_me, progress_bar, run, run_loaded, run_me_loaded,
+    vm_hwm_kib, MeReport, NativeLoop, NativeMeLoop, Options, RunOutput, Timing,
 };

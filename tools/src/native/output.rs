@@ -57,12 +57,16 @@ pub fn write(out: &Path, result: &RunOutput, fmus: Option<&FmuInfo>) -> Result<(
             );
         }
     }
-    let info = json!({
+    let mut info = json!({
         "scenario": result.scenario,
+        "interface": if result.model_exchange.is_some() { "ModelExchange" } else { "CoSimulation" },
         "timing": result.timing,
         "fmus": fm,
         "master": "native (tools/src/native)",
     });
+    if let Some(me) = &result.model_exchange {
+        info["model_exchange"] = json!(me);
+    }
     let path = out.join("run.json");
     let text = serde_json::to_string_pretty(&info).map_err(|e| e.to_string())? + "\n";
     std::fs::write(&path, text).map_err(|e| Error::master(format!("{}: {e}", path.display())))

@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use cosim::{Loop, Recorder, Result, Scenario};
+use cosim::{Loop, MeLoop, MeOptions, MeStats, Recorder, Result, Scenario};
 
 use super::imported::Imported;
 use super::library::FmuLib;
@@ -19,6 +19,9 @@ pub struct Options {
     /// The noSetFMUStatePriorToCurrentPoint argument of fmi2DoStep (true, as the fmpy
     /// master, unless states are restored later: branch mode).
     pub no_set_prior: bool,
+    /// Run the FMUs as Model Exchange with this solver ([`cosim::MeLoop`]) instead of as
+    /// Co-Simulation.
+    pub model_exchange: Option<MeOptions>,
 }
 
 impl Default for Options {
@@ -27,8 +30,16 @@ impl Default for Options {
             progress: true,
             fmu_logging: false,
             no_set_prior: true,
+            model_exchange: None,
         }
     }
+}
+
+/// What the Model Exchange solver did in a run (run.json).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct MeReport {
+    pub options: MeOptions,
+    pub stats: MeStats,
 }
 
 /// The loop of the native master.
@@ -88,6 +99,8 @@ pub struct RunOutput {
     pub cycles: Vec<cosim::CycleRow>,
     pub trace: Vec<cosim::TraceRow>,
     pub timing: Timing,
+    /// The solver of a Model Exchange run (None: Co-Simulation).
+    pub model_exchange: Option<MeReport>,
 }
 
 impl RunOutput {
@@ -161,9 +174,16 @@ pub fn run_loaded(
     scenario: &Scenario,
     opts: &Options,
 ) -> Result<RunOutput> {
+    if let Some(me) = opts.model_exchange {
+        return run_me_loaded(plant, controller, scenario, opts, me);
+    }
     let t_wall = Instant::now();
     let mut lp = initialize(plant, controller, scenario, opts)?;
-    let mut rec = Recorder::new(&mut lp, scenario.record_every, &scenario.record_cycles)?;
+    let mut rec = Recorder::new(
+        &mut lp.controller,
+        scenario.record_every,
+        &scenario.record_cycles,
+    )?;
     let loop_s = run_recorded(
         &mut lp,
         &mut rec,
@@ -183,6 +203,79 @@ pub fn run_loaded(
             loop_s,
             t_wall.elapsed().as_secs_f64(),
         ),
+        model_exchange: None,
+    })
+}
+
+/// The loop of the native master on the FMUs as Model Exchange.
+pub type NativeMeLoop<'a> = MeLoop<Imported<'a>, Imported<'a>>;
+
+/// Instantiate both FMUs as Model Exchange, set the scenario's parameters and initialize the
+/// Model Exchange loop (the scenario's step_size and coupling do not apply: no communication
+/// step).
+pub fn initialize_me<'a>(
+    plant: &'a FmuLib,
+    controller: &'a FmuLib,
+    scenario: &'a Scenario,
+    opts: &Options,
+    me: MeOptions,
+) -> Result<NativeMeLoop<'a>> {
+    let p = plant.instantiate_me("plant", opts.fmu_logging)?;
+    let c = controller.instantiate_me("controller", opts.fmu_logging)?;
+    // The master's coupling is a Co-Simulation matter: the scenario may name it for the
+    // controller, whose Model Exchange ignores it.
+    MeLoop::initialize(
+        p,
+        c,
+        scenario.plant_parameters(),
+        scenario.controller_parameters(),
+        me,
+    )
+}
+
+/// The scenario through the FMUs as Model Exchange: cycles.csv as in Co-Simulation, trace
+/// rows at the Co-Simulation trace's instants (every record_every·step_size seconds).
+pub fn run_me_loaded(
+    plant: &FmuLib,
+    controller: &FmuLib,
+    scenario: &Scenario,
+    opts: &Options,
+    me: MeOptions,
+) -> Result<RunOutput> {
+    let t_wall = Instant::now();
+    let mut lp = initialize_me(plant, controller, scenario, opts, me)?;
+    let mut rec = Recorder::new(
+        &mut lp.controller,
+        scenario.record_every,
+        &scenario.record_cycles,
+    )?;
+    let bar = progress_bar(scenario.cycles as u64, &scenario.name, opts.progress);
+    show_progress(&mut rec, &bar);
+    lp.recorder = Some(rec);
+    lp.record_dt =
+        (scenario.record_every > 0).then_some(scenario.record_every as f64 * scenario.step_size);
+    let t = Instant::now();
+    let r = lp.run_cycles(scenario.cycles);
+    let loop_s = t.elapsed().as_secs_f64();
+    if let Some(bar) = bar {
+        bar.finish();
+    }
+    r?;
+    let mut rec = lp.recorder.take().expect("the recorder");
+    rec.on_cycle = None;
+    let stats = lp.stats;
+    drop(lp);
+    Ok(RunOutput {
+        scenario: scenario.clone(),
+        cycles: rec.cycles,
+        trace: rec.trace,
+        timing: Timing::of(
+            scenario.cycles,
+            stats.accepted_steps,
+            loop_s,
+            t_wall.elapsed().as_secs_f64(),
+        ),
+        model_exchange: Some(MeReport { options: me, stats }),
     })
 }
 

@@ -8,6 +8,7 @@
 //! serialization, logging through the callback, and the modelDescription.xml generated from
 //! the same variable table the binary serves.
 
+pub mod clock;
 pub mod export;
 pub mod ffi;
 pub mod fmu_state;
@@ -23,6 +24,7 @@ pub mod units;
 pub mod variables;
 pub mod xml;
 
+pub use clock::Clock;
 pub use instance::{Instance, LogSink, Snapshot};
 pub use model::{
     Capabilities, DefaultExperiment, EventInfo, EventLog, InputPolynomial, Model, ModelExchange,

@@ -3,6 +3,7 @@
 
 use serde::{de::DeserializeOwned, Deserialize, Serialize};
 
+use crate::clock::Clock;
 use crate::variables::{Start, VarType, Variable, Vr};
 
 /// Capabilities that vary between FMUs. The layer always provides variable communication step
@@ -307,5 +308,34 @@ pub trait Model: Clone + Serialize + DeserializeOwned + Sized + 'static {
     /// computes. Default: the outputs do not depend directly on the inputs.
     fn outputs_after_set(&mut self, _values: &mut Values) -> Result<(), String> {
         Ok(())
+    }
+
+    /// The clocks of the model, served by the FMI 3.0 layer only ([`crate::clock`]): FMI 2.0
+    /// never sees them. Default: none.
+    const CLOCKS: &'static [Clock] = &[];
+
+    /// FMI 3.0 Event Mode: the discrete update at time `t` (fmi3UpdateDiscreteStates, or a get
+    /// during the event iteration), with the input clocks of `active` (value references of
+    /// [`Model::CLOCKS`]) active and the inputs in `values` as the importer set them. The
+    /// layer calls it on the model as it was when the event began (or at the last
+    /// fmi3UpdateDiscreteStates), so that an iteration with other inputs starts afresh. Write
+    /// the outputs into `values`. `StepError::Discard`: the inputs give no valid outputs
+    /// (fmi3Discard); `StepError::Error`: fmi3Error. Default: a model without clocks
+    /// recomputes the outputs that depend directly on the inputs
+    /// ([`Model::outputs_after_set`]); a clock it does not handle is an error.
+    fn clock_event(
+        &mut self,
+        values: &mut Values,
+        active: &[Vr],
+        _t: f64,
+        _log: &dyn EventLog,
+    ) -> Result<EventInfo, StepError> {
+        if !active.is_empty() {
+            return Err(StepError::Error(format!(
+                "the model handles no clock, and the clocks with value references {active:?} are active"
+            )));
+        }
+        self.outputs_after_set(values).map_err(StepError::Error)?;
+        Ok(EventInfo::default())
     }
 }

@@ -6,8 +6,8 @@ pub mod physics;
 pub mod rk4;
 
 use fmi2_slave::{
-    Capabilities, DefaultExperiment, EventInfo, EventLog, InputPolynomial, Model, ModelExchange,
-    ModelInfo, Num, StepError, Values, Variable, Vr,
+    Capabilities, Clock, DefaultExperiment, EventInfo, EventLog, InputPolynomial, Model,
+    ModelExchange, ModelInfo, Num, StepError, Values, Variable, Vr,
 };
 use serde::{Deserialize, Serialize};
 
@@ -271,6 +271,18 @@ fmi2_slave::variables! {
         .initially_depends_on(DER_I_INITIAL);
     }
 }
+
+/// The value reference of the input clock `cycle_reset` (FMI 3.0 only): after the variables.
+pub const CYCLE_RESET: Vr = VARIABLES.len() as Vr;
+
+/// The plant's clocks (FMI 3.0 only; FMI 2.0 has the Int32 input `cycle` alone).
+const CLOCKS: &[Clock] = &[Clock::input_triggered(
+    CYCLE_RESET,
+    "cycle_reset",
+    "FMI 3.0: activated by the importer in Event Mode at a cycle boundary, it resets the state to \
+     (x_start, v_start, i_start) at that event and counts one reset (the clock path of the cycle reset; the \
+     Int32 input 'cycle' is the other, for importers without clocks: use one of the two)",
+)];
 
 /// The continuous states (x, v, i): what acc and der(v) depend on.
 const STATES: &[Vr] = &[vr::X, vr::V, vr::I];
@@ -556,6 +568,47 @@ impl Model for Plant {
             info.values_of_continuous_states_changed = true;
         }
         self.write_outputs(values).map_err(StepError::Error)?;
+        Ok(info)
+    }
+
+    const CLOCKS: &'static [Clock] = CLOCKS;
+
+    /// FMI 3.0 Event Mode: `cycle_reset` active resets the state, as a new `cycle` does at the
+    /// end of a step (the same state and outputs: the reset is applied at the boundary time in
+    /// both paths, docs/design.md); the outputs follow the inputs as set.
+    fn clock_event(
+        &mut self,
+        values: &mut Values,
+        active: &[Vr],
+        t: f64,
+        log: &dyn EventLog,
+    ) -> Result<EventInfo, StepError> {
+        let mut info = EventInfo::default();
+        if let Some(&other) = active.iter().find(|&&c| c != CYCLE_RESET) {
+            return Err(StepError::Error(format!(
+                "value reference {other} is not a clock of this model"
+            )));
+        }
+        let reset = !active.is_empty();
+        let before = (self.state, self.resets);
+        if reset {
+            self.state = self.start;
+            self.resets += 1;
+        }
+        // write_outputs changes nothing in `values` when it fails.
+        if let Err(e) = self.write_outputs(values) {
+            (self.state, self.resets) = before;
+            return Err(StepError::Discard(e));
+        }
+        if reset {
+            info.values_of_continuous_states_changed = true;
+            if log.events_enabled() {
+                log.event(&format!(
+                    "clock cycle_reset: state reset to (x, v, i) = ({}, {}, {}) at the event t = {}",
+                    self.start.x, self.start.v, self.start.i, t
+                ));
+            }
+        }
         Ok(info)
     }
 

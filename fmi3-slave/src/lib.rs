@@ -1,0 +1,13 @@
+//! `fmi3-slave`: the FMI 3.0 layer of the project's FMUs, beside `fmi2-slave` and over the same
+//! [`fmi2_slave::Model`] trait and variable table (the decision of docs/fmi3.md). What exists:
+//! the state machines ([`state`]) and a Co-Simulation instance in safe Rust ([`instance`]).
+//! The C functions, the FMU state, the FMI 3.0 modelDescription.xml and the packaging are
+//! later steps of docs/fmi3.md's work plan.
+
+pub mod instance;
+pub mod state;
+
+pub use instance::{
+    instantiation_token, DiscreteStates, Instance, LogSink, StepOutcome, LOG_CATEGORIES,
+};
+pub use state::{Call, CallResult, Interface, Refused, State, Status};

@@ -171,14 +171,14 @@ fn the_int32_cycle_through_fmi3_is_the_fmi2_path_bit_for_bit() {
     let mut i_start = [0.0];
     p.get_float64(&[vr::I_START], &mut i_start).unwrap();
     let mut cycle = 0;
-    for k in 0..8 {
+    for (k, expected) in fmi2.iter().enumerate() {
         p.set_float64(&[vr::U], &[voltage(k, i_start[0])]).unwrap();
         if boundaries.contains(&k) {
             cycle += 1;
             p.set_int32(&[vr::CYCLE], &[cycle]).unwrap();
         }
         p.do_step(p.time(), H).unwrap();
-        assert_eq!(outputs3(&mut p), fmi2[k], "step {k}");
+        assert_eq!(&outputs3(&mut p), expected, "step {k}");
     }
 }
 

@@ -1,0 +1,743 @@
+//! The FMI 3.0 C ABI of Co-Simulation, generic over the model: [`crate::export_fmi3!`]
+//! instantiates it for one model type. Every entry point checks its pointers, catches panics
+//! (none crosses the C boundary: a panic moves the instance to Terminated with the panic's
+//! message logged) and answers misuse with fmi3Error and a logged reason.
+//!
+//! The functions of `headers/fmi3Functions.h` (FMI 3.0.2) that this layer exports: the
+//! Co-Simulation subset listed in [`EXPORTED`]. Model Exchange and Scheduled Execution
+//! instantiation return NULL with the reason logged.
+
+use std::collections::HashSet;
+use std::ffi::{c_char, c_int, c_void, CStr, CString};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::sync::{Mutex, OnceLock};
+
+use fmi2_slave::{Model, Vr};
+
+use crate::instance::{Instance, LogSink};
+use crate::state::{CallResult, Refused, Status};
+
+pub type Fmi3Instance = *mut c_void;
+pub type Fmi3InstanceEnvironment = *mut c_void;
+pub type Fmi3Status = c_int;
+pub type Fmi3String = *const c_char;
+/// `fmi3Boolean` and `fmi3Clock` are C `bool`s; they are read as bytes (any nonzero byte is
+/// true), so that a caller's stray value is not undefined behaviour on this side.
+pub type Fmi3Boolean = u8;
+
+/// `fmi3LogMessageCallback`.
+pub type Fmi3LogMessage = unsafe extern "C" fn(
+    instance_environment: Fmi3InstanceEnvironment,
+    status: Fmi3Status,
+    category: Fmi3String,
+    message: Fmi3String,
+);
+
+/// `fmi3IntermediateUpdateCallback` (never called: the FMUs provide no intermediate update).
+pub type Fmi3IntermediateUpdate = unsafe extern "C" fn(
+    instance_environment: Fmi3InstanceEnvironment,
+    intermediate_update_time: f64,
+    intermediate_variable_set_requested: Fmi3Boolean,
+    intermediate_variable_get_allowed: Fmi3Boolean,
+    intermediate_step_finished: Fmi3Boolean,
+    can_return_early: Fmi3Boolean,
+    early_return_requested: *mut Fmi3Boolean,
+    early_return_time: *mut f64,
+);
+
+const OK: Fmi3Status = Status::Ok as c_int;
+const ERROR: Fmi3Status = Status::Error as c_int;
+
+/// The C functions [`crate::export_fmi3!`] exports, in the order of `fmi3Functions.h`.
+pub const EXPORTED: &[&str] = &[
+    "fmi3GetVersion",
+    "fmi3SetDebugLogging",
+    "fmi3InstantiateModelExchange",
+    "fmi3InstantiateCoSimulation",
+    "fmi3InstantiateScheduledExecution",
+    "fmi3FreeInstance",
+    "fmi3EnterInitializationMode",
+    "fmi3ExitInitializationMode",
+    "fmi3EnterEventMode",
+    "fmi3Terminate",
+    "fmi3Reset",
+    "fmi3GetFloat64",
+    "fmi3GetInt32",
+    "fmi3GetBoolean",
+    "fmi3GetString",
+    "fmi3GetClock",
+    "fmi3SetFloat64",
+    "fmi3SetInt32",
+    "fmi3SetBoolean",
+    "fmi3SetString",
+    "fmi3SetClock",
+    "fmi3UpdateDiscreteStates",
+    "fmi3EnterStepMode",
+    "fmi3GetOutputDerivatives",
+    "fmi3DoStep",
+];
+
+/// The logger callback and its environment, copied at instantiation and passed back
+/// (`2_3_common_states.adoc:145`).
+pub struct CLogger {
+    log: Option<Fmi3LogMessage>,
+    env: Fmi3InstanceEnvironment,
+}
+
+fn c_string(s: &str) -> CString {
+    CString::new(s.replace('\0', " ")).unwrap_or_default()
+}
+
+impl LogSink for CLogger {
+    fn log(&self, status: Status, category: &str, message: &str) {
+        if let Some(log) = self.log {
+            // '#' starts a variable reference in a message; a literal one is doubled
+            // (2_3_common_states.adoc:126-127).
+            let msg = c_string(&message.replace('#', "##"));
+            let cat = c_string(category);
+            unsafe { log(self.env, status as c_int, cat.as_ptr(), msg.as_ptr()) };
+        }
+    }
+}
+
+/// What an `fmi3Instance` points to. `repr(C)` puts `magic` first for every model type.
+#[repr(C)]
+pub struct Component<M: Model> {
+    magic: u64,
+    pub instance: Instance<M, CLogger>,
+    /// Keeps the strings returned by fmi3GetString alive until the next call.
+    strings: Vec<CString>,
+}
+
+/// A tag per model type (FNV-1a of the model identifier), so that a pointer from another FMU
+/// of this layer is recognised.
+fn magic<M: Model>() -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325 ^ 3;
+    for b in M::INFO.model_identifier.bytes() {
+        h = (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// The live instances of this library by address: an instance pointer is dereferenced only if
+/// this library made it and has not freed it.
+fn live() -> &'static Mutex<HashSet<usize>> {
+    static LIVE: OnceLock<Mutex<HashSet<usize>>> = OnceLock::new();
+    LIVE.get_or_init(Default::default)
+}
+
+fn lock() -> std::sync::MutexGuard<'static, HashSet<usize>> {
+    live()
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+unsafe fn component<'a, M: Model>(c: Fmi3Instance) -> Option<&'a mut Component<M>> {
+    if c.is_null() || !lock().contains(&(c as usize)) {
+        return None;
+    }
+    let comp = &mut *(c as *mut Component<M>);
+    (comp.magic == magic::<M>()).then_some(comp)
+}
+
+/// The message of a caught panic.
+fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
+    panic
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_default()
+}
+
+/// Run `f` on the instance with panics caught: the frame of every entry point but
+/// instantiation and fmi3FreeInstance. A NULL or unknown instance is fmi3Error (there is no
+/// logger to tell).
+fn with<M: Model>(
+    c: Fmi3Instance,
+    call: &str,
+    f: impl FnOnce(&mut Component<M>) -> CallResult,
+) -> Fmi3Status {
+    let Some(comp) = (unsafe { component::<M>(c) }) else {
+        return ERROR;
+    };
+    let comp_ptr: *mut Component<M> = comp;
+    match catch_unwind(AssertUnwindSafe(|| f(unsafe { &mut *comp_ptr }))) {
+        Ok(Ok(())) => OK,
+        Ok(Err(refused)) => refused.status() as c_int,
+        Err(panic) => {
+            let what = panic_message(&*panic);
+            let comp = unsafe { &mut *comp_ptr };
+            let _ = catch_unwind(AssertUnwindSafe(|| {
+                comp.instance
+                    .error(format!("{call}: internal error (panic): {what}"))
+            }));
+            ERROR
+        }
+    }
+}
+
+/// Borrow a C array of `n` items (none read for n = 0): fmi3Error if the pointer is NULL or
+/// `n` items cannot exist in the address space.
+unsafe fn slice<'a, T, M: Model>(
+    comp: &mut Component<M>,
+    call: &str,
+    what: &str,
+    p: *const T,
+    n: usize,
+) -> Result<&'a [T], Refused> {
+    if n == 0 {
+        return Ok(&[]);
+    }
+    check_array::<T, M>(comp, call, what, p.is_null(), n)?;
+    Ok(std::slice::from_raw_parts(p, n))
+}
+
+unsafe fn slice_mut<'a, T, M: Model>(
+    comp: &mut Component<M>,
+    call: &str,
+    what: &str,
+    p: *mut T,
+    n: usize,
+) -> Result<&'a mut [T], Refused> {
+    if n == 0 {
+        return Ok(&mut []);
+    }
+    check_array::<T, M>(comp, call, what, p.is_null(), n)?;
+    Ok(std::slice::from_raw_parts_mut(p, n))
+}
+
+fn check_array<T, M: Model>(
+    comp: &mut Component<M>,
+    call: &str,
+    what: &str,
+    null: bool,
+    n: usize,
+) -> CallResult {
+    if null {
+        return Err(comp
+            .instance
+            .error(format!("{call}: {what} is a NULL pointer (n = {n})")));
+    }
+    if n > isize::MAX as usize / std::mem::size_of::<T>().max(1) {
+        return Err(comp.instance.error(format!(
+            "{call}: {what} of n = {n} items cannot exist (more bytes than the address space)"
+        )));
+    }
+    Ok(())
+}
+
+unsafe fn str_arg(p: Fmi3String) -> Option<String> {
+    (!p.is_null()).then(|| CStr::from_ptr(p).to_string_lossy().into_owned())
+}
+
+pub fn get_version() -> *const c_char {
+    c"3.0".as_ptr()
+}
+
+/// Log the reason of a failed instantiation (if `logging_on`) and return NULL.
+fn refuse_instantiation<M: Model>(sink: &CLogger, logging_on: bool, why: &str) -> Fmi3Instance {
+    if logging_on {
+        let id = M::INFO.model_identifier;
+        sink.log(Status::Error, "logStatusError", &format!("[{id}] {why}"));
+    }
+    std::ptr::null_mut()
+}
+
+/// fmi3InstantiateCoSimulation.
+///
+/// # Safety
+/// String arguments are NULL or valid C strings; `required` is NULL or holds `n_required`
+/// value references.
+#[allow(clippy::too_many_arguments)]
+pub unsafe fn instantiate_co_simulation<M: Model>(
+    instance_name: Fmi3String,
+    instantiation_token: Fmi3String,
+    _resource_path: Fmi3String,
+    _visible: Fmi3Boolean,
+    logging_on: Fmi3Boolean,
+    event_mode_used: Fmi3Boolean,
+    _early_return_allowed: Fmi3Boolean,
+    _required: *const u32,
+    n_required: usize,
+    instance_environment: Fmi3InstanceEnvironment,
+    log_message: Option<Fmi3LogMessage>,
+    _intermediate_update: Option<Fmi3IntermediateUpdate>,
+) -> Fmi3Instance {
+    const CALL: &str = "fmi3InstantiateCoSimulation";
+    let result = catch_unwind(AssertUnwindSafe(|| {
+        let sink = CLogger {
+            log: log_message,
+            env: instance_environment,
+        };
+        let logging_on = logging_on != 0;
+        let Some(name) = str_arg(instance_name) else {
+            return refuse_instantiation::<M>(
+                &sink,
+                logging_on,
+                &format!("{CALL}: instanceName is a NULL pointer"),
+            );
+        };
+        let Some(token) = str_arg(instantiation_token) else {
+            return refuse_instantiation::<M>(
+                &sink,
+                logging_on,
+                &format!(
+                    "{CALL}: instantiationToken is a NULL pointer (2_3_common_states.adoc:66)"
+                ),
+            );
+        };
+        if n_required > 0 {
+            return refuse_instantiation::<M>(
+                &sink,
+                logging_on,
+                &format!(
+                    "{CALL}: nRequiredIntermediateVariables = {n_required}, but this FMU has no variable with \
+                     intermediateUpdate = true (2_3_common_states.adoc:97-100)"
+                ),
+            );
+        }
+        match Instance::<M, CLogger>::new(&name, &token, sink, logging_on, event_mode_used != 0) {
+            Ok(instance) => {
+                let p = Box::into_raw(Box::new(Component::<M> {
+                    magic: magic::<M>(),
+                    instance,
+                    strings: Vec::new(),
+                })) as Fmi3Instance;
+                lock().insert(p as usize);
+                p
+            }
+            // Instance::new has logged the reason.
+            Err(_) => std::ptr::null_mut(),
+        }
+    }));
+    result.unwrap_or(std::ptr::null_mut())
+}
+
+/// fmi3InstantiateModelExchange and fmi3InstantiateScheduledExecution: not offered by this
+/// layer, NULL with the reason.
+pub fn instantiate_other<M: Model>(
+    call: &str,
+    interface: &str,
+    logging_on: Fmi3Boolean,
+    instance_environment: Fmi3InstanceEnvironment,
+    log_message: Option<Fmi3LogMessage>,
+) -> Fmi3Instance {
+    let result = catch_unwind(AssertUnwindSafe(|| {
+        let sink = CLogger {
+            log: log_message,
+            env: instance_environment,
+        };
+        refuse_instantiation::<M>(
+            &sink,
+            logging_on != 0,
+            &format!("{call}: this FMU offers FMI 3.0 Co-Simulation only, not {interface}"),
+        )
+    }));
+    result.unwrap_or(std::ptr::null_mut())
+}
+
+/// fmi3FreeInstance: NULL is ignored (`2_3:195`), an unknown pointer too.
+///
+/// # Safety
+/// `c` is NULL or an instance of this library.
+pub unsafe fn free_instance<M: Model>(c: Fmi3Instance) {
+    if component::<M>(c).is_none() || !lock().remove(&(c as usize)) {
+        return;
+    }
+    let _ = catch_unwind(AssertUnwindSafe(|| {
+        let mut comp = Box::from_raw(c as *mut Component<M>);
+        comp.magic = 0;
+        drop(comp);
+    }));
+}
+
+/// # Safety
+/// `c` is NULL or a live instance; `categories` is NULL or holds `n` C strings.
+pub unsafe fn set_debug_logging<M: Model>(
+    c: Fmi3Instance,
+    on: Fmi3Boolean,
+    n: usize,
+    categories: *const Fmi3String,
+) -> Fmi3Status {
+    const CALL: &str = "fmi3SetDebugLogging";
+    with::<M>(c, CALL, |comp| {
+        let cats = slice(comp, CALL, "categories", categories, n)?;
+        let mut names = Vec::with_capacity(n);
+        for (k, &p) in cats.iter().enumerate() {
+            match str_arg(p) {
+                Some(s) => names.push(s),
+                None => {
+                    return Err(comp
+                        .instance
+                        .error(format!("{CALL}: categories[{k}] is a NULL pointer")))
+                }
+            }
+        }
+        let names: Vec<&str> = names.iter().map(String::as_str).collect();
+        comp.instance.set_debug_logging(on != 0, &names)
+    })
+}
+
+/// # Safety
+/// `c` is NULL or a live instance.
+pub unsafe fn enter_initialization_mode<M: Model>(
+    c: Fmi3Instance,
+    tolerance_defined: Fmi3Boolean,
+    tolerance: f64,
+    start_time: f64,
+    stop_time_defined: Fmi3Boolean,
+    stop_time: f64,
+) -> Fmi3Status {
+    with::<M>(c, "fmi3EnterInitializationMode", |comp| {
+        comp.instance.enter_initialization_mode(
+            (tolerance_defined != 0).then_some(tolerance),
+            start_time,
+            (stop_time_defined != 0).then_some(stop_time),
+        )
+    })
+}
+
+/// # Safety
+/// `c` is NULL or a live instance.
+pub unsafe fn exit_initialization_mode<M: Model>(c: Fmi3Instance) -> Fmi3Status {
+    with::<M>(c, "fmi3ExitInitializationMode", |comp| {
+        comp.instance.exit_initialization_mode()
+    })
+}
+
+/// # Safety
+/// `c` is NULL or a live instance.
+pub unsafe fn enter_event_mode<M: Model>(c: Fmi3Instance) -> Fmi3Status {
+    with::<M>(c, "fmi3EnterEventMode", |comp| {
+        comp.instance.enter_event_mode()
+    })
+}
+
+/// # Safety
+/// `c` is NULL or a live instance.
+pub unsafe fn terminate<M: Model>(c: Fmi3Instance) -> Fmi3Status {
+    with::<M>(c, "fmi3Terminate", |comp| comp.instance.terminate())
+}
+
+/// # Safety
+/// `c` is NULL or a live instance.
+pub unsafe fn reset<M: Model>(c: Fmi3Instance) -> Fmi3Status {
+    with::<M>(c, "fmi3Reset", |comp| comp.instance.reset())
+}
+
+/// # Safety
+/// `c` is NULL or a live instance; the arrays hold their counts.
+pub unsafe fn get_float64<M: Model>(
+    c: Fmi3Instance,
+    vrs: *const Vr,
+    n_vrs: usize,
+    values: *mut f64,
+    n_values: usize,
+) -> Fmi3Status {
+    const CALL: &str = "fmi3GetFloat64";
+    with::<M>(c, CALL, |comp| {
+        let vrs = slice(comp, CALL, "valueReferences", vrs, n_vrs)?;
+        let out = slice_mut(comp, CALL, "values", values, n_values)?;
+        comp.instance.get_float64(vrs, out)
+    })
+}
+
+/// # Safety
+/// `c` is NULL or a live instance; the arrays hold their counts.
+pub unsafe fn get_int32<M: Model>(
+    c: Fmi3Instance,
+    vrs: *const Vr,
+    n_vrs: usize,
+    values: *mut i32,
+    n_values: usize,
+) -> Fmi3Status {
+    const CALL: &str = "fmi3GetInt32";
+    with::<M>(c, CALL, |comp| {
+        let vrs = slice(comp, CALL, "valueReferences", vrs, n_vrs)?;
+        let out = slice_mut(comp, CALL, "values", values, n_values)?;
+        comp.instance.get_int32(vrs, out)
+    })
+}
+
+/// # Safety
+/// `c` is NULL or a live instance; the arrays hold their counts.
+pub unsafe fn get_boolean<M: Model>(
+    c: Fmi3Instance,
+    vrs: *const Vr,
+    n_vrs: usize,
+    values: *mut Fmi3Boolean,
+    n_values: usize,
+) -> Fmi3Status {
+    const CALL: &str = "fmi3GetBoolean";
+    with::<M>(c, CALL, |comp| {
+        let vrs = slice(comp, CALL, "valueReferences", vrs, n_vrs)?;
+        let out = slice_mut(comp, CALL, "values", values, n_values)?;
+        let mut b = vec![false; out.len()];
+        comp.instance.get_boolean(vrs, &mut b)?;
+        for (o, x) in out.iter_mut().zip(b) {
+            *o = x as u8;
+        }
+        Ok(())
+    })
+}
+
+/// The strings stay valid until the next call on this instance.
+///
+/// # Safety
+/// `c` is NULL or a live instance; the arrays hold their counts.
+pub unsafe fn get_string<M: Model>(
+    c: Fmi3Instance,
+    vrs: *const Vr,
+    n_vrs: usize,
+    values: *mut Fmi3String,
+    n_values: usize,
+) -> Fmi3Status {
+    const CALL: &str = "fmi3GetString";
+    with::<M>(c, CALL, |comp| {
+        let vrs = slice(comp, CALL, "valueReferences", vrs, n_vrs)?;
+        let out = slice_mut(comp, CALL, "values", values, n_values)?;
+        if vrs.len() != out.len() {
+            return Err(comp.instance.error(format!(
+                "{CALL}: {} value references but {} values (every variable of this FMU is a scalar)",
+                vrs.len(),
+                out.len()
+            )));
+        }
+        let strings = comp.instance.get_string(vrs)?;
+        comp.strings = strings.iter().map(|s| c_string(s)).collect();
+        for (o, s) in out.iter_mut().zip(&comp.strings) {
+            *o = s.as_ptr();
+        }
+        Ok(())
+    })
+}
+
+/// # Safety
+/// `c` is NULL or a live instance; the arrays hold their counts.
+pub unsafe fn get_clock<M: Model>(
+    c: Fmi3Instance,
+    vrs: *const Vr,
+    n_vrs: usize,
+    values: *mut Fmi3Boolean,
+) -> Fmi3Status {
+    const CALL: &str = "fmi3GetClock";
+    with::<M>(c, CALL, |comp| {
+        let vrs = slice(comp, CALL, "valueReferences", vrs, n_vrs)?;
+        let out = slice_mut(comp, CALL, "values", values, n_vrs)?;
+        let mut b = vec![false; out.len()];
+        comp.instance.get_clock(vrs, &mut b)?;
+        for (o, x) in out.iter_mut().zip(b) {
+            *o = x as u8;
+        }
+        Ok(())
+    })
+}
+
+/// # Safety
+/// `c` is NULL or a live instance; the arrays hold their counts.
+pub unsafe fn set_float64<M: Model>(
+    c: Fmi3Instance,
+    vrs: *const Vr,
+    n_vrs: usize,
+    values: *const f64,
+    n_values: usize,
+) -> Fmi3Status {
+    const CALL: &str = "fmi3SetFloat64";
+    with::<M>(c, CALL, |comp| {
+        let vrs = slice(comp, CALL, "valueReferences", vrs, n_vrs)?;
+        let vals = slice(comp, CALL, "values", values, n_values)?;
+        comp.instance.set_float64(vrs, vals)
+    })
+}
+
+/// # Safety
+/// `c` is NULL or a live instance; the arrays hold their counts.
+pub unsafe fn set_int32<M: Model>(
+    c: Fmi3Instance,
+    vrs: *const Vr,
+    n_vrs: usize,
+    values: *const i32,
+    n_values: usize,
+) -> Fmi3Status {
+    const CALL: &str = "fmi3SetInt32";
+    with::<M>(c, CALL, |comp| {
+        let vrs = slice(comp, CALL, "valueReferences", vrs, n_vrs)?;
+        let vals = slice(comp, CALL, "values", values, n_values)?;
+        comp.instance.set_int32(vrs, vals)
+    })
+}
+
+/// # Safety
+/// `c` is NULL or a live instance; the arrays hold their counts.
+pub unsafe fn set_boolean<M: Model>(
+    c: Fmi3Instance,
+    vrs: *const Vr,
+    n_vrs: usize,
+    values: *const Fmi3Boolean,
+    n_values: usize,
+) -> Fmi3Status {
+    const CALL: &str = "fmi3SetBoolean";
+    with::<M>(c, CALL, |comp| {
+        let vrs = slice(comp, CALL, "valueReferences", vrs, n_vrs)?;
+        let vals = slice(comp, CALL, "values", values, n_values)?;
+        let b: Vec<bool> = vals.iter().map(|&x| x != 0).collect();
+        comp.instance.set_boolean(vrs, &b)
+    })
+}
+
+/// # Safety
+/// `c` is NULL or a live instance; the arrays hold their counts, the strings are NULL or C
+/// strings.
+pub unsafe fn set_string<M: Model>(
+    c: Fmi3Instance,
+    vrs: *const Vr,
+    n_vrs: usize,
+    values: *const Fmi3String,
+    n_values: usize,
+) -> Fmi3Status {
+    const CALL: &str = "fmi3SetString";
+    with::<M>(c, CALL, |comp| {
+        let vrs = slice(comp, CALL, "valueReferences", vrs, n_vrs)?;
+        let vals = slice(comp, CALL, "values", values, n_values)?;
+        let mut strings = Vec::with_capacity(vals.len());
+        for (k, &p) in vals.iter().enumerate() {
+            match str_arg(p) {
+                Some(s) => strings.push(s),
+                None => {
+                    return Err(comp
+                        .instance
+                        .error(format!("{CALL}: values[{k}] is a NULL pointer")))
+                }
+            }
+        }
+        comp.instance.set_string(vrs, &strings)
+    })
+}
+
+/// # Safety
+/// `c` is NULL or a live instance; the arrays hold their counts.
+pub unsafe fn set_clock<M: Model>(
+    c: Fmi3Instance,
+    vrs: *const Vr,
+    n_vrs: usize,
+    values: *const Fmi3Boolean,
+) -> Fmi3Status {
+    const CALL: &str = "fmi3SetClock";
+    with::<M>(c, CALL, |comp| {
+        let vrs = slice(comp, CALL, "valueReferences", vrs, n_vrs)?;
+        let vals = slice(comp, CALL, "values", values, n_vrs)?;
+        let b: Vec<bool> = vals.iter().map(|&x| x != 0).collect();
+        comp.instance.set_clock(vrs, &b)
+    })
+}
+
+/// # Safety
+/// `c` is NULL or a live instance; the output pointers are NULL or writable.
+pub unsafe fn update_discrete_states<M: Model>(
+    c: Fmi3Instance,
+    discrete_states_need_update: *mut Fmi3Boolean,
+    terminate_simulation: *mut Fmi3Boolean,
+    nominals_changed: *mut Fmi3Boolean,
+    values_changed: *mut Fmi3Boolean,
+    next_event_time_defined: *mut Fmi3Boolean,
+    next_event_time: *mut f64,
+) -> Fmi3Status {
+    const CALL: &str = "fmi3UpdateDiscreteStates";
+    with::<M>(c, CALL, |comp| {
+        for (p, what) in [
+            (discrete_states_need_update, "discreteStatesNeedUpdate"),
+            (terminate_simulation, "terminateSimulation"),
+            (nominals_changed, "nominalsOfContinuousStatesChanged"),
+            (values_changed, "valuesOfContinuousStatesChanged"),
+            (next_event_time_defined, "nextEventTimeDefined"),
+        ] {
+            if p.is_null() {
+                return Err(comp
+                    .instance
+                    .error(format!("{CALL}: {what} is a NULL pointer")));
+            }
+        }
+        if next_event_time.is_null() {
+            return Err(comp
+                .instance
+                .error(format!("{CALL}: nextEventTime is a NULL pointer")));
+        }
+        let d = comp.instance.update_discrete_states()?;
+        discrete_states_need_update.write(d.discrete_states_need_update as u8);
+        terminate_simulation.write(d.terminate_simulation as u8);
+        nominals_changed.write(d.nominals_of_continuous_states_changed as u8);
+        values_changed.write(d.values_of_continuous_states_changed as u8);
+        next_event_time_defined.write(d.next_event_time.is_some() as u8);
+        next_event_time.write(d.next_event_time.unwrap_or(0.0));
+        Ok(())
+    })
+}
+
+/// # Safety
+/// `c` is NULL or a live instance.
+pub unsafe fn enter_step_mode<M: Model>(c: Fmi3Instance) -> Fmi3Status {
+    with::<M>(c, "fmi3EnterStepMode", |comp| {
+        comp.instance.enter_step_mode()
+    })
+}
+
+/// # Safety
+/// `c` is NULL or a live instance; the arrays hold their counts.
+pub unsafe fn get_output_derivatives<M: Model>(
+    c: Fmi3Instance,
+    vrs: *const Vr,
+    n_vrs: usize,
+    orders: *const i32,
+    values: *mut f64,
+    n_values: usize,
+) -> Fmi3Status {
+    const CALL: &str = "fmi3GetOutputDerivatives";
+    with::<M>(c, CALL, |comp| {
+        let vrs = slice(comp, CALL, "valueReferences", vrs, n_vrs)?;
+        let orders = slice(comp, CALL, "orders", orders, n_vrs)?;
+        let out = slice_mut(comp, CALL, "values", values, n_values)?;
+        comp.instance.get_output_derivatives(vrs, orders, out)
+    })
+}
+
+/// # Safety
+/// `c` is NULL or a live instance; the output pointers are NULL or writable.
+#[allow(clippy::too_many_arguments)]
+pub unsafe fn do_step<M: Model>(
+    c: Fmi3Instance,
+    current_communication_point: f64,
+    communication_step_size: f64,
+    _no_set_fmu_state_prior_to_current_point: Fmi3Boolean,
+    event_handling_needed: *mut Fmi3Boolean,
+    terminate_simulation: *mut Fmi3Boolean,
+    early_return: *mut Fmi3Boolean,
+    last_successful_time: *mut f64,
+) -> Fmi3Status {
+    const CALL: &str = "fmi3DoStep";
+    with::<M>(c, CALL, |comp| {
+        for (p, what) in [
+            (event_handling_needed, "eventHandlingNeeded"),
+            (terminate_simulation, "terminateSimulation"),
+            (early_return, "earlyReturn"),
+        ] {
+            if p.is_null() {
+                return Err(comp
+                    .instance
+                    .error(format!("{CALL}: {what} is a NULL pointer")));
+            }
+        }
+        if last_successful_time.is_null() {
+            return Err(comp
+                .instance
+                .error(format!("{CALL}: lastSuccessfulTime is a NULL pointer")));
+        }
+        let r = comp
+            .instance
+            .do_step(current_communication_point, communication_step_size)?;
+        event_handling_needed.write(r.event_handling_needed as u8);
+        terminate_simulation.write(r.terminate_simulation as u8);
+        early_return.write(r.early_return as u8);
+        last_successful_time.write(r.last_successful_time);
+        Ok(())
+    })
+}

@@ -1,8 +1,8 @@
-//! [`export_fmi3!`]: the `extern "C"` symbols of [`crate::ffi::EXPORTED`] for one model type,
-//! each one line that calls [`crate::ffi`] (the signatures of `headers/fmi3FunctionTypes.h`,
-//! FMI 3.0.2).
+//! [`export_fmi3!`]: the 75 `extern "C"` symbols of [`crate::ffi::EXPORTED`] for one model
+//! type, each one line that calls [`crate::ffi`] (the signatures of
+//! `headers/fmi3FunctionTypes.h`, FMI 3.0.2). Boilerplate by nature.
 
-/// Export the FMI 3.0 Co-Simulation functions of [`crate::ffi::EXPORTED`] for one model type:
+/// Export the 75 FMI 3.0 functions of [`crate::ffi::EXPORTED`] for one model type:
 /// `fmi3_slave::export_fmi3!(my_crate::MyModel);` at module level. The symbols go into the
 /// binary that expands it (no FMU of the project expands it yet).
 #[macro_export]
@@ -11,11 +11,12 @@ macro_rules! export_fmi3 {
         pub mod fmi3_exports {
             #![allow(non_snake_case, clippy::missing_safety_doc, clippy::too_many_arguments)]
             use super::*;
-            use std::ffi::c_char;
+            use std::ffi::{c_char, c_int, c_void};
             use $crate::ffi::{
                 self, Fmi3Boolean, Fmi3Instance, Fmi3InstanceEnvironment, Fmi3IntermediateUpdate,
                 Fmi3LogMessage, Fmi3Status, Fmi3String,
             };
+            use $crate::state::Call;
             type M = $model;
             type Vr = u32;
 
@@ -286,6 +287,463 @@ macro_rules! export_fmi3 {
                     early_return,
                     last_successful_time,
                 )
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetFloat32(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _values: *mut f32,
+                _n_values: usize,
+            ) -> Fmi3Status {
+                ffi::wrong_type::<M>(c, "fmi3GetFloat32", "Float32", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3SetFloat32(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _values: *const f32,
+                _n_values: usize,
+            ) -> Fmi3Status {
+                ffi::wrong_type::<M>(c, "fmi3SetFloat32", "Float32", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetInt8(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _values: *mut i8,
+                _n_values: usize,
+            ) -> Fmi3Status {
+                ffi::wrong_type::<M>(c, "fmi3GetInt8", "Int8", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3SetInt8(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _values: *const i8,
+                _n_values: usize,
+            ) -> Fmi3Status {
+                ffi::wrong_type::<M>(c, "fmi3SetInt8", "Int8", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetUInt8(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _values: *mut u8,
+                _n_values: usize,
+            ) -> Fmi3Status {
+                ffi::wrong_type::<M>(c, "fmi3GetUInt8", "UInt8", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3SetUInt8(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _values: *const u8,
+                _n_values: usize,
+            ) -> Fmi3Status {
+                ffi::wrong_type::<M>(c, "fmi3SetUInt8", "UInt8", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetInt16(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _values: *mut i16,
+                _n_values: usize,
+            ) -> Fmi3Status {
+                ffi::wrong_type::<M>(c, "fmi3GetInt16", "Int16", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3SetInt16(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _values: *const i16,
+                _n_values: usize,
+            ) -> Fmi3Status {
+                ffi::wrong_type::<M>(c, "fmi3SetInt16", "Int16", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetUInt16(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _values: *mut u16,
+                _n_values: usize,
+            ) -> Fmi3Status {
+                ffi::wrong_type::<M>(c, "fmi3GetUInt16", "UInt16", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3SetUInt16(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _values: *const u16,
+                _n_values: usize,
+            ) -> Fmi3Status {
+                ffi::wrong_type::<M>(c, "fmi3SetUInt16", "UInt16", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetUInt32(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _values: *mut u32,
+                _n_values: usize,
+            ) -> Fmi3Status {
+                ffi::wrong_type::<M>(c, "fmi3GetUInt32", "UInt32", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3SetUInt32(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _values: *const u32,
+                _n_values: usize,
+            ) -> Fmi3Status {
+                ffi::wrong_type::<M>(c, "fmi3SetUInt32", "UInt32", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetInt64(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _values: *mut i64,
+                _n_values: usize,
+            ) -> Fmi3Status {
+                ffi::wrong_type::<M>(c, "fmi3GetInt64", "Int64", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3SetInt64(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _values: *const i64,
+                _n_values: usize,
+            ) -> Fmi3Status {
+                ffi::wrong_type::<M>(c, "fmi3SetInt64", "Int64", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetUInt64(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _values: *mut u64,
+                _n_values: usize,
+            ) -> Fmi3Status {
+                ffi::wrong_type::<M>(c, "fmi3GetUInt64", "UInt64", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3SetUInt64(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _values: *const u64,
+                _n_values: usize,
+            ) -> Fmi3Status {
+                ffi::wrong_type::<M>(c, "fmi3SetUInt64", "UInt64", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetBinary(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _sizes: *mut usize,
+                _values: *mut *const u8,
+                _n_values: usize,
+            ) -> Fmi3Status {
+                ffi::wrong_type::<M>(c, "fmi3GetBinary", "Binary", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3SetBinary(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _sizes: *const usize,
+                _values: *const *const u8,
+                _n_values: usize,
+            ) -> Fmi3Status {
+                ffi::wrong_type::<M>(c, "fmi3SetBinary", "Binary", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetNumberOfVariableDependencies(
+                c: Fmi3Instance,
+                _vr: Vr,
+                _n: *mut usize,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::GetVariableDependencies, "fmi3GetNumberOfVariableDependencies", "this FMU does not provide per-element dependencies (providesPerElementDependencies = false): the dependencies are in its modelDescription.xml")
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetVariableDependencies(
+                c: Fmi3Instance,
+                _dependent: Vr,
+                _element_indices_of_dependent: *mut usize,
+                _independents: *mut Vr,
+                _element_indices_of_independents: *mut usize,
+                _kinds: *mut c_int,
+                _n: usize,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::GetVariableDependencies, "fmi3GetVariableDependencies", "this FMU does not provide per-element dependencies (providesPerElementDependencies = false): the dependencies are in its modelDescription.xml")
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetFMUState(
+                c: Fmi3Instance,
+                _state: *mut *mut c_void,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::FmuState, "fmi3GetFMUState", ffi::NO_FMU_STATE)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3SetFMUState(
+                c: Fmi3Instance,
+                _state: *mut c_void,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::FmuState, "fmi3SetFMUState", ffi::NO_FMU_STATE)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3FreeFMUState(
+                c: Fmi3Instance,
+                state: *mut *mut c_void,
+            ) -> Fmi3Status {
+                ffi::free_fmu_state::<M>(c, state)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3SerializedFMUStateSize(
+                c: Fmi3Instance,
+                _state: *mut c_void,
+                _size: *mut usize,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::FmuState, "fmi3SerializedFMUStateSize", ffi::NO_FMU_STATE)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3SerializeFMUState(
+                c: Fmi3Instance,
+                _state: *mut c_void,
+                _bytes: *mut u8,
+                _size: usize,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::FmuState, "fmi3SerializeFMUState", ffi::NO_FMU_STATE)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3DeserializeFMUState(
+                c: Fmi3Instance,
+                _bytes: *const u8,
+                _size: usize,
+                _state: *mut *mut c_void,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::FmuState, "fmi3DeserializeFMUState", ffi::NO_FMU_STATE)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetDirectionalDerivative(
+                c: Fmi3Instance,
+                _unknowns: *const Vr,
+                _n_unknowns: usize,
+                _knowns: *const Vr,
+                _n_knowns: usize,
+                _seed: *const f64,
+                _n_seed: usize,
+                _sensitivity: *mut f64,
+                _n_sensitivity: usize,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::GetDirectionalOrAdjointDerivative, "fmi3GetDirectionalDerivative", "this FMU does not provide directional or adjoint derivatives (providesDirectionalDerivatives = false, providesAdjointDerivatives = false)")
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetAdjointDerivative(
+                c: Fmi3Instance,
+                _unknowns: *const Vr,
+                _n_unknowns: usize,
+                _knowns: *const Vr,
+                _n_knowns: usize,
+                _seed: *const f64,
+                _n_seed: usize,
+                _sensitivity: *mut f64,
+                _n_sensitivity: usize,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::GetDirectionalOrAdjointDerivative, "fmi3GetAdjointDerivative", "this FMU does not provide directional or adjoint derivatives (providesDirectionalDerivatives = false, providesAdjointDerivatives = false)")
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3EnterConfigurationMode(
+                c: Fmi3Instance,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::EnterConfigurationMode, "fmi3EnterConfigurationMode", "this FMU has no structural parameters, so Configuration Mode must not be entered (2_3_common_states.adoc:690)")
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3ExitConfigurationMode(
+                c: Fmi3Instance,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::ExitConfigurationMode, "fmi3ExitConfigurationMode", "this FMU is never in Configuration or Reconfiguration Mode (it has no structural parameters)")
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetIntervalDecimal(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _intervals: *mut f64,
+                _qualifiers: *mut c_int,
+            ) -> Fmi3Status {
+                ffi::clock_timing::<M>(c, Call::GetInterval, "fmi3GetIntervalDecimal", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetIntervalFraction(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _counters: *mut u64,
+                _resolutions: *mut u64,
+                _qualifiers: *mut c_int,
+            ) -> Fmi3Status {
+                ffi::clock_timing::<M>(c, Call::GetInterval, "fmi3GetIntervalFraction", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetShiftDecimal(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _shifts: *mut f64,
+            ) -> Fmi3Status {
+                ffi::clock_timing::<M>(c, Call::GetShift, "fmi3GetShiftDecimal", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetShiftFraction(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _counters: *mut u64,
+                _resolutions: *mut u64,
+            ) -> Fmi3Status {
+                ffi::clock_timing::<M>(c, Call::GetShift, "fmi3GetShiftFraction", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3SetIntervalDecimal(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _intervals: *const f64,
+            ) -> Fmi3Status {
+                ffi::clock_timing::<M>(c, Call::SetIntervalOrShift, "fmi3SetIntervalDecimal", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3SetIntervalFraction(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _counters: *const u64,
+                _resolutions: *const u64,
+            ) -> Fmi3Status {
+                ffi::clock_timing::<M>(c, Call::SetIntervalOrShift, "fmi3SetIntervalFraction", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3SetShiftDecimal(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _shifts: *const f64,
+            ) -> Fmi3Status {
+                ffi::clock_timing::<M>(c, Call::SetIntervalOrShift, "fmi3SetShiftDecimal", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3SetShiftFraction(
+                c: Fmi3Instance,
+                vrs: *const Vr,
+                n_vrs: usize,
+                _counters: *const u64,
+                _resolutions: *const u64,
+            ) -> Fmi3Status {
+                ffi::clock_timing::<M>(c, Call::SetIntervalOrShift, "fmi3SetShiftFraction", vrs, n_vrs)
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3EvaluateDiscreteStates(
+                c: Fmi3Instance,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::EvaluateDiscreteStates, "fmi3EvaluateDiscreteStates", "this FMU does not provide it (providesEvaluateDiscreteStates = false); fmi3UpdateDiscreteStates evaluates the event")
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3EnterContinuousTimeMode(
+                c: Fmi3Instance,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::EnterContinuousTimeMode, "fmi3EnterContinuousTimeMode", "not offered: this instance is Co-Simulation")
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3CompletedIntegratorStep(
+                c: Fmi3Instance,
+                _no_set_prior: Fmi3Boolean,
+                _enter_event_mode: *mut Fmi3Boolean,
+                _terminate: *mut Fmi3Boolean,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::CompletedIntegratorStep, "fmi3CompletedIntegratorStep", "not offered: this instance is Co-Simulation")
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3SetTime(
+                c: Fmi3Instance,
+                _time: f64,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::SetTime, "fmi3SetTime", "not offered: this instance is Co-Simulation")
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3SetContinuousStates(
+                c: Fmi3Instance,
+                _x: *const f64,
+                _n: usize,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::SetContinuousStates, "fmi3SetContinuousStates", "not offered: this instance is Co-Simulation")
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetContinuousStateDerivatives(
+                c: Fmi3Instance,
+                _dx: *mut f64,
+                _n: usize,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::GetContinuousStateDerivatives, "fmi3GetContinuousStateDerivatives", "not offered: this instance is Co-Simulation")
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetEventIndicators(
+                c: Fmi3Instance,
+                _z: *mut f64,
+                _n: usize,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::GetEventIndicators, "fmi3GetEventIndicators", "not offered: this instance is Co-Simulation")
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetContinuousStates(
+                c: Fmi3Instance,
+                _x: *mut f64,
+                _n: usize,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::GetContinuousStates, "fmi3GetContinuousStates", "not offered: this instance is Co-Simulation")
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetNominalsOfContinuousStates(
+                c: Fmi3Instance,
+                _nominals: *mut f64,
+                _n: usize,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::GetNominalsOfContinuousStates, "fmi3GetNominalsOfContinuousStates", "not offered: this instance is Co-Simulation")
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetNumberOfEventIndicators(
+                c: Fmi3Instance,
+                _n: *mut usize,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::GetNumberOfEventIndicators, "fmi3GetNumberOfEventIndicators", "not offered: this instance is Co-Simulation")
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3GetNumberOfContinuousStates(
+                c: Fmi3Instance,
+                _n: *mut usize,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::GetNumberOfContinuousStates, "fmi3GetNumberOfContinuousStates", "not offered: this instance is Co-Simulation")
+            }
+            #[no_mangle]
+            pub unsafe extern "C" fn fmi3ActivateModelPartition(
+                c: Fmi3Instance,
+                _clock: Vr,
+                _activation_time: f64,
+            ) -> Fmi3Status {
+                ffi::refuse::<M>(c, Call::ActivateModelPartition, "fmi3ActivateModelPartition", "a function of Scheduled Execution, which this FMU does not offer")
             }
         }
     };

@@ -3,9 +3,13 @@
 //! (none crosses the C boundary: a panic moves the instance to Terminated with the panic's
 //! message logged) and answers misuse with fmi3Error and a logged reason.
 //!
-//! The functions of `headers/fmi3Functions.h` (FMI 3.0.2) that this layer exports: the
-//! Co-Simulation subset listed in [`EXPORTED`]. Model Exchange and Scheduled Execution
-//! instantiation return NULL with the reason logged.
+//! All 75 functions of `headers/fmi3Functions.h` (FMI 3.0.2) are exported ([`EXPORTED`]).
+//! Those of Co-Simulation that the FMUs use work; the others are refused with fmi3Error and
+//! the reason: the types no variable has (Float32, Int8, ..., Binary), the FMU state (not yet
+//! offered), configuration (no structural parameters), directional and adjoint derivatives,
+//! intervals and shifts (every clock is triggered), fmi3EvaluateDiscreteStates, the variable
+//! dependencies, and the functions of Model Exchange and Scheduled Execution, whose
+//! instantiation returns NULL with the reason logged.
 
 use std::collections::HashSet;
 use std::ffi::{c_char, c_int, c_void, CStr, CString};
@@ -15,7 +19,7 @@ use std::sync::{Mutex, OnceLock};
 use fmi2_slave::{Model, Vr};
 
 use crate::instance::{Instance, LogSink};
-use crate::state::{CallResult, Refused, Status};
+use crate::state::{Call, CallResult, Refused, Status};
 
 pub type Fmi3Instance = *mut c_void;
 pub type Fmi3InstanceEnvironment = *mut c_void;
@@ -61,20 +65,70 @@ pub const EXPORTED: &[&str] = &[
     "fmi3EnterEventMode",
     "fmi3Terminate",
     "fmi3Reset",
+    "fmi3GetFloat32",
     "fmi3GetFloat64",
+    "fmi3GetInt8",
+    "fmi3GetUInt8",
+    "fmi3GetInt16",
+    "fmi3GetUInt16",
     "fmi3GetInt32",
+    "fmi3GetUInt32",
+    "fmi3GetInt64",
+    "fmi3GetUInt64",
     "fmi3GetBoolean",
     "fmi3GetString",
+    "fmi3GetBinary",
     "fmi3GetClock",
+    "fmi3SetFloat32",
     "fmi3SetFloat64",
+    "fmi3SetInt8",
+    "fmi3SetUInt8",
+    "fmi3SetInt16",
+    "fmi3SetUInt16",
     "fmi3SetInt32",
+    "fmi3SetUInt32",
+    "fmi3SetInt64",
+    "fmi3SetUInt64",
     "fmi3SetBoolean",
     "fmi3SetString",
+    "fmi3SetBinary",
     "fmi3SetClock",
+    "fmi3GetNumberOfVariableDependencies",
+    "fmi3GetVariableDependencies",
+    "fmi3GetFMUState",
+    "fmi3SetFMUState",
+    "fmi3FreeFMUState",
+    "fmi3SerializedFMUStateSize",
+    "fmi3SerializeFMUState",
+    "fmi3DeserializeFMUState",
+    "fmi3GetDirectionalDerivative",
+    "fmi3GetAdjointDerivative",
+    "fmi3EnterConfigurationMode",
+    "fmi3ExitConfigurationMode",
+    "fmi3GetIntervalDecimal",
+    "fmi3GetIntervalFraction",
+    "fmi3GetShiftDecimal",
+    "fmi3GetShiftFraction",
+    "fmi3SetIntervalDecimal",
+    "fmi3SetIntervalFraction",
+    "fmi3SetShiftDecimal",
+    "fmi3SetShiftFraction",
+    "fmi3EvaluateDiscreteStates",
     "fmi3UpdateDiscreteStates",
+    "fmi3EnterContinuousTimeMode",
+    "fmi3CompletedIntegratorStep",
+    "fmi3SetTime",
+    "fmi3SetContinuousStates",
+    "fmi3GetContinuousStateDerivatives",
+    "fmi3GetEventIndicators",
+    "fmi3GetContinuousStates",
+    "fmi3GetNominalsOfContinuousStates",
+    "fmi3GetNumberOfEventIndicators",
+    "fmi3GetNumberOfContinuousStates",
     "fmi3EnterStepMode",
     "fmi3GetOutputDerivatives",
     "fmi3DoStep",
+    "fmi3ActivateModelPartition",
 ];
 
 /// The logger callback and its environment, copied at instantiation and passed back
@@ -739,5 +793,70 @@ pub unsafe fn do_step<M: Model>(
         early_return.write(r.early_return as u8);
         last_successful_time.write(r.last_successful_time);
         Ok(())
+    })
+}
+
+/// A function this FMU does not offer, or not in Co-Simulation: fmi3Error with the reason
+/// (after the state check, for a function some state allows).
+pub fn refuse<M: Model>(c: Fmi3Instance, call: Call, name: &str, why: &str) -> Fmi3Status {
+    with::<M>(c, name, |comp| {
+        Err(comp.instance.unsupported(call, name, why))
+    })
+}
+
+/// A getter or setter of a type no variable of this FMU has (Float32, Int8, ..., Binary):
+/// fmi3Error naming what the first value reference is (nothing to do for none).
+///
+/// # Safety
+/// `c` is NULL or a live instance; `vrs` holds `n_vrs` value references.
+pub unsafe fn wrong_type<M: Model>(
+    c: Fmi3Instance,
+    name: &str,
+    type_name: &str,
+    vrs: *const Vr,
+    n_vrs: usize,
+) -> Fmi3Status {
+    with::<M>(c, name, |comp| {
+        let vrs = slice(comp, name, "valueReferences", vrs, n_vrs)?;
+        comp.instance.refuse_type(name, type_name, vrs)
+    })
+}
+
+/// The interval and shift functions ([`Instance::clock_timing`]).
+///
+/// # Safety
+/// `c` is NULL or a live instance; `vrs` holds `n_vrs` value references.
+pub unsafe fn clock_timing<M: Model>(
+    c: Fmi3Instance,
+    call: Call,
+    name: &str,
+    vrs: *const Vr,
+    n_vrs: usize,
+) -> Fmi3Status {
+    with::<M>(c, name, |comp| {
+        let vrs = slice(comp, name, "valueReferences", vrs, n_vrs)?;
+        comp.instance.clock_timing(call, name, vrs)
+    })
+}
+
+/// Why the FMU-state functions are refused.
+pub const NO_FMU_STATE: &str =
+    "this FMU does not offer FMU states through FMI 3.0 (canGetAndSetFMUState = false)";
+
+/// fmi3FreeFMUState: NULL (or a pointer to NULL) is ignored; no other state can exist.
+///
+/// # Safety
+/// `c` is NULL or a live instance; `state` is NULL or readable.
+pub unsafe fn free_fmu_state<M: Model>(c: Fmi3Instance, state: *mut *mut c_void) -> Fmi3Status {
+    const NAME: &str = "fmi3FreeFMUState";
+    with::<M>(c, NAME, |comp| {
+        comp.instance.check_named(Call::FmuState, NAME)?;
+        if state.is_null() || (*state).is_null() {
+            return Ok(());
+        }
+        Err(comp.instance.error(format!(
+            "{NAME}: {:p} is not an FMU state of this FMU: {NO_FMU_STATE}",
+            *state
+        )))
     })
 }

@@ -351,11 +351,35 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     }
 
     /// A function this FMU does not offer: the state check, then fmi3Error with `why`.
+    /// A function of Co-Simulation that no state allows (fmi3ExitConfigurationMode, the
+    /// variable dependencies) is refused with `why` alone.
     pub fn unsupported(&mut self, call: Call, name: &str, why: &str) -> Refused {
+        let interface = Interface::CoSimulation;
+        if call.belongs_to(interface) && call.allowed(interface) == 0 {
+            return self.error(format!("{name}: {why}"));
+        }
         if let Err(r) = self.check_named(call, name) {
             return r;
         }
         self.error(format!("{name}: {why}"))
+    }
+
+    /// The interval and shift functions: every clock of this layer is `triggered`, for which
+    /// none applies (`2_2_common_mechanisms.adoc:608-622`). With no value reference there is
+    /// nothing to do.
+    pub fn clock_timing(&mut self, call: Call, name: &str, vrs: &[Vr]) -> CallResult {
+        self.check_named(call, name)?;
+        match vrs.first() {
+            None => Ok(()),
+            Some(&vr) => {
+                let (_, c) = self.clock(name, vr)?;
+                let clock = c.name;
+                Err(self.error(format!(
+                    "{name}: clock '{clock}' is triggered (intervalVariability = \"triggered\"): it has no interval or \
+                     shift (2_2_common_mechanisms.adoc:608-622)"
+                )))
+            }
+        }
     }
 
     /// fmi3SetDebugLogging: `categories` empty applies `on` to every category (`2_3:164`),

@@ -617,7 +617,7 @@ const HEADER: &[&str] = &[
 ];
 
 #[test]
-fn the_exported_functions_are_functions_of_the_header() {
+fn the_exported_functions_are_the_functions_of_the_header() {
     assert_eq!(HEADER.len(), 75);
     for name in ffi::EXPORTED {
         assert!(HEADER.contains(name), "{name} is not in fmi3Functions.h");
@@ -626,5 +626,320 @@ fn the_exported_functions_are_functions_of_the_header() {
     sorted.sort();
     sorted.dedup();
     assert_eq!(sorted.len(), ffi::EXPORTED.len(), "a name twice");
-    assert_eq!(ffi::EXPORTED.len(), 25);
+    assert_eq!(ffi::EXPORTED.len(), 75, "every function of the header");
+}
+
+/// The state a case starts in.
+#[derive(Clone, Copy)]
+enum Start {
+    Init,
+    Event,
+    Step,
+}
+
+unsafe fn started(env: *mut c_void, start: Start) -> Fmi3Instance {
+    let c = instantiate(env, true, true);
+    assert_eq!(fmi3EnterInitializationMode(c, 0, 0.0, 0.0, 0, 0.0), OK);
+    if let Start::Init = start {
+        return c;
+    }
+    assert_eq!(fmi3ExitInitializationMode(c), OK);
+    if let Start::Event = start {
+        return c;
+    }
+    assert_eq!(update(c), OK);
+    assert_eq!(fmi3EnterStepMode(c), OK);
+    c
+}
+
+type Case = (Start, unsafe fn(Fmi3Instance) -> c_int, &'static str);
+
+const NOT_OFFERED: &[Case] = &[
+    (Start::Step, |c| unsafe { fmi3GetFloat32(c, &vr::U, 1, &mut 0.0, 1) }, "fmi3GetFloat32: value reference {} is 'u', a Float64 variable, not Float32"),
+    (Start::Step, |c| unsafe { fmi3SetInt64(c, &vr::CYCLE, 1, &1, 1) }, "fmi3SetInt64: value reference {} is 'cycle', a Int32 variable, not Int64"),
+    (Start::Step, |c| unsafe { fmi3GetUInt8(c, &CYCLE_RESET, 1, &mut 0, 1) }, "fmi3GetUInt8: value reference {} is 'cycle_reset', a Clock, not UInt8"),
+    (Start::Step, |c| unsafe { fmi3GetBinary(c, &vr::U, 1, &mut 0, &mut null(), 1) }, "fmi3GetBinary: value reference {} is 'u', a Float64 variable, not Binary"),
+    (Start::Step, |c| unsafe { fmi3GetFMUState(c, &mut null_mut()) }, "fmi3GetFMUState: this FMU does not offer FMU states"),
+    (Start::Step, |c| unsafe { fmi3SetFMUState(c, null_mut()) }, "fmi3SetFMUState: this FMU does not offer FMU states"),
+    (Start::Step, |c| unsafe { fmi3SerializedFMUStateSize(c, null_mut(), &mut 0) }, "fmi3SerializedFMUStateSize: this FMU does not offer FMU states"),
+    (Start::Step, |c| unsafe { fmi3SerializeFMUState(c, null_mut(), null_mut(), 0) }, "fmi3SerializeFMUState: this FMU does not offer FMU states"),
+    (Start::Step, |c| unsafe { fmi3DeserializeFMUState(c, null(), 0, &mut null_mut()) }, "fmi3DeserializeFMUState: this FMU does not offer FMU states"),
+    (Start::Step, |c| unsafe { fmi3FreeFMUState(c, &mut (16 as *mut c_void)) }, "fmi3FreeFMUState: 0x10 is not an FMU state of this FMU"),
+    (Start::Step, |c| unsafe { fmi3GetDirectionalDerivative(c, &vr::X, 1, &vr::U, 1, &1.0, 1, &mut 0.0, 1) }, "fmi3GetDirectionalDerivative: this FMU does not provide directional or adjoint derivatives"),
+    (Start::Step, |c| unsafe { fmi3GetAdjointDerivative(c, &vr::X, 1, &vr::U, 1, &1.0, 1, &mut 0.0, 1) }, "fmi3GetAdjointDerivative: this FMU does not provide"),
+    (Start::Step, |c| unsafe { fmi3EnterConfigurationMode(c) }, "fmi3EnterConfigurationMode: this FMU has no structural parameters"),
+    (Start::Event, |c| unsafe { fmi3EnterConfigurationMode(c) }, "fmi3EnterConfigurationMode is not allowed in Event Mode"),
+    (Start::Step, |c| unsafe { fmi3ExitConfigurationMode(c) }, "fmi3ExitConfigurationMode: this FMU is never in Configuration or Reconfiguration Mode"),
+    (Start::Step, |c| unsafe { fmi3GetNumberOfVariableDependencies(c, vr::X, &mut 0) }, "fmi3GetNumberOfVariableDependencies: this FMU does not provide per-element dependencies"),
+    (Start::Step, |c| unsafe { fmi3GetVariableDependencies(c, vr::X, null_mut(), null_mut(), null_mut(), null_mut(), 0) }, "fmi3GetVariableDependencies: this FMU does not provide per-element dependencies"),
+    (Start::Event, |c| unsafe { fmi3GetIntervalDecimal(c, &CYCLE_RESET, 1, &mut 0.0, &mut 0) }, "fmi3GetIntervalDecimal: clock 'cycle_reset' is triggered"),
+    (Start::Step, |c| unsafe { fmi3GetIntervalDecimal(c, &CYCLE_RESET, 1, &mut 0.0, &mut 0) }, "fmi3GetIntervalDecimal is not allowed in Step Mode"),
+    (Start::Init, |c| unsafe { fmi3GetIntervalFraction(c, &CYCLE_RESET, 1, &mut 0, &mut 0, &mut 0) }, "fmi3GetIntervalFraction: clock 'cycle_reset' is triggered"),
+    (Start::Init, |c| unsafe { fmi3GetShiftDecimal(c, &CYCLE_RESET, 1, &mut 0.0) }, "fmi3GetShiftDecimal: clock 'cycle_reset' is triggered"),
+    (Start::Init, |c| unsafe { fmi3GetShiftFraction(c, &CYCLE_RESET, 1, &mut 0, &mut 0) }, "fmi3GetShiftFraction: clock 'cycle_reset' is triggered"),
+    (Start::Init, |c| unsafe { fmi3SetIntervalDecimal(c, &vr::U, 1, &1.0) }, "fmi3SetIntervalDecimal: value reference {} is 'u', a Float64 variable, not a Clock"),
+    (Start::Init, |c| unsafe { fmi3SetIntervalFraction(c, &CYCLE_RESET, 1, &1, &1) }, "fmi3SetIntervalFraction: clock 'cycle_reset' is triggered"),
+    (Start::Init, |c| unsafe { fmi3SetShiftDecimal(c, &CYCLE_RESET, 1, &1.0) }, "fmi3SetShiftDecimal: clock 'cycle_reset' is triggered"),
+    (Start::Event, |c| unsafe { fmi3SetShiftFraction(c, &CYCLE_RESET, 1, &1, &1) }, "fmi3SetShiftFraction is not allowed in Event Mode"),
+    (Start::Event, |c| unsafe { fmi3EvaluateDiscreteStates(c) }, "fmi3EvaluateDiscreteStates: this FMU does not provide it"),
+    (Start::Event, |c| unsafe { fmi3EnterContinuousTimeMode(c) }, "fmi3EnterContinuousTimeMode is not a function of FMI 3.0 Co-Simulation"),
+    (Start::Step, |c| unsafe { fmi3CompletedIntegratorStep(c, 0, &mut 0, &mut 0) }, "fmi3CompletedIntegratorStep is not a function of FMI 3.0 Co-Simulation"),
+    (Start::Step, |c| unsafe { fmi3SetTime(c, 0.0) }, "fmi3SetTime is not a function of FMI 3.0 Co-Simulation"),
+    (Start::Step, |c| unsafe { fmi3SetContinuousStates(c, &0.0, 1) }, "fmi3SetContinuousStates is not a function of FMI 3.0 Co-Simulation"),
+    (Start::Step, |c| unsafe { fmi3GetContinuousStateDerivatives(c, &mut 0.0, 1) }, "fmi3GetContinuousStateDerivatives is not a function"),
+    (Start::Step, |c| unsafe { fmi3GetEventIndicators(c, &mut 0.0, 1) }, "fmi3GetEventIndicators is not a function"),
+    (Start::Step, |c| unsafe { fmi3GetContinuousStates(c, &mut 0.0, 1) }, "fmi3GetContinuousStates is not a function"),
+    (Start::Step, |c| unsafe { fmi3GetNominalsOfContinuousStates(c, &mut 0.0, 1) }, "fmi3GetNominalsOfContinuousStates is not a function"),
+    (Start::Init, |c| unsafe { fmi3GetNumberOfEventIndicators(c, &mut 0) }, "fmi3GetNumberOfEventIndicators is not a function"),
+    (Start::Init, |c| unsafe { fmi3GetNumberOfContinuousStates(c, &mut 0) }, "fmi3GetNumberOfContinuousStates is not a function"),
+    (Start::Step, |c| unsafe { fmi3ActivateModelPartition(c, CYCLE_RESET, 0.0) }, "fmi3ActivateModelPartition is not a function of FMI 3.0 Co-Simulation"),
+];
+
+#[test]
+fn every_function_not_offered_is_refused_with_its_reason() {
+    static TAG: u8 = 6;
+    let env = env(&TAG);
+    for (n, &(start, call, reason)) in NOT_OFFERED.iter().enumerate() {
+        unsafe {
+            let c = started(env, start);
+            let before = messages(env as usize).len();
+            assert_eq!(call(c), ERROR, "case {n}: {reason}");
+            let m = messages(env as usize);
+            assert_eq!(m.len(), before + 1, "case {n}: one message");
+            let (status, category, message) = &m[before];
+            assert_eq!(
+                (*status, category.as_str()),
+                (ERROR, "logStatusError"),
+                "case {n}"
+            );
+            assert!(
+                message.starts_with("[em_actuator] fmi3"),
+                "case {n}: {message}"
+            );
+            // "{}" in a reason stands for a number (a value reference).
+            for part in reason.split("{}") {
+                assert!(
+                    message.contains(part),
+                    "case {n}: '{part}' not in: {message}"
+                );
+            }
+            // fmi3Error: Terminated, where a step is refused.
+            assert_eq!(step(c, 0.0), ERROR, "case {n}");
+            assert!(messages(env as usize)
+                .last()
+                .unwrap()
+                .2
+                .contains("not allowed in Terminated"));
+            fmi3FreeInstance(c);
+        }
+    }
+    // With no value references or no FMU state there is nothing to refuse.
+    unsafe {
+        let c = started(env, Start::Step);
+        assert_eq!(fmi3GetFloat32(c, null(), 0, null_mut(), 0), OK);
+        assert_eq!(fmi3SetBinary(c, null(), 0, null(), null(), 0), OK);
+        assert_eq!(fmi3FreeFMUState(c, null_mut()), OK);
+        assert_eq!(fmi3FreeFMUState(c, &mut null_mut()), OK);
+        assert_eq!(step(c, 0.0), OK);
+        fmi3FreeInstance(c);
+    }
+}
+
+#[test]
+fn export_fmi3_defines_every_function_of_the_header() {
+    // Each entry names a function the macro defined (a name it lacks does not compile).
+    let defined: &[(&str, usize)] = &[
+        (
+            "fmi3ActivateModelPartition",
+            fmi3ActivateModelPartition as *const () as usize,
+        ),
+        (
+            "fmi3CompletedIntegratorStep",
+            fmi3CompletedIntegratorStep as *const () as usize,
+        ),
+        (
+            "fmi3DeserializeFMUState",
+            fmi3DeserializeFMUState as *const () as usize,
+        ),
+        ("fmi3DoStep", fmi3DoStep as *const () as usize),
+        (
+            "fmi3EnterConfigurationMode",
+            fmi3EnterConfigurationMode as *const () as usize,
+        ),
+        (
+            "fmi3EnterContinuousTimeMode",
+            fmi3EnterContinuousTimeMode as *const () as usize,
+        ),
+        (
+            "fmi3EnterEventMode",
+            fmi3EnterEventMode as *const () as usize,
+        ),
+        (
+            "fmi3EnterInitializationMode",
+            fmi3EnterInitializationMode as *const () as usize,
+        ),
+        ("fmi3EnterStepMode", fmi3EnterStepMode as *const () as usize),
+        (
+            "fmi3EvaluateDiscreteStates",
+            fmi3EvaluateDiscreteStates as *const () as usize,
+        ),
+        (
+            "fmi3ExitConfigurationMode",
+            fmi3ExitConfigurationMode as *const () as usize,
+        ),
+        (
+            "fmi3ExitInitializationMode",
+            fmi3ExitInitializationMode as *const () as usize,
+        ),
+        ("fmi3FreeFMUState", fmi3FreeFMUState as *const () as usize),
+        ("fmi3FreeInstance", fmi3FreeInstance as *const () as usize),
+        (
+            "fmi3GetAdjointDerivative",
+            fmi3GetAdjointDerivative as *const () as usize,
+        ),
+        ("fmi3GetBinary", fmi3GetBinary as *const () as usize),
+        ("fmi3GetBoolean", fmi3GetBoolean as *const () as usize),
+        ("fmi3GetClock", fmi3GetClock as *const () as usize),
+        (
+            "fmi3GetContinuousStateDerivatives",
+            fmi3GetContinuousStateDerivatives as *const () as usize,
+        ),
+        (
+            "fmi3GetContinuousStates",
+            fmi3GetContinuousStates as *const () as usize,
+        ),
+        (
+            "fmi3GetDirectionalDerivative",
+            fmi3GetDirectionalDerivative as *const () as usize,
+        ),
+        (
+            "fmi3GetEventIndicators",
+            fmi3GetEventIndicators as *const () as usize,
+        ),
+        ("fmi3GetFMUState", fmi3GetFMUState as *const () as usize),
+        ("fmi3GetFloat32", fmi3GetFloat32 as *const () as usize),
+        ("fmi3GetFloat64", fmi3GetFloat64 as *const () as usize),
+        ("fmi3GetInt16", fmi3GetInt16 as *const () as usize),
+        ("fmi3GetInt32", fmi3GetInt32 as *const () as usize),
+        ("fmi3GetInt64", fmi3GetInt64 as *const () as usize),
+        ("fmi3GetInt8", fmi3GetInt8 as *const () as usize),
+        (
+            "fmi3GetIntervalDecimal",
+            fmi3GetIntervalDecimal as *const () as usize,
+        ),
+        (
+            "fmi3GetIntervalFraction",
+            fmi3GetIntervalFraction as *const () as usize,
+        ),
+        (
+            "fmi3GetNominalsOfContinuousStates",
+            fmi3GetNominalsOfContinuousStates as *const () as usize,
+        ),
+        (
+            "fmi3GetNumberOfContinuousStates",
+            fmi3GetNumberOfContinuousStates as *const () as usize,
+        ),
+        (
+            "fmi3GetNumberOfEventIndicators",
+            fmi3GetNumberOfEventIndicators as *const () as usize,
+        ),
+        (
+            "fmi3GetNumberOfVariableDependencies",
+            fmi3GetNumberOfVariableDependencies as *const () as usize,
+        ),
+        (
+            "fmi3GetOutputDerivatives",
+            fmi3GetOutputDerivatives as *const () as usize,
+        ),
+        (
+            "fmi3GetShiftDecimal",
+            fmi3GetShiftDecimal as *const () as usize,
+        ),
+        (
+            "fmi3GetShiftFraction",
+            fmi3GetShiftFraction as *const () as usize,
+        ),
+        ("fmi3GetString", fmi3GetString as *const () as usize),
+        ("fmi3GetUInt16", fmi3GetUInt16 as *const () as usize),
+        ("fmi3GetUInt32", fmi3GetUInt32 as *const () as usize),
+        ("fmi3GetUInt64", fmi3GetUInt64 as *const () as usize),
+        ("fmi3GetUInt8", fmi3GetUInt8 as *const () as usize),
+        (
+            "fmi3GetVariableDependencies",
+            fmi3GetVariableDependencies as *const () as usize,
+        ),
+        ("fmi3GetVersion", fmi3GetVersion as *const () as usize),
+        (
+            "fmi3InstantiateCoSimulation",
+            fmi3InstantiateCoSimulation as *const () as usize,
+        ),
+        (
+            "fmi3InstantiateModelExchange",
+            fmi3InstantiateModelExchange as *const () as usize,
+        ),
+        (
+            "fmi3InstantiateScheduledExecution",
+            fmi3InstantiateScheduledExecution as *const () as usize,
+        ),
+        ("fmi3Reset", fmi3Reset as *const () as usize),
+        (
+            "fmi3SerializeFMUState",
+            fmi3SerializeFMUState as *const () as usize,
+        ),
+        (
+            "fmi3SerializedFMUStateSize",
+            fmi3SerializedFMUStateSize as *const () as usize,
+        ),
+        ("fmi3SetBinary", fmi3SetBinary as *const () as usize),
+        ("fmi3SetBoolean", fmi3SetBoolean as *const () as usize),
+        ("fmi3SetClock", fmi3SetClock as *const () as usize),
+        (
+            "fmi3SetContinuousStates",
+            fmi3SetContinuousStates as *const () as usize,
+        ),
+        (
+            "fmi3SetDebugLogging",
+            fmi3SetDebugLogging as *const () as usize,
+        ),
+        ("fmi3SetFMUState", fmi3SetFMUState as *const () as usize),
+        ("fmi3SetFloat32", fmi3SetFloat32 as *const () as usize),
+        ("fmi3SetFloat64", fmi3SetFloat64 as *const () as usize),
+        ("fmi3SetInt16", fmi3SetInt16 as *const () as usize),
+        ("fmi3SetInt32", fmi3SetInt32 as *const () as usize),
+        ("fmi3SetInt64", fmi3SetInt64 as *const () as usize),
+        ("fmi3SetInt8", fmi3SetInt8 as *const () as usize),
+        (
+            "fmi3SetIntervalDecimal",
+            fmi3SetIntervalDecimal as *const () as usize,
+        ),
+        (
+            "fmi3SetIntervalFraction",
+            fmi3SetIntervalFraction as *const () as usize,
+        ),
+        (
+            "fmi3SetShiftDecimal",
+            fmi3SetShiftDecimal as *const () as usize,
+        ),
+        (
+            "fmi3SetShiftFraction",
+            fmi3SetShiftFraction as *const () as usize,
+        ),
+        ("fmi3SetString", fmi3SetString as *const () as usize),
+        ("fmi3SetTime", fmi3SetTime as *const () as usize),
+        ("fmi3SetUInt16", fmi3SetUInt16 as *const () as usize),
+        ("fmi3SetUInt32", fmi3SetUInt32 as *const () as usize),
+        ("fmi3SetUInt64", fmi3SetUInt64 as *const () as usize),
+        ("fmi3SetUInt8", fmi3SetUInt8 as *const () as usize),
+        ("fmi3Terminate", fmi3Terminate as *const () as usize),
+        (
+            "fmi3UpdateDiscreteStates",
+            fmi3UpdateDiscreteStates as *const () as usize,
+        ),
+    ];
+    let names: Vec<&str> = defined.iter().map(|d| d.0).collect();
+    assert_eq!(names, HEADER);
+    let mut exported = ffi::EXPORTED.to_vec();
+    exported.sort();
+    assert_eq!(exported, HEADER);
+    assert!(defined.iter().all(|d| d.1 != 0));
 }

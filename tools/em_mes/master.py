@@ -57,6 +57,18 @@ def _progress(total: int, enabled: bool, desc: str):
     return tqdm(total=total, desc=desc, unit="cycle")
 
 
+def _progress_of(rec, total: int, enabled: bool, desc: str):
+    """A progress bar over cycles that `rec` advances with each cycle's Q and K1 (None if off)."""
+    bar = _progress(total, enabled, desc)
+    if bar is not None:
+        def show(row: CycleRow) -> None:
+            bar.set_postfix(Q=f"{row.Q:.4g}", K1=f"{row.K1:.4g}")
+            bar.update(1)
+
+        rec.on_cycle = show
+    return bar
+
+
 def run(scenario: Scenario, plant_fmu=None, controller_fmu=None, strict: bool = False, progress: bool = True,
         out_dir=None, interface: str = "cs", rtol: float | None = None) -> Result:
     """Run the scenario; write trace.csv, cycles.csv and run.json to out_dir if given. The FMUs
@@ -90,13 +102,7 @@ def _run(scenario: Scenario, plant: Fmu, controller: Fmu, progress: bool, out_di
     loop = Loop.initialize(plant, controller, scenario.plant, scenario.controller, float(scenario.step_size),
                            coupling=scenario.coupling)
     rec = Recorder(loop, scenario.record_every, scenario.record_cycles)
-    bar = _progress(scenario.cycles, progress, scenario.name)
-    if bar is not None:
-        def show(row: CycleRow) -> None:
-            bar.set_postfix(Q=f"{row.Q:.4g}", K1=f"{row.K1:.4g}")
-            bar.update(1)
-
-        rec.on_cycle = show
+    bar = _progress_of(rec, scenario.cycles, progress, scenario.name)
     t_loop = time.perf_counter()
     try:
         loop.run_cycles(scenario.cycles, (rec,))
@@ -132,13 +138,7 @@ def _run_me(scenario: Scenario, plant: Fmu, controller: Fmu, progress: bool, out
                                      atol=rtol * 1e-3)
     record_dt = scenario.record_every * float(scenario.step_size) if scenario.record_every else None
     rec = loop.recorder = me_loop.MeRecorder(controller, record_dt, scenario.record_cycles)
-    bar = _progress(scenario.cycles, progress, scenario.name + " (ME)")
-    if bar is not None:
-        def show(row: CycleRow) -> None:
-            bar.set_postfix(Q=f"{row.Q:.4g}", K1=f"{row.K1:.4g}")
-            bar.update(1)
-
-        rec.on_cycle = show
+    bar = _progress_of(rec, scenario.cycles, progress, scenario.name + " (ME)")
     t_loop = time.perf_counter()
     try:
         loop.run_cycles(scenario.cycles)

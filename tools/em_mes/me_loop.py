@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+from types import SimpleNamespace
 from typing import Iterable, Mapping
 
 import numpy as np
@@ -35,7 +36,7 @@ from fmpy.fmi2 import fmi2EventInfo
 from scipy.integrate import DOP853
 
 from .fmu import STATUS, Fmu, FmuCallError
-from .loop import CYCLE, CYCLE_TIME, GAIN_OUTPUTS, MEASURED, TRACE_COLUMNS, TRACE_OUTPUTS, U, CycleRow
+from .loop import CYCLE, CYCLE_TIME, MEASURED, U, Recorder
 
 #: The solver's defaults: the monolithic reference's tolerances and largest step.
 RTOL, ATOL, MAX_STEP = 1e-11, 1e-14, 1e-3
@@ -108,25 +109,16 @@ def _crossed(z0, z1) -> bool:
     return any((a > 0) != (b > 0) for a, b in zip(z0, z1))
 
 
-class MeRecorder:
-    """cycles.csv rows, and trace rows every `record_dt` seconds from each cycle's start (the
-    instants of the Co-Simulation trace: record_every*step_size), the cycle end excluded, in
-    the cycles `record_cycles` (all if empty; none if record_dt is None)."""
+class MeRecorder(Recorder):
+    """The Co-Simulation Recorder's rows for the Model Exchange loop: cycles.csv rows, and trace
+    rows every `record_dt` seconds from each cycle's start (the instants of the Co-Simulation
+    trace: record_every*step_size), the cycle end excluded, in the cycles `record_cycles` (all
+    if empty; none if record_dt is None)."""
 
     def __init__(self, controller: Fmu, record_dt: float | None, record_cycles: Iterable[int] = ()):
-        self.record_dt, self.record_cycles = record_dt, set(record_cycles)
-        self.cycles: list[CycleRow] = []
-        self.trace: dict[str, list] = {col: [] for col in TRACE_COLUMNS}
-        self._columns = [self.trace[col] for col in TRACE_COLUMNS]
-        self._get_gains = controller.real_getter(GAIN_OUTPUTS)
-        self._get_q = controller.real_getter(("Q",))
-        self._get_z = controller.real_getter(("z1", "z2", "z3"))
-        self._get_trace = controller.real_getter(TRACE_OUTPUTS)
-        self._controller = controller
-        self.gains = tuple(self._get_gains())
-        self.rejected = bool(controller.get("gains_rejected"))
-        self._z_end = self._y_end = (math.nan,) * 4
-        self.on_cycle = None
+        self._owner = SimpleNamespace(controller=controller)
+        super().__init__(self._owner, 0, record_cycles)
+        self.record_dt = record_dt
 
     def records(self, cycle: int) -> bool:
         return self.record_dt is not None and (not self.record_cycles or cycle in self.record_cycles)
@@ -140,13 +132,7 @@ class MeRecorder:
         self._z_end, self._y_end = tuple(self._get_z()), tuple(y)
 
     def finish_cycle(self, cycle: int) -> None:
-        after = tuple(self._get_gains())
-        row = CycleRow(cycle, *self.gains, self.rejected, self._get_q()[0], *self._z_end[:3],
-                       self._y_end[0], self._y_end[1])
-        self.cycles.append(row)
-        self.gains, self.rejected = after, bool(self._controller.get("gains_rejected"))
-        if self.on_cycle is not None:
-            self.on_cycle(row)
+        self.cycle_finished(self._owner, cycle)
 
 
 class MeLoop:

@@ -15,9 +15,14 @@ from em_mes.fmu import Fmu
 from em_mes.me_loop import MeFmu
 from em_mes.scenario import Scenario
 from conftest import FMU_PATHS, PLANT_ID
-from test_native_master import ROOT, native_master, run_native  # noqa: F401 (fixture)
+from test_native_master import ROOT, build_native_master, run_native
 
 PAPER = ROOT / "scenarios" / "paper.json"
+
+
+@pytest.fixture(scope="module")
+def native_master():
+    return build_native_master()
 
 
 def passive(name: str) -> Scenario:

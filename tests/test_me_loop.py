@@ -95,3 +95,14 @@ def test_the_cli_runs_model_exchange_and_refuses_strict_with_it(tmp_path):
     assert info["timing"]["interface"] == "ModelExchange"
     with pytest.raises(SystemExit):
         main(["run", str(path), "--interface", "me", "--strict"])
+
+
+def test_the_native_master_refuses_model_exchange_options_where_they_do_not_apply(native_master, tmp_path):
+    for args, why in ((["campaign", PAPER, "--interface", "me", "--draws", "1"], "Co-Simulation only"),
+                      (["run", PAPER, "--rtol", "1e-9", "--cycles", "1"], "needs --interface me")):
+        r = run_native(native_master, *args, "--out", tmp_path / "x", check=False)
+        assert r.returncode != 0 and why in r.stderr, r.stderr
+    with pytest.raises(SystemExit):
+        from em_mes.cli import main
+
+        main(["run", str(PAPER), "--rtol", "1e-9"])

@@ -1,8 +1,8 @@
 //! The Model Exchange loop: the plant and the controller as FMI 2.0 Model Exchange FMUs, their
 //! continuous states integrated together by one error-controlled solver (ode_solvers' DOP853,
 //! the monolithic reference's integrator, at the reference's tolerances by default), the
-//! controller's cycle end a time event, state and step events handled as FMI 2.0.5 §3.2
-//! describes. No communication step: the accuracy is the solver's.
+//! controller's cycle end a time event, state and step events handled as FMI 2.0.5 §3.2.2
+//! describes. No communication step.
 //!
 //! Per right-hand-side evaluation at (t, x) in Continuous-Time Mode:
 //!
@@ -14,14 +14,20 @@
 //! plant.getDerivatives; controller.getDerivatives
 //! ```
 //!
-//! After every accepted step: the plant's event indicators (a sign change is a state event,
-//! located by bisection on the step's interpolant before fmi2CompletedIntegratorStep commits
-//! the step), then fmi2CompletedIntegratorStep on both
-//! (enterEventMode asks for a step event there). At the controller's announced next event
-//! time (the cycle end t_start + t_f): the inputs at that instant, fmi2EnterEventMode on both,
-//! the new `cycle` to both, and the event iteration (fmi2NewDiscreteStates on both, outputs
-//! passed on where they changed) until neither FMU needs another, then Continuous-Time Mode
-//! with the states read back (the plant's reset, the controller's restarted cost integral).
+//! After every accepted step, before it is committed: the plant's event indicators. A change of
+//! domain is a state event, located by bisection on states integrated again from the step's
+//! start (the interpolant only where that integration fails), with the inputs set there. A
+//! derivative the FMU refused (fmi2Discard) inside a step makes the solver reject the step and
+//! retry a third of it; refused at the accepted point it ends the run. Then the trace samples
+//! due, the inputs at the point and fmi2CompletedIntegratorStep on both (enterEventMode: a step
+//! event; at the cycle end it is the time event's). The solver integrates at most to the
+//! earliest announced nextEventTime, re-read after every event (an event makes an earlier
+//! announcement obsolete). At the controller's announced time (its cycle end t_start + t_f):
+//! fmi2EnterEventMode on both, the new `cycle` to both, and the event iteration
+//! (fmi2NewDiscreteStates on both, outputs passed on where they changed, since every set in
+//! Event Mode asks for another round) until neither FMU needs another, then Continuous-Time
+//! Mode with the states read back (the plant's reset, the controller's restarted cost
+//! integral). Another FMU's time event is an event without a new `cycle`.
 //!
 //! The solver's state is (x, v, i, cost_integral, τ) with τ = t − t_segment_start integrated
 //! as a state (τ' = 1), as the monolithic reference does: ode_solvers 0.6's DOP853 evaluates
@@ -85,7 +91,9 @@ impl Default for MeOptions {
 pub struct MeStats {
     pub accepted_steps: u64,
     pub rejected_steps: u64,
-    /// Right-hand-side evaluations (each one exchange through both FMUs).
+    /// The solvers' right-hand-side evaluations (each sets both FMUs' time and states and
+    /// passes the outputs on, unless they already hold that point), event location and trace
+    /// samples included.
     pub evaluations: u64,
     pub time_events: u64,
     pub state_events: u64,
@@ -100,10 +108,13 @@ type Y = Vector5<f64>;
 
 /// At most this many rounds of fmi2NewDiscreteStates per event.
 pub const MAX_EVENT_ITERATIONS: usize = 20;
-/// Right-hand-side evaluations allowed per segment of integration (a bound, not a tuning).
+/// Solver steps allowed per segment of integration (a bound, not a tuning).
 const MAX_STEPS: u32 = 50_000_000;
 /// fmi2Discard's status code.
 const DISCARD: u32 = 2;
+/// At most this many state, step and time events in one cycle (a chattering model is an
+/// error, not an endless loop).
+pub const MAX_EVENTS_PER_CYCLE: usize = 10_000;
 
 /// Plant and controller as Model Exchange, initialized and in Continuous-Time Mode.
 pub struct MeLoop<P: MeSlave, C: MeSlave> {
@@ -122,8 +133,10 @@ pub struct MeLoop<P: MeSlave, C: MeSlave> {
     /// The plant outputs last passed to the controller, and the u last passed to the plant.
     pub y: [f64; 4],
     pub u: f64,
-    /// The earliest next event time the FMUs announced.
+    /// The earliest next event time the FMUs announced, and the controller's (its cycle end:
+    /// the time event that carries the new `cycle`).
     pub next_event: Option<f64>,
+    controller_event: Option<f64>,
     /// The plant's event indicators at the last accepted point.
     z: Vec<f64>,
     /// The (t, state) the FMUs were last set to, and whether the outputs were passed on
@@ -137,8 +150,9 @@ pub struct MeLoop<P: MeSlave, C: MeSlave> {
     /// Records cycles.csv, and trace rows every `record_dt` seconds from each cycle's start
     /// (the instants of a co-simulation's trace with `record_every` macro steps of h:
     /// `record_dt` = record_every·h), the cycle end excluded, in the cycles the recorder
-    /// records. A sample between two accepted steps is the step's cubic Hermite interpolant
-    /// (fourth order, no extra solver work) with the FMUs evaluated there.
+    /// records. A sample between two accepted steps is integrated from the step's start by
+    /// the same solver (about 15 evaluations each, in recorded cycles only) with the FMUs
+    /// evaluated there.
     pub recorder: Option<Recorder>,
     pub record_dt: Option<f64>,
     /// The current cycle's start and the index of its next trace sample.
@@ -193,6 +207,7 @@ impl<P: MeSlave, C: MeSlave> MeLoop<P, C> {
             y: [f64::NAN; 4],
             u: f64::NAN,
             next_event: None,
+            controller_event: None,
             z,
             placed: None,
             exchanged: false,
@@ -306,6 +321,9 @@ impl<P: MeSlave, C: MeSlave> MeLoop<P, C> {
             if c.terminate_simulation {
                 return Err(terminated(&self.controller, NDS, self.t));
             }
+            // The last answer is in force; an event makes an earlier announcement obsolete
+            // (FMI 2.0.5 §3.2.2).
+            self.controller_event = c.next_event_time;
             self.next_event = [p.next_event_time, c.next_event_time]
                 .into_iter()
                 .flatten()
@@ -336,45 +354,53 @@ impl<P: MeSlave, C: MeSlave> MeLoop<P, C> {
         r
     }
 
-    /// Integrate to `t_end`, handling the state and step events on the way; the FMUs hold
-    /// (t_end, x(t_end)) on return.
-    fn integrate_to(&mut self, t_end: f64) -> Result<()> {
-        loop {
-            let y0 = self.solver_state();
-            let t0 = self.t;
-            // The derivative at the start, for the interpolant of a state event in the first step.
-            let d0 = self.derivatives(t0, &y0)?;
-            let mut seg = Segment {
-                lp: RefCell::new(self),
-                t0,
-                t_end,
-                prev: (t0, y0, d0),
-                stop: None,
-            };
-            let (y_end, stop) = seg.run(y0)?;
-            match stop {
-                None => {
-                    self.t = t_end;
-                    self.x = [y_end[0], y_end[1], y_end[2], y_end[3]];
-                    let y = Y::new(y_end[0], y_end[1], y_end[2], y_end[3], t_end - t0);
-                    self.evaluate(t_end, &y)?;
-                    return Ok(());
+    /// Integrate from the current time towards `t_end` (the next announced event). Returns
+    /// `true` when `t_end` is reached (the FMUs hold (t_end, x(t_end)) with the inputs passed
+    /// on; an event there is the caller's), `false` after a state or step event before it was
+    /// handled (the FMUs may have announced a new next event time).
+    fn advance_to(&mut self, t_end: f64) -> Result<bool> {
+        let y0 = self.solver_state();
+        let t0 = self.t;
+        // The derivative at the start, for the interpolant of a state event in the first step.
+        let d0 = self.derivatives(t0, &y0)?;
+        let mut seg = Segment {
+            lp: RefCell::new(self),
+            t0,
+            t_end,
+            probe: false,
+            prev: (t0, y0, d0),
+            stop: None,
+        };
+        let (y_end, stop) = seg.run(y0)?;
+        match stop {
+            None => {
+                self.t = t_end;
+                self.x = [y_end[0], y_end[1], y_end[2], y_end[3]];
+                let y = Y::new(y_end[0], y_end[1], y_end[2], y_end[3], t_end - t0);
+                self.evaluate(t_end, &y)?;
+                Ok(true)
+            }
+            Some(Stop::StepEvent(t, y)) => {
+                self.stats.step_events += 1;
+                self.event_at(t, &y)?;
+                Ok(false)
+            }
+            Some(Stop::StateEvent { before, after }) => {
+                self.stats.state_events += 1;
+                let (t, y) = self.locate(&before, &after)?;
+                // The trace up to the event, from the step that crossed (the solution before it).
+                self.sample_until(&before, &after, t)?;
+                self.t = t;
+                // The inputs at the event (FMI 2.0.5 §3.2.2: valid, accepted values), except
+                // where the plant refuses its outputs past the crossing (the gap closed): its
+                // fmi2NewDiscreteStates then says why it ends the run.
+                match self.evaluate(t, &y) {
+                    Err(e) if e.status == Some(DISCARD) => self.place(t, &y)?,
+                    r => r?,
                 }
-                Some(Stop::StepEvent(t, y)) => {
-                    self.stats.step_events += 1;
-                    self.event_at(t, &y)?;
-                }
-                Some(Stop::StateEvent { before, after }) => {
-                    self.stats.state_events += 1;
-                    let (t, y) = self.locate(before, after)?;
-                    self.t = t;
-                    self.place(t, &y)?;
-                    let (_, terminate) = self.completed(true)?;
-                    if terminate {
-                        return Err(self.terminated("fmi2CompletedIntegratorStep"));
-                    }
-                    self.event_at(t, &y)?;
-                }
+                self.completed(true)?;
+                self.event_at(t, &y)?;
+                Ok(false)
             }
         }
     }
@@ -388,77 +414,141 @@ impl<P: MeSlave, C: MeSlave> MeLoop<P, C> {
         self.event_iteration(None)
     }
 
-    fn terminated(&self, call: &str) -> Error {
-        terminated(&self.plant, call, self.t)
-    }
-
-    /// fmi2CompletedIntegratorStep on both: (enterEventMode, terminateSimulation) of either.
-    fn completed(&mut self, no_set_prior: bool) -> Result<(bool, bool)> {
+    /// fmi2CompletedIntegratorStep on both; enterEventMode of either; an error naming the FMU
+    /// that asked to end the simulation, with what it logged.
+    fn completed(&mut self, no_set_prior: bool) -> Result<bool> {
+        const CALL: &str = "fmi2CompletedIntegratorStep";
         let (e1, t1) = self.plant.completed_integrator_step(no_set_prior)?;
+        if t1 {
+            return Err(terminated(&self.plant, CALL, self.t));
+        }
         let (e2, t2) = self.controller.completed_integrator_step(no_set_prior)?;
-        Ok((e1 || e2, t1 || t2))
+        if t2 {
+            return Err(terminated(&self.controller, CALL, self.t));
+        }
+        Ok(e1 || e2)
     }
 
     /// The state event between two accepted points (an indicator changed its domain, z > 0 to
-    /// z ≤ 0 or back): bisection in time, to 1e-13 relative, on the step's Hermite
-    /// interpolant (cubic from the states and derivatives at both ends; quadratic when the
-    /// FMU refused the derivative at the end, as the plant does with the gap closed). Only
-    /// time, states and indicators are set: no derivative is asked for past the crossing.
-    /// Returns the first point found past the crossing.
-    fn locate(&mut self, before: Point, after: Point) -> Result<(f64, Y)> {
-        let (t0, y0, _) = before;
-        let (t1, y1, _) = after;
-        let h = t1 - t0;
-        let at = |theta: f64| hermite(&before, &after, t0 + theta * h);
+    /// z ≤ 0 or back): bisection in time to 1e-13 relative, each midpoint's state integrated
+    /// from the step's start by DOP853 at the loop's tolerance (events are rare: a few hundred
+    /// evaluations each), so that the event time and the state the run continues from are the
+    /// solver's accuracy. Only time, states and indicators are set at the midpoints. Where such
+    /// an integration fails (the plant refuses its derivatives past the crossing, the gap
+    /// closed) the bisection runs on the step's cubic Hermite interpolant instead (quadratic
+    /// when the derivative at the end was refused). Returns the first point found past the
+    /// crossing.
+    fn locate(&mut self, before: &Point, after: &Point) -> Result<(f64, Y)> {
+        let (t0, y0, _) = *before;
+        let (t1, y1, _) = *after;
         let mut z0 = vec![0.0; self.z.len()];
         self.place(t0, &y0)?;
         self.indicators(&mut z0)?;
-        let mut z = z0.clone();
-        let (mut a, mut b) = (0.0f64, 1.0f64);
+        match self.bisect(before, after, &z0, true)? {
+            Some(found) => Ok(found),
+            None => Ok(self.bisect(before, after, &z0, false)?.unwrap_or((t1, y1))),
+        }
+    }
+
+    /// The bisection of [`Self::locate`], on integrated states (`integrate`, None if one of the
+    /// integrations fails) or on the interpolant.
+    fn bisect(
+        &mut self,
+        before: &Point,
+        after: &Point,
+        z0: &[f64],
+        integrate: bool,
+    ) -> Result<Option<(f64, Y)>> {
+        let (t0, y0, _) = *before;
+        let (t1, y1, _) = *after;
+        let mut z = z0.to_vec();
+        let (mut a, mut b, mut y_b) = (t0, t1, y1);
         for _ in 0..200 {
-            if (b - a) * h <= 1e-13 * t1.abs().max(1.0) {
+            if b - a <= 1e-13 * t1.abs().max(1.0) {
                 break;
             }
             let m = 0.5 * (a + b);
-            let ym = at(m);
-            self.place(t0 + m * h, &ym)?;
+            let ym = if integrate {
+                let Some(y) = self.integrate_from(t0, &y0, m) else {
+                    return Ok(None);
+                };
+                y
+            } else {
+                hermite(before, after, m)
+            };
+            self.place(m, &ym)?;
             self.indicators(&mut z)?;
-            if crossed(&z0, &z) {
-                b = m;
+            if crossed(z0, &z) {
+                (b, y_b) = (m, ym);
             } else {
                 a = m;
             }
         }
-        let y = if b == 1.0 { y1 } else { at(b) };
-        Ok((t0 + b * h, y))
+        Ok(Some((b, y_b)))
     }
 
-    /// One whole cycle: integrate to the controller's cycle end, then the time event with the
-    /// new `cycle` (Q, learning, the next gains; the plant's reset).
+    /// The state at `t` integrated from (t0, y0) (a point at or after the last committed one)
+    /// by DOP853 at the loop's tolerance, calling nothing after its steps; None if it fails.
+    fn integrate_from(&mut self, t0: f64, y0: &Y, t: f64) -> Option<Y> {
+        let mut y_start = *y0;
+        y_start[4] = 0.0;
+        let mut probe = Segment {
+            lp: RefCell::new(self),
+            t0,
+            t_end: t,
+            probe: true,
+            prev: (t0, y_start, Y::zeros()),
+            stop: None,
+        };
+        let r = probe.run(y_start);
+        self.discarded = None;
+        r.ok().map(|(y, _)| Y::new(y[0], y[1], y[2], y[3], t - t0))
+    }
+
+    /// One whole cycle: integrate to the controller's cycle end (handling the events before
+    /// it, after which the FMUs may announce new times), then the time event with the new
+    /// `cycle` (Q, learning, the next gains; the plant's reset). A time event another FMU
+    /// announces before it is an event without a new `cycle`.
     pub fn run_cycle(&mut self) -> Result<()> {
         let cycle = self.cycle + 1;
-        let t_event = self.next_event.ok_or_else(|| {
-            Error::master(format!(
-                "{}: no next event time announced at t = {}: the cycle end is the controller's time event",
-                self.controller.name(),
-                fmt_g(self.t, 12)
-            ))
-        })?;
         self.cycle_start = self.t;
         self.next_sample = 1;
-        self.integrate_to(t_event)?;
-        if let Some(r) = self.recorder.as_mut() {
-            r.end_of_cycle(&mut self.controller, self.y)?;
+        for _ in 0..MAX_EVENTS_PER_CYCLE {
+            let Some(t_next) = self.next_event else {
+                return Err(Error::master(format!(
+                    "{}: no next event time announced at t = {}: the cycle end is the controller's time event",
+                    self.controller.name(),
+                    fmt_g(self.t, 12)
+                )));
+            };
+            if !self.advance_to(t_next)? {
+                continue;
+            }
+            self.stats.time_events += 1;
+            let y = self.solver_state();
+            if self.controller_event != Some(t_next) {
+                self.event_at(t_next, &y)?;
+                continue;
+            }
+            if let Some(r) = self.recorder.as_mut() {
+                r.end_of_cycle(&mut self.controller, self.y)?;
+            }
+            self.plant.enter_event_mode()?;
+            self.controller.enter_event_mode()?;
+            self.event_iteration(Some(cycle as i32))?;
+            self.cycle = cycle;
+            if let Some(r) = self.recorder.as_mut() {
+                r.finish_cycle(&mut self.controller, cycle)?;
+            }
+            return Ok(());
         }
-        self.stats.time_events += 1;
-        self.plant.enter_event_mode()?;
-        self.controller.enter_event_mode()?;
-        self.event_iteration(Some(cycle as i32))?;
-        self.cycle = cycle;
-        if let Some(r) = self.recorder.as_mut() {
-            r.finish_cycle(&mut self.controller, cycle)?;
-        }
-        Ok(())
+        Err(Error::master(format!(
+            "more than {MAX_EVENTS_PER_CYCLE} events in cycle {cycle} (t = {}): the FMUs' events \
+             chatter (the last: {} state, {} step events so far)",
+            fmt_g(self.t, 12),
+            self.stats.state_events,
+            self.stats.step_events
+        )))
     }
 
     /// `n` cycles.
@@ -469,8 +559,10 @@ impl<P: MeSlave, C: MeSlave> MeLoop<P, C> {
         Ok(())
     }
 
-    /// What happens after an accepted step at (t, y) (not in a probe): a state event stops
-    /// the segment before the step is committed; otherwise fmi2CompletedIntegratorStep.
+    /// What happens after an accepted step from `prev` to (t, y) with derivative `dy` there: a
+    /// state event stops the segment before the step is committed; a derivative the FMU
+    /// refused at the accepted point ends the run (the solver would start the next step from
+    /// it); otherwise the trace samples due, the inputs at t and fmi2CompletedIntegratorStep.
     fn accepted(&mut self, prev: &Point, t: f64, y: &Y, dy: &Y) -> Result<Accepted> {
         self.place(t, y)?;
         let mut z = std::mem::take(&mut self.z);
@@ -486,26 +578,30 @@ impl<P: MeSlave, C: MeSlave> MeLoop<P, C> {
         }
         z.copy_from_slice(&z_new);
         self.z = z;
-        self.sample_until(prev, &(t, *y, *dy))?;
-        self.evaluate(t, y)?;
-        let (enter, terminate) = self.completed(true)?;
-        self.stats.accepted_steps += 1;
-        if terminate {
-            self.t = t;
-            return Err(self.terminated("fmi2CompletedIntegratorStep"));
+        if !dy.iter().all(|d| d.is_finite()) {
+            return Err(self.discarded.take().unwrap_or_else(|| {
+                Error::master(format!(
+                    "the derivatives at the accepted point t = {} are not finite",
+                    fmt_g(t, 12)
+                ))
+            }));
         }
+        self.sample_until(prev, &(t, *y, *dy), t)?;
+        self.evaluate(t, y)?;
+        let enter = self.completed(true)?;
+        self.stats.accepted_steps += 1;
         Ok(if enter {
             Accepted::StepEvent
         } else {
             Accepted::Continue
         })
     }
-}
 
-impl<P: MeSlave, C: MeSlave> MeLoop<P, C> {
-    /// The trace samples due in the accepted step from `a` to `b` (before it is committed).
-    fn sample_until(&mut self, a: &Point, b: &Point) -> Result<()> {
-        let (Some(dt), Some(t_end)) = (self.record_dt, self.next_event) else {
+    /// The trace samples due in the accepted step from `a` to `b`, up to `limit` (before the
+    /// step is committed). A sample before `a` (never due: the samples are taken in order) is
+    /// skipped, never taken backwards.
+    fn sample_until(&mut self, a: &Point, b: &Point, limit: f64) -> Result<()> {
+        let (Some(dt), Some(t_end)) = (self.record_dt, self.controller_event) else {
             return Ok(());
         };
         let cycle = self.cycle + 1;
@@ -514,16 +610,23 @@ impl<P: MeSlave, C: MeSlave> MeLoop<P, C> {
         }
         loop {
             let ts = self.cycle_start + self.next_sample as f64 * dt;
-            if ts > b.0 || ts >= t_end - 0.5 * dt {
+            if ts > b.0.min(limit) || ts >= t_end - 0.5 * dt {
                 return Ok(());
             }
-            let ys = hermite(a, b, ts);
+            self.next_sample += 1;
+            if ts < a.0 {
+                continue;
+            }
+            // The solver's own state there (integrated from the step's start; the interpolant
+            // only if that fails): the trace has the loop's accuracy, not the interpolant's.
+            let ys = self
+                .integrate_from(a.0, &a.1, ts)
+                .unwrap_or_else(|| hermite(a, b, ts));
             self.evaluate(ts, &ys)?;
             let y = self.y;
             if let Some(r) = self.recorder.as_mut() {
                 r.sample(&mut self.controller, ts, cycle, y)?;
             }
-            self.next_sample += 1;
         }
     }
 }
@@ -593,6 +696,8 @@ struct Segment<'a, P: MeSlave, C: MeSlave> {
     lp: RefCell<&'a mut MeLoop<P, C>>,
     t0: f64,
     t_end: f64,
+    /// The re-integration of an event's location: nothing is called after accepted steps.
+    probe: bool,
     /// The last accepted point.
     prev: Point,
     stop: Option<Stop>,
@@ -664,7 +769,9 @@ impl<P: MeSlave, C: MeSlave> Segment<'_, P, C> {
                 )));
             }
         };
-        lp.stats.rejected_steps += stats.rejected_steps as u64;
+        if !self.probe {
+            lp.stats.rejected_steps += stats.rejected_steps as u64;
+        }
         lp.stats.evaluations += stats.num_eval as u64;
         let stop = self.stop.take();
         if stop.is_none() && (t_reached - span).abs() > 1e-12 * span.max(self.t0.abs()) {
@@ -713,6 +820,9 @@ impl<P: MeSlave, C: MeSlave> System<f64, Y> for &mut Segment<'_, P, C> {
         if lp.failed.is_some() {
             return true;
         }
+        if self.probe {
+            return false;
+        }
         let prev = self.prev;
         match lp.accepted(&prev, t, y, dy) {
             Ok(Accepted::Continue) => {
@@ -726,9 +836,14 @@ impl<P: MeSlave, C: MeSlave> System<f64, Y> for &mut Segment<'_, P, C> {
                 });
                 true
             }
-            Ok(Accepted::StepEvent) => {
+            // A step event at the segment's end is the time event's: one Event Mode there.
+            Ok(Accepted::StepEvent) if t < self.t_end - 1e-12 * self.t_end.abs().max(1.0) => {
                 self.stop = Some(Stop::StepEvent(t, *y));
                 true
+            }
+            Ok(Accepted::StepEvent) => {
+                self.prev = (t, *y, *dy);
+                false
             }
             Err(e) => {
                 lp.failed = Some(e);

@@ -1,13 +1,11 @@
 //! The C ABI (fmi2_slave::ffi) for the test model: pointers, the logger callback, panics,
 //! status queries and FMU states through the C functions.
 
-mod common;
-
 use std::ffi::{c_char, c_int, c_uint, c_void, CStr, CString};
 use std::ptr::{null, null_mut};
 use std::sync::Mutex;
 
-use common::*;
+use crate::common::*;
 use fmi2_slave::ffi::{
     self, Fmi2CallbackFunctions, Fmi2Component, Fmi2FmuState, Fmi2Logger, Fmi2String,
 };

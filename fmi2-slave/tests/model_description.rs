@@ -1,8 +1,6 @@
 //! The variable table checks and the generated modelDescription.xml.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use fmi2_slave::variables::check_table;
 use fmi2_slave::{
     Causality, Dependencies, EventLog, Initial, InputPolynomial, Model, ModelInfo, Start,

@@ -1,10 +1,8 @@
 //! The Model Exchange side of the layer, driven through `Instance<MeModel, RecSink>`: the
 //! equations reach the importer's integrator, events, every refusal named, FMU states in ME.
 
-mod common;
-
-use common::me::*;
-use common::RecSink;
+use crate::common::me::*;
+use crate::common::RecSink;
 use fmi2_slave::{Instance, Interface, Refused, State};
 
 fn refused(i: &mut MeInst, f: impl FnOnce(&mut MeInst) -> Result<(), Refused>) -> String {
@@ -191,10 +189,10 @@ fn fmu_states_in_model_exchange() {
 
 #[test]
 fn a_co_simulation_only_model_refuses_model_exchange() {
-    let r = common::Inst::new_for(
+    let r = crate::common::Inst::new_for(
         Interface::ModelExchange,
         "x",
-        &common::guid(),
+        &crate::common::guid(),
         RecSink::default(),
         true,
     );

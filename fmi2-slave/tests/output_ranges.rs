@@ -2,9 +2,7 @@
 //! fmi2Error naming it (nothing has run yet: the parameters are ones the model cannot follow);
 //! a step that puts one outside is warned about once until it is back within, and stands.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use fmi2_slave::{
     EventLog, InputPolynomial, Instance, Model, ModelInfo, Refused, State, Status, StepError,
     Values, Variable,

@@ -1,9 +1,7 @@
 //! The FMI 2.0 Co-Simulation state machine, the value store rules, input extrapolation, FMU
 //! state snapshots and reset, driven through `Instance<TestModel, RecSink>`.
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use fmi2_slave::instance::{Call, Interface};
 use fmi2_slave::{Instance, Model, Refused, State, Status, Values};
 
@@ -1164,7 +1162,7 @@ fn instantiation_checks_guid() {
 
 // --- Model Exchange: every call in every state of the ME state machine --------------------
 
-use common::me::{me_continuous, me_instance, MeInst};
+use crate::common::me::{me_continuous, me_instance, MeInst};
 
 const ME_STATES: [State; 7] = [
     State::Instantiated,
@@ -1197,7 +1195,10 @@ fn me_in_state(s: State) -> MeInst {
         }
         State::Error => {
             i = me_continuous();
-            assert_eq!(i.set_integer(&[common::me::N], &[1]), Err(Refused::Error));
+            assert_eq!(
+                i.set_integer(&[crate::common::me::N], &[1]),
+                Err(Refused::Error)
+            );
         }
         State::Fatal => {
             i = me_continuous();
@@ -1217,7 +1218,7 @@ type MeOp = fn(&mut MeInst) -> Result<(), Refused>;
 /// Every function of the API with arguments legal in every state the table allows it in
 /// (fmi2SetTime in Event Mode is the conditional cell of footnote 8, tested apart).
 fn me_operations() -> Vec<(Call, &'static str, MeOp)> {
-    use common::me::{K, N, U, X};
+    use crate::common::me::{K, N, U, X};
     vec![
         (Call::SetDebugLogging, "set_debug_logging", |i| {
             i.set_debug_logging(true, &[])

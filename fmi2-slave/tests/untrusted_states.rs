@@ -5,9 +5,7 @@
 //! (however deep or long), no value in an unused slot, no more bytes than a state of the
 //! model may have (checked before parsing).
 
-mod common;
-
-use common::*;
+use crate::common::*;
 use fmi2_slave::fmu_state::{honest_state_bytes, max_state_bytes, STATE_SIZE_FACTOR};
 use fmi2_slave::{Refused, State};
 

@@ -19,9 +19,6 @@ pub struct Options {
     pub atol: f64,
     /// Record the trajectory every `output_dt` seconds (None: only the cycle ends).
     pub output_dt: Option<f64>,
-    /// Record the trajectory at every accepted step instead (the points the solver's own
-    /// run went through; no second, dense integration).
-    pub step_trace: bool,
 }
 
 impl Default for Options {
@@ -30,7 +27,6 @@ impl Default for Options {
             rtol: 1e-11,
             atol: 1e-14,
             output_dt: None,
-            step_trace: false,
         }
     }
 }
@@ -131,21 +127,14 @@ pub fn run(
             CostKind::Integral => y_end[3],
         };
         let mut trace = Vec::new();
-        let points: Option<Vec<(f64, Y)>> = if opts.step_trace {
-            Some(ts.iter().copied().zip(ys.iter().copied()).collect())
-        } else if let Some(dt) = opts.output_dt {
+        if let Some(dt) = opts.output_dt {
             let (ts, ys, _) = integrate(OutputType::Dense, dt)?;
             let points = ts
                 .iter()
                 .zip(&ys)
                 .filter(|(&t, _)| t < tf - 0.5 * dt)
                 .map(|(&t, y)| (t, *y));
-            Some(points.chain(std::iter::once((tf, y_end))).collect())
-        } else {
-            None
-        };
-        if let Some(points) = points {
-            for (t, y) in points {
+            for (t, y) in points.chain(std::iter::once((tf, y_end))) {
                 let m = sys.measurement(&y);
                 let r = settings.reference.at(t);
                 trace.push(Sample {

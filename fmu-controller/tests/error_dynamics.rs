@@ -165,7 +165,6 @@ fn study_monolithic_tolerance() {
             rtol,
             atol: rtol * 1e-3,
             output_dt: Some(1e-3),
-            step_trace: false,
         };
         let t0 = std::time::Instant::now();
         let cycle = &monolithic(&[], &ctrl, 1, &opts)[0];

@@ -1,10 +1,12 @@
 //! The masters' Model Exchange loop (`cosim::MeLoop`: both FMUs' states integrated together by
 //! ode_solvers' DOP853, the cycle end the controller's time event) through the FMI layer's
 //! `Instance`, against the monolithic reference at the same integrator and tolerance (the fair
-//! comparison: the same method, the same error control, the same state vector
-//! (x, v, i, cost_integral, τ), so the only differences are the FMI layer's arithmetic):
-//! a passive cycle of paper.json with either cost (Q, and x, v, i, u at every accepted step),
-//! 40 learning cycles of learners 1 and 3, and the air gap closing as a located state event.
+//! comparison: the same method and the same state vector (x, v, i, cost_integral, τ)):
+//! a passive cycle of paper.json with either cost (Q, and x, v, i, u every millisecond), 40
+//! learning cycles of learners 1 and 3, and the air gap closing. With the terminal cost the
+//! controller's cost_integral has derivative 0 while the reference integrates the integrand
+//! anyway, so the error control differs (1018 against 1887 steps); with the integral cost the
+//! two take the same steps and Q agrees bit for bit.
 
 use cosim::{MeLoop, MeOptions, Recorder, Safe, Value};
 use fmu_controller::monolithic::Options;
@@ -174,12 +176,14 @@ fn forty_learning_cycles_follow_the_monolithic_reference() {
 }
 
 /// The armature thrown at the magnet (v_start = -0.5 m/s, the gap b = 0.04 mm closes in about
-/// 0.1 ms): the loop stops with an error that names the plant and the air gap, at any
-/// tolerance, and nothing non-finite reaches an FMU. Where a step lands past the crossing
-/// (loose tolerances), the crossing is a state event located between the two accepted
-/// points, and the plant's fmi2NewDiscreteStates answers terminateSimulation with its reason;
-/// at tight tolerances the solver's steps shrink towards the singular force a i²/(2 (b + x)²)
-/// until they underflow, and the error gives the event indicator there.
+/// 0.1 ms): the loop stops with an error that gives the plant's reason, at any tolerance, and
+/// no non-finite value reaches an FMU (the plant would refuse it with fmi2Error and say so).
+/// The force a i²/(2 (b + x)²) grows without bound as the gap closes and the plant refuses its
+/// outputs and derivatives (fmi2Discard) where it is closed, so every step with a stage past
+/// the gap is rejected and the solver's steps shrink towards the magnet until they underflow,
+/// with the event indicator about 1e-16 (measured at rtol 1e-11 … 1e-4): the error names the
+/// indicator there and the plant's last refusal. (A crossing that a step does land on is a
+/// located state event: `cosim/tests/me_mock.rs`.)
 #[test]
 fn the_air_gap_closing_stops_the_loop_with_its_reason() {
     let ctrl = entries(&[P::B("learning", false)]);
@@ -202,18 +206,14 @@ fn the_air_gap_closing_stops_the_loop_with_its_reason() {
         .unwrap();
         let e = lp.run_cycle().expect_err("the gap closes");
         let msg = e.to_string();
-        println!(
-            "rtol {rtol:e}: t = {}, state events {}: {msg}",
-            lp.t, lp.stats.state_events
+        println!("rtol {rtol:e}: {msg}");
+        assert!(
+            msg.contains("StepSizeUnderflow")
+                && msg.contains("plant's event indicators")
+                && msg.contains("armature reached the magnet"),
+            "{msg}"
         );
-        assert!(msg.contains("plant"), "{msg}");
-        if lp.stats.state_events == 1 {
-            assert!(
-                msg.contains("terminateSimulation") && msg.contains("magnet"),
-                "{msg}"
-            );
-        } else {
-            assert!(msg.contains("event indicator"), "{msg}");
-        }
+        let nonfinite = |log: &Log| log.texts().iter().any(|m| m.contains("not finite"));
+        assert!(!nonfinite(lp.plant.sink()) && !nonfinite(lp.controller.sink()));
     }
 }

@@ -4,7 +4,7 @@
 //! the refusals; the benchmark (ignored: it measures, it does not assert a time) runs the
 //! worst case of each integrator at the range limits:
 //!
-//! `cargo test --release -p fmu-plant --test work_bound -- --ignored --nocapture`
+//! `cargo test --release -p fmu-plant --test system work_bound:: -- --ignored --nocapture`
 
 use std::cell::RefCell;
 use std::time::Instant;

@@ -190,6 +190,7 @@ def write(result: Result, out_dir, plant: Fmu | None = None, controller: Fmu | N
             f.write(",".join(repr(int(v) if isinstance(v, bool) else v) for v in asdict(c).values()) + "\n")
     info = {
         "scenario": asdict(result.scenario),
+        "interface": result.timing.get("interface", "CoSimulation"),
         "timing": result.timing,
         "fmus": {
             fmu.name: {"path": _relative(fmu.path), "guid": fmu.md.guid, "generationTool": fmu.md.generationTool}
@@ -245,6 +246,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.strict and args.interface == "me":
         ap.error("--strict checks the Co-Simulation state machine; it does not apply to --interface me")
+    if args.rtol is not None and args.interface != "me":
+        ap.error("--rtol is the Model Exchange solver's: it needs --interface me")
     sc = Scenario.load(args.scenario)
     if args.cycles is not None:
         sc = sc.with_(cycles=args.cycles)

@@ -1,8 +1,10 @@
 """The Model Exchange loop of the fmpy master: the plant and the controller as FMI 2.0 Model
 Exchange FMUs (fmpy's FMU2Model), their continuous states (the plant's x, v, i and the
 controller's cost_integral) integrated together by scipy's DOP853, stepped one step at a time,
-the controller's cycle end a time event. The same calls, in the same order, as the Rust
-masters' loop (cosim::MeLoop, cosim/src/me.rs), which says why each is where it is.
+the controller's cycle end a time event. The FMI calls at each evaluation and at each event are
+the Rust masters' (cosim::MeLoop, cosim/src/me.rs, which says why each is where it is); the
+integrator is scipy's, so the steps differ, and an event is located on scipy's 7th-order dense
+output where the Rust loop integrates again.
 
 Per right-hand-side evaluation at (t, x) in Continuous-Time Mode:
 
@@ -11,12 +13,14 @@ Per right-hand-side evaluation at (t, x) in Continuous-Time Mode:
     plant.getReal(x, v, acc, i) -> controller.setReal(...); controller.getReal(u) -> plant.setReal(u)
     plant.getDerivatives; controller.getDerivatives
 
-After every accepted step: the plant's event indicator (a change of domain is a state event,
-located by bisection on the step's dense output before the step is committed), then
-fmi2CompletedIntegratorStep on both (enterEventMode: a step event). At the controller's
-announced next event time: fmi2EnterEventMode on both, the new `cycle` to both, and the event
-iteration (fmi2NewDiscreteStates on both, outputs passed on where they changed) until neither
-needs another round; then Continuous-Time Mode and the states read back.
+After every accepted step, before it is committed: the plant's event indicator (a change of
+domain is a state event, located by bisection on the step's dense output, the inputs set
+there), then the trace samples due, and fmi2CompletedIntegratorStep on both (enterEventMode: a
+step event; at the cycle end it is the time event's). The solver integrates at most to the
+earliest announced nextEventTime, re-read after every event. At the controller's announced
+time: fmi2EnterEventMode on both, the new `cycle` to both, and the event iteration
+(fmi2NewDiscreteStates on both, outputs passed on where they changed) until neither needs
+another round; then Continuous-Time Mode and the states read back.
 
 fmpy's own simulate_fmu (CVode) is not used: it sets every input, the discrete `cycle`
 included, in Continuous-Time Mode, which FMI 2.0 forbids and the plant refuses. An
@@ -33,15 +37,15 @@ from typing import Iterable, Mapping
 
 import numpy as np
 from fmpy.fmi2 import fmi2EventInfo
-from scipy.integrate import DOP853
+from scipy.integrate import DOP853, DenseOutput
 
 from .fmu import STATUS, Fmu, FmuCallError
 from .loop import CYCLE, CYCLE_TIME, MEASURED, U, Recorder
 
 #: The solver's defaults: the monolithic reference's tolerances and largest step.
 RTOL, ATOL, MAX_STEP = 1e-11, 1e-14, 1e-3
-#: At most this many rounds of fmi2NewDiscreteStates per event.
-MAX_EVENT_ITERATIONS = 20
+#: At most this many rounds of fmi2NewDiscreteStates per event, and events per cycle.
+MAX_EVENT_ITERATIONS, MAX_EVENTS_PER_CYCLE = 20, 10_000
 PLANT_STATES, CONTROLLER_STATES = 3, 1
 
 
@@ -104,6 +108,11 @@ class MeFmu:
         return bool(self._enter.value), bool(self._terminate.value)
 
 
+def _terminated(me: MeFmu, call: str, t: float) -> FmuCallError:
+    log = "; ".join(me.fmu.messages) or "no message logged (instantiate with logging=True to see the reason)"
+    return FmuCallError(f"{me.fmu.name}: {call} at t = {t:.12g} returned terminateSimulation = fmi2True: {log}")
+
+
 def _crossed(z0, z1) -> bool:
     """An indicator changed its domain (z > 0 against z <= 0)."""
     return any((a > 0) != (b > 0) for a, b in zip(z0, z1))
@@ -157,6 +166,7 @@ class MeLoop:
         #: The plant outputs and the u last passed on.
         self.y, self.u = (math.nan,) * 4, math.nan
         self.next_event: float | None = None
+        self.controller_event: float | None = None
         self.z: list[float] = []
         self.cycle_time = math.nan
         self.recorder: MeRecorder | None = None
@@ -215,17 +225,17 @@ class MeLoop:
             self._set_plant_cycle(cycle)
             self._set_controller_cycle(cycle)
         for _ in range(MAX_EVENT_ITERATIONS):
-            needed, times = False, []
+            needed, times = False, {}
             for me in (self.plant, self.controller):
                 info = me.new_discrete_states()
                 if info.terminateSimulation:
-                    log = "; ".join(me.fmu.messages) or "no message logged"
-                    raise FmuCallError(f"{me.fmu.name}: fmi2NewDiscreteStates at t = {self.t:.12g} returned "
-                                       f"terminateSimulation = fmi2True: {log}")
+                    raise _terminated(me, "fmi2NewDiscreteStates", self.t)
                 needed |= bool(info.newDiscreteStatesNeeded)
                 if info.nextEventTimeDefined:
-                    times.append(info.nextEventTime)
-            self.next_event = min(times) if times else None
+                    times[me] = info.nextEventTime
+            # The last answer is in force: an event makes an earlier announcement obsolete.
+            self.controller_event = times.get(self.controller)
+            self.next_event = min(times.values()) if times else None
             if not self._exchange(True) and not needed:
                 break
         else:
@@ -242,10 +252,16 @@ class MeLoop:
         self.controller.enter_event_mode()
         self._event_iteration(cycle)
 
-    def _completed(self) -> tuple[bool, bool]:
-        e1, t1 = self.plant.completed_integrator_step()
-        e2, t2 = self.controller.completed_integrator_step()
-        return e1 or e2, t1 or t2
+    def _completed(self) -> bool:
+        """fmi2CompletedIntegratorStep on both: enterEventMode of either; the FMU that asks to end
+        the simulation is named with what it logged."""
+        enter = False
+        for me in (self.plant, self.controller):
+            e, terminate = me.completed_integrator_step()
+            if terminate:
+                raise _terminated(me, "fmi2CompletedIntegratorStep", self.t)
+            enter |= e
+        return enter
 
     def _locate(self, t0: float, t1: float, dense) -> tuple[float, np.ndarray]:
         """The state event in the step [t0, t1]: bisection in time on the step's dense output to
@@ -263,74 +279,92 @@ class MeLoop:
         return b, dense(b)
 
     # --- the cycle ---------------------------------------------------------------------------------
-    def _integrate_to(self, t_end: float) -> None:
+    def _advance_to(self, t_end: float) -> bool:
+        """Integrate towards t_end (the next announced event): True when it is reached (the FMUs
+        hold the state there with the inputs passed on), False after a state or step event
+        before it was handled (the FMUs may have announced a new next event time)."""
         cycle, rec = self.cycle + 1, self.recorder
         recording = rec is not None and rec.records(cycle)
-        while self.t < t_end:
-            solver = DOP853(self._rhs, self.t, self.x, t_end, max_step=self.max_step, rtol=self.rtol,
-                            atol=self.atol)
-            stopped = False
-            while solver.status == "running":
-                message = solver.step()
-                if solver.status == "failed":
-                    raise RuntimeError(f"the Model Exchange solver (scipy DOP853, rtol {self.rtol:g}) failed at "
-                                       f"t = {solver.t:.12g}: {message}")
-                t_old, t, x = solver.t_old, solver.t, solver.y
-                self._place(t, x)
-                z = self.plant.indicators()
-                if _crossed(self.z, z):
-                    self.stats["state_events"] += 1
-                    te, xe = self._locate(t_old, t, solver.dense_output())
-                    self.t = te
-                    self._place(te, xe)
-                    self._completed()
-                    self._event_at(te, xe)
-                    stopped = True
-                    break
-                self.z = z
+        solver = DOP853(self._rhs, self.t, self.x, t_end, max_step=self.max_step, rtol=self.rtol, atol=self.atol)
+        while solver.status == "running":
+            message = solver.step()
+            if solver.status == "failed":
+                raise RuntimeError(f"the Model Exchange solver (scipy DOP853, rtol {self.rtol:g}) failed at "
+                                   f"t = {solver.t:.12g}: {message}")
+            t_old, t, x = solver.t_old, solver.t, solver.y
+            self._place(t, x)
+            z = self.plant.indicators()
+            if _crossed(self.z, z):
+                self.stats["state_events"] += 1
+                dense = solver.dense_output()
+                te, xe = self._locate(t_old, t, dense)
                 if recording:
-                    self._sample(t_old, t, solver, cycle, t_end)
-                self._evaluate(t, x)
-                enter, terminate = self._completed()
-                self.stats["accepted_steps"] += 1
-                if terminate:
-                    raise FmuCallError(f"fmi2CompletedIntegratorStep at t = {t:.12g} returned terminateSimulation")
-                if enter and t < t_end:
-                    self.stats["step_events"] += 1
-                    self._event_at(t, x)
-                    stopped = True
-                    break
-            if not stopped:
-                self.t, self.x = t_end, np.array(solver.y)
-                self._evaluate(t_end, self.x)
+                    self._sample(t_old, te, dense, cycle)
+                self.t = te
+                try:  # the inputs at the event, unless the plant refuses its outputs past the crossing
+                    self._evaluate(te, xe)
+                except FmuCallError as e:
+                    if "returned Discard" not in str(e):
+                        raise
+                    self._place(te, xe)
+                self._completed()
+                self._event_at(te, xe)
+                return False
+            self.z = z
+            if recording:
+                self._sample(t_old, t, solver.dense_output, cycle)
+            self._evaluate(t, x)
+            enter = self._completed()
+            self.stats["accepted_steps"] += 1
+            if enter and t < t_end * (1 - 1e-12):  # at t_end the step event is the time event's
+                self.stats["step_events"] += 1
+                self._event_at(t, x)
+                return False
+        self.t, self.x = t_end, np.array(solver.y)
+        self._evaluate(t_end, self.x)
+        return True
 
-    def _sample(self, t_old: float, t: float, solver, cycle: int, t_end: float) -> None:
-        dt, dense = self.recorder.record_dt, None
+    def _sample(self, t_old: float, t: float, dense, cycle: int) -> None:
+        """The trace samples due in (t_old, t] from the step's dense output (`dense` is the
+        interpolant or a function that makes it), never one before t_old."""
+        dt, t_end = self.recorder.record_dt, self.controller_event
         while True:
             ts = self._cycle_start + self._next_sample * dt
-            if ts > t or ts >= t_end - 0.5 * dt:
+            if ts > t or t_end is None or ts >= t_end - 0.5 * dt:
                 return
-            if dense is None:
-                dense = solver.dense_output()
+            self._next_sample += 1
+            if ts < t_old:
+                continue
+            if not isinstance(dense, DenseOutput):
+                dense = dense()
             self._evaluate(ts, dense(ts))
             self.recorder.sample(ts, cycle, self.y)
-            self._next_sample += 1
 
     def run_cycle(self) -> None:
-        """Integrate to the controller's cycle end, then the time event with the new `cycle`."""
+        """Integrate to the controller's cycle end (handling the events before it, after which the
+        FMUs may announce new times), then the time event with the new `cycle`. Another FMU's time
+        event before it is an event without a new `cycle`."""
         cycle = self.cycle + 1
-        if self.next_event is None:
-            raise RuntimeError(f"controller: no next event time announced at t = {self.t:.12g}")
-        t_event = self.next_event
         self._cycle_start, self._next_sample = self.t, 1
-        self._integrate_to(t_event)
-        if self.recorder is not None:
-            self.recorder.end_of_cycle(self.y)
-        self.stats["time_events"] += 1
-        self._event_at(t_event, self.x, cycle)
-        self.cycle = cycle
-        if self.recorder is not None:
-            self.recorder.finish_cycle(cycle)
+        for _ in range(MAX_EVENTS_PER_CYCLE):
+            if self.next_event is None:
+                raise RuntimeError(f"controller: no next event time announced at t = {self.t:.12g}")
+            t_next = self.next_event
+            if not self._advance_to(t_next):
+                continue
+            self.stats["time_events"] += 1
+            if self.controller_event != t_next:
+                self._event_at(t_next, self.x)
+                continue
+            if self.recorder is not None:
+                self.recorder.end_of_cycle(self.y)
+            self._event_at(t_next, self.x, cycle)
+            self.cycle = cycle
+            if self.recorder is not None:
+                self.recorder.finish_cycle(cycle)
+            return
+        raise RuntimeError(f"more than {MAX_EVENTS_PER_CYCLE} events in cycle {cycle} (t = {self.t:.12g}): the "
+                           f"FMUs' events chatter")
 
     def run_cycles(self, n: int) -> None:
         for _ in range(n):

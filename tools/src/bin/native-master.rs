@@ -139,6 +139,9 @@ impl Fmus {
     }
 }
 
+/// The Model Exchange solver's default rtol (the monolithic reference's).
+const DEFAULT_RTOL: f64 = 1e-11;
+
 #[derive(Args)]
 struct Common {
     /// The scenario file.
@@ -165,7 +168,7 @@ struct Common {
     #[arg(long, default_value = "cs", value_parser = ["cs", "me"])]
     interface: String,
     /// Model Exchange: the solver's relative tolerance (absolute: 1e-3 of it).
-    #[arg(long, default_value_t = 1e-11)]
+    #[arg(long, default_value_t = DEFAULT_RTOL)]
     rtol: f64,
 }
 
@@ -180,11 +183,25 @@ impl Common {
         Ok(sc)
     }
 
-    fn options(&self) -> Options {
+    /// `--interface me` and `--rtol` where the command runs Co-Simulation only are refused, not
+    /// ignored.
+    fn co_simulation_only(&self, command: &str) -> Result<(), String> {
+        if self.interface == "me" || self.rtol != DEFAULT_RTOL {
+            return Err(format!(
+                "{command} runs the FMUs as Co-Simulation only: --interface me and --rtol do not apply"
+            ));
+        }
+        Ok(())
+    }
+
+    fn options(&self) -> Result<Options, String> {
+        if self.interface == "cs" && self.rtol != DEFAULT_RTOL {
+            return Err("--rtol is the Model Exchange solver's: it needs --interface me".into());
+        }
         if self.fmu_logging {
             native::echo_fmu_messages(true);
         }
-        Options {
+        Ok(Options {
             progress: !self.quiet,
             fmu_logging: self.fmu_logging,
             no_set_prior: true,
@@ -193,7 +210,7 @@ impl Common {
                 atol: self.rtol * 1e-3,
                 ..cosim::MeOptions::default()
             }),
-        }
+        })
     }
 
     fn out_dir(&self, default: &str) -> PathBuf {
@@ -225,7 +242,7 @@ fn print_cycles(out: &RunOutput, n: usize) {
 fn cmd_run(common: &Common) -> Result<(), String> {
     let sc = common.scenario()?;
     let (p, c) = common.fmus.paths();
-    let (out, info) = native::run(&sc, &p, &c, &common.options()).map_err(|e| e.to_string())?;
+    let (out, info) = native::run(&sc, &p, &c, &common.options()?).map_err(|e| e.to_string())?;
     let dir = common.out_dir(&sc.name);
     native::write(&dir, &out, Some(&info)).map_err(|e| e.to_string())?;
     println!(
@@ -238,6 +255,7 @@ fn cmd_run(common: &Common) -> Result<(), String> {
 }
 
 fn cmd_branch(common: &Common, warmup: usize, specs: &[String]) -> Result<(), String> {
+    common.co_simulation_only("branch")?;
     let sc = common.scenario()?;
     let variants = specs
         .iter()
@@ -258,7 +276,7 @@ fn cmd_branch(common: &Common, warmup: usize, specs: &[String]) -> Result<(), St
         &sc,
         warmup,
         &variants,
-        &common.options(),
+        &common.options()?,
     )
     .map_err(|e| e.to_string())?;
     let info = native::FmuInfo::of(&plant, &controller);
@@ -332,6 +350,7 @@ fn cmd_campaign(
     no_figure: bool,
     py: Option<&Path>,
 ) -> Result<(), String> {
+    common.co_simulation_only("campaign")?;
     let base = common.scenario()?;
     let (p, c) = common.fmus.paths();
     let dir = common.out_dir(&format!("{}-campaign", base.name));
@@ -413,6 +432,7 @@ fn monolithic_default_rtol() -> f64 {
 }
 
 fn cmd_bench_phase(phase: &str, common: &Common) -> Result<(), String> {
+    common.co_simulation_only("bench-phase (its phase names the interface)")?;
     let sc = Scenario {
         record_every: 0,
         record_cycles: vec![],

@@ -44,6 +44,8 @@ pub struct FmuLib {
     /// `<ModelExchange>` (with the same modelIdentifier as `<CoSimulation>`, so one binary
     /// serves both), None otherwise.
     pub model_exchange: Option<(usize, usize)>,
+    /// Why Model Exchange is not available, when it is not.
+    no_model_exchange: String,
     vars: Vec<Var>,
     by_name: HashMap<String, usize>,
     resource_uri: CString,
@@ -121,11 +123,22 @@ impl FmuLib {
             )
             .into());
         }
-        let model_exchange = md
-            .model_exchange
-            .as_ref()
-            .filter(|me| me.model_identifier == model_identifier)
-            .map(|_| (md.num_states(), md.num_event_indicators()));
+        // One binary serves both interfaces here: an ME of another modelIdentifier is not used.
+        let (model_exchange, no_model_exchange) = match md.model_exchange.as_ref() {
+            None => (None, "the FMU does not declare <ModelExchange>".to_string()),
+            Some(me) if me.model_identifier == model_identifier => (
+                Some((md.num_states(), md.num_event_indicators())),
+                String::new(),
+            ),
+            Some(me) => (
+                None,
+                format!(
+                    "<ModelExchange modelIdentifier=\"{}\"> differs from <CoSimulation modelIdentifier=\"{}\">: \
+                     this master loads one binary per FMU",
+                    me.model_identifier, model_identifier
+                ),
+            ),
+        };
         if model_exchange.is_some() {
             let me = [
                 ("fmi2SetTime", binding.fmi2SetTime.is_ok()),
@@ -204,6 +217,7 @@ impl FmuLib {
             generation_tool: md.generation_tool.clone().unwrap_or_default(),
             can_get_and_set_fmu_state: cs.can_get_and_set_fmu_state.unwrap_or(false),
             model_exchange,
+            no_model_exchange,
             vars,
             by_name,
             resource_uri,
@@ -241,11 +255,7 @@ impl FmuLib {
     /// fmi2Instantiate a Model Exchange instance named `name`.
     pub fn instantiate_me(&self, name: &str, logging_on: bool) -> Result<Imported<'_>> {
         if self.model_exchange.is_none() {
-            return Err(format!(
-                "{}: the FMU does not declare <ModelExchange>",
-                self.path.display()
-            )
-            .into());
+            return Err(format!("{}: {}", self.path.display(), self.no_model_exchange).into());
         }
         self.instantiate_as(name, logging_on, b::fmi2Type_fmi2ModelExchange)
     }

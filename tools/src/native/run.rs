@@ -261,7 +261,10 @@ pub fn run_me_loaded(
         bar.finish();
     }
     r?;
-    let mut rec = lp.recorder.take().expect("the recorder");
+    let mut rec = lp
+        .recorder
+        .take()
+        .ok_or_else(|| cosim::Error::master("the Model Exchange loop lost its recorder"))?;
     rec.on_cycle = None;
     let stats = lp.stats;
     drop(lp);

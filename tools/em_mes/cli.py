@@ -10,6 +10,8 @@
     em-mes campaign SCENARIO.json [--draws N] [--scheduler ADDR]    robustness campaign on Dask
     em-mes campaign-plot CAMPAIGN.csv [PNG]                         its figure
     em-mes learner-bench [--draws N] [--cycles N]                   the learners against their peers
+    em-mes optimum [--c-u C] [--seeds N] [--out FILE]               the true optimum of the integral cost per scenario
+    em-mes regret RUNS.json... --optima FILE                         the learners' regret to that optimum
     em-mes plant-demo [--fmu FMU]                                   the plant FMU alone
     em-mes bench SCENARIO.json --cycles N --step-size H             the fmpy phase of native-master bench
     em-mes plain-matrix [--coupling C] [--step-size H] [--jobs N]   a plain fmpy master's matrix vs the reference
@@ -37,6 +39,8 @@ VERBS = {
     "campaign": "em_mes.campaign",
     "campaign-plot": "em_mes.campaign_plot",
     "learner-bench": "em_mes.learner_bench",
+    "optimum": "em_mes.optimum",
+    "regret": "em_mes.regret",
     "plant-demo": "em_mes.plant_demo",
     "bench": "em_mes.bench",
     "plain-matrix": "em_mes.plain",

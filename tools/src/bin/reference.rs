@@ -2,6 +2,12 @@
 //! fmpy master's formats so the two can be compared.
 //!
 //!   reference SCENARIO.json OUT_DIR [--output-dt SECONDS] [--rtol R]
+//!   reference SCENARIO.json --gains FILE [--rtol R]
+//!
+//! With `--gains`, FILE (or `-`: stdin) holds one gain vector "K1 K2 K3 k" per line, and for
+//! each the cost Q of one cycle of the scenario with those gains and no learning is printed on
+//! its own line (`inf` where the cycle leaves the model's domain or the gains have no
+//! Lyapunov matrix): the batch evaluator of `em-mes optimum`'s global search.
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -20,7 +26,12 @@ struct Args {
     /// The scenario file.
     scenario: PathBuf,
     /// Where cycles.csv (and trace.csv with --output-dt) go.
-    out: PathBuf,
+    #[arg(required_unless_present = "gains")]
+    out: Option<PathBuf>,
+    /// One cycle per gain vector of FILE ("K1 K2 K3 k" per line, `-` for stdin), learning
+    /// off: print each cycle's Q.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["out", "output_dt"])]
+    gains: Option<PathBuf>,
     /// Record the trajectory every SECONDS.
     #[arg(long, value_name = "SECONDS")]
     output_dt: Option<f64>,
@@ -42,11 +53,14 @@ fn run(args: &Args) -> Result<(), String> {
         &fmu_controller::Controller::INFO,
         &args.scenario.display().to_string(),
     )?;
+    if let Some(file) = &args.gains {
+        return costs_of_gains(&sc, file, &opts);
+    }
     let (params, start, settings) = tools::reference_setup(&sc)?;
     let t0 = std::time::Instant::now();
     let cycles = monolithic::run(&params, &start, &settings, sc.cycles, &opts)?;
     let elapsed = t0.elapsed().as_secs_f64();
-    let out = &args.out;
+    let out = args.out.as_ref().ok_or("no output directory")?;
     std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
     let mut f = std::fs::File::create(out.join("cycles.csv")).map_err(|e| e.to_string())?;
     writeln!(f, "cycle,K1,K2,K3,k,Q,z1_end,z2_end,z3_end,steps").map_err(|e| e.to_string())?;
@@ -96,6 +110,56 @@ fn run(args: &Args) -> Result<(), String> {
         cycles.len(),
         cycles.iter().map(|c| c.q).collect::<Vec<_>>()
     );
+    Ok(())
+}
+
+/// `--gains`: Q of one learning-free cycle per gain vector of `file`, one per line.
+fn costs_of_gains(
+    sc: &Scenario,
+    file: &std::path::Path,
+    opts: &monolithic::Options,
+) -> Result<(), String> {
+    use cosim::Value;
+    let text = if file.as_os_str() == "-" {
+        std::io::read_to_string(std::io::stdin()).map_err(|e| format!("stdin: {e}"))?
+    } else {
+        std::fs::read_to_string(file).map_err(|e| format!("{}: {e}", file.display()))?
+    };
+    let mut out = String::new();
+    for (n, line) in text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+    {
+        let g: Vec<f64> = line
+            .split_whitespace()
+            .map(|x| x.parse::<f64>())
+            .collect::<Result<_, _>>()
+            .map_err(|e| format!("{}:{}: {e}", file.display(), n + 1))?;
+        if g.len() != 4 || !g.iter().all(|x| x.is_finite()) {
+            return Err(format!(
+                "{}:{}: expected four finite numbers K1 K2 K3 k, got {line:?}",
+                file.display(),
+                n + 1
+            ));
+        }
+        let mut one = sc.clone();
+        for (name, x) in ["K1_nominal", "K2_nominal", "K3_nominal", "k_nominal"]
+            .iter()
+            .zip(&g)
+        {
+            one.controller.insert(name.to_string(), Value::Number(*x));
+        }
+        one.controller.insert("learning".into(), Value::Bool(false));
+        let q = tools::reference_setup(&one)
+            .and_then(|(p, s, set)| monolithic::run(&p, &s, &set, 1, opts))
+            .ok()
+            .and_then(|c| c.first().map(|c| c.q))
+            .filter(|q| q.is_finite())
+            .unwrap_or(f64::INFINITY);
+        out.push_str(&format!("{q:?}\n"));
+    }
+    print!("{out}");
     Ok(())
 }
 

@@ -189,21 +189,6 @@ pub fn honest_state_bytes<M: Model>() -> usize {
 /// bytes: `-1.2345678901234567e-308`), every string at its length plus 64 (a GUID, an enum
 /// variant's name).
 pub(crate) fn start_state_bytes<M: Model>(snap: &Snapshot<M>, guid: &str) -> usize {
-    fn longest(v: &serde_json::Value) -> usize {
-        use serde_json::Value;
-        match v {
-            Value::Null | Value::Bool(_) => 5,
-            Value::Number(_) => 24,
-            Value::String(s) => s.len() + 2 + 64,
-            Value::Array(a) => 2 + a.iter().map(|x| longest(x) + 1).sum::<usize>(),
-            Value::Object(m) => {
-                2 + m
-                    .iter()
-                    .map(|(k, x)| k.len() + 4 + longest(x))
-                    .sum::<usize>()
-            }
-        }
-    }
     let env = SerializedState {
         format: STATE_FORMAT.to_string(),
         version: STATE_VERSION,
@@ -211,11 +196,30 @@ pub(crate) fn start_state_bytes<M: Model>(snap: &Snapshot<M>, guid: &str) -> usi
         guid: guid.to_string(),
         snapshot: snap.clone(),
     };
-    serde_json::to_value(&env).map_or(0, |v| longest(&v))
+    serde_json::to_value(&env).map_or(0, |v| longest_bytes(&v))
+}
+
+/// The size of a JSON document with every number counted at its longest (24 bytes:
+/// `-1.2345678901234567e-308`) and every string at its length plus 64 (a GUID, an enum
+/// variant's name): the bound of [`start_state_bytes`], shared with the FMI 3.0 layer.
+pub fn longest_bytes(v: &serde_json::Value) -> usize {
+    use serde_json::Value;
+    match v {
+        Value::Null | Value::Bool(_) => 5,
+        Value::Number(_) => 24,
+        Value::String(s) => s.len() + 2 + 64,
+        Value::Array(a) => 2 + a.iter().map(|x| longest_bytes(x) + 1).sum::<usize>(),
+        Value::Object(m) => {
+            2 + m
+                .iter()
+                .map(|(k, x)| k.len() + 4 + longest_bytes(x))
+                .sum::<usize>()
+        }
+    }
 }
 
 /// A message's excerpt of a string from outside: at most 80 characters.
-fn short(s: &str) -> String {
+pub fn short(s: &str) -> String {
     match s.char_indices().nth(80) {
         Some((i, _)) => format!("{}... ({} bytes)", &s[..i], s.len()),
         None => s.to_string(),
@@ -224,7 +228,7 @@ fn short(s: &str) -> String {
 
 /// `Err(path)` of the first field of `raw` (the document as parsed) that `typed` (the state as
 /// it serializes again) does not have: a field the state would accept and ignore.
-fn no_unknown_fields(
+pub fn no_unknown_fields(
     raw: &serde_json::Value,
     typed: &serde_json::Value,
     path: String,

@@ -493,16 +493,16 @@ macro_rules! export_fmi3 {
             #[no_mangle]
             pub unsafe extern "C" fn fmi3GetFMUState(
                 c: Fmi3Instance,
-                _state: *mut *mut c_void,
+                state: *mut *mut c_void,
             ) -> Fmi3Status {
-                ffi::refuse::<M>(c, Call::FmuState, "fmi3GetFMUState", ffi::NO_FMU_STATE)
+                ffi::get_fmu_state::<M>(c, state)
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi3SetFMUState(
                 c: Fmi3Instance,
-                _state: *mut c_void,
+                state: *mut c_void,
             ) -> Fmi3Status {
-                ffi::refuse::<M>(c, Call::FmuState, "fmi3SetFMUState", ffi::NO_FMU_STATE)
+                ffi::set_fmu_state::<M>(c, state)
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi3FreeFMUState(
@@ -514,28 +514,28 @@ macro_rules! export_fmi3 {
             #[no_mangle]
             pub unsafe extern "C" fn fmi3SerializedFMUStateSize(
                 c: Fmi3Instance,
-                _state: *mut c_void,
-                _size: *mut usize,
+                state: *mut c_void,
+                size: *mut usize,
             ) -> Fmi3Status {
-                ffi::refuse::<M>(c, Call::FmuState, "fmi3SerializedFMUStateSize", ffi::NO_FMU_STATE)
+                ffi::serialized_fmu_state_size::<M>(c, state, size)
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi3SerializeFMUState(
                 c: Fmi3Instance,
-                _state: *mut c_void,
-                _bytes: *mut u8,
-                _size: usize,
+                state: *mut c_void,
+                bytes: *mut u8,
+                size: usize,
             ) -> Fmi3Status {
-                ffi::refuse::<M>(c, Call::FmuState, "fmi3SerializeFMUState", ffi::NO_FMU_STATE)
+                ffi::serialize_fmu_state::<M>(c, state, bytes, size)
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi3DeserializeFMUState(
                 c: Fmi3Instance,
-                _bytes: *const u8,
-                _size: usize,
-                _state: *mut *mut c_void,
+                bytes: *const u8,
+                size: usize,
+                state: *mut *mut c_void,
             ) -> Fmi3Status {
-                ffi::refuse::<M>(c, Call::FmuState, "fmi3DeserializeFMUState", ffi::NO_FMU_STATE)
+                ffi::deserialize_fmu_state::<M>(c, bytes, size, state)
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi3GetDirectionalDerivative(

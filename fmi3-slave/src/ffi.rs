@@ -5,8 +5,7 @@
 //!
 //! All 75 functions of `headers/fmi3Functions.h` (FMI 3.0.2) are exported ([`EXPORTED`]).
 //! Those of Co-Simulation that the FMUs use work; the others are refused with fmi3Error and
-//! the reason: the types no variable has (Float32, Int8, ..., Binary), the FMU state (not yet
-//! offered), configuration (no structural parameters), directional and adjoint derivatives,
+//! the reason: the types no variable has (Float32, Int8, ..., Binary), configuration (no structural parameters), directional and adjoint derivatives,
 //! intervals and shifts (every clock is triggered), fmi3EvaluateDiscreteStates, the variable
 //! dependencies, and the functions of Model Exchange and Scheduled Execution, whose
 //! instantiation returns NULL with the reason logged.
@@ -18,6 +17,7 @@ use std::sync::{Mutex, OnceLock};
 
 use fmi2_slave::{Model, Vr};
 
+use crate::fmu_state::Snapshot;
 use crate::instance::{Instance, LogSink};
 use crate::state::{Call, CallResult, Refused, Status};
 
@@ -839,14 +839,110 @@ pub unsafe fn clock_timing<M: Model>(
     })
 }
 
-/// Why the FMU-state functions are refused.
-pub const NO_FMU_STATE: &str =
-    "this FMU does not offer FMU states through FMI 3.0 (canGetAndSetFMUState = false)";
+/// What an `fmi3FMUState` points to. `repr(C)` puts `magic` first for every model type.
+#[repr(C)]
+struct StateBox<M: Model> {
+    magic: u64,
+    snapshot: Snapshot<M>,
+}
 
-/// fmi3FreeFMUState: NULL (or a pointer to NULL) is ignored; no other state can exist.
+/// A tag per model type for FMU states, other than the instances' ([`magic`]), so that an
+/// instance pointer passed as a state (or the reverse) is recognised.
+fn state_magic<M: Model>() -> u64 {
+    magic::<M>() ^ 0x5354_4154_4533_0000
+}
+
+/// The live FMU states of this library by address: a state pointer is dereferenced only if
+/// this library made it and has not freed it.
+fn live_states() -> std::sync::MutexGuard<'static, HashSet<usize>> {
+    static LIVE: OnceLock<Mutex<HashSet<usize>>> = OnceLock::new();
+    LIVE.get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner())
+}
+
+unsafe fn state_box<'a, M: Model>(
+    comp: &mut Component<M>,
+    call: &str,
+    s: *mut c_void,
+) -> Result<&'a mut StateBox<M>, Refused> {
+    if s.is_null() {
+        return Err(comp
+            .instance
+            .error(format!("{call}: FMUState is a NULL pointer")));
+    }
+    if live_states().contains(&(s as usize)) {
+        let b = &mut *(s as *mut StateBox<M>);
+        if b.magic == state_magic::<M>() {
+            return Ok(b);
+        }
+    }
+    Err(comp.instance.error(format!(
+        "{call}: {s:p} is not an FMU state of this FMU (not made by it, or freed)"
+    )))
+}
+
+/// Store `snapshot` in `*state`: a new state if `*state` is NULL, else the state given
+/// (overwritten, `2_2_common_mechanisms.adoc` on fmi3GetFMUState).
+unsafe fn put_state<M: Model>(
+    comp: &mut Component<M>,
+    call: &str,
+    state: *mut *mut c_void,
+    snapshot: Snapshot<M>,
+) -> CallResult {
+    if (*state).is_null() {
+        let p = Box::into_raw(Box::new(StateBox {
+            magic: state_magic::<M>(),
+            snapshot,
+        })) as *mut c_void;
+        live_states().insert(p as usize);
+        *state = p;
+    } else {
+        state_box(comp, call, *state)?.snapshot = snapshot;
+    }
+    Ok(())
+}
+
+/// fmi3GetFMUState: a new state in `*state` if it is NULL, else the given state overwritten.
 ///
 /// # Safety
-/// `c` is NULL or a live instance; `state` is NULL or readable.
+/// `c` is NULL or a live instance; `state` is NULL or points to a readable and writable pointer.
+pub unsafe fn get_fmu_state<M: Model>(c: Fmi3Instance, state: *mut *mut c_void) -> Fmi3Status {
+    const NAME: &str = "fmi3GetFMUState";
+    with::<M>(c, NAME, |comp| {
+        if state.is_null() {
+            comp.instance.check_named(Call::FmuState, NAME)?;
+            return Err(comp
+                .instance
+                .error(format!("{NAME}: FMUState is a NULL pointer")));
+        }
+        if !(*state).is_null() {
+            // A state given to be overwritten must be ours before anything is computed.
+            comp.instance.check_named(Call::FmuState, NAME)?;
+            state_box(comp, NAME, *state)?;
+        }
+        let snapshot = comp.instance.snapshot()?;
+        put_state(comp, NAME, state, snapshot)
+    })
+}
+
+/// fmi3SetFMUState.
+///
+/// # Safety
+/// `c` is NULL or a live instance.
+pub unsafe fn set_fmu_state<M: Model>(c: Fmi3Instance, state: *mut c_void) -> Fmi3Status {
+    const NAME: &str = "fmi3SetFMUState";
+    with::<M>(c, NAME, |comp| {
+        comp.instance.check_named(Call::FmuState, NAME)?;
+        let b = state_box(comp, NAME, state)?;
+        comp.instance.restore(&b.snapshot)
+    })
+}
+
+/// fmi3FreeFMUState: NULL (or a pointer to NULL) is ignored; `*state` is NULL afterwards.
+///
+/// # Safety
+/// `c` is NULL or a live instance; `state` is NULL or readable and writable.
 pub unsafe fn free_fmu_state<M: Model>(c: Fmi3Instance, state: *mut *mut c_void) -> Fmi3Status {
     const NAME: &str = "fmi3FreeFMUState";
     with::<M>(c, NAME, |comp| {
@@ -854,9 +950,91 @@ pub unsafe fn free_fmu_state<M: Model>(c: Fmi3Instance, state: *mut *mut c_void)
         if state.is_null() || (*state).is_null() {
             return Ok(());
         }
-        Err(comp.instance.error(format!(
-            "{NAME}: {:p} is not an FMU state of this FMU: {NO_FMU_STATE}",
-            *state
-        )))
+        state_box(comp, NAME, *state)?;
+        live_states().remove(&(*state as usize));
+        let mut b = Box::from_raw(*state as *mut StateBox<M>);
+        b.magic = 0;
+        drop(b);
+        *state = std::ptr::null_mut();
+        Ok(())
+    })
+}
+
+/// fmi3SerializedFMUStateSize.
+///
+/// # Safety
+/// `c` is NULL or a live instance; `size` is NULL or writable.
+pub unsafe fn serialized_fmu_state_size<M: Model>(
+    c: Fmi3Instance,
+    state: *mut c_void,
+    size: *mut usize,
+) -> Fmi3Status {
+    const NAME: &str = "fmi3SerializedFMUStateSize";
+    with::<M>(c, NAME, |comp| {
+        comp.instance.check_named(Call::FmuState, NAME)?;
+        let b = state_box(comp, NAME, state)?;
+        if size.is_null() {
+            return Err(comp
+                .instance
+                .error(format!("{NAME}: size is a NULL pointer")));
+        }
+        *size = comp.instance.serialize_snapshot(NAME, &b.snapshot)?.len();
+        Ok(())
+    })
+}
+
+/// fmi3SerializeFMUState into `bytes` of `size` bytes (at least the size reported).
+///
+/// # Safety
+/// `c` is NULL or a live instance; `bytes` holds `size` writable bytes.
+pub unsafe fn serialize_fmu_state<M: Model>(
+    c: Fmi3Instance,
+    state: *mut c_void,
+    bytes: *mut u8,
+    size: usize,
+) -> Fmi3Status {
+    const NAME: &str = "fmi3SerializeFMUState";
+    with::<M>(c, NAME, |comp| {
+        comp.instance.check_named(Call::FmuState, NAME)?;
+        let b = state_box(comp, NAME, state)?;
+        let data = comp.instance.serialize_snapshot(NAME, &b.snapshot)?;
+        if data.len() > size {
+            return Err(comp.instance.error(format!(
+                "{NAME}: a buffer of {size} bytes is smaller than the {} bytes of the state                  (fmi3SerializedFMUStateSize)",
+                data.len()
+            )));
+        }
+        let out = slice_mut(comp, NAME, "serializedState", bytes, data.len())?;
+        out.copy_from_slice(&data);
+        Ok(())
+    })
+}
+
+/// fmi3DeserializeFMUState: the bytes checked ([`Instance::deserialize_snapshot`]), then a
+/// new state in `*state` if it is NULL, else the given state overwritten.
+///
+/// # Safety
+/// `c` is NULL or a live instance; `bytes` holds `size` readable bytes; `state` is NULL or
+/// readable and writable.
+pub unsafe fn deserialize_fmu_state<M: Model>(
+    c: Fmi3Instance,
+    bytes: *const u8,
+    size: usize,
+    state: *mut *mut c_void,
+) -> Fmi3Status {
+    const NAME: &str = "fmi3DeserializeFMUState";
+    with::<M>(c, NAME, |comp| {
+        comp.instance.check_named(Call::FmuState, NAME)?;
+        if state.is_null() {
+            return Err(comp
+                .instance
+                .error(format!("{NAME}: FMUState is a NULL pointer")));
+        }
+        if !(*state).is_null() {
+            state_box(comp, NAME, *state)?;
+        }
+        let data = slice(comp, NAME, "serializedState", bytes, size)?;
+        let snapshot = comp.instance.deserialize_snapshot(data)?;
+        put_state(comp, NAME, state, snapshot)
     })
 }

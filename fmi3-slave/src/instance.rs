@@ -10,7 +10,7 @@
 //! `file.adoc:line` of the standard at tag v3.0.2.
 
 use fmi2_slave::clock::check_clocks;
-use fmi2_slave::instance::{guid_of, outputs_in_range};
+use fmi2_slave::instance::outputs_in_range;
 use fmi2_slave::model::{EventInfo, EventLog, InputPolynomial, Model, StepError, Values};
 use fmi2_slave::variables::{check_table, Causality, Initial, VarType, Variability, Variable, Vr};
 use fmi2_slave::{Clock, Num};
@@ -47,11 +47,20 @@ pub const LOG_CATEGORIES: &[(&str, &str)] = &[
     ("logAll", "Every message"),
 ];
 
-/// The instantiation token of a model. Until the FMI 3.0 modelDescription.xml is generated
-/// (step 6 of docs/fmi3.md), it is the GUID of the FMI 2.0 modelDescription of the same
-/// variable table.
+/// The instantiation token of a model: the digest of its FMI 3.0 modelDescription.xml
+/// ([`crate::xml::instantiation_token`]), computed once per model type and process.
 pub fn instantiation_token<M: Model>() -> &'static str {
-    guid_of::<M>()
+    use std::any::TypeId;
+    use std::collections::HashMap;
+    use std::sync::{Mutex, OnceLock};
+    static CACHE: OnceLock<Mutex<HashMap<TypeId, &'static str>>> = OnceLock::new();
+    let mut cache = CACHE
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    cache.entry(TypeId::of::<M>()).or_insert_with(|| {
+        Box::leak(crate::xml::instantiation_token(&M::INFO, M::CLOCKS).into_boxed_str())
+    })
 }
 
 /// What fmi3DoStep returns besides its status.
@@ -77,42 +86,42 @@ pub struct DiscreteStates {
 
 pub struct Instance<M: Model, L: LogSink> {
     pub instance_name: String,
-    sink: L,
+    pub(crate) sink: L,
     /// The categories, and whether each is enabled.
-    categories: Vec<&'static str>,
-    enabled: Vec<bool>,
-    event_mode_used: bool,
-    state: State,
-    time: f64,
-    start_time: f64,
-    stop_time: Option<f64>,
-    values: Values,
+    pub(crate) categories: Vec<&'static str>,
+    pub(crate) enabled: Vec<bool>,
+    pub(crate) event_mode_used: bool,
+    pub(crate) state: State,
+    pub(crate) time: f64,
+    pub(crate) start_time: f64,
+    pub(crate) stop_time: Option<f64>,
+    pub(crate) values: Values,
     /// Float64 inputs as constant polynomials (FMI 3.0 has no input derivatives), indexed by
     /// value reference, for [`Model::do_step`].
-    inputs: Vec<InputPolynomial>,
-    model: M,
+    pub(crate) inputs: Vec<InputPolynomial>,
+    pub(crate) model: M,
     /// The activation of each clock of [`Model::CLOCKS`], in list order.
-    clocks: Vec<bool>,
+    pub(crate) clocks: Vec<bool>,
     /// Initialization Mode: a set made the initial values stale.
-    dirty: bool,
+    pub(crate) dirty: bool,
     /// Step Mode: a variable was set since the last fmi3DoStep (a get is then not allowed,
     /// `4_2:66`).
-    set_since_step: bool,
+    pub(crate) set_since_step: bool,
     /// Event Mode: the model as it was at the start of this super-dense time instant (at
     /// fmi3EnterEventMode, fmi3ExitInitializationMode or the last fmi3UpdateDiscreteStates);
     /// every evaluation of the event starts from it.
-    event_base: Option<M>,
+    pub(crate) event_base: Option<M>,
     /// Event Mode: an input or a clock changed since the event was last evaluated.
-    event_pending: bool,
+    pub(crate) event_pending: bool,
     /// Event Mode: fmi3UpdateDiscreteStates has not been called since the instant began or
     /// since a clock was set (it "must be called at least once per super-dense time
     /// instant", `2_3:625`).
-    update_needed: bool,
+    pub(crate) update_needed: bool,
     /// What the last evaluation of the event reported.
-    event_info: EventInfo,
+    pub(crate) event_info: EventInfo,
     /// The warning about an output beyond its declared range was given (and the output has not
     /// been back within since).
-    out_of_range_warned: bool,
+    pub(crate) out_of_range_warned: bool,
 }
 
 /// The model's event messages through the instance's enabled categories.
@@ -496,7 +505,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
 
     /// Event Mode: evaluate the event for the inputs and clocks as set, from the model at the
     /// start of the instant ([`Model::clock_event`]).
-    fn evaluate_event(&mut self, call: &'static str) -> CallResult {
+    pub(crate) fn evaluate_event(&mut self, call: &'static str) -> CallResult {
         if !self.event_pending {
             return Ok(());
         }

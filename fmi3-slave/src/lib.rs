@@ -7,8 +7,10 @@
 
 pub mod export;
 pub mod ffi;
+pub mod fmu_state;
 pub mod instance;
 pub mod state;
+pub mod xml;
 
 pub use instance::{
     instantiation_token, DiscreteStates, Instance, LogSink, StepOutcome, LOG_CATEGORIES,

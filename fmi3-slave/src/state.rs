@@ -85,7 +85,7 @@ impl Interface {
 }
 
 /// The states of the layer.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum State {
     Instantiated,
     InitializationMode,

@@ -659,12 +659,6 @@ const NOT_OFFERED: &[Case] = &[
     (Start::Step, |c| unsafe { fmi3SetInt64(c, &vr::CYCLE, 1, &1, 1) }, "fmi3SetInt64: value reference {} is 'cycle', a Int32 variable, not Int64"),
     (Start::Step, |c| unsafe { fmi3GetUInt8(c, &CYCLE_RESET, 1, &mut 0, 1) }, "fmi3GetUInt8: value reference {} is 'cycle_reset', a Clock, not UInt8"),
     (Start::Step, |c| unsafe { fmi3GetBinary(c, &vr::U, 1, &mut 0, &mut null(), 1) }, "fmi3GetBinary: value reference {} is 'u', a Float64 variable, not Binary"),
-    (Start::Step, |c| unsafe { fmi3GetFMUState(c, &mut null_mut()) }, "fmi3GetFMUState: this FMU does not offer FMU states"),
-    (Start::Step, |c| unsafe { fmi3SetFMUState(c, null_mut()) }, "fmi3SetFMUState: this FMU does not offer FMU states"),
-    (Start::Step, |c| unsafe { fmi3SerializedFMUStateSize(c, null_mut(), &mut 0) }, "fmi3SerializedFMUStateSize: this FMU does not offer FMU states"),
-    (Start::Step, |c| unsafe { fmi3SerializeFMUState(c, null_mut(), null_mut(), 0) }, "fmi3SerializeFMUState: this FMU does not offer FMU states"),
-    (Start::Step, |c| unsafe { fmi3DeserializeFMUState(c, null(), 0, &mut null_mut()) }, "fmi3DeserializeFMUState: this FMU does not offer FMU states"),
-    (Start::Step, |c| unsafe { fmi3FreeFMUState(c, &mut (16 as *mut c_void)) }, "fmi3FreeFMUState: 0x10 is not an FMU state of this FMU"),
     (Start::Step, |c| unsafe { fmi3GetDirectionalDerivative(c, &vr::X, 1, &vr::U, 1, &1.0, 1, &mut 0.0, 1) }, "fmi3GetDirectionalDerivative: this FMU does not provide directional or adjoint derivatives"),
     (Start::Step, |c| unsafe { fmi3GetAdjointDerivative(c, &vr::X, 1, &vr::U, 1, &1.0, 1, &mut 0.0, 1) }, "fmi3GetAdjointDerivative: this FMU does not provide"),
     (Start::Step, |c| unsafe { fmi3EnterConfigurationMode(c) }, "fmi3EnterConfigurationMode: this FMU has no structural parameters"),
@@ -742,6 +736,160 @@ fn every_function_not_offered_is_refused_with_its_reason() {
         assert_eq!(fmi3FreeFMUState(c, &mut null_mut()), OK);
         assert_eq!(step(c, 0.0), OK);
         fmi3FreeInstance(c);
+    }
+}
+
+/// The last message logged with `env`.
+fn last_message(env: *mut c_void) -> String {
+    messages(env as usize)
+        .last()
+        .map(|m| m.2.clone())
+        .unwrap_or_default()
+}
+
+/// Steps from `t` with a voltage per step; x, v, i (bits) after each.
+unsafe fn steps(c: Fmi3Instance, t0: f64, n: usize) -> Vec<[u64; 3]> {
+    let mut out = vec![];
+    let mut t = t0;
+    for k in 0..n {
+        let u = 4.0 + (k as f64).sin();
+        assert_eq!(fmi3SetFloat64(c, &vr::U, 1, &u, 1), OK);
+        assert_eq!(step(c, t), OK);
+        t += H;
+        let mut y = [0.0; 3];
+        assert_eq!(
+            fmi3GetFloat64(c, [vr::X, vr::V, vr::I].as_ptr(), 3, y.as_mut_ptr(), 3),
+            OK
+        );
+        out.push(y.map(f64::to_bits));
+    }
+    out
+}
+
+#[test]
+fn fmu_states_through_the_c_functions_round_trip_and_refuse_what_is_not_theirs() {
+    static TAG: u8 = 8;
+    let env = env(&TAG);
+    unsafe {
+        let c = started(env, Start::Step);
+        steps(c, 0.0, 4);
+        let mut s: *mut c_void = null_mut();
+        assert_eq!(fmi3GetFMUState(c, &mut s), OK);
+        assert!(!s.is_null());
+        let mut size = 0usize;
+        assert_eq!(fmi3SerializedFMUStateSize(c, s, &mut size), OK);
+        assert!(size > 100, "{size}");
+        let mut bytes = vec![0u8; size];
+        assert_eq!(fmi3SerializeFMUState(c, s, bytes.as_mut_ptr(), size), OK);
+        let reference = steps(c, 4.0 * H, 5);
+        // Overwriting the given state, then setting it: the run repeats bit for bit.
+        assert_eq!(fmi3SetFMUState(c, s), OK);
+        assert_eq!(steps(c, 4.0 * H, 5), reference);
+        // Another instance, from the bytes: the same.
+        let c2 = started(env, Start::Init);
+        let mut s2: *mut c_void = null_mut();
+        assert_eq!(
+            fmi3DeserializeFMUState(c2, bytes.as_ptr(), size, &mut s2),
+            OK
+        );
+        assert_eq!(fmi3SetFMUState(c2, s2), OK);
+        assert_eq!(steps(c2, 4.0 * H, 5), reference);
+        // Into an existing state (overwritten).
+        let before = s2;
+        assert_eq!(
+            fmi3DeserializeFMUState(c2, bytes.as_ptr(), size, &mut s2),
+            OK
+        );
+        assert_eq!(s2, before);
+        assert_eq!(fmi3GetFMUState(c2, &mut s2), OK);
+        assert_eq!(s2, before);
+        // Freed: NULL afterwards, and the old pointer is no state any more.
+        assert_eq!(fmi3FreeFMUState(c2, &mut s2), OK);
+        assert!(s2.is_null());
+        assert_eq!(fmi3SetFMUState(c2, before), ERROR);
+        assert!(
+            last_message(env).contains("is not an FMU state of this FMU"),
+            "{}",
+            last_message(env)
+        );
+        // From Terminated (after the error) a state brings the instance back.
+        assert_eq!(fmi3SetFMUState(c2, s), OK);
+        assert_eq!(steps(c2, 4.0 * H, 1), reference[..1]);
+        // An instance pointer is not a state; a buffer too small is refused.
+        assert_eq!(fmi3SetFMUState(c2, c), ERROR);
+        assert!(last_message(env).contains("is not an FMU state of this FMU"));
+        assert_eq!(fmi3SetFMUState(c2, s), OK);
+        assert_eq!(
+            fmi3SerializeFMUState(c2, s, bytes.as_mut_ptr(), size - 1),
+            ERROR
+        );
+        assert!(
+            last_message(env).contains("smaller than the"),
+            "{}",
+            last_message(env)
+        );
+        // NULL pointers, named.
+        assert_eq!(fmi3SetFMUState(c2, s), OK);
+        let mut s2: *mut c_void = null_mut();
+        let s2p: *mut *mut c_void = &mut s2;
+        let sp = s;
+        let bp = bytes.as_ptr();
+        let calls: [(&dyn Fn() -> c_int, &str); 6] = [
+            (
+                &|| fmi3GetFMUState(c2, null_mut()),
+                "fmi3GetFMUState: FMUState is a NULL pointer",
+            ),
+            (
+                &|| fmi3SetFMUState(c2, null_mut()),
+                "fmi3SetFMUState: FMUState is a NULL pointer",
+            ),
+            (
+                &|| fmi3SerializedFMUStateSize(c2, sp, null_mut()),
+                "fmi3SerializedFMUStateSize: size is a NULL pointer",
+            ),
+            (
+                &|| fmi3SerializeFMUState(c2, sp, null_mut(), size),
+                "fmi3SerializeFMUState: serializedState is a NULL pointer",
+            ),
+            (
+                &|| fmi3DeserializeFMUState(c2, null(), size, s2p),
+                "fmi3DeserializeFMUState: serializedState is a NULL pointer",
+            ),
+            (
+                &|| fmi3DeserializeFMUState(c2, bp, size, null_mut()),
+                "fmi3DeserializeFMUState: FMUState is a NULL pointer",
+            ),
+        ];
+        for (call, name) in calls {
+            assert_eq!(call(), ERROR, "{name}");
+            assert!(
+                last_message(env).contains(name),
+                "{name}: {}",
+                last_message(env)
+            );
+            assert_eq!(fmi3SetFMUState(c2, s), OK);
+        }
+        // A tampered byte: refused with the reason, the state given untouched.
+        let text = String::from_utf8(bytes.clone()).unwrap();
+        let bad = text.replace("\"update_needed\":false", "\"update_needed\":true ");
+        assert_ne!(bad, text);
+        let bad = bad.into_bytes();
+        let mut s3 = null_mut();
+        assert_eq!(
+            fmi3DeserializeFMUState(c2, bad.as_ptr(), bad.len(), &mut s3),
+            ERROR
+        );
+        assert!(s3.is_null());
+        assert!(
+            last_message(env).contains(
+                "fmi3DeserializeFMUState: the state is refused: update_needed in Step Mode"
+            ),
+            "{}",
+            last_message(env)
+        );
+        assert_eq!(fmi3FreeFMUState(c2, &mut s), OK);
+        fmi3FreeInstance(c);
+        fmi3FreeInstance(c2);
     }
 }
 

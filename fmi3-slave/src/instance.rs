@@ -63,6 +63,16 @@ pub fn instantiation_token<M: Model>() -> &'static str {
     })
 }
 
+/// The name of the independent variable, which FMI 3.0 requires ("Exactly one variable of an
+/// FMU must be defined as independent", `2_4_common_schema.adoc:974`) and the table does not
+/// have: the layer adds it after the clocks.
+pub const TIME_NAME: &str = "time";
+
+/// The value reference of the independent variable `time`: after the variables and clocks.
+pub fn time_vr<M: Model>() -> Vr {
+    (M::INFO.variables.len() + M::CLOCKS.len()) as Vr
+}
+
 /// What fmi3DoStep returns besides its status.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepOutcome {
@@ -205,7 +215,18 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                 instantiation_token::<M>()
             ))
         } else if let Err(e) =
-            check_table(M::INFO.variables).and_then(|()| check_clocks(M::INFO.variables, M::CLOCKS))
+            check_table(M::INFO.variables)
+                .and_then(|()| check_clocks(M::INFO.variables, M::CLOCKS))
+                .and_then(|()| {
+                    let taken = M::INFO.variables.iter().any(|v| v.name == TIME_NAME)
+                        || M::CLOCKS.iter().any(|c| c.name == TIME_NAME);
+                    match taken {
+                        true => Err(format!(
+                            "'{TIME_NAME}' is the name of the independent variable the FMI 3.0 layer adds"
+                        )),
+                        false => Ok(()),
+                    }
+                })
         {
             Some(format!(
                 "fmi3InstantiateCoSimulation: invalid variable table: {e}"
@@ -594,6 +615,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                 v.name,
                 type_name(v.ty)
             )),
+            None if vr == time_vr::<M>() => self.refuse_time(call, vr, "a Clock"),
             None => self.unknown(call, vr),
         })
     }
@@ -601,9 +623,24 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     fn unknown(&mut self, call: &str, vr: Vr) -> Refused {
         let (n, c) = (M::INFO.variables.len(), M::CLOCKS.len());
         self.error(format!(
-            "{call}: unknown value reference {vr} (this FMU has {n} variables and {c} clocks, value references 0 to {})",
-            (n + c) as i64 - 1
+            "{call}: unknown value reference {vr} (this FMU has {n} variables, {c} clocks and the independent variable \
+             '{TIME_NAME}', value references 0 to {})",
+            time_vr::<M>()
         ))
+    }
+
+    /// The refusal of the independent variable `time` in a call that does not take it.
+    fn refuse_time(&mut self, call: &str, vr: Vr, what: &str) -> Refused {
+        if call.starts_with("fmi3Set") {
+            self.error(format!(
+                "{call}: value reference {vr} is '{TIME_NAME}', the independent variable: it cannot be set \
+                 (2_4_common_schema.adoc:977)"
+            ))
+        } else {
+            self.error(format!(
+                "{call}: value reference {vr} is '{TIME_NAME}', the independent variable (a Float64), not {what}"
+            ))
+        }
     }
 
     /// fmi3SetClock: input clocks, in Event Mode. A clock can be set inactive only with
@@ -677,6 +714,13 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                 type_name(v.ty),
                 type_name(ty)
             ))),
+            None if vr == time_vr::<M>() => {
+                let what = match ty {
+                    VarType::Real => "a variable this call takes",
+                    other => type_name(other),
+                };
+                Err(self.refuse_time(call, vr, what))
+            }
             None => {
                 let n = M::INFO.variables.len();
                 if let Some(c) = (vr as usize).checked_sub(n).and_then(|i| M::CLOCKS.get(i)) {
@@ -711,6 +755,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                     v.name,
                     self::type_name(v.ty)
                 )),
+                None if vr == time_vr::<M>() => self.refuse_time(call, vr, type_name),
                 None => {
                     let n = M::INFO.variables.len();
                     match (vr as usize).checked_sub(n).and_then(|i| M::CLOCKS.get(i)) {
@@ -750,6 +795,11 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         const CALL: &str = "fmi3GetFloat64";
         self.check_get(CALL, vrs.len(), out.len())?;
         for (&vr, o) in vrs.iter().zip(out.iter_mut()) {
+            if vr == time_vr::<M>() {
+                // The independent variable: its value is inquired like any other (2_4:978).
+                *o = self.time;
+                continue;
+            }
             self.lookup(CALL, vr, VarType::Real)?;
             *o = self.values.real[vr as usize];
         }

@@ -22,7 +22,7 @@ use fmi2_slave::variables::{Causality, Dependencies, Initial, Start, VarType, Va
 use fmi2_slave::xml::escape;
 use fmi2_slave::Clock;
 
-use crate::instance::LOG_CATEGORIES;
+use crate::instance::{LOG_CATEGORIES, TIME_NAME};
 
 /// A float as xs:double, shortest representation that reads back exactly.
 fn num(x: f64) -> String {
@@ -75,7 +75,8 @@ fn unit_of(v: &Variable) -> &'static str {
 }
 
 fn used_units(info: &ModelInfo) -> Vec<&'static units::Unit> {
-    let mut list: Vec<&'static units::Unit> = Vec::new();
+    // "s": the independent variable's.
+    let mut list: Vec<&'static units::Unit> = units::find("s").into_iter().collect();
     for v in info.variables.iter().filter(|v| v.ty == VarType::Real) {
         if let Some(u) = units::find(unit_of(v)) {
             if !list.iter().any(|w| w.name == u.name) {
@@ -178,6 +179,23 @@ fn vr_list(vrs: &[Vr]) -> String {
         .join(" ")
 }
 
+/// The knowns an output depends on at a communication point, as this modelDescription
+/// declares them: its inputs. The knowns are inputs, continuous and discrete-time states,
+/// parameters and the independent variable (`2_4_common_schema.adoc:1722-1731`); the table's
+/// lists name inputs and, for the FMI 2.0 Model Exchange interface, continuous states. The
+/// FMI 3.0 description is Co-Simulation and exposes no continuous state (no
+/// `<ContinuousStateDerivative>`), so the states are left out and an output that is a state
+/// (x, v, i) declares `dependencies=""`: it does not depend algebraically on any input.
+fn cs_knowns(info: &ModelInfo, deps: &[Vr]) -> Vec<Vr> {
+    deps.iter()
+        .copied()
+        .filter(|&d| {
+            info.variable(d)
+                .is_some_and(|v| v.causality == Causality::Input)
+        })
+        .collect()
+}
+
 /// The initial unknowns (`2_4_common_schema.adoc:1659-1670`): outputs with initial approx or
 /// calculated, and calculated parameters (no continuous states are exposed in Co-Simulation,
 /// and no variable is clocked).
@@ -264,16 +282,34 @@ fn render(info: &ModelInfo, clocks: &[Clock], token: &str) -> String {
     for c in clocks {
         clock_xml(&mut out, c);
     }
+    // The independent variable (`2_4_common_schema.adoc:974-978`), after the clocks.
+    let _ = writeln!(
+        out,
+        "    <Float64 name=\"{TIME_NAME}\" valueReference=\"{}\" description=\"Simulation time\" causality=\"independent\" \
+         variability=\"continuous\" unit=\"s\"/>",
+        info.variables.len() + clocks.len()
+    );
     out.push_str("  </ModelVariables>\n  <ModelStructure>\n");
     for v in info
         .variables
         .iter()
         .filter(|v| v.causality == Causality::Output)
     {
-        let deps = match v.dependencies {
-            Dependencies::None => String::new(),
-            Dependencies::On(d) => vr_list(d),
+        let mut deps = match v.dependencies {
+            Dependencies::None => vec![],
+            Dependencies::On(d) => cs_knowns(info, d),
         };
+        // In Event Mode an output follows the input clocks set (the event of
+        // `Model::clock_event` may change any output): every input clock is a known it
+        // depends on (`2_4_common_schema.adoc:1721`, "also the dependencies ... on their
+        // clocks").
+        deps.extend(
+            clocks
+                .iter()
+                .filter(|c| c.causality == Causality::Input)
+                .map(|c| c.vr),
+        );
+        let deps = vr_list(&deps);
         let _ = writeln!(
             out,
             "    <Output valueReference=\"{}\" dependencies=\"{deps}\"/>",

@@ -1,5 +1,6 @@
 //! Packaging: every FMU of the project, its modelDescription.xml generated from its variable
-//! table, its binary and its documentation, zipped into `dist/<modelIdentifier>.fmu`.
+//! table, its binary and its documentation, zipped into `dist/<modelIdentifier>.fmu` (FMI 2.0)
+//! and, for the FMUs with an FMI 3.0 binary ([`FMUS3`]), `dist/fmi3/<modelIdentifier>.fmu`.
 
 pub mod bench;
 pub mod campaign;
@@ -43,6 +44,66 @@ pub const FMUS: &[Fmu] = &[
         package: "cycle-counter",
     },
 ];
+
+/// One FMU of the project as FMI 3.0 Co-Simulation: its description, its clocks, the Cargo
+/// package that builds its FMI 3.0 binary and that binary's library name.
+pub struct Fmu3 {
+    pub info: &'static ModelInfo,
+    pub clocks: &'static [fmi2_slave::Clock],
+    pub package: &'static str,
+    /// The cdylib's name (`lib<name>.so` in the target directory); inside the FMU the binary is
+    /// `binaries/x86_64-linux/<modelIdentifier>.so`.
+    pub library: &'static str,
+    documentation: fn() -> String,
+}
+
+impl Fmu3 {
+    /// Its FMI 3.0 modelDescription.xml.
+    pub fn model_description(&self) -> String {
+        fmi3_slave::xml::model_description(self.info, self.clocks)
+    }
+
+    /// Its FMI 3.0 documentation/index.html.
+    pub fn documentation(&self) -> String {
+        (self.documentation)()
+    }
+}
+
+/// The FMUs of the project with an FMI 3.0 binary.
+pub const FMUS3: &[Fmu3] = &[Fmu3 {
+    info: &fmu_plant::Plant::INFO,
+    clocks: fmu_plant::Plant::CLOCKS,
+    package: "em-actuator-fmi3",
+    library: "em_actuator_fmi3",
+    documentation: fmi3_slave::xml::documentation_html_of::<fmu_plant::Plant>,
+}];
+
+/// Where the committed FMI 3.0 modelDescription of an FMU lives.
+pub fn committed_model_description3(root: &Path, info: &ModelInfo) -> PathBuf {
+    root.join("modelDescription")
+        .join("fmi3")
+        .join(info.model_identifier)
+        .join("modelDescription.xml")
+}
+
+/// Write `<out_dir>/<modelIdentifier>.fmu` of FMI 3.0 from a built binary.
+pub fn package3(fmu: &Fmu3, library: &Path, out_dir: &Path) -> Result<PathBuf, String> {
+    let binary =
+        std::fs::read(library).map_err(|e| format!("reading {}: {e}", library.display()))?;
+    let id = fmu.info.model_identifier;
+    let entries = vec![
+        (
+            "modelDescription.xml".to_string(),
+            fmu.model_description().into_bytes(),
+        ),
+        (format!("binaries/x86_64-linux/{id}.so"), binary),
+        (
+            "documentation/index.html".to_string(),
+            fmu.documentation().into_bytes(),
+        ),
+    ];
+    write_zip(id, entries, out_dir)
+}
 
 /// The true plant, its start state and the controller's settings of a scenario: what the
 /// monolithic continuous-time reference runs (no FMI).
@@ -107,12 +168,7 @@ pub fn package(info: &ModelInfo, library: &Path, out_dir: &Path) -> Result<PathB
     let me = fmu_of(info).and_then(|f| f.model_exchange);
     let binary =
         std::fs::read(library).map_err(|e| format!("reading {}: {e}", library.display()))?;
-    std::fs::create_dir_all(out_dir).map_err(|e| format!("creating {}: {e}", out_dir.display()))?;
-    let path = out_dir.join(format!("{}.fmu", info.model_identifier));
-    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
-    let deflate = zip::write::SimpleFileOptions::default()
-        .compression_method(zip::CompressionMethod::Deflated);
-    let entries: [(String, Vec<u8>); 3] = [
+    let entries: Vec<(String, Vec<u8>)> = vec![
         (
             "modelDescription.xml".into(),
             xml::model_description_me(info, me.as_ref()).into_bytes(),
@@ -126,6 +182,16 @@ pub fn package(info: &ModelInfo, library: &Path, out_dir: &Path) -> Result<PathB
             xml::documentation_html_me(info, me.is_some()).into_bytes(),
         ),
     ];
+    write_zip(info.model_identifier, entries, out_dir)
+}
+
+/// Zip `entries` into `<out_dir>/<id>.fmu` (binaries executable), replacing the file atomically.
+fn write_zip(id: &str, entries: Vec<(String, Vec<u8>)>, out_dir: &Path) -> Result<PathBuf, String> {
+    std::fs::create_dir_all(out_dir).map_err(|e| format!("creating {}: {e}", out_dir.display()))?;
+    let path = out_dir.join(format!("{id}.fmu"));
+    let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    let deflate = zip::write::SimpleFileOptions::default()
+        .compression_method(zip::CompressionMethod::Deflated);
     for (name, data) in entries {
         let options = if name.ends_with(".so") {
             deflate.unix_permissions(0o755)
@@ -146,11 +212,7 @@ pub fn package(info: &ModelInfo, library: &Path, out_dir: &Path) -> Result<PathB
     if std::fs::read(&path).is_ok_and(|old| old == bytes) {
         return Ok(path);
     }
-    let tmp = out_dir.join(format!(
-        ".{}.fmu.{}.tmp",
-        info.model_identifier,
-        std::process::id()
-    ));
+    let tmp = out_dir.join(format!(".{id}.fmu.{}.tmp", std::process::id()));
     std::fs::write(&tmp, &bytes).map_err(|e| format!("writing {}: {e}", tmp.display()))?;
     std::fs::rename(&tmp, &path)
         .map_err(|e| format!("renaming {} to {}: {e}", tmp.display(), path.display()))?;

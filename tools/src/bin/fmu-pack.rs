@@ -1,13 +1,18 @@
 //! fmu-pack: build and package the project's FMUs.
 //!
-//!   fmu-pack build [--debug]            cargo-build every FMU binary, write dist/<id>.fmu
-//!   fmu-pack model-descriptions         regenerate modelDescription/<id>/modelDescription.xml
+//!   fmu-pack build [--debug]            cargo-build every FMU binary, write dist/<id>.fmu (FMI 2.0)
+//!                                       and dist/fmi3/<id>.fmu (FMI 3.0, the FMUs of FMUS3)
+//!   fmu-pack model-descriptions         regenerate modelDescription/<id>/modelDescription.xml and
+//!                                       modelDescription/fmi3/<id>/modelDescription.xml
 //!   fmu-pack check-model-descriptions   fail if a committed modelDescription.xml is stale
 
 use std::path::PathBuf;
 use std::process::{Command, ExitCode};
 
-use tools::{built_library, committed_model_description, package, workspace_root, FMUS};
+use tools::{
+    built_library, committed_model_description, committed_model_description3, package, package3,
+    workspace_root, FMUS, FMUS3,
+};
 
 fn build(debug: bool) -> Result<(), String> {
     let root = workspace_root();
@@ -35,31 +40,54 @@ fn build(debug: bool) -> Result<(), String> {
         let path = package(fmu.info, &lib, &dist)?;
         println!("wrote {}", path.display());
     }
+    let dist3 = dist.join("fmi3");
+    for fmu in FMUS3 {
+        let lib = target
+            .join(if debug { "debug" } else { "release" })
+            .join(format!("lib{}.so", fmu.library));
+        let path = package3(fmu, &lib, &dist3)?;
+        println!("wrote {}", path.display());
+    }
     check_model_descriptions()
 }
 
-fn write_model_descriptions() -> Result<(), String> {
+/// Every committed modelDescription.xml and what the tables generate: FMI 2.0, then FMI 3.0.
+fn model_descriptions() -> Vec<(PathBuf, String, &'static str)> {
     let root = workspace_root();
-    for fmu in FMUS {
-        let path = committed_model_description(&root, fmu.info);
+    let fmi2 = FMUS.iter().map(|f| {
+        (
+            committed_model_description(&root, f.info),
+            f.model_description(),
+            f.info.model_identifier,
+        )
+    });
+    let fmi3 = FMUS3.iter().map(|f| {
+        (
+            committed_model_description3(&root, f.info),
+            f.model_description(),
+            f.info.model_identifier,
+        )
+    });
+    fmi2.chain(fmi3).collect()
+}
+
+fn write_model_descriptions() -> Result<(), String> {
+    for (path, text, _) in model_descriptions() {
         std::fs::create_dir_all(path.parent().unwrap()).map_err(|e| e.to_string())?;
-        std::fs::write(&path, fmu.model_description())
-            .map_err(|e| format!("{}: {e}", path.display()))?;
+        std::fs::write(&path, text).map_err(|e| format!("{}: {e}", path.display()))?;
         println!("wrote {}", path.display());
     }
     Ok(())
 }
 
 fn check_model_descriptions() -> Result<(), String> {
-    let root = workspace_root();
-    for fmu in FMUS {
-        let path = committed_model_description(&root, fmu.info);
+    for (path, text, id) in model_descriptions() {
         let committed = std::fs::read_to_string(&path).unwrap_or_default();
-        if committed != fmu.model_description() {
+        if committed != text {
             return Err(format!(
                 "{} differs from the variable table of {}: run `cargo run -p tools --bin fmu-pack -- model-descriptions` and commit it",
                 path.display(),
-                fmu.info.model_identifier
+                id
             ));
         }
     }

@@ -1,9 +1,10 @@
-"""The plant packaged as FMI 3.0 Co-Simulation (dist/fmi3/em_actuator.fmu) through fmpy: the
-archive and its modelDescription (fmpy's validation with no message, units on every Float64,
-the clock, the committed copy), a run under a voltage input compared with the FMI 2.0 plant
-(dist/em_actuator.fmu) under the same input (through the Int32 `cycle` path and through the
-clock `cycle_reset`), and FMU states (a serialized state continues bit for bit in another
-instance; a tampered one is refused with fmi3Error).
+"""The FMUs packaged as FMI 3.0 Co-Simulation (dist/fmi3/<id>.fmu) through fmpy: the archives
+and their modelDescriptions (fmpy's validation with no message, the committed copies; for the
+plant units on every Float64 and the clock); the plant under a voltage input compared with the
+FMI 2.0 plant (dist/em_actuator.fmu) under the same input, through the Int32 `cycle` path and
+through the clock `cycle_reset`; the counter and the controller against their FMI 2.0 FMUs under
+the same inputs; and FMU states (a serialized state continues bit for bit in another instance;
+a tampered one is refused with fmi3Error).
 """
 
 from __future__ import annotations
@@ -21,10 +22,10 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
-from conftest import H, PLANT_FMU, ROOT
+from conftest import FMU_PATHS, H, MODEL_IDS, PLANT_FMU, ROOT
 
-PLANT3_FMU = ROOT / "dist" / "fmi3" / "em_actuator.fmu"
-COMMITTED3 = ROOT / "modelDescription" / "fmi3" / "em_actuator" / "modelDescription.xml"
+FMU3_PATHS = {mid: ROOT / "dist" / "fmi3" / f"{mid}.fmu" for mid in MODEL_IDS}
+PLANT3_FMU = FMU3_PATHS["em_actuator"]
 
 #: The FMI 3.0 status fmi3Error (fmi3FunctionTypes.h).
 FMI3_ERROR = 3
@@ -47,23 +48,32 @@ def dir2(tmp_path_factory) -> str:
     return extract(str(PLANT_FMU), unzipdir=str(tmp_path_factory.mktemp("plant2")))
 
 
-def test_fmpy_validates_the_fmi3_plant_with_no_message():
-    assert validate_fmu(str(PLANT3_FMU)) == []
+@pytest.mark.parametrize("mid", MODEL_IDS)
+def test_fmpy_validates_each_fmi3_fmu_with_no_message(mid):
+    assert validate_fmu(str(FMU3_PATHS[mid])) == []
 
 
-def test_the_archive_has_the_fmi3_layout_and_the_committed_model_description():
-    with zipfile.ZipFile(PLANT3_FMU) as z:
+@pytest.mark.parametrize("mid", MODEL_IDS)
+def test_each_archive_has_the_fmi3_layout_and_the_committed_model_description(mid):
+    committed = ROOT / "modelDescription" / "fmi3" / mid / "modelDescription.xml"
+    with zipfile.ZipFile(FMU3_PATHS[mid]) as z:
         names = set(z.namelist())
         assert names == {
             "modelDescription.xml",
-            "binaries/x86_64-linux/em_actuator.so",
+            f"binaries/x86_64-linux/{mid}.so",
             "documentation/index.html",
         }
-        assert z.read("modelDescription.xml") == COMMITTED3.read_bytes(), (
-            "dist/fmi3/em_actuator.fmu carries another modelDescription.xml than modelDescription/fmi3/em_actuator/"
+        assert z.read("modelDescription.xml") == committed.read_bytes(), (
+            f"dist/fmi3/{mid}.fmu carries another modelDescription.xml than modelDescription/fmi3/{mid}/"
         )
         doc = z.read("documentation/index.html").decode()
-        assert "FMI 3.0 Co-Simulation" in doc and "cycle_reset" in doc
+        assert "FMI 3.0 Co-Simulation" in doc
+    md = read_model_description(str(FMU3_PATHS[mid]))
+    assert md.fmiVersion == "3.0"
+    units = {u.name for u in md.unitDefinitions}
+    for v in md.modelVariables:
+        if v.type == "Float64":
+            assert v.unit in units, f"{mid}: {v.name}: unit {v.unit!r} not declared"
 
 
 def test_the_model_description_declares_units_clock_and_capabilities(md3):
@@ -235,3 +245,109 @@ def test_a_serialized_state_continues_bit_for_bit_and_a_tampered_one_is_refused(
     assert any("its value of 'x' is not what its model state gives" in m for m in messages), messages
     for f in (fmu, other, third):
         f.freeInstance()
+
+
+def fmu2(mid: str, directory: str, name: str, params=None) -> tuple[FMU2Slave, dict]:
+    md = read_model_description(directory)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=directory, modelIdentifier=mid, instanceName=name)
+    fmu.instantiate()
+    for k, x in (params or {}).items():
+        fmu.setReal([vrs(md)[k]], [x])
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    return fmu, vrs(md)
+
+
+def fmu3(mid: str, directory: str, name: str, params=None) -> tuple[FMU3Slave, dict]:
+    """An FMI 3.0 instance without Event Mode (the counter and the controller have no clock)."""
+    md = read_model_description(directory)
+    fmu = FMU3Slave(guid=md.instantiationToken, unzipDirectory=directory, modelIdentifier=mid, instanceName=name)
+    fmu.instantiate(eventModeUsed=False)
+    for k, x in (params or {}).items():
+        fmu.setFloat64([vrs(md)[k]], [x])
+    fmu.enterInitializationMode(startTime=0.0)
+    fmu.exitInitializationMode()
+    return fmu, vrs(md)
+
+
+def test_the_fmi3_counter_counts_as_the_fmi2_counter(tmp_path):
+    mid = "cycle_counter"
+    # A cycle of 5 ms (its parameter), so that the 3000 steps cross boundaries.
+    params = {"cycle_time": 5e-3}
+    a, vr = fmu2(mid, extract(str(FMU_PATHS[mid]), unzipdir=str(tmp_path / "2")), "c2", params)
+    b, _ = fmu3(mid, extract(str(FMU3_PATHS[mid]), unzipdir=str(tmp_path / "3")), "c3", params)
+    rows2, rows3, t = [], [], 0.0
+    for _ in range(3000):
+        a.doStep(t, H)
+        b.doStep(t, H)
+        t += H
+        rows2.append(a.getInteger([vr["cycle"]])[0])
+        rows3.append(b.getInt32([vr["cycle"]])[0])
+    assert rows3 == rows2
+    assert rows2[-1] == 6, "the run crossed the boundaries of 30 ms / 5 ms"
+    for f in (a, b):
+        f.terminate()
+        f.freeInstance()
+
+
+def closed_loop(version: int, tmp_path, steps: int, boundary: int) -> list[list]:
+    """The plant and the controller of one FMI version in a loop, plant first with u held
+    (coupling 3): u to the plant, its step, its outputs to the controller, the controller's
+    step; the Int32 `cycle` raised on both for the step that ends at `boundary`. The rows: the
+    plant's x, the controller's u, z1 and iteration after each step."""
+    pid, cid = "em_actuator", "mes_controller"
+    paths = FMU_PATHS if version == 2 else FMU3_PATHS
+    pdir = extract(str(paths[pid]), unzipdir=str(tmp_path / f"p{version}"))
+    cdir = extract(str(paths[cid]), unzipdir=str(tmp_path / f"c{version}"))
+    y_names = ("x", "v", "acc", "i")
+    if version == 2:
+        plant, pvr = fmu2(pid, pdir, "plant2")
+        get, set_, set_int, get_int = "getReal", "setReal", "setInteger", "getInteger"
+    else:
+        plant, pvr = started3(pdir, "plant3")
+        get, set_, set_int, get_int = "getFloat64", "setFloat64", "setInt32", "getInt32"
+    y0 = getattr(plant, get)([pvr[n] for n in y_names])
+    # The controller starts from the plant's initial outputs (its inputs set before
+    # initialization).
+    md = read_model_description(cdir)
+    cvr = vrs(md)
+    if version == 2:
+        ctrl = FMU2Slave(guid=md.guid, unzipDirectory=cdir, modelIdentifier=cid, instanceName="ctrl2")
+        ctrl.instantiate()
+        ctrl.setReal([cvr[n] for n in y_names], y0)
+        ctrl.setupExperiment(startTime=0.0)
+    else:
+        ctrl = FMU3Slave(guid=md.instantiationToken, unzipDirectory=cdir, modelIdentifier=cid, instanceName="ctrl3")
+        ctrl.instantiate(eventModeUsed=False)
+        ctrl.setFloat64([cvr[n] for n in y_names], y0)
+    ctrl.enterInitializationMode(**({} if version == 2 else {"startTime": 0.0}))
+    ctrl.exitInitializationMode()
+    rows, t = [], 0.0
+    for k in range(steps):
+        (u,) = getattr(ctrl, get)([cvr["u"]])
+        getattr(plant, set_)([pvr["u"]], [u])
+        if k == boundary:
+            getattr(plant, set_int)([pvr["cycle"]], [1])
+            getattr(ctrl, set_int)([cvr["cycle"]], [1])
+        plant.doStep(t, H)
+        y = getattr(plant, get)([pvr[n] for n in y_names])
+        getattr(ctrl, set_)([cvr[n] for n in y_names], y)
+        ctrl.doStep(t, H)
+        t += H
+        rows.append(
+            [y[0]] + getattr(ctrl, get)([cvr["u"], cvr["z1"]]) + getattr(ctrl, get_int)([cvr["iteration"]])
+        )
+    for f in (plant, ctrl):
+        f.terminate()
+        f.freeInstance()
+    return rows
+
+
+def test_the_fmi3_plant_and_controller_in_a_loop_are_the_fmi2_loop_bit_for_bit(tmp_path):
+    fmi2 = closed_loop(2, tmp_path, 3000, 1500)
+    fmi3 = closed_loop(3, tmp_path, 3000, 1500)
+    assert fmi3 == fmi2
+    # The comparison can fail: the armature moved, the voltage varied, the cycle finished.
+    assert len({r[0] for r in fmi2}) > 100 and len({r[1] for r in fmi2}) > 100
+    assert fmi2[-1][3] == 1

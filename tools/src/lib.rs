@@ -70,13 +70,29 @@ impl Fmu3 {
 }
 
 /// The FMUs of the project with an FMI 3.0 binary.
-pub const FMUS3: &[Fmu3] = &[Fmu3 {
-    info: &fmu_plant::Plant::INFO,
-    clocks: fmu_plant::Plant::CLOCKS,
-    package: "em-actuator-fmi3",
-    library: "em_actuator_fmi3",
-    documentation: fmi3_slave::xml::documentation_html_of::<fmu_plant::Plant>,
-}];
+pub const FMUS3: &[Fmu3] = &[
+    Fmu3 {
+        info: &fmu_plant::Plant::INFO,
+        clocks: fmu_plant::Plant::CLOCKS,
+        package: "em-actuator-fmi3",
+        library: "em_actuator_fmi3",
+        documentation: fmi3_slave::xml::documentation_html_of::<fmu_plant::Plant>,
+    },
+    Fmu3 {
+        info: &fmu_controller::Controller::INFO,
+        clocks: fmu_controller::Controller::CLOCKS,
+        package: "mes-controller-fmi3",
+        library: "mes_controller_fmi3",
+        documentation: fmi3_slave::xml::documentation_html_of::<fmu_controller::Controller>,
+    },
+    Fmu3 {
+        info: &fmu_counter::Counter::INFO,
+        clocks: fmu_counter::Counter::CLOCKS,
+        package: "cycle-counter-fmi3",
+        library: "cycle_counter_fmi3",
+        documentation: fmi3_slave::xml::documentation_html_of::<fmu_counter::Counter>,
+    },
+];
 
 /// Where the committed FMI 3.0 modelDescription of an FMU lives.
 pub fn committed_model_description3(root: &Path, info: &ModelInfo) -> PathBuf {

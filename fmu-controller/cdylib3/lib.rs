@@ -1,0 +1,5 @@
+//! The mes_controller FMU binary of FMI 3.0: the 75 functions of `fmi3Functions.h` for the controller model
+//! (Co-Simulation; `fmu-pack build` packages it as `dist/fmi3/mes_controller.fmu`, the file renamed to
+//! `binaries/x86_64-linux/mes_controller.so`). A crate of its own beside the FMI 2.0 binary
+//! (`fmu-controller/cdylib`), so that the FMI 2.0 FMU's symbols and build are unchanged.
+fmi3_slave::export_fmi3!(fmu_controller::Controller);

@@ -4,11 +4,13 @@
 //! message logged) and answers misuse with fmi3Error and a logged reason.
 //!
 //! All 75 functions of `headers/fmi3Functions.h` (FMI 3.0.2) are exported ([`EXPORTED`]).
-//! Those of Co-Simulation that the FMUs use work; the others are refused with fmi3Error and
-//! the reason: the types no variable has (Float32, Int8, ..., Binary), configuration (no structural parameters), directional and adjoint derivatives,
-//! intervals and shifts (every clock is triggered), fmi3EvaluateDiscreteStates, the variable
-//! dependencies, and the functions of Model Exchange and Scheduled Execution, whose
-//! instantiation returns NULL with the reason logged.
+//! Those of Co-Simulation that the FMUs use work, the FMU-state functions included (their
+//! states live in a registry of addresses, as the instances do); the others are refused with
+//! fmi3Error and the reason: the types no variable has (Float32, Int8, ..., Binary),
+//! configuration (no structural parameters), directional and adjoint derivatives, intervals and
+//! shifts (every clock is triggered), fmi3EvaluateDiscreteStates, the variable dependencies, and
+//! the functions of Model Exchange and Scheduled Execution, whose instantiation returns NULL
+//! with the reason logged.
 
 use std::collections::HashSet;
 use std::ffi::{c_char, c_int, c_void, CStr, CString};
@@ -883,7 +885,8 @@ unsafe fn state_box<'a, M: Model>(
 }
 
 /// Store `snapshot` in `*state`: a new state if `*state` is NULL, else the state given
-/// (overwritten, `2_2_common_mechanisms.adoc` on fmi3GetFMUState).
+/// (overwritten: "a previously returned FMUState that is no longer needed and can be
+/// overwritten", `2_2_common_mechanisms.adoc:451`).
 unsafe fn put_state<M: Model>(
     comp: &mut Component<M>,
     call: &str,

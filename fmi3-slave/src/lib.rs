@@ -1,9 +1,10 @@
 //! `fmi3-slave`: the FMI 3.0 layer of the project's FMUs, beside `fmi2-slave` and over the same
 //! [`fmi2_slave::Model`] trait and variable table (the decision of docs/fmi3.md). What exists:
-//! the state machines ([`state`]), a Co-Simulation instance in safe Rust ([`instance`]) and
-//! the C functions of Co-Simulation over it ([`ffi`], exported by [`export_fmi3!`]; the list
-//! in [`ffi::EXPORTED`]). The other functions of `fmi3Functions.h`, the FMU state, the FMI 3.0
-//! modelDescription.xml and the packaging are later steps of docs/fmi3.md's work plan.
+//! the state machines ([`state`]), a Co-Simulation instance in safe Rust ([`instance`]), FMU
+//! states and the checks of a serialized one ([`fmu_state`]), the C functions of Co-Simulation
+//! over it ([`ffi`], exported by [`export_fmi3!`]; the list in [`ffi::EXPORTED`]), and the FMI
+//! 3.0 modelDescription.xml generated from the table ([`xml`]). The FMUs' binaries are the
+//! `fmu-*/cdylib3` crates; `fmu-pack build` packages them as `dist/fmi3/<id>.fmu`.
 
 pub mod export;
 pub mod ffi;

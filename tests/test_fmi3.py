@@ -13,7 +13,6 @@ import json
 import math
 import struct
 import zipfile
-from pathlib import Path
 
 import pytest
 from fmpy import extract, read_model_description

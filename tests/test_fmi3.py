@@ -66,7 +66,8 @@ def test_each_archive_has_the_fmi3_layout_and_the_committed_model_description(mi
             f"dist/fmi3/{mid}.fmu carries another modelDescription.xml than modelDescription/fmi3/{mid}/"
         )
         doc = z.read("documentation/index.html").decode()
-        assert "FMI 3.0 Co-Simulation" in doc
+        assert "FMI 3.0 Co-Simulation" in doc and "<code>time</code>" in doc
+        assert "<td>Real</td>" not in doc, "FMI 3.0 type names"
     md = read_model_description(str(FMU3_PATHS[mid]))
     assert md.fmiVersion == "3.0"
     units = {u.name for u in md.unitDefinitions}

@@ -336,7 +336,8 @@ fn render(info: &ModelInfo, clocks: &[Clock], token: &str) -> String {
 }
 
 /// `documentation/index.html` of the FMI 3.0 FMU: the FMI 2.0 page of the same table with
-/// the interface named FMI 3.0, the Float64 type names, and the clocks.
+/// the interface named FMI 3.0, the Float64 and Int32 type names, the clocks and the
+/// independent variable.
 pub fn documentation_html_of<M: Model>() -> String {
     let info = &M::INFO;
     let page = fmi2_slave::xml::documentation_html(info);
@@ -366,6 +367,12 @@ pub fn documentation_html_of<M: Model>() -> String {
         }
         clocks.push_str("</table>\n");
     }
+    let _ = writeln!(
+        clocks,
+        "<h2>Independent variable</h2>\n<p><code>{TIME_NAME}</code> (value reference {}, Float64, s): the \
+         simulation time, got with fmi3GetFloat64, never set.</p>",
+        info.variables.len() + M::CLOCKS.len()
+    );
     if let Some(i) = page.rfind("</body>") {
         page.insert_str(i, &clocks);
     }

@@ -10,7 +10,7 @@
 //! `file.adoc:line` of the standard at tag v3.0.2.
 
 use fmi2_slave::clock::check_clocks;
-use fmi2_slave::instance::{guid_of, outputs_in_range};
+use fmi2_slave::instance::outputs_in_range;
 use fmi2_slave::model::{EventInfo, EventLog, InputPolynomial, Model, StepError, Values};
 use fmi2_slave::variables::{check_table, Causality, Initial, VarType, Variability, Variable, Vr};
 use fmi2_slave::{Clock, Num};
@@ -47,11 +47,30 @@ pub const LOG_CATEGORIES: &[(&str, &str)] = &[
     ("logAll", "Every message"),
 ];
 
-/// The instantiation token of a model. Until the FMI 3.0 modelDescription.xml is generated
-/// (step 6 of docs/fmi3.md), it is the GUID of the FMI 2.0 modelDescription of the same
-/// variable table.
+/// The instantiation token of a model: the digest of its FMI 3.0 modelDescription.xml
+/// ([`crate::xml::instantiation_token`]), computed once per model type and process.
 pub fn instantiation_token<M: Model>() -> &'static str {
-    guid_of::<M>()
+    use std::any::TypeId;
+    use std::collections::HashMap;
+    use std::sync::{Mutex, OnceLock};
+    static CACHE: OnceLock<Mutex<HashMap<TypeId, &'static str>>> = OnceLock::new();
+    let mut cache = CACHE
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    cache.entry(TypeId::of::<M>()).or_insert_with(|| {
+        Box::leak(crate::xml::instantiation_token(&M::INFO, M::CLOCKS).into_boxed_str())
+    })
+}
+
+/// The name of the independent variable, which FMI 3.0 requires ("Exactly one variable of an
+/// FMU must be defined as independent", `2_4_common_schema.adoc:974`) and the table does not
+/// have: the layer adds it after the clocks.
+pub const TIME_NAME: &str = "time";
+
+/// The value reference of the independent variable `time`: after the variables and clocks.
+pub fn time_vr<M: Model>() -> Vr {
+    (M::INFO.variables.len() + M::CLOCKS.len()) as Vr
 }
 
 /// What fmi3DoStep returns besides its status.
@@ -77,42 +96,42 @@ pub struct DiscreteStates {
 
 pub struct Instance<M: Model, L: LogSink> {
     pub instance_name: String,
-    sink: L,
+    pub(crate) sink: L,
     /// The categories, and whether each is enabled.
-    categories: Vec<&'static str>,
-    enabled: Vec<bool>,
-    event_mode_used: bool,
-    state: State,
-    time: f64,
-    start_time: f64,
-    stop_time: Option<f64>,
-    values: Values,
+    pub(crate) categories: Vec<&'static str>,
+    pub(crate) enabled: Vec<bool>,
+    pub(crate) event_mode_used: bool,
+    pub(crate) state: State,
+    pub(crate) time: f64,
+    pub(crate) start_time: f64,
+    pub(crate) stop_time: Option<f64>,
+    pub(crate) values: Values,
     /// Float64 inputs as constant polynomials (FMI 3.0 has no input derivatives), indexed by
     /// value reference, for [`Model::do_step`].
-    inputs: Vec<InputPolynomial>,
-    model: M,
+    pub(crate) inputs: Vec<InputPolynomial>,
+    pub(crate) model: M,
     /// The activation of each clock of [`Model::CLOCKS`], in list order.
-    clocks: Vec<bool>,
+    pub(crate) clocks: Vec<bool>,
     /// Initialization Mode: a set made the initial values stale.
-    dirty: bool,
+    pub(crate) dirty: bool,
     /// Step Mode: a variable was set since the last fmi3DoStep (a get is then not allowed,
     /// `4_2:66`).
-    set_since_step: bool,
+    pub(crate) set_since_step: bool,
     /// Event Mode: the model as it was at the start of this super-dense time instant (at
     /// fmi3EnterEventMode, fmi3ExitInitializationMode or the last fmi3UpdateDiscreteStates);
     /// every evaluation of the event starts from it.
-    event_base: Option<M>,
+    pub(crate) event_base: Option<M>,
     /// Event Mode: an input or a clock changed since the event was last evaluated.
-    event_pending: bool,
+    pub(crate) event_pending: bool,
     /// Event Mode: fmi3UpdateDiscreteStates has not been called since the instant began or
     /// since a clock was set (it "must be called at least once per super-dense time
     /// instant", `2_3:625`).
-    update_needed: bool,
+    pub(crate) update_needed: bool,
     /// What the last evaluation of the event reported.
-    event_info: EventInfo,
+    pub(crate) event_info: EventInfo,
     /// The warning about an output beyond its declared range was given (and the output has not
     /// been back within since).
-    out_of_range_warned: bool,
+    pub(crate) out_of_range_warned: bool,
 }
 
 /// The model's event messages through the instance's enabled categories.
@@ -196,7 +215,18 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                 instantiation_token::<M>()
             ))
         } else if let Err(e) =
-            check_table(M::INFO.variables).and_then(|()| check_clocks(M::INFO.variables, M::CLOCKS))
+            check_table(M::INFO.variables)
+                .and_then(|()| check_clocks(M::INFO.variables, M::CLOCKS))
+                .and_then(|()| {
+                    let taken = M::INFO.variables.iter().any(|v| v.name == TIME_NAME)
+                        || M::CLOCKS.iter().any(|c| c.name == TIME_NAME);
+                    match taken {
+                        true => Err(format!(
+                            "'{TIME_NAME}' is the name of the independent variable the FMI 3.0 layer adds"
+                        )),
+                        false => Ok(()),
+                    }
+                })
         {
             Some(format!(
                 "fmi3InstantiateCoSimulation: invalid variable table: {e}"
@@ -496,7 +526,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
 
     /// Event Mode: evaluate the event for the inputs and clocks as set, from the model at the
     /// start of the instant ([`Model::clock_event`]).
-    fn evaluate_event(&mut self, call: &'static str) -> CallResult {
+    pub(crate) fn evaluate_event(&mut self, call: &'static str) -> CallResult {
         if !self.event_pending {
             return Ok(());
         }
@@ -585,6 +615,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                 v.name,
                 type_name(v.ty)
             )),
+            None if vr == time_vr::<M>() => self.refuse_time(call, vr, "a Clock"),
             None => self.unknown(call, vr),
         })
     }
@@ -592,9 +623,24 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     fn unknown(&mut self, call: &str, vr: Vr) -> Refused {
         let (n, c) = (M::INFO.variables.len(), M::CLOCKS.len());
         self.error(format!(
-            "{call}: unknown value reference {vr} (this FMU has {n} variables and {c} clocks, value references 0 to {})",
-            (n + c) as i64 - 1
+            "{call}: unknown value reference {vr} (this FMU has {n} variables, {c} clocks and the independent variable \
+             '{TIME_NAME}', value references 0 to {})",
+            time_vr::<M>()
         ))
+    }
+
+    /// The refusal of the independent variable `time` in a call that does not take it.
+    fn refuse_time(&mut self, call: &str, vr: Vr, what: &str) -> Refused {
+        if call.starts_with("fmi3Set") {
+            self.error(format!(
+                "{call}: value reference {vr} is '{TIME_NAME}', the independent variable: it cannot be set \
+                 (2_4_common_schema.adoc:977)"
+            ))
+        } else {
+            self.error(format!(
+                "{call}: value reference {vr} is '{TIME_NAME}', the independent variable (a Float64), not {what}"
+            ))
+        }
     }
 
     /// fmi3SetClock: input clocks, in Event Mode. A clock can be set inactive only with
@@ -668,6 +714,13 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                 type_name(v.ty),
                 type_name(ty)
             ))),
+            None if vr == time_vr::<M>() => {
+                let what = match ty {
+                    VarType::Real => "a variable this call takes",
+                    other => type_name(other),
+                };
+                Err(self.refuse_time(call, vr, what))
+            }
             None => {
                 let n = M::INFO.variables.len();
                 if let Some(c) = (vr as usize).checked_sub(n).and_then(|i| M::CLOCKS.get(i)) {
@@ -702,6 +755,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                     v.name,
                     self::type_name(v.ty)
                 )),
+                None if vr == time_vr::<M>() => self.refuse_time(call, vr, type_name),
                 None => {
                     let n = M::INFO.variables.len();
                     match (vr as usize).checked_sub(n).and_then(|i| M::CLOCKS.get(i)) {
@@ -741,6 +795,11 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         const CALL: &str = "fmi3GetFloat64";
         self.check_get(CALL, vrs.len(), out.len())?;
         for (&vr, o) in vrs.iter().zip(out.iter_mut()) {
+            if vr == time_vr::<M>() {
+                // The independent variable: its value is inquired like any other (2_4:978).
+                *o = self.time;
+                continue;
+            }
             self.lookup(CALL, vr, VarType::Real)?;
             *o = self.values.real[vr as usize];
         }

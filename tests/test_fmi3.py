@@ -1,0 +1,353 @@
+"""The FMUs packaged as FMI 3.0 Co-Simulation (dist/fmi3/<id>.fmu) through fmpy: the archives
+and their modelDescriptions (fmpy's validation with no message, the committed copies; for the
+plant units on every Float64 and the clock); the plant under a voltage input compared with the
+FMI 2.0 plant (dist/em_actuator.fmu) under the same input, through the Int32 `cycle` path and
+through the clock `cycle_reset`; the counter and the controller against their FMI 2.0 FMUs under
+the same inputs; and FMU states (a serialized state continues bit for bit in another instance;
+a tampered one is refused with fmi3Error).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+import zipfile
+
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave
+from fmpy.validation import validate_fmu
+
+from conftest import FMU_PATHS, H, MODEL_IDS, PLANT_FMU, ROOT
+
+FMU3_PATHS = {mid: ROOT / "dist" / "fmi3" / f"{mid}.fmu" for mid in MODEL_IDS}
+PLANT3_FMU = FMU3_PATHS["em_actuator"]
+
+#: The FMI 3.0 status fmi3Error (fmi3FunctionTypes.h).
+FMI3_ERROR = 3
+
+
+@pytest.fixture(scope="module")
+def md3():
+    if not PLANT3_FMU.exists():
+        pytest.fail(f"{PLANT3_FMU} is missing: run `cargo run --release -p tools --bin fmu-pack -- build`")
+    return read_model_description(str(PLANT3_FMU))
+
+
+@pytest.fixture(scope="module")
+def dir3(tmp_path_factory) -> str:
+    return extract(str(PLANT3_FMU), unzipdir=str(tmp_path_factory.mktemp("plant3")))
+
+
+@pytest.fixture(scope="module")
+def dir2(tmp_path_factory) -> str:
+    return extract(str(PLANT_FMU), unzipdir=str(tmp_path_factory.mktemp("plant2")))
+
+
+@pytest.mark.parametrize("mid", MODEL_IDS)
+def test_fmpy_validates_each_fmi3_fmu_with_no_message(mid):
+    assert validate_fmu(str(FMU3_PATHS[mid])) == []
+
+
+@pytest.mark.parametrize("mid", MODEL_IDS)
+def test_each_archive_has_the_fmi3_layout_and_the_committed_model_description(mid):
+    committed = ROOT / "modelDescription" / "fmi3" / mid / "modelDescription.xml"
+    with zipfile.ZipFile(FMU3_PATHS[mid]) as z:
+        names = set(z.namelist())
+        assert names == {
+            "modelDescription.xml",
+            f"binaries/x86_64-linux/{mid}.so",
+            "documentation/index.html",
+        }
+        assert z.read("modelDescription.xml") == committed.read_bytes(), (
+            f"dist/fmi3/{mid}.fmu carries another modelDescription.xml than modelDescription/fmi3/{mid}/"
+        )
+        doc = z.read("documentation/index.html").decode()
+        assert "FMI 3.0 Co-Simulation" in doc and "<code>time</code>" in doc
+        assert "<td>Real</td>" not in doc, "FMI 3.0 type names"
+    md = read_model_description(str(FMU3_PATHS[mid]))
+    assert md.fmiVersion == "3.0"
+    units = {u.name for u in md.unitDefinitions}
+    for v in md.modelVariables:
+        if v.type == "Float64":
+            assert v.unit in units, f"{mid}: {v.name}: unit {v.unit!r} not declared"
+
+
+def test_the_model_description_declares_units_clock_and_capabilities(md3):
+    assert md3.fmiVersion == "3.0"
+    cs = md3.coSimulation
+    assert cs.modelIdentifier == "em_actuator"
+    # (fmpy 0.3.32 keeps its FMI 2.0 attribute names for canGetAndSetFMUState and canSerializeFMUState.)
+    assert cs.hasEventMode and cs.canGetAndSetFMUstate and cs.canSerializeFMUstate
+    assert not cs.providesIntermediateUpdate
+    units = {u.name for u in md3.unitDefinitions}
+    floats = [v for v in md3.modelVariables if v.type == "Float64"]
+    assert len(floats) > 20
+    for v in floats:
+        assert v.unit in units, f"{v.name}: unit {v.unit!r} not declared"
+    by_name = {v.name: v for v in md3.modelVariables}
+    assert by_name["x"].unit == "m" and by_name["u"].unit == "V" and by_name["rtol"].unit == "1"
+    clock = by_name["cycle_reset"]
+    assert (clock.type, clock.causality, clock.intervalVariability) == ("Clock", "input", "triggered")
+    assert by_name["time"].causality == "independent"
+    assert md3.guid == md3.instantiationToken != read_model_description(str(PLANT_FMU)).guid
+    outputs = {o.variable.name for o in md3.outputs}
+    assert outputs == {"x", "v", "acc", "i", "magnetic_force", "resets"}
+
+
+def voltage(k: int, i_start: float) -> float:
+    """The holding voltage R·i_start plus a few volts, varying (moves the armature)."""
+    return 6.0 * i_start + 3.0 * math.sin(0.7 * k)
+
+
+class Run:
+    """A plant run: x, v, i and resets after each step (floats as their bit patterns)."""
+
+    def __init__(self):
+        self.rows: list[tuple] = []
+
+    def add(self, x, v, i, resets):
+        bits = tuple(struct.unpack("<Q", struct.pack("<d", y))[0] for y in (x, v, i))
+        self.rows.append((*bits, resets))
+
+
+def vrs(md):
+    by_name = {v.name: v.valueReference for v in md.modelVariables}
+    return by_name
+
+
+def run_fmi2(dir2: str, steps: int, boundaries: set[int]) -> Run:
+    md = read_model_description(dir2)
+    vr = vrs(md)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=dir2, modelIdentifier="em_actuator", instanceName="p2")
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    (i_start,) = fmu.getReal([vr["i_start"]])
+    run, cycle, t = Run(), 0, 0.0
+    for k in range(steps):
+        fmu.setReal([vr["u"]], [voltage(k, i_start)])
+        if k in boundaries:
+            cycle += 1
+            fmu.setInteger([vr["cycle"]], [cycle])
+        fmu.doStep(t, H)
+        t += H
+        run.add(*fmu.getReal([vr["x"], vr["v"], vr["i"]]), fmu.getInteger([vr["resets"]])[0])
+    fmu.terminate()
+    fmu.freeInstance()
+    return run
+
+
+def started3(dir3: str, name: str = "p3") -> tuple[FMU3Slave, dict]:
+    md = read_model_description(dir3)
+    vr = vrs(md)
+    fmu = FMU3Slave(
+        guid=md.instantiationToken, unzipDirectory=dir3, modelIdentifier="em_actuator", instanceName=name
+    )
+    # The plant has a clock: eventModeUsed = true is required (2_3_common_states.adoc:90).
+    fmu.instantiate(eventModeUsed=True)
+    fmu.enterInitializationMode(startTime=0.0)
+    fmu.exitInitializationMode()
+    fmu.updateDiscreteStates()
+    fmu.enterStepMode()
+    return fmu, vr
+
+
+def run_fmi3(dir3: str, steps: int, boundaries: set[int], clock: bool) -> Run:
+    """The FMI 3.0 plant: a boundary through the Int32 `cycle` (raised for the step that ends at
+    it, as in FMI 2.0) or through the clock (Event Mode after that step)."""
+    fmu, vr = started3(dir3)
+    (i_start,) = fmu.getFloat64([vr["i_start"]])
+    run, cycle, t = Run(), 0, 0.0
+    for k in range(steps):
+        fmu.setFloat64([vr["u"]], [voltage(k, i_start)])
+        if k in boundaries and not clock:
+            cycle += 1
+            fmu.setInt32([vr["cycle"]], [cycle])
+        event, terminate, early, last = fmu.doStep(t, H)
+        assert (event, terminate, early, last) == (False, False, False, t + H)
+        t += H
+        if k in boundaries and clock:
+            fmu.enterEventMode()
+            fmu.setClock([vr["cycle_reset"]], [True])
+            assert fmu.updateDiscreteStates()[0:2] == (False, False)
+            fmu.enterStepMode()
+        run.add(*fmu.getFloat64([vr["x"], vr["v"], vr["i"]]), fmu.getInt32([vr["resets"]])[0])
+    assert fmu.getFloat64([vr["time"]]) == [t]
+    fmu.terminate()
+    fmu.freeInstance()
+    return run
+
+
+BOUNDARIES = {40, 90}
+STEPS = 120
+
+
+def test_the_fmi3_plant_under_a_voltage_is_the_fmi2_plant_bit_for_bit_int32_path(dir2, dir3):
+    fmi2 = run_fmi2(dir2, STEPS, BOUNDARIES)
+    fmi3 = run_fmi3(dir3, STEPS, BOUNDARIES, clock=False)
+    assert fmi3.rows == fmi2.rows
+    # The comparison can fail: the armature moved, and the resets happened.
+    assert fmi2.rows[39][0] != fmi2.rows[0][0] and fmi2.rows[-1][3] == 2
+    assert fmi3.rows != run_fmi2(dir2, STEPS, set()).rows
+
+
+def test_the_clock_path_is_the_fmi2_cycle_path_bit_for_bit(dir2, dir3):
+    fmi2 = run_fmi2(dir2, STEPS, BOUNDARIES)
+    fmi3 = run_fmi3(dir3, STEPS, BOUNDARIES, clock=True)
+    assert fmi3.rows == fmi2.rows
+
+
+def test_a_serialized_state_continues_bit_for_bit_and_a_tampered_one_is_refused(dir3):
+    fmu, vr = started3(dir3, "a")
+    (i_start,) = fmu.getFloat64([vr["i_start"]])
+    out = [vr["x"], vr["v"], vr["i"]]
+
+    def steps(f, k0, n):
+        rows = []
+        for k in range(k0, k0 + n):
+            f.setFloat64([vr["u"]], [voltage(k, i_start)])
+            f.doStep(k * H, H)
+            rows.append(f.getFloat64(out))
+        return rows
+
+    steps(fmu, 0, 30)
+    state = fmu.getFMUState()
+    data = fmu.serializeFMUState(state)
+    fmu.freeFMUState(state)
+    reference = steps(fmu, 30, 30)
+    other, _ = started3(dir3, "b")
+    restored = other.deserializeFMUState(data)
+    other.setFMUState(restored)
+    assert steps(other, 30, 30) == reference
+    # A tampered state: the position changed, the model's state not: refused by name.
+    doc = json.loads(bytes(data))
+    doc["snapshot"]["values"]["real"][vr["x"]] = 0.123
+    messages = []
+    third = FMU3Slave(
+        guid=read_model_description(dir3).instantiationToken,
+        unzipDirectory=dir3,
+        modelIdentifier="em_actuator",
+        instanceName="c",
+    )
+    third.instantiate(
+        eventModeUsed=True,
+        loggingOn=True,
+        logMessage=lambda env, status, category, message: messages.append(message.decode()),
+    )
+    with pytest.raises(FMICallException) as refused:
+        third.deserializeFMUState(json.dumps(doc).encode())
+    assert refused.value.status == FMI3_ERROR
+    assert any("its value of 'x' is not what its model state gives" in m for m in messages), messages
+    for f in (fmu, other, third):
+        f.freeInstance()
+
+
+def fmu2(mid: str, directory: str, name: str, params=None) -> tuple[FMU2Slave, dict]:
+    md = read_model_description(directory)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=directory, modelIdentifier=mid, instanceName=name)
+    fmu.instantiate()
+    for k, x in (params or {}).items():
+        fmu.setReal([vrs(md)[k]], [x])
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    return fmu, vrs(md)
+
+
+def fmu3(mid: str, directory: str, name: str, params=None) -> tuple[FMU3Slave, dict]:
+    """An FMI 3.0 instance without Event Mode (the counter and the controller have no clock)."""
+    md = read_model_description(directory)
+    fmu = FMU3Slave(guid=md.instantiationToken, unzipDirectory=directory, modelIdentifier=mid, instanceName=name)
+    fmu.instantiate(eventModeUsed=False)
+    for k, x in (params or {}).items():
+        fmu.setFloat64([vrs(md)[k]], [x])
+    fmu.enterInitializationMode(startTime=0.0)
+    fmu.exitInitializationMode()
+    return fmu, vrs(md)
+
+
+def test_the_fmi3_counter_counts_as_the_fmi2_counter(tmp_path):
+    mid = "cycle_counter"
+    # A cycle of 5 ms (its parameter), so that the 3000 steps cross boundaries.
+    params = {"cycle_time": 5e-3}
+    a, vr = fmu2(mid, extract(str(FMU_PATHS[mid]), unzipdir=str(tmp_path / "2")), "c2", params)
+    b, _ = fmu3(mid, extract(str(FMU3_PATHS[mid]), unzipdir=str(tmp_path / "3")), "c3", params)
+    rows2, rows3, t = [], [], 0.0
+    for _ in range(3000):
+        a.doStep(t, H)
+        b.doStep(t, H)
+        t += H
+        rows2.append(a.getInteger([vr["cycle"]])[0])
+        rows3.append(b.getInt32([vr["cycle"]])[0])
+    assert rows3 == rows2
+    assert rows2[-1] == 6, "the run crossed the boundaries of 30 ms / 5 ms"
+    for f in (a, b):
+        f.terminate()
+        f.freeInstance()
+
+
+def closed_loop(version: int, tmp_path, steps: int, boundary: int) -> list[list]:
+    """The plant and the controller of one FMI version in a loop, plant first with u held
+    (coupling 3): u to the plant, its step, its outputs to the controller, the controller's
+    step; the Int32 `cycle` raised on both for the step that ends at `boundary`. The rows: the
+    plant's x, the controller's u, z1 and iteration after each step."""
+    pid, cid = "em_actuator", "mes_controller"
+    paths = FMU_PATHS if version == 2 else FMU3_PATHS
+    pdir = extract(str(paths[pid]), unzipdir=str(tmp_path / f"p{version}"))
+    cdir = extract(str(paths[cid]), unzipdir=str(tmp_path / f"c{version}"))
+    y_names = ("x", "v", "acc", "i")
+    if version == 2:
+        plant, pvr = fmu2(pid, pdir, "plant2")
+        get, set_, set_int, get_int = "getReal", "setReal", "setInteger", "getInteger"
+    else:
+        plant, pvr = started3(pdir, "plant3")
+        get, set_, set_int, get_int = "getFloat64", "setFloat64", "setInt32", "getInt32"
+    y0 = getattr(plant, get)([pvr[n] for n in y_names])
+    # The controller starts from the plant's initial outputs (its inputs set before
+    # initialization).
+    md = read_model_description(cdir)
+    cvr = vrs(md)
+    if version == 2:
+        ctrl = FMU2Slave(guid=md.guid, unzipDirectory=cdir, modelIdentifier=cid, instanceName="ctrl2")
+        ctrl.instantiate()
+        ctrl.setReal([cvr[n] for n in y_names], y0)
+        ctrl.setupExperiment(startTime=0.0)
+    else:
+        ctrl = FMU3Slave(guid=md.instantiationToken, unzipDirectory=cdir, modelIdentifier=cid, instanceName="ctrl3")
+        ctrl.instantiate(eventModeUsed=False)
+        ctrl.setFloat64([cvr[n] for n in y_names], y0)
+    ctrl.enterInitializationMode(**({} if version == 2 else {"startTime": 0.0}))
+    ctrl.exitInitializationMode()
+    rows, t = [], 0.0
+    for k in range(steps):
+        (u,) = getattr(ctrl, get)([cvr["u"]])
+        getattr(plant, set_)([pvr["u"]], [u])
+        if k == boundary:
+            getattr(plant, set_int)([pvr["cycle"]], [1])
+            getattr(ctrl, set_int)([cvr["cycle"]], [1])
+        plant.doStep(t, H)
+        y = getattr(plant, get)([pvr[n] for n in y_names])
+        getattr(ctrl, set_)([cvr[n] for n in y_names], y)
+        ctrl.doStep(t, H)
+        t += H
+        rows.append(
+            [y[0]] + getattr(ctrl, get)([cvr["u"], cvr["z1"]]) + getattr(ctrl, get_int)([cvr["iteration"]])
+        )
+    for f in (plant, ctrl):
+        f.terminate()
+        f.freeInstance()
+    return rows
+
+
+def test_the_fmi3_plant_and_controller_in_a_loop_are_the_fmi2_loop_bit_for_bit(tmp_path):
+    fmi2 = closed_loop(2, tmp_path, 3000, 1500)
+    fmi3 = closed_loop(3, tmp_path, 3000, 1500)
+    assert fmi3 == fmi2
+    # The comparison can fail: the armature moved, the voltage varied, the cycle finished.
+    assert len({r[0] for r in fmi2}) > 100 and len({r[1] for r in fmi2}) > 100
+    assert fmi2[-1][3] == 1

@@ -1,6 +1,6 @@
 """The true optimum of the integral cost (em_mes.optimum, `reference --gains`): the batch
 evaluator against the reference's own run, its refusals, and the cached optima
-(scenarios/optima_cost2.json) checked with one short search."""
+(data/optima_cost2.json) checked with one short search."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from em_mes.learner_bench import Box
 from em_mes.scenario import Scenario
 
 ROOT = paths.ROOT
-CACHE = ROOT / "scenarios" / "optima_cost2.json"
+CACHE = ROOT / "data" / "optima_cost2.json"
 
 
 @pytest.fixture(scope="module")

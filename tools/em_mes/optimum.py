@@ -132,8 +132,9 @@ def main(argv=None) -> int:
     if args.c_u < 0:
         ap.error("--c-u must be at least 0")
     box = Box(paths.controller_fmu())
-    work = Path(args.out or "optima.json").resolve().parent / ".optimum-scenarios"
-    work.mkdir(parents=True, exist_ok=True)
+    import tempfile
+
+    work = Path(tempfile.mkdtemp(prefix="em_mes_optimum_"))  # the scenario files the reference reads
     cases = family(args.draws, args.held_out)
     if args.only:
         keep = set(args.only.split(","))

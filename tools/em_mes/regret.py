@@ -2,10 +2,10 @@
 and the optima of em-mes optimum:
 
     em-mes regret results/learner_bench_cost2/runs.json [more runs.json] \\
-        --optima scenarios/optima_cost2.json --out results/regret [--figure-copy docs/regret.png]
+        --optima data/optima_cost2.json --out results/regret [--figure-copy docs/regret.png]
 
 r(I) = (Q(I) - Q*) / (Q(1) - Q*) per cycle I, with Q(I) the cost the run measured (through the
-FMUs) and Q* the reference's optimum over the same box (scenarios/optima_cost2.json). A run's
+FMUs) and Q* the reference's optimum over the same box (data/optima_cost2.json). A run's
 scenarios are matched to the optima by name: the learner benchmark's draws of the held-out
 campaign seed are the optima's "held-out-draw<i>". Per learner: the median and worst regret
 after 10, 20 and 40 cycles, the cycles to r <= 0.01 (median and worst; never: -), over the tuned

@@ -127,3 +127,30 @@ def test_external_gains_take_effect_in_the_next_cycle(scenario, plant_fmu, contr
         assert first["admissible"] and second["admissible"] and third["admissible"]
     finally:
         loop.close()
+
+
+@pytest.mark.parametrize("name", ["cma_es", "random"])
+def test_the_further_peers_propose_inside_the_box_and_reproducibly(name, controller_fmu):
+    """CMA-ES (pycma, one candidate per cycle, a generation told once all its candidates ran)
+    and uniform random search: every proposal inside the box, the same sequence from the same
+    seed, and CMA-ES moving its mean toward lower costs on a quadratic in theta (measured: the
+    cost of its mean 8.5x lower after 120 proposals)."""
+    box = lb.Box(controller_fmu)
+    target = box.lo + 0.3 * (box.hi - box.lo)
+    cost = lambda th: float(np.sum(((th - target) / (box.hi - box.lo)) ** 2))  # noqa: E731
+
+    def proposals(seed):
+        peer, theta, out = lb.Peer(name, seed, box), np.zeros(4), []
+        for _ in range(120):
+            theta = peer.tell_ask(theta, cost(theta))
+            out.append(theta)
+        return np.array(out), peer
+
+    a, peer = proposals(3)
+    b, _ = proposals(3)
+    assert np.array_equal(a, b)
+    assert np.all(a >= box.lo - 1e-12) and np.all(a <= box.hi + 1e-12)
+    if name == "cma_es":
+        assert cost(peer.es.mean) < 0.2 * cost(np.zeros(4)), peer.es.mean
+    else:
+        assert len({tuple(x) for x in a}) == len(a)

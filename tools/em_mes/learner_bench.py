@@ -18,6 +18,8 @@ Learners:
   window_ls   window least squares, orthogonal dithers, trust region (learner = 3)
   cernml_es   cernml-extremum-seeking (PyPI) driving K1_external..k_external each cycle
   gp_minimize scikit-optimize's GP Bayesian optimisation (ask/tell), same driving
+  cma_es      pycma's CMA-ES (ask/tell, one candidate per cycle), same driving
+  random      uniform random search over the box (the floor), same driving
 The external tuners search the same box of theta = ln(K / K_nominal) as learners 2 and 3 and
 see ln(Q/Q(1)); gains they propose that the controller's safeguard refuses (its verdict is read
 from the FMU's `rejections`) are counted and told a penalty.
@@ -54,7 +56,9 @@ from .tuner import TunedLoop
 
 BOX = ("theta_max_K1", "theta_max_K2", "theta_max_K3", "theta_max_k")
 NOMINAL_GAINS = ("K1_nominal", "K2_nominal", "K3_nominal", "k_nominal")
-LEARNERS = ("paper", "cycle_es", "window_ls", "cernml_es", "gp_minimize")
+LEARNERS = ("paper", "cycle_es", "window_ls", "cernml_es", "gp_minimize", "cma_es", "random")
+#: The peers: tuners outside the controller, driving K1_external..k_external each cycle.
+PEERS = ("cernml_es", "gp_minimize", "cma_es", "random")
 
 
 class Box:
@@ -117,7 +121,18 @@ class Peer:
     def __init__(self, name: str, seed: int, box: Box):
         self.name, self.box = name, box
         self.ys = []
-        if name == "cernml_es":
+        if name == "random":
+            self.rng = np.random.default_rng(seed)
+        elif name == "cma_es":
+            import cma
+
+            # From the nominal gains (theta = 0), a step of a sixth of the box's width, its
+            # default population; the bounds are the box.
+            self.es = cma.CMAEvolutionStrategy(np.zeros(4), float(np.mean(box.hi - box.lo)) / 6.0,
+                                               {"bounds": [list(box.lo), list(box.hi)], "seed": seed + 1,
+                                                "verbose": -9})
+            self.asked, self.told = [], []
+        elif name == "cernml_es":
             from cernml.extremum_seeking import ExtremumSeeker
 
             # Normalised box u in [-1, 1]^4; oscillation 0.1 of the half-width, the package's
@@ -132,6 +147,19 @@ class Peer:
 
     def tell_ask(self, theta, y):
         self.ys.append(y)
+        if self.name == "random":
+            return self.rng.uniform(self.box.lo, self.box.hi)
+        if self.name == "cma_es":
+            # The cost y belongs to the candidate the cycle ran with; a generation is told once
+            # all its candidates have run (the first cycle, the nominal gains, is not one).
+            if self.asked and len(self.told) < len(self.asked):
+                self.told.append(y)
+                if len(self.told) == len(self.asked):
+                    self.es.tell(self.asked, self.told)
+                    self.asked, self.told = [], []
+            if not self.asked:
+                self.asked = list(self.es.ask())
+            return np.asarray(self.asked[len(self.told)])
         if self.name == "cernml_es":
             if self.step is None:
                 self.step = self.es.calc_next_step(self.box.u(theta), cost=y, bounds=(-np.ones(4), np.ones(4)))
@@ -149,6 +177,8 @@ def run(learner: str, plant: dict, bounds: dict, cycles: int, h: float, seed: in
         ctrl.update(extra)
     box = Box(fmus[1] if fmus else paths.controller_fmu(), extra)
     peer = None
+    if learner not in LEARNERS:
+        raise ValueError(f"unknown learner {learner!r} (known: {', '.join(LEARNERS)})")
     if learner in ("paper", "cycle_es", "window_ls"):
         ctrl.update(learning=True, learner={"paper": 1, "cycle_es": 2, "window_ls": 3}[learner])
     else:

@@ -166,13 +166,42 @@ fn register(set: &Set, p: *mut c_void) -> *mut c_void {
 
 /// Remove `p`; false if it was not live.
 fn unregister(set: &Set, p: *mut c_void) -> bool {
-    set.write()
+    let removed = set
+        .write()
         .unwrap_or_else(|poisoned| poisoned.into_inner())
-        .remove(&(p as usize))
+        .remove(&(p as usize));
+    // After the removal: a thread that read the old generation before its registry check
+    // finds the new one at its next call and checks the registry again.
+    FREED.fetch_add(1, std::sync::atomic::Ordering::AcqRel);
+    removed
+}
+
+/// Bumped whenever a component or an FMU state is freed: the per-thread memo of the last
+/// live component ([`live_component`]) holds only while nothing was freed since its check.
+static FREED: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+thread_local! {
+    /// The last component this thread found live, with the generation of [`FREED`] read
+    /// before that check. An importer calls one instance of a library many times in a row.
+    static LAST_LIVE: std::cell::Cell<(usize, u64)> = const { std::cell::Cell::new((0, u64::MAX)) };
+}
+
+/// Whether `c` is a live component of this library: the memo while nothing was freed since
+/// it was made, else the registry (its read lock is most of a trivial call's cost).
+fn live_component(c: *mut c_void) -> bool {
+    let generation = FREED.load(std::sync::atomic::Ordering::Acquire);
+    if LAST_LIVE.with(|l| l.get()) == (c as usize, generation) {
+        return true;
+    }
+    let ok = live(&registry().components, c);
+    if ok {
+        LAST_LIVE.with(|l| l.set((c as usize, generation)));
+    }
+    ok
 }
 
 unsafe fn component<'a, M: Model>(c: Fmi2Component) -> Option<&'a mut Component<M>> {
-    if c.is_null() || !live(&registry().components, c) {
+    if c.is_null() || !live_component(c) {
         return None;
     }
     let comp = &mut *(c as *mut Component<M>);

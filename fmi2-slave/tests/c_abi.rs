@@ -1055,8 +1055,12 @@ fn wild_and_stale_handles_are_refused_without_being_read() {
         let stale = st;
         assert_eq!(ffi::free_fmu_state::<M>(c3, &mut st), OK);
         assert_eq!(ffi::set_fmu_state::<M>(c3, stale), ERROR);
+        // The component just called (the one this thread's liveness memo holds) is refused
+        // once freed.
+        assert_eq!(ffi::get_real::<M>(c2, &vr, 1, &mut r), OK);
         ffi::free_instance::<M>(c2);
         assert_eq!(ffi::do_step::<M>(c2, 0.0, 0.1, 1), ERROR);
+        assert_eq!(ffi::get_real::<M>(c2, &vr, 1, &mut r), ERROR);
         ffi::free_instance::<M>(c2); // a second free is ignored
         ffi::free_instance::<M>(c3);
         ffi::free_instance::<M>(c);

@@ -12,6 +12,8 @@ from __future__ import annotations
 import json
 import math
 import struct
+import subprocess
+import sys
 import zipfile
 
 import pytest
@@ -351,3 +353,100 @@ def test_the_fmi3_plant_and_controller_in_a_loop_are_the_fmi2_loop_bit_for_bit(t
     # The comparison can fail: the armature moved, the voltage varied, the cycle finished.
     assert len({r[0] for r in fmi2}) > 100 and len({r[1] for r in fmi2}) > 100
     assert fmi2[-1][3] == 1
+
+
+# --- the fmpy master (em_mes) on FMI 3.0 ----------------------------------------------------------
+
+PAPER_JSON = ROOT / "scenarios" / "paper.json"
+
+
+def paper(**changes):
+    from em_mes.scenario import Scenario
+
+    return Scenario.load(PAPER_JSON).with_(**changes)
+
+
+def cycles_csv_of(fmi: int, scenario, out) -> bytes:
+    from em_mes import master
+
+    res = master.run(scenario, progress=False, out_dir=out, fmi=fmi)
+    assert len(res.cycles) == scenario.cycles
+    return (out / "cycles.csv").read_bytes()
+
+
+def test_the_paper_experiment_through_fmi3_gives_the_fmi2_cycles_csv_byte_for_byte(tmp_path):
+    """Issue 21's target: scenarios/paper.json (learning, safeguard, amplitude schedule) with the
+    coupling "held" through the FMI 3.0 FMUs and through the FMI 2.0 FMUs: the same cycles.csv
+    and trace.csv, byte for byte (the 40-cycle run: docs/fmi3.md, Status)."""
+    from em_mes import master
+
+    sc = paper(coupling="held", cycles=12, record_cycles=[1, 12], record_every=20)
+    fmi2 = cycles_csv_of(2, sc, tmp_path / "fmi2")
+    fmi3 = cycles_csv_of(3, sc, tmp_path / "fmi3")
+    assert fmi3 == fmi2
+    assert (tmp_path / "fmi3" / "trace.csv").read_bytes() == (tmp_path / "fmi2" / "trace.csv").read_bytes()
+    # The comparison can fail: the learner moved the gains and lowered the cost, and another
+    # coupling through FMI 3.0 gives another file.
+    rows = master.read_cycles(tmp_path / "fmi3" / "cycles.csv")
+    assert len({r["K1"] for r in rows}) > 3 and min(r["Q"] for r in rows[1:]) < 0.5 * rows[0]["Q"], rows
+    jacobi = cycles_csv_of(3, sc.with_(coupling="jacobi", cycles=2), tmp_path / "j3").splitlines()
+    assert len(jacobi) == 3 and jacobi[1:] != fmi2.splitlines()[1:3]
+    info = json.loads((tmp_path / "fmi3" / "run.json").read_text())
+    assert info["fmi"] == 3 and info["timing"]["fmi"] == 3 and info["scenario"]["coupling"] == "held"
+    assert {f["fmiVersion"] for f in info["fmus"].values()} == {"3.0"}
+    assert info["fmus"]["plant"]["path"] == "dist/fmi3/em_actuator.fmu"
+    assert json.loads((tmp_path / "fmi2" / "run.json").read_text())["fmi"] == 2
+
+
+def test_jacobi_through_fmi3_is_jacobi_through_fmi2(tmp_path):
+    sc = paper(coupling="jacobi", cycles=3, record_every=0)
+    assert cycles_csv_of(3, sc, tmp_path / "3") == cycles_csv_of(2, sc, tmp_path / "2")
+
+
+def test_fmi3_refuses_the_derivatives_coupling_and_strict_mode_by_name():
+    from em_mes import master
+
+    with pytest.raises(ValueError, match=r"no fmi3SetInputDerivatives.*coupling \"held\""):
+        master.run(paper(cycles=1), progress=False, fmi=3)
+    with pytest.raises(ValueError, match="strict mode checks the FMI 2.0 state machine"):
+        master.run(paper(cycles=1, coupling="held"), progress=False, fmi=3, strict=True)
+    # The FMI 2.0 FMUs under --fmi 3 (and the other way round) are refused before a step.
+    with pytest.raises(ValueError, match=r"an FMI 2.0 FMU, but the run is FMI 3"):
+        master.run(paper(cycles=1, coupling="held"), PLANT_FMU, None, progress=False, fmi=3)
+    with pytest.raises(ValueError, match=r"an FMI 3.0 FMU, but the run is FMI 2"):
+        master.run(paper(cycles=1, coupling="held"), PLANT3_FMU, None, progress=False, fmi=2)
+
+
+def test_fmi3_errors_name_the_fmu_the_call_and_the_variable():
+    from em_mes import master
+
+    sc = paper(cycles=1, coupling="held", record_every=0, controller={"learning": False})
+    with pytest.raises(master.FmuCallError) as err:
+        master.run(sc.with_(controller={"cost_kind": 7}), progress=False, fmi=3)
+    text = str(err.value)
+    assert text.startswith("controller: fmi3SetInt32(cost_kind) returned Error") and "outside [1, 2]" in text, text
+    with pytest.raises(master.FmuCallError) as err:
+        master.run(sc.with_(plant={"mass": -1.0}), progress=False, fmi=3)
+    text = str(err.value)
+    assert text.startswith("plant: fmi3SetFloat64(mass) returned Error") and "mass" in text, text
+    with pytest.raises(master.FmuCallError) as err:
+        master.run(sc.with_(plant={"x_start": 9e-3}), progress=False, fmi=3)
+    text = str(err.value)
+    assert text.startswith("plant: fmi3") and "i_start" in text, text
+
+
+def test_em_mes_run_fmi3_on_the_command_line(tmp_path):
+    from em_mes import master
+
+    out2, out3 = tmp_path / "2", tmp_path / "3"
+    common = [str(PAPER_JSON), "--cycles", "2", "--coupling", "held", "--quiet"]
+    assert master.main(common + ["--out", str(out2)]) == 0
+    assert master.main(common + ["--fmi", "3", "--out", str(out3)]) == 0
+    assert (out3 / "cycles.csv").read_bytes() == (out2 / "cycles.csv").read_bytes()
+    assert json.loads((out3 / "run.json").read_text())["fmi"] == 3
+    # The scenario's own coupling is "derivatives": refused with the reason and the way out.
+    proc = subprocess.run([sys.executable, "-m", "em_mes", "run", str(PAPER_JSON), "--fmi", "3", "--cycles", "1",
+                           "--quiet", "--out", str(tmp_path / "d")], capture_output=True, text=True)
+    assert proc.returncode == 2, proc
+    assert "no fmi3SetInputDerivatives" in proc.stderr and "--coupling held" in proc.stderr, proc.stderr
+    assert not (tmp_path / "d").exists()

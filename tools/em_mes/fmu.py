@@ -3,6 +3,10 @@ preallocated ctypes calls on fmpy's bindings for the hot path (3-4x faster than 
 convenience methods), and a strict mode in which every call first goes through an independent
 model of the FMI 2.0 rules ([`StateMachine`]) that raises StrictViolation on any call the
 standard does not allow.
+
+`Fmu` is an FMI 2.0 instance (FMU2Slave, or FMU2Model for em_mes.me_loop); `Fmu3` is an FMI
+3.0 Co-Simulation instance (FMU3Slave) with the same methods, so that em_mes.loop drives both;
+`open_fmu` picks the one the modelDescription's fmiVersion names.
 """
 
 from __future__ import annotations
@@ -13,6 +17,7 @@ from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
 from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi3 import FMU3Slave
 from fmpy.fmi2 import (
     FMU2Model,
     FMU2Slave,
@@ -116,6 +121,9 @@ class Fmu:
     """One FMU instance with name-based access and fast preallocated C calls. `path` is a .fmu
     file or the directory it was extracted to. `interface` is "cs" (Co-Simulation, fmpy's
     FMU2Slave) or "me" (Model Exchange, FMU2Model; its calls are em_mes.me_loop's)."""
+
+    #: The FMI version of the instance's interface.
+    fmi = 2
 
     def __init__(self, path, instance_name: str, strict: bool = False, logging: bool = False,
                  interface: str = "cs"):
@@ -329,3 +337,245 @@ class Fmu:
             self.slave.freeInstance()
 
 
+
+
+#: fmpy's type names of the FMI 3.0 variables a master of this project sets and gets, with the
+#: C function suffix and the ctypes element type.
+_FMI3_TYPES = {
+    "Float64": ("Float64", ctypes.c_double),
+    "Int32": ("Int32", ctypes.c_int32),
+    "Boolean": ("Boolean", ctypes.c_bool),
+}
+
+
+#: The log categories of the statuses above OK (the names of the FMI 3.0 standard's examples,
+#: which our FMUs declare).
+STATUS_CATEGORIES = ("logStatusWarning", "logStatusDiscard", "logStatusError", "logStatusFatal")
+
+
+class Fmu3(Fmu):
+    """One FMI 3.0 Co-Simulation instance (fmpy's FMU3Slave) with the methods of `Fmu`, so that
+    em_mes.loop drives it as it drives an FMI 2.0 one. Instantiated with eventModeUsed exactly
+    when the FMU declares clocks (required then, FMI 3.0 `2_3_common_states.adoc:90`); it then
+    enters Event Mode at fmi3ExitInitializationMode, and `exit_init` leaves it for Step Mode
+    with fmi3UpdateDiscreteStates and fmi3EnterStepMode. The cycle boundary goes through the
+    Int32 `cycle` input, set in Step Mode as in FMI 2.0. FMI 3.0 has no
+    fmi3SetInputDerivatives: `derivative_setter` refuses, so that only the held couplings run.
+    Errors name the FMU, the call and the variables and quote the FMU's logged reason."""
+
+    fmi = 3
+
+    def __init__(self, path, instance_name: str, strict: bool = False, logging: bool = False,
+                 interface: str = "cs"):
+        path = Path(path)
+        if not path.exists():
+            raise FileNotFoundError(f"{path} does not exist: build the FMUs with `bash tools/setup.sh`")
+        if interface != "cs":
+            raise ValueError(f"{path}: FMI 3.0 runs as Co-Simulation only here (interface {interface!r})")
+        if strict:
+            raise ValueError("strict mode checks the FMI 2.0 state machine: it does not apply to FMI 3.0")
+        md = read_model_description(str(path))
+        if not md.fmiVersion.startswith("3."):
+            raise ValueError(f"{path}: an FMI {md.fmiVersion} FMU, not FMI 3.0")
+        if md.coSimulation is None:
+            raise ValueError(f"{path}: the FMU does not declare <CoSimulation>")
+        self._describe(path, md, instance_name, False)
+        self.interface = "cs"
+        self.unzip = str(self.path) if self.path.is_dir() else extract(str(self.path))
+        self.clocks = [v for v in md.modelVariables if v.type == "Clock"]
+        self.event_mode_used = bool(self.clocks)
+        if self.event_mode_used and not md.coSimulation.hasEventMode:
+            raise ValueError(f"{path}: the FMU has clocks but does not declare hasEventMode")
+        self.slave = FMU3Slave(
+            guid=md.instantiationToken,
+            unzipDirectory=self.unzip,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
+        self._callbacks = None
+        # An FMI 3.0 FMU logs only with loggingOn and only in the enabled categories: the
+        # status categories the FMU declares (the reasons quoted in the errors, as FMI 2.0's
+        # are), every category with `logging`.
+        status = [c.name for c in md.logCategories if c.name in STATUS_CATEGORIES]
+        self.slave.instantiate(loggingOn=logging or bool(status), eventModeUsed=self.event_mode_used,
+                               logMessage=self._log3)
+        self.dll = self.slave.dll
+        self.c = self.slave.component
+        if status and not logging:
+            names = (ctypes.c_char_p * len(status))(*(n.encode() for n in status))
+            self.check(self.dll.fmi3SetDebugLogging(self.c, True, len(status), names),
+                       "fmi3SetDebugLogging", status)
+        self.state = "instantiated"
+        self._start, self._stop = 0.0, None
+
+    def _log3(self, env, status, category, message):
+        self.messages.append(f"[{STATUS[status] if 0 <= status < 6 else status}] {message.decode(errors='replace')}")
+
+    def _typed(self, name: str):
+        v = self.var(name)
+        if v.type not in _FMI3_TYPES:
+            raise TypeError(f"{self.name}: '{name}' is a {v.type} variable")
+        return v, *_FMI3_TYPES[v.type]
+
+    # --- name-based access -----------------------------------------------------------------
+    def set(self, name: str, value) -> None:
+        v, suffix, ctype = self._typed(name)
+        vr = (ctypes.c_uint * 1)(v.valueReference)
+        value = float(value) if suffix == "Float64" else int(value) if suffix == "Int32" else bool(value)
+        call = f"fmi3Set{suffix}"
+        self.check(getattr(self.dll, call)(self.c, vr, 1, (ctype * 1)(value), 1), call, [name])
+
+    def get(self, name: str):
+        v, suffix, ctype = self._typed(name)
+        vr, arr = (ctypes.c_uint * 1)(v.valueReference), (ctype * 1)()
+        call = f"fmi3Get{suffix}"
+        self.check(getattr(self.dll, call)(self.c, vr, 1, arr, 1), call, [name])
+        return arr[0]
+
+    # --- preallocated calls (the hot path) -----------------------------------------------------
+    def real_getter(self, names: Sequence[str]) -> Callable[[], ctypes.Array]:
+        vrs = [self.var(n).valueReference for n in names]
+        n = len(vrs)
+        vr, out = (ctypes.c_uint * n)(*vrs), (ctypes.c_double * n)()
+        f, c, check = self.dll.fmi3GetFloat64, self.c, self.check
+
+        def get():
+            status = f(c, vr, n, out, n)
+            if status > 1:
+                check(status, "fmi3GetFloat64", names)
+            return out
+
+        return get
+
+    def real_setter(self, names: Sequence[str]) -> Callable[[Sequence[float]], None]:
+        vrs = [self.var(n).valueReference for n in names]
+        n = len(vrs)
+        vr = (ctypes.c_uint * n)(*vrs)
+        f, c, check = self.dll.fmi3SetFloat64, self.c, self.check
+
+        def set_(values):
+            status = f(c, vr, n, values, n)
+            if status > 1:
+                check(status, "fmi3SetFloat64", names)
+
+        return set_
+
+    def derivative_getter(self, name: str, orders: Sequence[int]) -> Callable[[], ctypes.Array]:
+        vrs = [self.var(name).valueReference] * len(orders)
+        n = len(vrs)
+        vr, order, out = (ctypes.c_uint * n)(*vrs), (ctypes.c_int32 * n)(*orders), (ctypes.c_double * n)()
+        f, c, check = self.dll.fmi3GetOutputDerivatives, self.c, self.check
+
+        def get():
+            status = f(c, vr, n, order, out, n)
+            if status > 1:
+                check(status, "fmi3GetOutputDerivatives", [name])
+            return out
+
+        return get
+
+    def derivative_setter(self, name: str, orders: Sequence[int]):
+        raise ValueError(f"{self.name}: FMI 3.0 has no fmi3SetInputDerivatives, so the derivatives of "
+                         f"'{name}' cannot be forwarded: use a held coupling (\"held\" or \"jacobi\")")
+
+    def integer_setter(self, name: str) -> Callable[[int], None]:
+        v, suffix, _ = self._typed(name)
+        if suffix != "Int32":
+            raise TypeError(f"{self.name}: '{name}' is a {v.type} variable, not Int32")
+        vr, val = (ctypes.c_uint * 1)(v.valueReference), (ctypes.c_int32 * 1)()
+        f, c, check = self.dll.fmi3SetInt32, self.c, self.check
+
+        def set_(value: int):
+            val[0] = value
+            status = f(c, vr, 1, val, 1)
+            if status > 1:
+                check(status, "fmi3SetInt32", [name])
+
+        return set_
+
+    def stepper(self) -> Callable[[float, float], None]:
+        f, c, check = self.dll.fmi3DoStep, self.c, self.check
+        event, terminate, early = ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool()
+        last = ctypes.c_double()
+        p_event, p_terminate, p_early, p_last = map(ctypes.pointer, (event, terminate, early, last))
+        after = self._after_step
+
+        def step(tc: float, h: float):
+            # noSetFMUStatePriorToCurrentPoint: this master never restores an earlier state.
+            status = f(c, tc, h, True, p_event, p_terminate, p_early, p_last)
+            if status > 1:
+                check(status, f"fmi3DoStep(t = {tc:.9g}, h = {h:g})")
+            if event.value or terminate.value or early.value:
+                after(tc, h, event.value, terminate.value, early.value, last.value)
+
+        return step
+
+    def _after_step(self, tc: float, h: float, event: bool, terminate: bool, early: bool, last: float) -> None:
+        """What fmi3DoStep asked for beyond the step: termination and an early return (this
+        master did not allow one) end the run; an event is handled in Event Mode (`4_2:154`)."""
+        call = f"fmi3DoStep(t = {tc:.9g}, h = {h:g})"
+        log = "; ".join(self.messages) or "no message logged"
+        if terminate:
+            raise FmuCallError(f"{self.name}: {call} set terminateSimulation: {log}")
+        if early:
+            raise FmuCallError(f"{self.name}: {call} returned early at t = {last:.9g} although "
+                               f"earlyReturnAllowed = false: {log}")
+        if not self.event_mode_used:
+            raise FmuCallError(f"{self.name}: {call} set eventHandlingNeeded although eventModeUsed = false: {log}")
+        self.check(self.dll.fmi3EnterEventMode(self.c), "fmi3EnterEventMode")
+        self._update_discrete_states()
+        self.check(self.dll.fmi3EnterStepMode(self.c), "fmi3EnterStepMode")
+
+    def _update_discrete_states(self) -> None:
+        """fmi3UpdateDiscreteStates until no discrete state needs an update (Event Mode)."""
+        flags = [ctypes.c_bool() for _ in range(5)]
+        next_time = ctypes.c_double()
+        for _ in range(100):
+            self.check(self.dll.fmi3UpdateDiscreteStates(self.c, *map(ctypes.byref, flags), ctypes.byref(next_time)),
+                       "fmi3UpdateDiscreteStates")
+            need_update, terminate = flags[0].value, flags[1].value
+            if terminate:
+                raise FmuCallError(f"{self.name}: fmi3UpdateDiscreteStates set terminateSimulation: "
+                                   + ("; ".join(self.messages) or "no message logged"))
+            if not need_update:
+                return
+        raise FmuCallError(f"{self.name}: fmi3UpdateDiscreteStates still needs an update after 100 iterations")
+
+    # --- life cycle ----------------------------------------------------------------------------
+    def setup(self, start: float, stop: float | None) -> None:
+        """FMI 3.0 has no fmi3SetupExperiment: start and stop go to fmi3EnterInitializationMode."""
+        if self.state != "instantiated":
+            raise ValueError(f"{self.name}: setup after instantiation only (state {self.state})")
+        self._start, self._stop = float(start), stop
+
+    def enter_init(self) -> None:
+        stop = self._stop
+        self.check(self.dll.fmi3EnterInitializationMode(self.c, False, 0.0, self._start, stop is not None,
+                                                       0.0 if stop is None else float(stop)),
+                   "fmi3EnterInitializationMode")
+        self.state = "initializationMode"
+
+    def exit_init(self) -> None:
+        self.check(self.dll.fmi3ExitInitializationMode(self.c), "fmi3ExitInitializationMode")
+        if self.event_mode_used:
+            # In Event Mode now (`4_2`, eventModeUsed): the initial event, then Step Mode.
+            self._update_discrete_states()
+            self.check(self.dll.fmi3EnterStepMode(self.c), "fmi3EnterStepMode")
+        self.state = "stepMode"
+
+    def close(self) -> None:
+        try:
+            if self.state == "stepMode":
+                self.dll.fmi3Terminate(self.c)
+        finally:
+            self.slave.freeInstance()
+
+
+def open_fmu(path, instance_name: str, strict: bool = False, logging: bool = False, interface: str = "cs") -> Fmu:
+    """An `Fmu` or an `Fmu3`, as the modelDescription's fmiVersion says."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path} does not exist: build the FMUs with `bash tools/setup.sh`")
+    version = read_model_description(str(path)).fmiVersion
+    kind = Fmu3 if version.startswith("3.") else Fmu
+    return kind(path, instance_name, strict=strict, logging=logging, interface=interface)

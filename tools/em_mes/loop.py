@@ -22,6 +22,10 @@ The coupling (what the master does with the controller's output u) is the same c
 controller's `coupling` parameter: with a held coupling that parameter is set to match
 (2 jacobi, 3 held) unless the controller parameters name it.
 
+The FMUs may be FMI 2.0 (em_mes.fmu.Fmu) or FMI 3.0 Co-Simulation (em_mes.fmu.Fmu3: the same
+calls as fmi3GetFloat64, fmi3SetFloat64, fmi3SetInt32, fmi3DoStep); FMI 3.0 has no
+fmi3SetInputDerivatives, so there only the held couplings run ("derivatives" is refused).
+
 Why the reset is raised for the step that ends at the boundary and why the derivatives are
 forwarded: docs/design.md. What a caller wants beyond the exchange of the signals (recording, an external
 tuner deciding the next gains) is a `Hook`.
@@ -90,6 +94,15 @@ def steps_per_cycle(cycle_time: float, h: float) -> int:
     return steps
 
 
+def check_coupling(plant: Fmu, controller: Fmu, coupling: str) -> None:
+    """The coupling "derivatives" needs fmi2SetRealInputDerivatives: FMI 3.0 has no
+    fmi3SetInputDerivatives, so on FMI 3.0 only the held couplings run."""
+    if coupling == "derivatives" and 3 in (plant.fmi, controller.fmi):
+        raise ValueError('coupling "derivatives" forwards du/dt and d2u/dt2 to the plant with '
+                         "fmi2SetRealInputDerivatives, which FMI 3.0 does not have (no fmi3SetInputDerivatives): "
+                         'on FMI 3.0 use coupling "held" (plant first, u held) or "jacobi"')
+
+
 class Hook:
     """What the loop does between two communication points besides the exchange. Override
     what you need; the defaults do nothing."""
@@ -123,8 +136,10 @@ class Loop:
         self._set_y = controller.real_setter(MEASURED)
         self._get_u = controller.real_getter((U,))
         self._set_u = plant.real_setter((U,))
-        self._get_du = controller.derivative_getter(U, (1, 2))
-        self._set_du = plant.derivative_setter(U, (1, 2))
+        if coupling == "derivatives":
+            check_coupling(plant, controller, coupling)
+            self._get_du = controller.derivative_getter(U, (1, 2))
+            self._set_du = plant.derivative_setter(U, (1, 2))
         self._set_plant_cycle = plant.integer_setter(CYCLE)
         self._set_controller_cycle = controller.integer_setter(CYCLE)
         self._plant_step, self._controller_step = plant.stepper(), controller.stepper()
@@ -141,6 +156,7 @@ class Loop:
         controller u -> plant u), where interleaving set and get is legal."""
         if coupling not in COUPLINGS:
             raise ValueError(f"coupling {coupling!r} is not one of {sorted(COUPLINGS)}")
+        check_coupling(plant, controller, coupling)
         if "coupling" not in controller_parameters:  # (the FMU's default is 4, automatic)
             controller_parameters = {**controller_parameters, "coupling": COUPLINGS[coupling]}
         for fmu, params in ((plant, plant_parameters), (controller, controller_parameters)):

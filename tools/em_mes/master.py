@@ -6,9 +6,14 @@
     result = run(Scenario.load("scenarios/paper.json"), out_dir="results/paper")
 
     em-mes run scenarios/paper.json --cycles 5 [--strict] [--step-size H] [--fmus DIR] [--out DIR]
+    em-mes run scenarios/paper.json --fmi 3 --coupling held
 
 The run's files go to --out, by default to ./<scenario name>/ in the directory the command
 runs in.
+
+`--fmi 3` (`run(..., fmi=3)`) runs the FMI 3.0 Co-Simulation FMUs (dist/fmi3/) through the same
+loop; FMI 3.0 has no fmi3SetInputDerivatives, so it needs a held coupling (`--coupling held` or
+`jacobi`, or the scenario's `coupling`), and run.json records `"fmi": 3`.
 
 In strict mode every call first goes through an independent model of the FMI 2.0 state
 machine that raises StrictViolation on any call the standard does not allow; the tests run in
@@ -27,8 +32,8 @@ from fmpy import read_model_description
 
 from . import paths
 from .args import Parser, positive_float, positive_int
-from .fmu import Fmu, FmuCallError, StrictViolation
-from .loop import CYCLE_COLUMNS, TRACE_COLUMNS, CycleRow, Loop, Recorder
+from .fmu import Fmu, FmuCallError, StrictViolation, open_fmu
+from .loop import COUPLINGS, CYCLE_COLUMNS, TRACE_COLUMNS, CycleRow, Loop, Recorder
 from .scenario import Scenario, check_parameters
 
 __all__ = ["Result", "run", "write", "read_cycles", "read_trace", "Fmu", "FmuCallError", "StrictViolation", "Scenario"]
@@ -70,13 +75,25 @@ def _progress_of(rec, total: int, enabled: bool, desc: str):
 
 
 def run(scenario: Scenario, plant_fmu=None, controller_fmu=None, strict: bool = False, progress: bool = True,
-        out_dir=None, interface: str = "cs", rtol: float | None = None) -> Result:
+        out_dir=None, interface: str = "cs", rtol: float | None = None, fmi: int = 2) -> Result:
     """Run the scenario; write trace.csv, cycles.csv and run.json to out_dir if given. The FMUs
-    default to those of `em_mes.paths`. interface "me": both FMUs as Model Exchange in
-    em_mes.me_loop (scipy DOP853 at `rtol`, default 1e-11; the scenario's step_size only sets
-    the trace's sampling, record_every*step_size seconds)."""
-    plant = Fmu(plant_fmu or paths.plant_fmu(), "plant", strict=strict, interface=interface)
-    controller = Fmu(controller_fmu or paths.controller_fmu(), "controller", strict=strict, interface=interface)
+    default to those of `em_mes.paths` (for fmi=3, dist/fmi3/). interface "me": both FMUs as
+    Model Exchange in em_mes.me_loop (scipy DOP853 at `rtol`, default 1e-11; the scenario's
+    step_size only sets the trace's sampling, record_every*step_size seconds). fmi=3: the FMI 3.0
+    Co-Simulation FMUs through the same loop, with a held coupling only (FMI 3.0 has no
+    fmi3SetInputDerivatives) and without strict mode (its checker is FMI 2.0's)."""
+    check_fmi(fmi, scenario.coupling, strict, interface)
+    plant_fmu, controller_fmu = plant_fmu or paths.plant_fmu(fmi=fmi), controller_fmu or paths.controller_fmu(fmi=fmi)
+    for f in (plant_fmu, controller_fmu):
+        version = read_model_description(str(f)).fmiVersion if Path(f).exists() else None
+        if version is not None and int(version.split(".")[0]) != fmi:
+            raise ValueError(f"{f} is an FMI {version} FMU, but the run is FMI {fmi} (--fmi {version[0]})")
+    plant = open_fmu(plant_fmu, "plant", strict=strict, interface=interface)
+    try:
+        controller = open_fmu(controller_fmu, "controller", strict=strict, interface=interface)
+    except BaseException:
+        plant.close()
+        raise
     try:
         if interface == "me":
             return _run_me(scenario, plant, controller, progress, out_dir, rtol)
@@ -84,6 +101,21 @@ def run(scenario: Scenario, plant_fmu=None, controller_fmu=None, strict: bool = 
     finally:
         plant.close()
         controller.close()
+
+
+def check_fmi(fmi: int, coupling: str, strict: bool = False, interface: str = "cs") -> None:
+    """What an FMI 3.0 run cannot do, refused before anything is loaded (a ValueError saying why)."""
+    if fmi not in (2, 3):
+        raise ValueError(f"FMI version {fmi!r} is not 2 or 3")
+    if fmi == 3:
+        if coupling == "derivatives":
+            raise ValueError('coupling "derivatives" needs fmi2SetRealInputDerivatives, which FMI 3.0 does not '
+                             'have (no fmi3SetInputDerivatives): with FMI 3.0 use coupling "held" (plant first, '
+                             'u held) or "jacobi" (--coupling held)')
+        if strict:
+            raise ValueError("strict mode checks the FMI 2.0 state machine: it does not apply to FMI 3.0")
+        if interface != "cs":
+            raise ValueError("FMI 3.0 runs as Co-Simulation only (interface 'cs')")
 
 
 def check(scenario: Scenario, plant_fmu=None, controller_fmu=None) -> None:
@@ -118,6 +150,7 @@ def _run(scenario: Scenario, plant: Fmu, controller: Fmu, progress: bool, out_di
         "seconds_per_cycle": loop_s / scenario.cycles,
         "total_seconds": time.perf_counter() - t_wall,
         "strict": plant.checker is not None,
+        "fmi": plant.fmi,
     }
     strict_calls = None
     if plant.checker is not None:
@@ -191,9 +224,11 @@ def write(result: Result, out_dir, plant: Fmu | None = None, controller: Fmu | N
     info = {
         "scenario": asdict(result.scenario),
         "interface": result.timing.get("interface", "CoSimulation"),
+        "fmi": plant.fmi if plant is not None else result.timing.get("fmi", 2),
         "timing": result.timing,
         "fmus": {
-            fmu.name: {"path": _relative(fmu.path), "guid": fmu.md.guid, "generationTool": fmu.md.generationTool}
+            fmu.name: {"path": _relative(fmu.path), "fmiVersion": fmu.md.fmiVersion, "guid": fmu.md.guid,
+                       "generationTool": fmu.md.generationTool}
             for fmu in (plant, controller)
             if fmu is not None
         },
@@ -225,9 +260,9 @@ def add_fmu_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--controller", default=None, help="the controller FMU (default: FMUS/mes_controller.fmu)")
 
 
-def fmus_of(args) -> tuple[Path, Path]:
-    return (Path(args.plant) if args.plant else paths.plant_fmu(args.fmus),
-            Path(args.controller) if args.controller else paths.controller_fmu(args.fmus))
+def fmus_of(args, fmi: int = 2) -> tuple[Path, Path]:
+    return (Path(args.plant) if args.plant else paths.plant_fmu(args.fmus, fmi),
+            Path(args.controller) if args.controller else paths.controller_fmu(args.fmus, fmi))
 
 
 def main(argv=None) -> int:
@@ -242,20 +277,36 @@ def main(argv=None) -> int:
                     help="cs: Co-Simulation (default); me: Model Exchange, both FMUs' states integrated by scipy's "
                          "DOP853, the cycle end a time event (the step size then only sets the trace's sampling)")
     ap.add_argument("--rtol", type=positive_float, default=None, help="Model Exchange: the solver's rtol (1e-11)")
+    ap.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                    help="2: the FMI 2.0 FMUs (default, dist/); 3: the FMI 3.0 Co-Simulation FMUs (dist/fmi3/), "
+                         "held couplings only")
+    ap.add_argument("--coupling", choices=sorted(COUPLINGS), default=None,
+                    help="override the scenario's coupling (FMI 3.0: held or jacobi)")
     add_fmu_arguments(ap)
     args = ap.parse_args(argv)
     if args.strict and args.interface == "me":
         ap.error("--strict checks the Co-Simulation state machine; it does not apply to --interface me")
     if args.rtol is not None and args.interface != "me":
         ap.error("--rtol is the Model Exchange solver's: it needs --interface me")
+    if args.fmi == 3 and args.interface == "me":
+        ap.error("--fmi 3 runs the FMI 3.0 Co-Simulation FMUs: --interface me is FMI 2.0's")
+    if args.fmi == 3 and args.strict:
+        ap.error("--strict checks the FMI 2.0 state machine; it does not apply to --fmi 3")
     sc = Scenario.load(args.scenario)
     if args.cycles is not None:
         sc = sc.with_(cycles=args.cycles)
     if args.step_size is not None:
         sc = sc.with_(step_size=args.step_size)
-    plant_fmu, controller_fmu = fmus_of(args)
+    if args.coupling is not None:
+        sc = sc.with_(coupling=args.coupling)
+    try:
+        check_fmi(args.fmi, sc.coupling)
+    except ValueError as e:
+        ap.error(f"{args.scenario}: {e}")
+    plant_fmu, controller_fmu = fmus_of(args, args.fmi)
     res = run(sc, plant_fmu, controller_fmu, strict=args.strict, progress=not args.quiet,
-              out_dir=args.out or paths.results_dir() / sc.name, interface=args.interface, rtol=args.rtol)
+              out_dir=args.out or paths.results_dir() / sc.name, interface=args.interface, rtol=args.rtol,
+              fmi=args.fmi)
     print(json.dumps(res.timing, indent=2))
     for c in res.cycles[-3:]:
         print(f"cycle {c.cycle}: Q = {c.Q:.6g}, K = ({c.K1:.5g}, {c.K2:.5g}, {c.K3:.5g}, {c.k:.4g})")

@@ -231,9 +231,11 @@ def check_parameters(scenario: Scenario, plant_md, controller_md) -> None:
             if not _settable(v):
                 raise ScenarioError(f"{where}: {model}'s '{name}' is {v.causality} ({v.variability}): "
                                     "a scenario sets only parameters and inputs")
-            ok = {"Real": not isinstance(value, bool),
-                  "Integer": not isinstance(value, bool) and float(value).is_integer(),
-                  "Boolean": True}.get(v.type, False)
+            real = not isinstance(value, bool)
+            integer = real and float(value).is_integer()
+            # (FMI 2.0 type names, then FMI 3.0's.)
+            ok = {"Real": real, "Integer": integer, "Boolean": True,
+                  "Float64": real, "Int32": integer}.get(v.type, False)
             if not ok:
                 article = "an" if v.type[0] in "AEIOU" else "a"
                 raise ScenarioError(f"{where}: {model}'s '{name}' is {article} {v.type} variable, not {_show(value)}")

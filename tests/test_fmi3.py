@@ -450,3 +450,42 @@ def test_em_mes_run_fmi3_on_the_command_line(tmp_path):
     assert proc.returncode == 2, proc
     assert "no fmi3SetInputDerivatives" in proc.stderr and "--coupling held" in proc.stderr, proc.stderr
     assert not (tmp_path / "d").exists()
+
+
+# --- Ecos (ecospy 0.7.2) on the FMI 3.0 FMUs ------------------------------------------------------
+
+
+def ecos_run(path, parameters: dict, h: float, reads, chunks: int, steps: int) -> list[tuple]:
+    """One FMU alone in Ecos: `parameters` as Ecos's parameter set, then `chunks` times `steps`
+    steps, reading `reads` (identifier -> "real" or "integer") after each."""
+    from em_mes import engines
+
+    ecospy = engines.import_ecospy()
+    structure = ecospy.EcosSimulationStructure()
+    structure.add_model("m", str(path))
+    structure.add_parameter_set("parameters", {f"m::{k}": v for k, v in parameters.items()})
+    sim = ecospy.EcosSimulation(structure=structure, step_size=h)
+    assert sim.init(parameter_set="parameters"), ecospy.EcosLib.get_last_error()
+    rows = []
+    for _ in range(chunks):
+        sim.step(steps)
+        rows.append(tuple(getattr(sim, f"get_{kind}")(f"m::{name}") for name, kind in reads.items()))
+    sim.terminate()
+    sim.free()
+    return rows
+
+
+def test_ecos_runs_the_fmi3_counter_and_controller_as_their_fmi2_fmus():
+    """Ecos loads FMI 3.0 Co-Simulation FMUs (through fmi4c). The counter and the controller,
+    which have no clock, run in it as their FMI 2.0 FMUs do. (The plant does not: Ecos
+    instantiates it with eventModeUsed = false, which an FMU with clocks must refuse:
+    docs/fmi3.md, Status.)"""
+    counter = [ecos_run(FMU3_PATHS["cycle_counter"] if v == 3 else FMU_PATHS["cycle_counter"],
+                        {"cycle_time": 5e-3}, 1e-5, {"cycle": "integer"}, 6, 500) for v in (2, 3)]
+    assert counter[1] == counter[0] == [(1,), (2,), (3,), (4,), (5,), (6,)]
+    reads = {"u": "real", "z1": "real", "x_ref": "real"}
+    ctrl = [ecos_run(FMU3_PATHS["mes_controller"] if v == 3 else FMU_PATHS["mes_controller"],
+                     {"x": 1e-5}, 1e-4, reads, 5, 100) for v in (2, 3)]
+    assert ctrl[1] == ctrl[0]
+    # The comparison can fail: the controller's outputs moved from step to step.
+    assert len({r[0] for r in ctrl[1]}) == 5 and len({r[2] for r in ctrl[1]}) == 5

@@ -366,10 +366,10 @@ def paper(**changes):
     return Scenario.load(PAPER_JSON).with_(**changes)
 
 
-def cycles_csv_of(fmi: int, scenario, out) -> bytes:
+def cycles_csv_of(fmi: int, scenario, out, plant_clock: bool = False) -> bytes:
     from em_mes import master
 
-    res = master.run(scenario, progress=False, out_dir=out, fmi=fmi)
+    res = master.run(scenario, progress=False, out_dir=out, fmi=fmi, plant_clock=plant_clock)
     assert len(res.cycles) == scenario.cycles
     return (out / "cycles.csv").read_bytes()
 
@@ -385,6 +385,10 @@ def test_the_paper_experiment_through_fmi3_gives_the_fmi2_cycles_csv_byte_for_by
     fmi3 = cycles_csv_of(3, sc, tmp_path / "fmi3")
     assert fmi3 == fmi2
     assert (tmp_path / "fmi3" / "trace.csv").read_bytes() == (tmp_path / "fmi2" / "trace.csv").read_bytes()
+    # The plant's boundary through its clock cycle_reset (Event Mode) instead of its Int32 cycle.
+    assert cycles_csv_of(3, sc, tmp_path / "clock", plant_clock=True) == fmi2
+    assert (tmp_path / "clock" / "trace.csv").read_bytes() == (tmp_path / "fmi2" / "trace.csv").read_bytes()
+    assert json.loads((tmp_path / "clock" / "run.json").read_text())["timing"]["plant_cycle"] == "clock cycle_reset"
     # The comparison can fail: the learner moved the gains and lowered the cost, and another
     # coupling through FMI 3.0 gives another file.
     rows = master.read_cycles(tmp_path / "fmi3" / "cycles.csv")
@@ -400,7 +404,9 @@ def test_the_paper_experiment_through_fmi3_gives_the_fmi2_cycles_csv_byte_for_by
 
 def test_jacobi_through_fmi3_is_jacobi_through_fmi2(tmp_path):
     sc = paper(coupling="jacobi", cycles=3, record_every=0)
-    assert cycles_csv_of(3, sc, tmp_path / "3") == cycles_csv_of(2, sc, tmp_path / "2")
+    fmi2 = cycles_csv_of(2, sc, tmp_path / "2")
+    assert cycles_csv_of(3, sc, tmp_path / "3") == fmi2
+    assert cycles_csv_of(3, sc, tmp_path / "c", plant_clock=True) == fmi2
 
 
 def test_fmi3_refuses_the_derivatives_coupling_and_strict_mode_by_name():
@@ -415,6 +421,8 @@ def test_fmi3_refuses_the_derivatives_coupling_and_strict_mode_by_name():
         master.run(paper(cycles=1, coupling="held"), PLANT_FMU, None, progress=False, fmi=3)
     with pytest.raises(ValueError, match=r"an FMI 3.0 FMU, but the run is FMI 2"):
         master.run(paper(cycles=1, coupling="held"), PLANT3_FMU, None, progress=False, fmi=2)
+    with pytest.raises(ValueError, match=r"cycle_reset is FMI 3.0's"):
+        master.run(paper(cycles=1, coupling="held"), progress=False, fmi=2, plant_clock=True)
 
 
 def test_fmi3_errors_name_the_fmu_the_call_and_the_variable():

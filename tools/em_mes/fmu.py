@@ -526,6 +526,24 @@ class Fmu3(Fmu):
         self._update_discrete_states()
         self.check(self.dll.fmi3EnterStepMode(self.c), "fmi3EnterStepMode")
 
+    def clock_event(self, name: str) -> Callable[[], None]:
+        """An event at the current communication point, in Step Mode after fmi3DoStep: Event
+        Mode, the input clock `name` activated (fmi3SetClock), the discrete states updated,
+        Step Mode again (`4_2:154`, `2_3:575`, `2_3:625`)."""
+        v = self.var(name)
+        if v.type != "Clock" or v.causality != "input":
+            raise TypeError(f"{self.name}: '{name}' is a {v.causality} {v.type} variable, not an input clock")
+        vr, active = (ctypes.c_uint * 1)(v.valueReference), (ctypes.c_bool * 1)(True)
+        dll, c, check, update = self.dll, self.c, self.check, self._update_discrete_states
+
+        def event():
+            check(dll.fmi3EnterEventMode(c), "fmi3EnterEventMode")
+            check(dll.fmi3SetClock(c, vr, 1, active), "fmi3SetClock", [name])
+            update()
+            check(dll.fmi3EnterStepMode(c), "fmi3EnterStepMode")
+
+        return event
+
     def _update_discrete_states(self) -> None:
         """fmi3UpdateDiscreteStates until no discrete state needs an update (Event Mode)."""
         flags = [ctypes.c_bool() for _ in range(5)]

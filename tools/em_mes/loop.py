@@ -24,7 +24,11 @@ controller's `coupling` parameter: with a held coupling that parameter is set to
 
 The FMUs may be FMI 2.0 (em_mes.fmu.Fmu) or FMI 3.0 Co-Simulation (em_mes.fmu.Fmu3: the same
 calls as fmi3GetFloat64, fmi3SetFloat64, fmi3SetInt32, fmi3DoStep); FMI 3.0 has no
-fmi3SetInputDerivatives, so there only the held couplings run ("derivatives" is refused).
+fmi3SetInputDerivatives, so there only the held couplings run ("derivatives" is refused). With
+`plant_clock` the FMI 3.0 plant's boundary is its input clock `cycle_reset` instead of the Int32
+`cycle`: after the plant's event step, fmi3EnterEventMode, fmi3SetClock(cycle_reset),
+fmi3UpdateDiscreteStates, fmi3EnterStepMode, then its outputs are read (the same reset at the
+same point: the plant's outputs are those of the `cycle` path, bit for bit).
 
 Why the reset is raised for the step that ends at the boundary and why the derivatives are
 forwarded: docs/design.md. What a caller wants beyond the exchange of the signals (recording, an external
@@ -44,6 +48,8 @@ from .fmu import Fmu
 MEASURED = ("x", "v", "acc", "i")
 #: The coil voltage (controller -> plant), the cycle counter input of both, the cycle length.
 U, CYCLE, CYCLE_TIME = "u", "cycle", "cycle_time"
+#: The plant's FMI 3.0 input clock of the cycle boundary (the reset a new `cycle` also does).
+CYCLE_RESET = "cycle_reset"
 #: What the master does with u, and the controller's `coupling` parameter that matches each.
 COUPLINGS = scenario.COUPLINGS
 #: The controller outputs of a trace sample.
@@ -123,9 +129,16 @@ class Loop:
     """Plant and controller in Step Mode, exchanging their signals."""
 
     def __init__(self, plant: Fmu, controller: Fmu, h: float, cycle_time: float, k: int = 0, cycle: int = 0,
-                 coupling: str = "derivatives"):
+                 coupling: str = "derivatives", plant_clock: bool = False):
         if coupling not in COUPLINGS:
             raise ValueError(f"coupling {coupling!r} is not one of {sorted(COUPLINGS)}")
+        #: The plant's cycle boundary through its FMI 3.0 input clock CYCLE_RESET (Event Mode
+        #: after the step that ends at the boundary) instead of its Int32 `cycle`.
+        self.plant_clock = plant_clock
+        if plant_clock:
+            if plant.fmi != 3:
+                raise ValueError(f"{plant.name}: the clock '{CYCLE_RESET}' is FMI 3.0's: the plant is FMI {plant.fmi}")
+            self._plant_event = plant.clock_event(CYCLE_RESET)
         self.plant, self.controller = plant, controller
         self.h, self.cycle_time = h, cycle_time
         self.steps = steps_per_cycle(cycle_time, h)
@@ -150,7 +163,7 @@ class Loop:
 
     @classmethod
     def initialize(cls, plant: Fmu, controller: Fmu, plant_parameters: Mapping, controller_parameters: Mapping,
-                   h: float, coupling: str = "derivatives") -> Loop:
+                   h: float, coupling: str = "derivatives", plant_clock: bool = False) -> Loop:
         """Set up both instances (just instantiated), set their parameters, and initialize them
         with the initial exchange in Initialization Mode (plant outputs -> controller inputs ->
         controller u -> plant u), where interleaving set and get is legal."""
@@ -169,7 +182,7 @@ class Loop:
         plant.exit_init()
         controller.exit_init()
         cycle_time = float(controller.get(CYCLE_TIME))
-        loop = cls(plant, controller, h, cycle_time, coupling=coupling)
+        loop = cls(plant, controller, h, cycle_time, coupling=coupling, plant_clock=plant_clock)
         if coupling == "derivatives":
             loop._set_du(loop._get_du())
         loop.y = y
@@ -183,16 +196,22 @@ class Loop:
         """One macro step from the current communication point; `event` is the new value of both
         FMUs' `cycle` input when this step ends at a cycle boundary."""
         t, h = self.k * self.h, self.h
+        clock = event is not None and self.plant_clock
         if event is not None:
-            self._set_plant_cycle(event)
+            if not clock:
+                self._set_plant_cycle(event)
             self._set_controller_cycle(event)
         if self.coupling == "jacobi":
             self._set_y(self.y)
             self._plant_step(t, h)
+            if clock:
+                self._plant_event()
             self._controller_step(t, h)
             y = self._get_y()
         else:
             self._plant_step(t, h)
+            if clock:
+                self._plant_event()
             y = self._get_y()
             self._set_y(y)
             self._controller_step(t, h)

@@ -75,14 +75,19 @@ def _progress_of(rec, total: int, enabled: bool, desc: str):
 
 
 def run(scenario: Scenario, plant_fmu=None, controller_fmu=None, strict: bool = False, progress: bool = True,
-        out_dir=None, interface: str = "cs", rtol: float | None = None, fmi: int = 2) -> Result:
+        out_dir=None, interface: str = "cs", rtol: float | None = None, fmi: int = 2,
+        plant_clock: bool = False) -> Result:
     """Run the scenario; write trace.csv, cycles.csv and run.json to out_dir if given. The FMUs
     default to those of `em_mes.paths` (for fmi=3, dist/fmi3/). interface "me": both FMUs as
     Model Exchange in em_mes.me_loop (scipy DOP853 at `rtol`, default 1e-11; the scenario's
     step_size only sets the trace's sampling, record_every*step_size seconds). fmi=3: the FMI 3.0
     Co-Simulation FMUs through the same loop, with a held coupling only (FMI 3.0 has no
-    fmi3SetInputDerivatives) and without strict mode (its checker is FMI 2.0's)."""
+    fmi3SetInputDerivatives) and without strict mode (its checker is FMI 2.0's); plant_clock
+    (FMI 3.0 only): the plant's cycle boundary through its input clock `cycle_reset` in Event
+    Mode instead of its Int32 `cycle`."""
     check_fmi(fmi, scenario.coupling, strict, interface)
+    if plant_clock and fmi != 3:
+        raise ValueError("plant_clock: the plant's clock cycle_reset is FMI 3.0's (fmi=3)")
     plant_fmu, controller_fmu = plant_fmu or paths.plant_fmu(fmi=fmi), controller_fmu or paths.controller_fmu(fmi=fmi)
     for f in (plant_fmu, controller_fmu):
         version = read_model_description(str(f)).fmiVersion if Path(f).exists() else None
@@ -97,7 +102,7 @@ def run(scenario: Scenario, plant_fmu=None, controller_fmu=None, strict: bool = 
     try:
         if interface == "me":
             return _run_me(scenario, plant, controller, progress, out_dir, rtol)
-        return _run(scenario, plant, controller, progress, out_dir)
+        return _run(scenario, plant, controller, progress, out_dir, plant_clock)
     finally:
         plant.close()
         controller.close()
@@ -128,11 +133,11 @@ def check(scenario: Scenario, plant_fmu=None, controller_fmu=None) -> None:
     check_parameters(scenario, read_model_description(str(plant_fmu)), read_model_description(str(controller_fmu)))
 
 
-def _run(scenario: Scenario, plant: Fmu, controller: Fmu, progress: bool, out_dir) -> Result:
+def _run(scenario: Scenario, plant: Fmu, controller: Fmu, progress: bool, out_dir, plant_clock: bool = False) -> Result:
     t_wall = time.perf_counter()
     check_parameters(scenario, plant.md, controller.md)
     loop = Loop.initialize(plant, controller, scenario.plant, scenario.controller, float(scenario.step_size),
-                           coupling=scenario.coupling)
+                           coupling=scenario.coupling, plant_clock=plant_clock)
     rec = Recorder(loop, scenario.record_every, scenario.record_cycles)
     bar = _progress_of(rec, scenario.cycles, progress, scenario.name)
     t_loop = time.perf_counter()
@@ -151,6 +156,7 @@ def _run(scenario: Scenario, plant: Fmu, controller: Fmu, progress: bool, out_di
         "total_seconds": time.perf_counter() - t_wall,
         "strict": plant.checker is not None,
         "fmi": plant.fmi,
+        "plant_cycle": "clock cycle_reset" if plant_clock else "Int32 cycle",
     }
     strict_calls = None
     if plant.checker is not None:
@@ -282,6 +288,9 @@ def main(argv=None) -> int:
                          "held couplings only")
     ap.add_argument("--coupling", choices=sorted(COUPLINGS), default=None,
                     help="override the scenario's coupling (FMI 3.0: held or jacobi)")
+    ap.add_argument("--plant-clock", action="store_true",
+                    help="--fmi 3: the plant's cycle boundary through its input clock cycle_reset (Event Mode) "
+                         "instead of its Int32 cycle")
     add_fmu_arguments(ap)
     args = ap.parse_args(argv)
     if args.strict and args.interface == "me":
@@ -290,6 +299,8 @@ def main(argv=None) -> int:
         ap.error("--rtol is the Model Exchange solver's: it needs --interface me")
     if args.fmi == 3 and args.interface == "me":
         ap.error("--fmi 3 runs the FMI 3.0 Co-Simulation FMUs: --interface me is FMI 2.0's")
+    if args.plant_clock and args.fmi != 3:
+        ap.error("--plant-clock: the plant's clock cycle_reset is FMI 3.0's: it needs --fmi 3")
     if args.fmi == 3 and args.strict:
         ap.error("--strict checks the FMI 2.0 state machine; it does not apply to --fmi 3")
     sc = Scenario.load(args.scenario)
@@ -306,7 +317,7 @@ def main(argv=None) -> int:
     plant_fmu, controller_fmu = fmus_of(args, args.fmi)
     res = run(sc, plant_fmu, controller_fmu, strict=args.strict, progress=not args.quiet,
               out_dir=args.out or paths.results_dir() / sc.name, interface=args.interface, rtol=args.rtol,
-              fmi=args.fmi)
+              fmi=args.fmi, plant_clock=args.plant_clock)
     print(json.dumps(res.timing, indent=2))
     for c in res.cycles[-3:]:
         print(f"cycle {c.cycle}: Q = {c.Q:.6g}, K = ({c.K1:.5g}, {c.K2:.5g}, {c.K3:.5g}, {c.k:.4g})")

@@ -4,7 +4,10 @@ plant units on every Float64 and the clock); the plant under a voltage input com
 FMI 2.0 plant (dist/em_actuator.fmu) under the same input, through the Int32 `cycle` path and
 through the clock `cycle_reset`; the counter and the controller against their FMI 2.0 FMUs under
 the same inputs; and FMU states (a serialized state continues bit for bit in another instance;
-a tampered one is refused with fmi3Error).
+a tampered one is refused with fmi3Error). Then the fmpy master on the FMI 3.0 FMUs (em-mes run
+--fmi 3: the paper scenario gives the FMI 2.0 run's cycles.csv byte for byte with a held coupling,
+through the Int32 `cycle` and through the plant's clock; its refusals and errors) and Ecos on them
+(the counter and the controller).
 """
 
 from __future__ import annotations

@@ -446,6 +446,22 @@ def test_fmi3_errors_name_the_fmu_the_call_and_the_variable():
     assert text.startswith("plant: fmi3") and "i_start" in text, text
 
 
+def test_the_plant_refuses_eventmodeused_false_as_ecos_instantiates_it(monkeypatch):
+    """What Ecos does (docs/fmi3.md, Status): fmi3InstantiateCoSimulation with eventModeUsed =
+    false. The plant, which has a clock, returns NULL with the reason; Fmu3 says so by name."""
+    from em_mes.fmu import FmuCallError, Fmu3
+
+    instantiate = FMU3Slave.instantiate
+    monkeypatch.setattr(FMU3Slave, "instantiate", lambda self, **kw: instantiate(self, **{**kw, "eventModeUsed": False}))
+    with pytest.raises(FmuCallError) as err:
+        Fmu3(PLANT3_FMU, "plant")
+    text = str(err.value)
+    assert text.startswith("plant: fmi3InstantiateCoSimulation returned NULL") and "(cycle_reset)" in text, text
+    assert "eventModeUsed = fmi3True is required" in text, text
+    # The counter has no clock: eventModeUsed = false is legal for it.
+    Fmu3(FMU3_PATHS["cycle_counter"], "counter").close()
+
+
 def test_em_mes_run_fmi3_on_the_command_line(tmp_path):
     from em_mes import master
 

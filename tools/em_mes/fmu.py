@@ -397,8 +397,12 @@ class Fmu3(Fmu):
         # status categories the FMU declares (the reasons quoted in the errors, as FMI 2.0's
         # are), every category with `logging`.
         status = [c.name for c in md.logCategories if c.name in STATUS_CATEGORIES]
-        self.slave.instantiate(loggingOn=logging or bool(status), eventModeUsed=self.event_mode_used,
-                               logMessage=self._log3)
+        try:
+            self.slave.instantiate(loggingOn=logging or bool(status), eventModeUsed=self.event_mode_used,
+                                   logMessage=self._log3)
+        except Exception:
+            log = "; ".join(self.messages) or "no message logged"
+            raise FmuCallError(f"{instance_name}: fmi3InstantiateCoSimulation returned NULL: {log}") from None
         self.dll = self.slave.dll
         self.c = self.slave.component
         if status and not logging:
@@ -407,6 +411,13 @@ class Fmu3(Fmu):
                        "fmi3SetDebugLogging", status)
         self.state = "instantiated"
         self._start, self._stop = 0.0, None
+
+    def check(self, status: int, call: str, names: Sequence[str] = ()):
+        if status > 2:
+            # fmi3Error and fmi3Fatal leave the instance in Terminated (or unusable, `2_3:24`):
+            # `close` then only frees it.
+            self.state = "terminated"
+        super().check(status, call, names)
 
     def _log3(self, env, status, category, message):
         self.messages.append(f"[{STATUS[status] if 0 <= status < 6 else status}] {message.decode(errors='replace')}")

@@ -8,10 +8,10 @@ the loop, the robustness campaign on Dask, the learner benchmark and its peers.
 Command line: `em-mes COMMAND ...` or `python -m em_mes COMMAND ...` (`em-mes --help`).
 """
 
-from .fmu import Fmu, FmuCallError, StrictViolation
+from .fmu import Fmu, Fmu3, FmuCallError, StrictViolation, open_fmu
 from .loop import CycleRow, Hook, Loop, Recorder
 from .master import Result, run
 from .scenario import Scenario
 
-__all__ = ["Fmu", "FmuCallError", "StrictViolation", "CycleRow", "Hook", "Loop", "Recorder", "Result", "run", "Scenario"]
+__all__ = ["Fmu", "Fmu3", "open_fmu", "FmuCallError", "StrictViolation", "CycleRow", "Hook", "Loop", "Recorder", "Result", "run", "Scenario"]
 __version__ = "0.1.0"

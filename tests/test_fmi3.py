@@ -402,7 +402,8 @@ def test_the_paper_experiment_through_fmi3_gives_the_fmi2_cycles_csv_byte_for_by
     assert info["fmi"] == 3 and info["timing"]["fmi"] == 3 and info["scenario"]["coupling"] == "held"
     assert {f["fmiVersion"] for f in info["fmus"].values()} == {"3.0"}
     assert info["fmus"]["plant"]["path"] == "dist/fmi3/em_actuator.fmu"
-    assert json.loads((tmp_path / "fmi2" / "run.json").read_text())["fmi"] == 2
+    # An FMI 2.0 run's run.json keeps the native master's fields (tests/test_native_master.py).
+    assert "fmi" not in json.loads((tmp_path / "fmi2" / "run.json").read_text())
 
 
 def test_jacobi_through_fmi3_is_jacobi_through_fmi2(tmp_path):

@@ -13,7 +13,8 @@ runs in.
 
 `--fmi 3` (`run(..., fmi=3)`) runs the FMI 3.0 Co-Simulation FMUs (dist/fmi3/) through the same
 loop; FMI 3.0 has no fmi3SetInputDerivatives, so it needs a held coupling (`--coupling held` or
-`jacobi`, or the scenario's `coupling`), and run.json records `"fmi": 3`.
+`jacobi`, or the scenario's `coupling`), and run.json records `"fmi": 3` (an FMI 2.0 run's
+run.json has no `fmi` key: its fields stay those the native master also writes).
 
 In strict mode every call first goes through an independent model of the FMI 2.0 state
 machine that raises StrictViolation on any call the standard does not allow; the tests run in
@@ -155,9 +156,10 @@ def _run(scenario: Scenario, plant: Fmu, controller: Fmu, progress: bool, out_di
         "seconds_per_cycle": loop_s / scenario.cycles,
         "total_seconds": time.perf_counter() - t_wall,
         "strict": plant.checker is not None,
-        "fmi": plant.fmi,
-        "plant_cycle": "clock cycle_reset" if plant_clock else "Int32 cycle",
     }
+    if plant.fmi == 3:
+        # (Only for FMI 3.0: an FMI 2.0 run's run.json keeps the fields the native master writes.)
+        timing.update(fmi=3, plant_cycle="clock cycle_reset" if plant_clock else "Int32 cycle")
     strict_calls = None
     if plant.checker is not None:
         strict_calls = {"plant": dict(plant.checker.calls), "controller": dict(controller.checker.calls)}
@@ -227,18 +229,22 @@ def write(result: Result, out_dir, plant: Fmu | None = None, controller: Fmu | N
         f.write(",".join(CYCLE_COLUMNS) + "\n")
         for c in result.cycles:
             f.write(",".join(repr(int(v) if isinstance(v, bool) else v) for v in asdict(c).values()) + "\n")
+    fmi3 = result.timing.get("fmi") == 3
     info = {
         "scenario": asdict(result.scenario),
         "interface": result.timing.get("interface", "CoSimulation"),
-        "fmi": plant.fmi if plant is not None else result.timing.get("fmi", 2),
         "timing": result.timing,
         "fmus": {
-            fmu.name: {"path": _relative(fmu.path), "fmiVersion": fmu.md.fmiVersion, "guid": fmu.md.guid,
-                       "generationTool": fmu.md.generationTool}
+            fmu.name: {"path": _relative(fmu.path), "guid": fmu.md.guid, "generationTool": fmu.md.generationTool,
+                       **({"fmiVersion": fmu.md.fmiVersion} if fmi3 else {})}
             for fmu in (plant, controller)
             if fmu is not None
         },
     }
+    if fmi3:
+        # An FMI 2.0 run's run.json has exactly the fields the native master writes
+        # (tests/test_native_master.py); "fmi" is there only for FMI 3.0.
+        info = {"fmi": 3, **info}
     (out / "run.json").write_text(json.dumps(info, indent=2) + "\n")
 
 

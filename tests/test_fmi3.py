@@ -4,7 +4,10 @@ plant units on every Float64 and the clock); the plant under a voltage input com
 FMI 2.0 plant (dist/em_actuator.fmu) under the same input, through the Int32 `cycle` path and
 through the clock `cycle_reset`; the counter and the controller against their FMI 2.0 FMUs under
 the same inputs; and FMU states (a serialized state continues bit for bit in another instance;
-a tampered one is refused with fmi3Error).
+a tampered one is refused with fmi3Error). Then the fmpy master on the FMI 3.0 FMUs (em-mes run
+--fmi 3: the paper scenario gives the FMI 2.0 run's cycles.csv byte for byte with a held coupling,
+through the Int32 `cycle` and through the plant's clock; its refusals and errors) and Ecos on them
+(the counter and the controller).
 """
 
 from __future__ import annotations
@@ -12,6 +15,8 @@ from __future__ import annotations
 import json
 import math
 import struct
+import subprocess
+import sys
 import zipfile
 
 import pytest
@@ -351,3 +356,164 @@ def test_the_fmi3_plant_and_controller_in_a_loop_are_the_fmi2_loop_bit_for_bit(t
     # The comparison can fail: the armature moved, the voltage varied, the cycle finished.
     assert len({r[0] for r in fmi2}) > 100 and len({r[1] for r in fmi2}) > 100
     assert fmi2[-1][3] == 1
+
+
+# --- the fmpy master (em_mes) on FMI 3.0 ----------------------------------------------------------
+
+PAPER_JSON = ROOT / "scenarios" / "paper.json"
+
+
+def paper(**changes):
+    from em_mes.scenario import Scenario
+
+    return Scenario.load(PAPER_JSON).with_(**changes)
+
+
+def cycles_csv_of(fmi: int, scenario, out, plant_clock: bool = False) -> bytes:
+    from em_mes import master
+
+    res = master.run(scenario, progress=False, out_dir=out, fmi=fmi, plant_clock=plant_clock)
+    assert len(res.cycles) == scenario.cycles
+    return (out / "cycles.csv").read_bytes()
+
+
+def test_the_paper_experiment_through_fmi3_gives_the_fmi2_cycles_csv_byte_for_byte(tmp_path):
+    """Issue 21's target: scenarios/paper.json (learning, safeguard, amplitude schedule) with the
+    coupling "held" through the FMI 3.0 FMUs and through the FMI 2.0 FMUs: the same cycles.csv
+    and trace.csv, byte for byte (the 40-cycle run: docs/fmi3.md, Status)."""
+    from em_mes import master
+
+    sc = paper(coupling="held", cycles=12, record_cycles=[1, 12], record_every=20)
+    fmi2 = cycles_csv_of(2, sc, tmp_path / "fmi2")
+    fmi3 = cycles_csv_of(3, sc, tmp_path / "fmi3")
+    assert fmi3 == fmi2
+    assert (tmp_path / "fmi3" / "trace.csv").read_bytes() == (tmp_path / "fmi2" / "trace.csv").read_bytes()
+    # The plant's boundary through its clock cycle_reset (Event Mode) instead of its Int32 cycle.
+    assert cycles_csv_of(3, sc, tmp_path / "clock", plant_clock=True) == fmi2
+    assert (tmp_path / "clock" / "trace.csv").read_bytes() == (tmp_path / "fmi2" / "trace.csv").read_bytes()
+    assert json.loads((tmp_path / "clock" / "run.json").read_text())["timing"]["plant_cycle"] == "clock cycle_reset"
+    # The comparison can fail: the learner moved the gains and lowered the cost, and another
+    # coupling through FMI 3.0 gives another file.
+    rows = master.read_cycles(tmp_path / "fmi3" / "cycles.csv")
+    assert len({r["K1"] for r in rows}) > 3 and min(r["Q"] for r in rows[1:]) < 0.5 * rows[0]["Q"], rows
+    jacobi = cycles_csv_of(3, sc.with_(coupling="jacobi", cycles=2), tmp_path / "j3").splitlines()
+    assert len(jacobi) == 3 and jacobi[1:] != fmi2.splitlines()[1:3]
+    info = json.loads((tmp_path / "fmi3" / "run.json").read_text())
+    assert info["fmi"] == 3 and info["timing"]["fmi"] == 3 and info["scenario"]["coupling"] == "held"
+    assert {f["fmiVersion"] for f in info["fmus"].values()} == {"3.0"}
+    assert info["fmus"]["plant"]["path"] == "dist/fmi3/em_actuator.fmu"
+    # An FMI 2.0 run's run.json keeps the native master's fields (tests/test_native_master.py).
+    assert "fmi" not in json.loads((tmp_path / "fmi2" / "run.json").read_text())
+
+
+def test_jacobi_through_fmi3_is_jacobi_through_fmi2(tmp_path):
+    sc = paper(coupling="jacobi", cycles=3, record_every=0)
+    fmi2 = cycles_csv_of(2, sc, tmp_path / "2")
+    assert cycles_csv_of(3, sc, tmp_path / "3") == fmi2
+    assert cycles_csv_of(3, sc, tmp_path / "c", plant_clock=True) == fmi2
+
+
+def test_fmi3_refuses_the_derivatives_coupling_and_strict_mode_by_name():
+    from em_mes import master
+
+    with pytest.raises(ValueError, match=r"no fmi3SetInputDerivatives.*coupling \"held\""):
+        master.run(paper(cycles=1), progress=False, fmi=3)
+    with pytest.raises(ValueError, match="strict mode checks the FMI 2.0 state machine"):
+        master.run(paper(cycles=1, coupling="held"), progress=False, fmi=3, strict=True)
+    # The FMI 2.0 FMUs under --fmi 3 (and the other way round) are refused before a step.
+    with pytest.raises(ValueError, match=r"an FMI 2.0 FMU, but the run is FMI 3"):
+        master.run(paper(cycles=1, coupling="held"), PLANT_FMU, None, progress=False, fmi=3)
+    with pytest.raises(ValueError, match=r"an FMI 3.0 FMU, but the run is FMI 2"):
+        master.run(paper(cycles=1, coupling="held"), PLANT3_FMU, None, progress=False, fmi=2)
+    with pytest.raises(ValueError, match=r"cycle_reset is FMI 3.0's"):
+        master.run(paper(cycles=1, coupling="held"), progress=False, fmi=2, plant_clock=True)
+
+
+def test_fmi3_errors_name_the_fmu_the_call_and_the_variable():
+    from em_mes import master
+
+    sc = paper(cycles=1, coupling="held", record_every=0, controller={"learning": False})
+    with pytest.raises(master.FmuCallError) as err:
+        master.run(sc.with_(controller={"cost_kind": 7}), progress=False, fmi=3)
+    text = str(err.value)
+    assert text.startswith("controller: fmi3SetInt32(cost_kind) returned Error") and "outside [1, 2]" in text, text
+    with pytest.raises(master.FmuCallError) as err:
+        master.run(sc.with_(plant={"mass": -1.0}), progress=False, fmi=3)
+    text = str(err.value)
+    assert text.startswith("plant: fmi3SetFloat64(mass) returned Error") and "mass" in text, text
+    with pytest.raises(master.FmuCallError) as err:
+        master.run(sc.with_(plant={"x_start": 9e-3}), progress=False, fmi=3)
+    text = str(err.value)
+    assert text.startswith("plant: fmi3") and "i_start" in text, text
+
+
+def test_the_plant_refuses_eventmodeused_false_as_ecos_instantiates_it(monkeypatch):
+    """What Ecos does (docs/fmi3.md, Status): fmi3InstantiateCoSimulation with eventModeUsed =
+    false. The plant, which has a clock, returns NULL with the reason; Fmu3 says so by name."""
+    from em_mes.fmu import FmuCallError, Fmu3
+
+    instantiate = FMU3Slave.instantiate
+    monkeypatch.setattr(FMU3Slave, "instantiate", lambda self, **kw: instantiate(self, **{**kw, "eventModeUsed": False}))
+    with pytest.raises(FmuCallError) as err:
+        Fmu3(PLANT3_FMU, "plant")
+    text = str(err.value)
+    assert text.startswith("plant: fmi3InstantiateCoSimulation returned NULL") and "(cycle_reset)" in text, text
+    assert "eventModeUsed = fmi3True is required" in text, text
+    # The counter has no clock: eventModeUsed = false is legal for it.
+    Fmu3(FMU3_PATHS["cycle_counter"], "counter").close()
+
+
+def test_em_mes_run_fmi3_on_the_command_line(tmp_path):
+    from em_mes import master
+
+    out2, out3 = tmp_path / "2", tmp_path / "3"
+    common = [str(PAPER_JSON), "--cycles", "2", "--coupling", "held", "--quiet"]
+    assert master.main(common + ["--out", str(out2)]) == 0
+    assert master.main(common + ["--fmi", "3", "--out", str(out3)]) == 0
+    assert (out3 / "cycles.csv").read_bytes() == (out2 / "cycles.csv").read_bytes()
+    assert json.loads((out3 / "run.json").read_text())["fmi"] == 3
+    # The scenario's own coupling is "derivatives": refused with the reason and the way out.
+    proc = subprocess.run([sys.executable, "-m", "em_mes", "run", str(PAPER_JSON), "--fmi", "3", "--cycles", "1",
+                           "--quiet", "--out", str(tmp_path / "d")], capture_output=True, text=True)
+    assert proc.returncode == 2, proc
+    assert "no fmi3SetInputDerivatives" in proc.stderr and "--coupling held" in proc.stderr, proc.stderr
+    assert not (tmp_path / "d").exists()
+
+
+# --- Ecos (ecospy 0.7.2) on the FMI 3.0 FMUs ------------------------------------------------------
+
+
+def ecos_run(path, parameters: dict, h: float, reads, chunks: int, steps: int) -> list[tuple]:
+    """One FMU alone in Ecos: `parameters` as Ecos's parameter set, then `chunks` times `steps`
+    steps, reading `reads` (identifier -> "real" or "integer") after each."""
+    from em_mes import engines
+
+    ecospy = engines.import_ecospy()
+    structure = ecospy.EcosSimulationStructure()
+    structure.add_model("m", str(path))
+    structure.add_parameter_set("parameters", {f"m::{k}": v for k, v in parameters.items()})
+    sim = ecospy.EcosSimulation(structure=structure, step_size=h)
+    assert sim.init(parameter_set="parameters"), ecospy.EcosLib.get_last_error()
+    rows = []
+    for _ in range(chunks):
+        sim.step(steps)
+        rows.append(tuple(getattr(sim, f"get_{kind}")(f"m::{name}") for name, kind in reads.items()))
+    sim.terminate()
+    sim.free()
+    return rows
+
+
+def test_ecos_runs_the_fmi3_counter_and_controller_as_their_fmi2_fmus():
+    """Ecos loads FMI 3.0 Co-Simulation FMUs (through fmi4c). The counter and the controller,
+    which have no clock, run in it as their FMI 2.0 FMUs do. (The plant does not: Ecos
+    instantiates it with eventModeUsed = false, which an FMU with clocks must refuse:
+    docs/fmi3.md, Status.)"""
+    counter = [ecos_run(FMU3_PATHS["cycle_counter"] if v == 3 else FMU_PATHS["cycle_counter"],
+                        {"cycle_time": 5e-3}, 1e-5, {"cycle": "integer"}, 6, 500) for v in (2, 3)]
+    assert counter[1] == counter[0] == [(1,), (2,), (3,), (4,), (5,), (6,)]
+    reads = {"u": "real", "z1": "real", "x_ref": "real"}
+    ctrl = [ecos_run(FMU3_PATHS["mes_controller"] if v == 3 else FMU_PATHS["mes_controller"],
+                     {"x": 1e-5}, 1e-4, reads, 5, 100) for v in (2, 3)]
+    assert ctrl[1] == ctrl[0]
+    # The comparison can fail: the controller's outputs moved from step to step.
+    assert len({r[0] for r in ctrl[1]}) == 5 and len({r[2] for r in ctrl[1]}) == 5

@@ -180,29 +180,32 @@ pub fn callbacks(rec: &Recorder) -> Fmi2CallbackFunctions {
     }
 }
 
-/// splitmix64: a small deterministic generator (no dependency).
-struct Rng(u64);
+/// splitmix64: a small deterministic generator (no dependency). Shared with the FMI 3.0
+/// harness (`fmi3_slave::harness`), as are [`STEPS`], [`WILD`], [`tamper`] and
+/// [`tamper_structure_within`].
+pub struct Rng(pub u64);
 
 impl Rng {
-    fn next(&mut self) -> u64 {
+    pub fn next(&mut self) -> u64 {
         self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
         z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
         z ^ (z >> 31)
     }
-    fn below(&mut self, n: usize) -> usize {
+    pub fn below(&mut self, n: usize) -> usize {
         (self.next() % n.max(1) as u64) as usize
     }
-    fn chance(&mut self, p: f64) -> bool {
+    pub fn chance(&mut self, p: f64) -> bool {
         (self.next() >> 11) as f64 / (1u64 << 53) as f64 <= p
     }
-    fn pick<T: Copy>(&mut self, xs: &[T]) -> T {
+    pub fn pick<T: Copy>(&mut self, xs: &[T]) -> T {
         xs[self.below(xs.len())]
     }
 }
 
-const STEPS: [f64; 11] = [
+/// Step sizes: mostly the loop's, some illegal (0, negative, NaN, infinite, huge).
+pub const STEPS: [f64; 11] = [
     1e-5,
     1e-5,
     5e-5,
@@ -215,7 +218,8 @@ const STEPS: [f64; 11] = [
     f64::INFINITY,
     1e300,
 ];
-const WILD: [f64; 12] = [
+/// Values for any Real argument: ordinary, extreme and non-finite.
+pub const WILD: [f64; 12] = [
     0.0,
     -1.0,
     1.0,
@@ -382,7 +386,8 @@ fn fuzz_cases<M: Model>(cfg: &Config, cases: std::ops::Range<usize>) -> Result<R
     Ok(report)
 }
 
-fn check_no_panic(rec: &Recorder) -> Result<(), String> {
+/// A caught panic logged into `rec` ("internal error (panic)"), as an Err.
+pub fn check_no_panic(rec: &Recorder) -> Result<(), String> {
     let m = rec.messages.lock().map_err(|_| "log poisoned")?;
     match m.iter().find(|(_, t)| t.contains("internal error (panic)")) {
         Some((_, t)) => Err(format!("a panic reached the instance: {t}")),
@@ -1170,7 +1175,16 @@ impl<M: Model> Subject<'_, M> {
 /// in an unused slot of the value table, or more bytes (whitespace, a string) than a state of
 /// `M` may have. Every one must be refused.
 fn tamper_structure<M: Model>(rng: &mut Rng, bytes: &mut Vec<u8>) -> &'static str {
-    let limit = crate::fmu_state::max_state_bytes::<M>();
+    tamper_structure_within::<M>(rng, bytes, crate::fmu_state::max_state_bytes::<M>())
+}
+
+/// [`tamper_structure`] for a layer whose states have the size bound `limit` and keep the
+/// values of `M`'s table at `/snapshot/values/<slot>/<vr>` (this layer's and FMI 3.0's).
+pub fn tamper_structure_within<M: Model>(
+    rng: &mut Rng,
+    bytes: &mut Vec<u8>,
+    limit: usize,
+) -> &'static str {
     let Ok(mut v) = serde_json::from_slice::<serde_json::Value>(bytes) else {
         return "bytes that are not JSON";
     };
@@ -1255,7 +1269,7 @@ fn collect_objects(v: &serde_json::Value, path: String, out: &mut Vec<String>) {
 
 /// Change one thing in a serialized state: a number (to a wild value or a nearby one), a
 /// boolean, a key removed, or a byte. Returns the path of the number or boolean changed.
-fn tamper(rng: &mut Rng, bytes: &mut Vec<u8>) -> Option<String> {
+pub fn tamper(rng: &mut Rng, bytes: &mut Vec<u8>) -> Option<String> {
     let Ok(mut v) = serde_json::from_slice::<serde_json::Value>(bytes) else {
         return None;
     };

@@ -9,7 +9,9 @@
 pub mod export;
 pub mod ffi;
 pub mod fmu_state;
+pub mod harness;
 pub mod instance;
+pub mod standard;
 pub mod state;
 pub mod xml;
 

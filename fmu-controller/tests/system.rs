@@ -11,6 +11,7 @@ mod cosim_vs_monolithic;
 mod error_dynamics;
 mod fmu_state;
 mod fuzz;
+mod fuzz3;
 mod held;
 mod learners;
 mod learning;

@@ -3,4 +3,5 @@
 //! `cargo test --release -p fmu-counter --test system timing::`.
 
 mod fuzz;
+mod fuzz3;
 mod timing;

@@ -4,6 +4,7 @@
 //! e.g. `cargo test --release -p fmu-plant --test system physics::`.
 
 mod fuzz;
+mod fuzz3;
 mod model_exchange;
 mod physics;
 mod work_bound;

@@ -1,0 +1,1262 @@
+//! The fuzz harness over the FMI 3.0 C ABI, for any [`Model`]: seeded random call sequences
+//! over the FMI 3.0 Co-Simulation functions ([`crate::ffi`], what [`crate::export_fmi3!`]
+//! exports) with random (often illegal) arguments and serialized FMU states, honest and
+//! tampered. It is `fmi2_slave::harness` for FMI 3.0 and shares its pieces: the configuration
+//! and budget ([`Config`], [`DEFAULT_CASES`], `FUZZ_SEED` / `FUZZ_CASES`), the generator, the
+//! wild values and step sizes, the recorder of the log and the tampering of serialized states.
+//! Each FMU's tests run it (`tests/fuzz3.rs` of each model crate).
+//!
+//! Invariants checked after every call:
+//! - no panic reaches the instance (a caught panic logs "internal error (panic)"), and no call
+//!   returns a status outside fmi3OK..fmi3Fatal;
+//! - no call runs longer than [`Config::max_call`];
+//! - every call that the standard's table ([`crate::standard`], written independently of
+//!   [`crate::state`]) forbids in the state the instance is in is answered fmi3Error, and so
+//!   is every function this FMU does not offer (configuration, directional and adjoint
+//!   derivatives, the variable dependencies, the Model Exchange functions);
+//! - every fmi3Error leaves the instance in Terminated (FMI 3.0 has no Error state,
+//!   `2_3_common_states.adoc:24`), and every successful mode change reaches the state the
+//!   standard names (Initialization Mode, Event Mode or Step Mode by `eventModeUsed`, ...);
+//! - every fmi3Error is logged with a reason while the categories of errors are enabled
+//!   (`loggingOn`, then as fmi3SetDebugLogging sets them);
+//! - every Float64 passed out with fmi3OK is finite (fmi3GetFloat64, fmi3GetOutputDerivatives,
+//!   `lastSuccessfulTime` of fmi3DoStep, `nextEventTime` of fmi3UpdateDiscreteStates when
+//!   defined);
+//! - an honest serialized state is accepted by a fresh instance and continues there exactly
+//!   like the instance it was saved from; a tampered one is refused (those with what no honest
+//!   one has must be) or accepted and run on under the invariants above.
+//!
+//! Instantiation: `eventModeUsed` true or false, with logging on or off; a wrong or NULL
+//! instantiation token, Model Exchange and Scheduled Execution return NULL. Calls on a NULL or
+//! foreign instance pointer are fmi3Error.
+
+use std::collections::BTreeMap;
+use std::ffi::{c_char, c_int, c_void, CStr, CString};
+use std::ptr::{null, null_mut};
+use std::time::{Duration, Instant};
+
+use fmi2_slave::harness::{check_no_panic, tamper, tamper_structure_within, Rng, STEPS, WILD};
+pub use fmi2_slave::harness::{default_cases, Config, Recorder, DEFAULT_CASES};
+use fmi2_slave::{Causality, Model, VarType, Vr};
+
+use crate::ffi::{self, Fmi3Boolean, Fmi3Instance, Fmi3InstanceEnvironment, Fmi3String};
+use crate::standard::Row;
+use crate::state::{Call, State};
+
+/// What a run did.
+#[derive(Clone, Debug, Default)]
+pub struct Report {
+    pub cases: usize,
+    /// Cases instantiated with eventModeUsed = true.
+    pub event_mode_cases: usize,
+    /// Instantiations that must return NULL and did (eventModeUsed = false for an FMU with
+    /// clocks, a wrong or NULL token, Model Exchange).
+    pub refused_instantiations: usize,
+    pub calls: usize,
+    pub by_function: BTreeMap<&'static str, usize>,
+    pub errors: usize,
+    /// Calls the standard's table forbids in the instance's state (all refused).
+    pub forbidden_refused: usize,
+    /// Calls of functions this FMU does not offer (all refused).
+    pub unoffered_refused: usize,
+    pub honest_states: usize,
+    pub honest_continued: usize,
+    pub tampered_states: usize,
+    pub tampered_refused: usize,
+    pub tampered_accepted: usize,
+    pub slowest_call: Duration,
+}
+
+impl std::fmt::Display for Report {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} cases ({} with eventModeUsed; {} instantiations refused as they must be), {} calls ({} fmi3Error, each logged where logging was on; {} forbidden by \
+             the standard's table in the instance's state and {} of functions not offered, all refused); serialized \
+             states: {} honest (all accepted, {} continued bit for bit in a fresh instance), {} tampered ({} refused, \
+             {} accepted and run on); slowest call {:.1} ms",
+            self.cases,
+            self.event_mode_cases,
+            self.refused_instantiations,
+            self.calls,
+            self.errors,
+            self.forbidden_refused,
+            self.unoffered_refused,
+            self.honest_states,
+            self.honest_continued,
+            self.tampered_states,
+            self.tampered_refused,
+            self.tampered_accepted,
+            self.slowest_call.as_secs_f64() * 1e3
+        )
+    }
+}
+
+impl Report {
+    fn add(&mut self, o: Report) {
+        self.cases += o.cases;
+        self.event_mode_cases += o.event_mode_cases;
+        self.refused_instantiations += o.refused_instantiations;
+        self.calls += o.calls;
+        for (f, n) in o.by_function {
+            *self.by_function.entry(f).or_default() += n;
+        }
+        self.errors += o.errors;
+        self.forbidden_refused += o.forbidden_refused;
+        self.unoffered_refused += o.unoffered_refused;
+        self.honest_states += o.honest_states;
+        self.honest_continued += o.honest_continued;
+        self.tampered_states += o.tampered_states;
+        self.tampered_refused += o.tampered_refused;
+        self.tampered_accepted += o.tampered_accepted;
+        self.slowest_call = self.slowest_call.max(o.slowest_call);
+    }
+}
+
+unsafe fn text(p: *const c_char) -> String {
+    if p.is_null() {
+        String::new()
+    } else {
+        CStr::from_ptr(p).to_string_lossy().into_owned()
+    }
+}
+
+/// `fmi3LogMessageCallback` recording into the [`Recorder`] that is the instance environment.
+unsafe extern "C" fn record(
+    env: Fmi3InstanceEnvironment,
+    status: c_int,
+    _category: Fmi3String,
+    message: Fmi3String,
+) {
+    if let Some(rec) = (env as *const Recorder).as_ref() {
+        if let Ok(mut m) = rec.messages.lock() {
+            m.push((status, text(message)));
+        }
+    }
+}
+
+const ERROR: c_int = 3;
+
+/// fmi3InstantiateCoSimulation with the recorder as environment.
+unsafe fn instantiate<M: Model>(
+    rec: &Recorder,
+    token: Fmi3String,
+    logging: bool,
+    event_mode_used: bool,
+) -> Fmi3Instance {
+    ffi::instantiate_co_simulation::<M>(
+        c"fuzz".as_ptr(),
+        token,
+        null(),
+        0,
+        logging as u8,
+        event_mode_used as u8,
+        0,
+        null(),
+        0,
+        rec as *const Recorder as *mut c_void,
+        Some(record),
+        None,
+    )
+}
+
+/// The fuzz test of an FMU: [`fuzz`] with [`Config::from_env`] (the FMI 2.0 harness's budget
+/// per FMU), the report printed; panics naming the broken invariant, or if the run did not
+/// reach what it is for.
+pub fn check<M: Model>(what: &str) -> Report {
+    let cfg = Config::from_env(default_cases::<M>());
+    let report = fuzz::<M>(&cfg).unwrap_or_else(|e| panic!("{what}: {e}"));
+    println!("{what} (FMI 3.0): {report}");
+    assert_eq!(report.cases, cfg.cases);
+    assert!(
+        report.honest_continued > 0
+            && report.tampered_refused > 0
+            && report.tampered_accepted > 0
+            && report.forbidden_refused > 0
+            && report.unoffered_refused > 0
+            && report.event_mode_cases > 0
+            && report.refused_instantiations > 0
+            && (report.event_mode_cases < report.cases || !M::CLOCKS.is_empty()),
+        "{what}: the run did not reach every part: {report}"
+    );
+    for f in [
+        "fmi3DoStep",
+        "fmi3UpdateDiscreteStates",
+        "fmi3EnterEventMode",
+        "fmi3EnterStepMode",
+        "fmi3SetClock",
+        "fmi3GetClock",
+        "fmi3GetOutputDerivatives",
+        "fmi3DeserializeFMUState",
+    ] {
+        assert!(
+            report.by_function.get(f).is_some_and(|&n| n > 0),
+            "{what}: {f} never called: {report}"
+        );
+    }
+    report
+}
+
+/// Fuzz `M` with `cfg`; Err names the invariant, the case and the call. The cases are
+/// independent (each seeded by its number) and shared out over the machine's cores.
+pub fn fuzz<M: Model>(cfg: &Config) -> Result<Report, String> {
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .clamp(1, cfg.cases.max(1));
+    let chunk = cfg.cases.div_ceil(threads);
+    let parts: Vec<Result<Report, String>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..threads)
+            .map(|k| {
+                let cases = (k * chunk).min(cfg.cases)..((k + 1) * chunk).min(cfg.cases);
+                scope.spawn(move || fuzz_cases::<M>(cfg, cases))
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
+            })
+            .collect()
+    });
+    let mut report = Report::default();
+    for part in parts {
+        report.add(part?);
+    }
+    Ok(report)
+}
+
+fn fuzz_cases<M: Model>(cfg: &Config, cases: std::ops::Range<usize>) -> Result<Report, String> {
+    let mut report = Report::default();
+    let token = CString::new(crate::instantiation_token::<M>()).expect("token");
+    for case in cases {
+        // Other streams than the FMI 2.0 harness's for the same seed.
+        let mut rng = Rng(cfg.seed ^ 3 ^ (case as u64).wrapping_mul(0x2545_f491_4f6c_dd1d));
+        let rec = Recorder::default();
+        let logging = rng.chance(0.5);
+        let mut emu = rng.chance(0.5);
+        if !emu && !M::CLOCKS.is_empty() {
+            // An FMU with clocks needs Event Mode (2_3_common_states.adoc:90): NULL, the reason
+            // logged; the case goes on with eventModeUsed = true.
+            let before = errors_in(&rec);
+            let c = unsafe { instantiate::<M>(&rec, token.as_ptr(), logging, false) };
+            if !c.is_null() {
+                unsafe { ffi::free_instance::<M>(c) };
+                return Err(format!(
+                    "case {case}: an FMU with clocks was instantiated with eventModeUsed = false"
+                ));
+            }
+            if logging && errors_in(&rec) == before {
+                return Err(format!(
+                    "case {case}: the refused eventModeUsed = false logged no reason"
+                ));
+            }
+            report.refused_instantiations += 1;
+            emu = true;
+        }
+        if rng.chance(0.05) {
+            refused_instantiations::<M>(&rec, logging)
+                .map_err(|e| format!("seed {:#x} case {case}: {e}", cfg.seed))?;
+            report.refused_instantiations += 3;
+        }
+        let c = unsafe { instantiate::<M>(&rec, token.as_ptr(), logging, emu) };
+        if c.is_null() {
+            let log = rec
+                .messages
+                .lock()
+                .map(|m| m.last().map(|x| x.1.clone()))
+                .ok()
+                .flatten();
+            return Err(format!(
+                "case {case}: fmi3InstantiateCoSimulation with the right token returned NULL (logging {logging}): {}",
+                log.unwrap_or_default()
+            ));
+        }
+        let mut s = Subject::<M> {
+            c,
+            rec: &rec,
+            emu,
+            t: 0.0,
+            log_errors: logging,
+            log_all: logging,
+            states: vec![],
+            _m: std::marker::PhantomData,
+        };
+        let run = (|| {
+            if rng.chance(0.8) {
+                s.initialize(cfg, &mut report)?;
+            }
+            let n = cfg.calls.0 + rng.below(cfg.calls.1 - cfg.calls.0 + 1);
+            for k in 0..n {
+                s.call(&mut rng, cfg, &mut report)
+                    .map_err(|e| format!("call {k}: {e}"))?;
+            }
+            Ok::<(), String>(())
+        })();
+        for (mut st, _) in std::mem::take(&mut s.states) {
+            unsafe { ffi::free_fmu_state::<M>(c, &mut st) };
+        }
+        unsafe { ffi::free_instance::<M>(c) };
+        run.map_err(|e| format!("seed {:#x} case {case}: {e}", cfg.seed))?;
+        check_no_panic(&rec).map_err(|e| format!("case {case}: {e}"))?;
+        report.cases += 1;
+        report.event_mode_cases += emu as usize;
+    }
+    Ok(report)
+}
+
+/// A wrong and a NULL instantiation token, Model Exchange and Scheduled Execution: NULL, with
+/// the reason logged when logging is on.
+fn refused_instantiations<M: Model>(rec: &Recorder, logging: bool) -> Result<(), String> {
+    let before = errors_in(rec);
+    let wrong = c"{00000000-0000-0000-0000-000000000000}";
+    for (what, c) in [
+        ("a wrong instantiation token", unsafe {
+            instantiate::<M>(rec, wrong.as_ptr(), logging, true)
+        }),
+        ("a NULL instantiation token", unsafe {
+            instantiate::<M>(rec, null(), logging, false)
+        }),
+        (
+            "Model Exchange",
+            ffi::instantiate_other::<M>(
+                "fmi3InstantiateModelExchange",
+                "Model Exchange",
+                logging as u8,
+                rec as *const Recorder as *mut c_void,
+                Some(record),
+            ),
+        ),
+    ] {
+        if !c.is_null() {
+            unsafe { ffi::free_instance::<M>(c) };
+            return Err(format!("instantiation with {what} returned an instance"));
+        }
+    }
+    if logging && errors_in(rec) < before + 3 {
+        return Err("a refused instantiation logged no reason".into());
+    }
+    Ok(())
+}
+
+fn errors_in(rec: &Recorder) -> usize {
+    rec.messages
+        .lock()
+        .map(|m| m.iter().filter(|(s, _)| *s >= ERROR).count())
+        .unwrap_or(0)
+}
+
+/// What a successful call must leave the instance in.
+#[derive(Clone, Copy, PartialEq, Debug)]
+enum Then {
+    Same,
+    To(State),
+    /// The harness does not know (a tampered state restored is checked from its bytes).
+    Any,
+}
+
+struct Subject<'a, M: Model> {
+    c: Fmi3Instance,
+    rec: &'a Recorder,
+    emu: bool,
+    /// The communication point after the last successful fmi3DoStep (or the start time).
+    t: f64,
+    /// Whether logStatusError and logAll are enabled (the harness's model of the categories).
+    log_errors: bool,
+    log_all: bool,
+    /// The FMU states got, with the state of the instance they were got in.
+    states: Vec<(*mut c_void, State)>,
+    _m: std::marker::PhantomData<M>,
+}
+
+fn vrs_of<M: Model>(ty: VarType, f: impl Fn(Causality) -> bool) -> Vec<Vr> {
+    M::INFO
+        .variables
+        .iter()
+        .filter(|v| v.ty == ty && f(v.causality))
+        .map(|v| v.vr)
+        .collect()
+}
+
+/// The state of a live instance of this layer, read from it (the invariants compare it with
+/// what the standard says it must be).
+unsafe fn state_of<M: Model>(c: Fmi3Instance) -> State {
+    (*(c as *mut ffi::Component<M>)).instance.state()
+}
+
+/// The time of a live instance (after a state is restored, where the next step starts).
+unsafe fn time_of<M: Model>(c: Fmi3Instance) -> f64 {
+    (*(c as *mut ffi::Component<M>)).instance.time()
+}
+
+impl<M: Model> Subject<'_, M> {
+    /// Run one call with the invariants: time, status range, the table (`call`: the row, None
+    /// for the functions not offered, which must always be refused), Terminated after
+    /// fmi3Error, the reason logged, the state reached on success.
+    fn checked(
+        &mut self,
+        cfg: &Config,
+        report: &mut Report,
+        function: &'static str,
+        call: Option<Call>,
+        then: Then,
+        f: impl FnOnce(Fmi3Instance) -> c_int,
+    ) -> Result<c_int, String> {
+        let before_state = unsafe { state_of::<M>(self.c) };
+        let before = errors_in(self.rec);
+        let t0 = Instant::now();
+        let status = f(self.c);
+        let took = t0.elapsed();
+        report.calls += 1;
+        *report.by_function.entry(function).or_default() += 1;
+        report.slowest_call = report.slowest_call.max(took);
+        if took > cfg.max_call {
+            return Err(format!(
+                "{function} took {took:?}, more than {:?}",
+                cfg.max_call
+            ));
+        }
+        if !(0..=4).contains(&status) {
+            return Err(format!("{function} returned status {status}"));
+        }
+        let state = unsafe { state_of::<M>(self.c) };
+        match call {
+            Some(call) if !Row::of(call).cs_allows(before_state) => {
+                if status != ERROR {
+                    return Err(format!(
+                        "{function} returned {status} in {} where the standard's table forbids it ({})",
+                        before_state.name(),
+                        Row::of(call).cite
+                    ));
+                }
+                report.forbidden_refused += 1;
+            }
+            None => {
+                if status != ERROR {
+                    return Err(format!("{function}, not offered, returned {status}"));
+                }
+                report.unoffered_refused += 1;
+            }
+            _ => {}
+        }
+        if status >= ERROR {
+            report.errors += 1;
+            if state != State::Terminated {
+                return Err(format!(
+                    "{function} returned {status} and left the instance in {}, not Terminated",
+                    state.name()
+                ));
+            }
+            if (self.log_errors || self.log_all) && errors_in(self.rec) == before {
+                return Err(format!(
+                    "{function} returned {status} without logging a reason (logging on)"
+                ));
+            }
+        } else if status <= 1 {
+            let expected = match then {
+                Then::Same => Some(before_state),
+                Then::To(s) => Some(s),
+                Then::Any => None,
+            };
+            if expected.is_some_and(|e| e != state) {
+                return Err(format!(
+                    "{function} returned {status} from {} and left the instance in {}, not {}",
+                    before_state.name(),
+                    state.name(),
+                    expected.map_or("?", State::name)
+                ));
+            }
+        } else if state != before_state {
+            return Err(format!(
+                "{function} returned fmi3Discard and moved the instance from {} to {}",
+                before_state.name(),
+                state.name()
+            ));
+        }
+        Ok(status)
+    }
+
+    fn after_init(&self) -> State {
+        if self.emu {
+            State::EventMode
+        } else {
+            State::StepMode
+        }
+    }
+
+    /// The way a master starts: Initialization Mode at t = 0, out of it, and with Event Mode
+    /// the first update and Step Mode.
+    fn initialize(&mut self, cfg: &Config, r: &mut Report) -> Result<(), String> {
+        let init = Some(Call::EnterInitializationMode);
+        let ok = self.checked(
+            cfg,
+            r,
+            "fmi3EnterInitializationMode",
+            init,
+            Then::To(State::InitializationMode),
+            |c| unsafe { ffi::enter_initialization_mode::<M>(c, 0, 0.0, 0.0, 0, 0.0) },
+        )? == 0
+            && self.checked(
+                cfg,
+                r,
+                "fmi3ExitInitializationMode",
+                Some(Call::ExitInitializationMode),
+                Then::To(self.after_init()),
+                |c| unsafe { ffi::exit_initialization_mode::<M>(c) },
+            )? == 0;
+        if !ok {
+            return Err("the start values do not initialize".into());
+        }
+        if self.emu {
+            self.update(cfg, r, false)?;
+            self.checked(
+                cfg,
+                r,
+                "fmi3EnterStepMode",
+                Some(Call::EnterStepMode),
+                Then::To(State::StepMode),
+                |c| unsafe { ffi::enter_step_mode::<M>(c) },
+            )?;
+        }
+        self.t = 0.0;
+        Ok(())
+    }
+
+    /// fmi3UpdateDiscreteStates, an output pointer NULL now and then.
+    fn update(&mut self, cfg: &Config, r: &mut Report, nulls: bool) -> Result<(), String> {
+        let mut flags = [0 as Fmi3Boolean; 5];
+        let mut next = 0.0f64;
+        let which = if nulls { 6 } else { usize::MAX };
+        let p = flags.as_mut_ptr();
+        let ptr = |k: usize| {
+            if k == which {
+                null_mut()
+            } else {
+                unsafe { p.add(k) }
+            }
+        };
+        let (a, b, c2, d, e) = (ptr(0), ptr(1), ptr(2), ptr(3), ptr(4));
+        let st = self.checked(
+            cfg,
+            r,
+            "fmi3UpdateDiscreteStates",
+            Some(Call::UpdateDiscreteStates),
+            Then::Same,
+            |c| unsafe { ffi::update_discrete_states::<M>(c, a, b, c2, d, e, &mut next) },
+        )?;
+        if st == 0 && flags[4] != 0 && !next.is_finite() {
+            return Err(format!(
+                "fmi3UpdateDiscreteStates returned nextEventTime {next}"
+            ));
+        }
+        Ok(())
+    }
+
+    fn call(&mut self, rng: &mut Rng, cfg: &Config, r: &mut Report) -> Result<(), String> {
+        let state = unsafe { state_of::<M>(self.c) };
+        if state == State::Terminated && rng.chance(0.3) {
+            // Start again the way FMI 3.0 allows, to spend the calls in every state.
+            if self.checked(
+                cfg,
+                r,
+                "fmi3Reset",
+                Some(Call::Reset),
+                Then::To(State::Instantiated),
+                |c| unsafe { ffi::reset::<M>(c) },
+            )? == 0
+            {
+                self.t = 0.0;
+                if rng.chance(0.8) {
+                    self.initialize(cfg, r)?;
+                }
+            }
+            return Ok(());
+        }
+        let nvars = M::INFO.variables.len() as Vr;
+        let clocks: Vec<Vr> = M::CLOCKS.iter().map(|k| k.vr).collect();
+        let any_vr = |rng: &mut Rng| {
+            if rng.chance(0.05) {
+                rng.pick(&[nvars + clocks.len() as Vr, nvars + 7, u32::MAX])
+            } else if !clocks.is_empty() && rng.chance(0.05) {
+                rng.pick(&clocks)
+            } else {
+                rng.below(nvars as usize) as Vr
+            }
+        };
+        let count = |rng: &mut Rng, n: usize| {
+            if rng.chance(0.85) {
+                n
+            } else {
+                rng.pick(&[0, n + 1, n.saturating_sub(1), 3])
+            }
+        };
+        match rng.below(26) {
+            0 => {
+                let (tol, start) = (rng.pick(&WILD), rng.pick(&[0.0, 0.0, 1.0, -1.0, f64::NAN]));
+                let stop = rng.pick(&[1.0, 10.0, 0.5, -1.0, f64::NAN]);
+                let (td, sd) = (rng.chance(0.3) as u8, rng.chance(0.5) as u8);
+                let st = self.checked(
+                    cfg,
+                    r,
+                    "fmi3EnterInitializationMode",
+                    Some(Call::EnterInitializationMode),
+                    Then::To(State::InitializationMode),
+                    |c| unsafe { ffi::enter_initialization_mode::<M>(c, td, tol, start, sd, stop) },
+                )?;
+                if st == 0 {
+                    self.t = start;
+                }
+            }
+            1 | 2 => {
+                let to = self.after_init();
+                self.checked(
+                    cfg,
+                    r,
+                    "fmi3ExitInitializationMode",
+                    Some(Call::ExitInitializationMode),
+                    Then::To(to),
+                    |c| unsafe { ffi::exit_initialization_mode::<M>(c) },
+                )?;
+            }
+            3 => {
+                self.checked(
+                    cfg,
+                    r,
+                    "fmi3EnterEventMode",
+                    Some(Call::EnterEventMode),
+                    Then::To(State::EventMode),
+                    |c| unsafe { ffi::enter_event_mode::<M>(c) },
+                )?;
+            }
+            4 => self.update(cfg, r, rng.chance(0.1))?,
+            5 => {
+                self.checked(
+                    cfg,
+                    r,
+                    "fmi3EnterStepMode",
+                    Some(Call::EnterStepMode),
+                    Then::To(State::StepMode),
+                    |c| unsafe { ffi::enter_step_mode::<M>(c) },
+                )?;
+            }
+            6 | 7 => {
+                // The clocks: set (input clocks, and others), get.
+                let n = rng.pick(&[1usize, 1, 2, 0]);
+                let vrs: Vec<Vr> = (0..n)
+                    .map(|_| {
+                        if !clocks.is_empty() && rng.chance(0.8) {
+                            rng.pick(&clocks)
+                        } else {
+                            any_vr(rng)
+                        }
+                    })
+                    .collect();
+                let mut vals: Vec<Fmi3Boolean> = (0..n).map(|_| rng.pick(&[1, 1, 0, 7])).collect();
+                let vp = if n > 0 && rng.chance(0.05) {
+                    null_mut()
+                } else {
+                    vals.as_mut_ptr()
+                };
+                if rng.chance(0.6) {
+                    self.checked(
+                        cfg,
+                        r,
+                        "fmi3SetClock",
+                        Some(Call::SetClock),
+                        Then::Same,
+                        |c| unsafe { ffi::set_clock::<M>(c, vrs.as_ptr(), n, vp) },
+                    )?;
+                } else {
+                    self.checked(
+                        cfg,
+                        r,
+                        "fmi3GetClock",
+                        Some(Call::GetClock),
+                        Then::Same,
+                        |c| unsafe { ffi::get_clock::<M>(c, vrs.as_ptr(), n, vp) },
+                    )?;
+                }
+            }
+            8..=11 => {
+                let h = if rng.chance(0.8) {
+                    1e-5
+                } else {
+                    rng.pick(&STEPS)
+                };
+                let tc = if rng.chance(0.9) {
+                    self.t
+                } else {
+                    rng.pick(&[self.t + 1.0, -1.0, f64::NAN, self.t + 0.5 * h])
+                };
+                let mut flags = [0 as Fmi3Boolean; 3];
+                let mut last = 0.0f64;
+                let p = flags.as_mut_ptr();
+                let null_at = if rng.chance(0.03) { rng.below(4) } else { 9 };
+                let f = |k: usize| {
+                    if k == null_at {
+                        null_mut()
+                    } else {
+                        unsafe { p.add(k) }
+                    }
+                };
+                let (a, b, c2) = (f(0), f(1), f(2));
+                let lp: *mut f64 = if null_at == 3 { null_mut() } else { &mut last };
+                let st = self.checked(
+                    cfg,
+                    r,
+                    "fmi3DoStep",
+                    Some(Call::DoStep),
+                    Then::Same,
+                    |c| unsafe { ffi::do_step::<M>(c, tc, h, 1, a, b, c2, lp) },
+                )?;
+                if st == 0 {
+                    if !last.is_finite() {
+                        return Err(format!("fmi3DoStep returned lastSuccessfulTime {last}"));
+                    }
+                    self.t = tc + h;
+                    if rng.chance(0.15) {
+                        self.honest_state(rng, cfg, r)?;
+                    }
+                }
+            }
+            12 | 13 => {
+                let inputs = vrs_of::<M>(VarType::Real, |c| c == Causality::Input);
+                let n = rng.pick(&[0usize, 1, 1, 2, 4]);
+                let vrs: Vec<Vr> = (0..n)
+                    .map(|_| {
+                        if !inputs.is_empty() && rng.chance(0.7) {
+                            rng.pick(&inputs)
+                        } else {
+                            any_vr(rng)
+                        }
+                    })
+                    .collect();
+                let nv = count(rng, n);
+                let vals: Vec<f64> = (0..n.max(nv))
+                    .map(|_| {
+                        if rng.chance(0.6) {
+                            1e-5 * (1.0 + rng.below(100) as f64)
+                        } else {
+                            rng.pick(&WILD)
+                        }
+                    })
+                    .collect();
+                let vp = if nv > 0 && rng.chance(0.03) {
+                    null()
+                } else {
+                    vals.as_ptr()
+                };
+                let rp = if n > 0 && rng.chance(0.03) {
+                    null()
+                } else {
+                    vrs.as_ptr()
+                };
+                self.checked(
+                    cfg,
+                    r,
+                    "fmi3SetFloat64",
+                    Some(Call::Set),
+                    Then::Same,
+                    |c| unsafe { ffi::set_float64::<M>(c, rp, n, vp, nv) },
+                )?;
+            }
+            14 => {
+                let n = rng.pick(&[0usize, 1, 2]);
+                let vrs: Vec<Vr> = (0..n).map(|_| any_vr(rng)).collect();
+                let nv = count(rng, n);
+                let vals: Vec<i32> = (0..n.max(nv))
+                    .map(|_| rng.pick(&[0, 1, 2, 3, -1, i32::MAX, i32::MIN, 7]))
+                    .collect();
+                self.checked(
+                    cfg,
+                    r,
+                    "fmi3SetInt32",
+                    Some(Call::Set),
+                    Then::Same,
+                    |c| unsafe { ffi::set_int32::<M>(c, vrs.as_ptr(), n, vals.as_ptr(), nv) },
+                )?;
+            }
+            15 => {
+                let vrs = [any_vr(rng)];
+                let vals: [Fmi3Boolean; 1] = [rng.pick(&[0, 1, 2, 255])];
+                self.checked(
+                    cfg,
+                    r,
+                    "fmi3SetBoolean",
+                    Some(Call::Set),
+                    Then::Same,
+                    |c| unsafe { ffi::set_boolean::<M>(c, vrs.as_ptr(), 1, vals.as_ptr(), 1) },
+                )?;
+            }
+            16..=18 => {
+                let n = rng.pick(&[1usize, 3, 8]);
+                let vrs: Vec<Vr> = (0..n).map(|_| any_vr(rng)).collect();
+                let nv = count(rng, n);
+                let mut out = vec![0.0; n.max(nv)];
+                let op = if rng.chance(0.03) {
+                    null_mut()
+                } else {
+                    out.as_mut_ptr()
+                };
+                let st = self.checked(
+                    cfg,
+                    r,
+                    "fmi3GetFloat64",
+                    Some(Call::Get),
+                    Then::Same,
+                    |c| unsafe { ffi::get_float64::<M>(c, vrs.as_ptr(), n, op, nv) },
+                )?;
+                if st == 0 && !out[..nv].iter().all(|x| x.is_finite()) {
+                    return Err(format!(
+                        "fmi3GetFloat64({vrs:?}) returned fmi3OK with {out:?}"
+                    ));
+                }
+                let mut i = [0i32; 8];
+                let mut b = [0 as Fmi3Boolean; 8];
+                self.checked(
+                    cfg,
+                    r,
+                    "fmi3GetInt32",
+                    Some(Call::Get),
+                    Then::Same,
+                    |c| unsafe { ffi::get_int32::<M>(c, vrs.as_ptr(), n, i.as_mut_ptr(), n) },
+                )?;
+                self.checked(
+                    cfg,
+                    r,
+                    "fmi3GetBoolean",
+                    Some(Call::Get),
+                    Then::Same,
+                    |c| unsafe { ffi::get_boolean::<M>(c, vrs.as_ptr(), 1, b.as_mut_ptr(), 1) },
+                )?;
+            }
+            19 => {
+                let outputs = vrs_of::<M>(VarType::Real, |c| c == Causality::Output);
+                let vrs = [if !outputs.is_empty() && rng.chance(0.7) {
+                    rng.pick(&outputs)
+                } else {
+                    any_vr(rng)
+                }];
+                let orders = [rng.pick(&[1, 1, 2, 3, 0, -1])];
+                let mut out = [0.0f64; 2];
+                let nv = rng.pick(&[1usize, 1, 0, 2]);
+                let st = self.checked(
+                    cfg,
+                    r,
+                    "fmi3GetOutputDerivatives",
+                    Some(Call::GetOutputDerivatives),
+                    Then::Same,
+                    |c| unsafe {
+                        ffi::get_output_derivatives::<M>(
+                            c,
+                            vrs.as_ptr(),
+                            1,
+                            orders.as_ptr(),
+                            out.as_mut_ptr(),
+                            nv,
+                        )
+                    },
+                )?;
+                if st == 0 && !out[..nv].iter().all(|x| x.is_finite()) {
+                    return Err(format!(
+                        "fmi3GetOutputDerivatives returned fmi3OK with {out:?}"
+                    ));
+                }
+            }
+            20 => {
+                let mut st: *mut c_void = null_mut();
+                if self.checked(
+                    cfg,
+                    r,
+                    "fmi3GetFMUState",
+                    Some(Call::FmuState),
+                    Then::Same,
+                    |c| unsafe { ffi::get_fmu_state::<M>(c, &mut st) },
+                )? == 0
+                {
+                    self.states.push((st, state));
+                }
+            }
+            21 => {
+                if let Some(&(st, saved)) = self.states.get(rng.below(self.states.len().max(1))) {
+                    if self.checked(
+                        cfg,
+                        r,
+                        "fmi3SetFMUState",
+                        Some(Call::FmuState),
+                        Then::To(saved),
+                        |c| unsafe { ffi::set_fmu_state::<M>(c, st) },
+                    )? == 0
+                    {
+                        self.t = unsafe { time_of::<M>(self.c) };
+                    }
+                } else {
+                    // No state yet: a NULL and a foreign pointer are refused.
+                    let mut x = 0u64;
+                    let p = if rng.chance(0.5) {
+                        null_mut()
+                    } else {
+                        &mut x as *mut u64 as *mut c_void
+                    };
+                    self.checked(
+                        cfg,
+                        r,
+                        "fmi3SetFMUState",
+                        Some(Call::FmuState),
+                        Then::Same,
+                        |c| unsafe { ffi::set_fmu_state::<M>(c, p) },
+                    )?;
+                }
+            }
+            22 => self.tampered_state(rng, cfg, r)?,
+            23 => {
+                if rng.chance(0.5) {
+                    if self.checked(
+                        cfg,
+                        r,
+                        "fmi3Reset",
+                        Some(Call::Reset),
+                        Then::To(State::Instantiated),
+                        |c| unsafe { ffi::reset::<M>(c) },
+                    )? == 0
+                    {
+                        self.t = 0.0;
+                    }
+                } else {
+                    self.checked(
+                        cfg,
+                        r,
+                        "fmi3Terminate",
+                        Some(Call::Terminate),
+                        Then::To(State::Terminated),
+                        |c| unsafe { ffi::terminate::<M>(c) },
+                    )?;
+                }
+            }
+            24 => {
+                let names = [
+                    c"logEvents".as_ptr(),
+                    c"logAll".as_ptr(),
+                    c"logStatusError".as_ptr(),
+                    c"nonsense".as_ptr(),
+                    c"logStatusWarning".as_ptr(),
+                ];
+                let k = rng.below(names.len());
+                let n = rng.below(2);
+                let on = rng.chance(0.5);
+                let st = self.checked(
+                    cfg,
+                    r,
+                    "fmi3SetDebugLogging",
+                    Some(Call::SetDebugLogging),
+                    Then::Same,
+                    |c| unsafe { ffi::set_debug_logging::<M>(c, on as u8, n, names[k..].as_ptr()) },
+                )?;
+                if st == 0 {
+                    if n == 0 {
+                        (self.log_errors, self.log_all) = (on, on);
+                    } else if k == 1 {
+                        self.log_all = on;
+                    } else if k == 2 {
+                        self.log_errors = on;
+                    }
+                }
+            }
+            _ => self.unoffered(rng, cfg, r)?,
+        }
+        Ok(())
+    }
+
+    /// The functions this FMU does not offer (every one fmi3Error), those of no variable type
+    /// it has, the clock intervals, and calls on a NULL or foreign instance pointer.
+    fn unoffered(&mut self, rng: &mut Rng, cfg: &Config, r: &mut Report) -> Result<(), String> {
+        let vrs = [rng.below(M::INFO.variables.len() + M::CLOCKS.len()) as Vr];
+        match rng.below(6) {
+            0 => {
+                let (call, name) = rng.pick(&[
+                    (
+                        Call::GetDirectionalOrAdjointDerivative,
+                        "fmi3GetDirectionalDerivative",
+                    ),
+                    (Call::EnterConfigurationMode, "fmi3EnterConfigurationMode"),
+                    (Call::ExitConfigurationMode, "fmi3ExitConfigurationMode"),
+                    (Call::GetVariableDependencies, "fmi3GetVariableDependencies"),
+                    (Call::EvaluateDiscreteStates, "fmi3EvaluateDiscreteStates"),
+                ]);
+                self.checked(cfg, r, name, None, Then::Same, |c| {
+                    ffi::refuse::<M>(c, call, name, "not offered (fuzz)")
+                })?;
+            }
+            1 => {
+                let (call, name) = rng.pick(&[
+                    (Call::SetTime, "fmi3SetTime"),
+                    (Call::GetContinuousStates, "fmi3GetContinuousStates"),
+                    (Call::EnterContinuousTimeMode, "fmi3EnterContinuousTimeMode"),
+                    (Call::CompletedIntegratorStep, "fmi3CompletedIntegratorStep"),
+                    (Call::ActivateModelPartition, "fmi3ActivateModelPartition"),
+                ]);
+                self.checked(cfg, r, name, None, Then::Same, |c| {
+                    ffi::refuse::<M>(c, call, name, "not offered: this instance is Co-Simulation")
+                })?;
+            }
+            2 => {
+                let (name, ty, call) = rng.pick(&[
+                    ("fmi3GetFloat32", "Float32", Call::Get),
+                    ("fmi3SetInt8", "Int8", Call::Set),
+                    ("fmi3GetUInt64", "UInt64", Call::Get),
+                    ("fmi3SetBinary", "Binary", Call::Set),
+                ]);
+                self.checked(cfg, r, name, Some(call), Then::Same, |c| unsafe {
+                    ffi::wrong_type::<M>(c, name, ty, vrs.as_ptr(), 1)
+                })?;
+            }
+            3 => {
+                let (call, name) = rng.pick(&[
+                    (Call::GetInterval, "fmi3GetIntervalDecimal"),
+                    (Call::GetShift, "fmi3GetShiftDecimal"),
+                    (Call::SetIntervalOrShift, "fmi3SetIntervalDecimal"),
+                ]);
+                let n = rng.below(2);
+                self.checked(cfg, r, name, Some(call), Then::Same, |c| unsafe {
+                    ffi::clock_timing::<M>(c, call, name, vrs.as_ptr(), n)
+                })?;
+            }
+            _ => {
+                // A NULL or foreign instance pointer: fmi3Error, nothing read, this instance untouched.
+                let mut junk = [0u64; 4];
+                let p = if rng.chance(0.5) {
+                    null_mut()
+                } else {
+                    junk.as_mut_ptr() as Fmi3Instance
+                };
+                let st = unsafe {
+                    ffi::do_step::<M>(
+                        p,
+                        0.0,
+                        1e-5,
+                        1,
+                        null_mut(),
+                        null_mut(),
+                        null_mut(),
+                        null_mut(),
+                    )
+                };
+                let st2 = unsafe { ffi::enter_step_mode::<M>(p) };
+                if st != ERROR || st2 != ERROR {
+                    return Err(format!(
+                        "calls on instance pointer {p:p} returned {st}, {st2}"
+                    ));
+                }
+                unsafe { ffi::free_instance::<M>(p) };
+            }
+        }
+        Ok(())
+    }
+
+    fn serialized(&mut self, cfg: &Config, r: &mut Report) -> Result<Option<Vec<u8>>, String> {
+        let mut st: *mut c_void = null_mut();
+        if self.checked(
+            cfg,
+            r,
+            "fmi3GetFMUState",
+            Some(Call::FmuState),
+            Then::Same,
+            |c| unsafe { ffi::get_fmu_state::<M>(c, &mut st) },
+        )? != 0
+        {
+            return Ok(None);
+        }
+        let mut size = 0usize;
+        let ok = self.checked(
+            cfg,
+            r,
+            "fmi3SerializedFMUStateSize",
+            Some(Call::FmuState),
+            Then::Same,
+            |c| unsafe { ffi::serialized_fmu_state_size::<M>(c, st, &mut size) },
+        )? == 0;
+        let mut bytes = vec![0u8; if ok { size } else { 0 }];
+        let ok = ok
+            && self.checked(
+                cfg,
+                r,
+                "fmi3SerializeFMUState",
+                Some(Call::FmuState),
+                Then::Same,
+                |c| unsafe { ffi::serialize_fmu_state::<M>(c, st, bytes.as_mut_ptr(), size) },
+            )? == 0;
+        unsafe { ffi::free_fmu_state::<M>(self.c, &mut st) };
+        Ok(ok.then_some(bytes))
+    }
+
+    /// A state saved right after a successful fmi3DoStep: a fresh instance must accept it and
+    /// continue bit for bit like this one.
+    fn honest_state(&mut self, rng: &mut Rng, cfg: &Config, r: &mut Report) -> Result<(), String> {
+        let Some(bytes) = self.serialized(cfg, r)? else {
+            return Ok(());
+        };
+        r.honest_states += 1;
+        let rec = Recorder::default();
+        let token = CString::new(crate::instantiation_token::<M>()).expect("token");
+        let twin = unsafe { instantiate::<M>(&rec, token.as_ptr(), true, self.emu) };
+        if twin.is_null() {
+            return Err("fmi3InstantiateCoSimulation of the twin failed".into());
+        }
+        let result = (|| {
+            let mut st: *mut c_void = null_mut();
+            let status = unsafe {
+                ffi::deserialize_fmu_state::<M>(twin, bytes.as_ptr(), bytes.len(), &mut st)
+            };
+            if status != 0 {
+                let why = rec
+                    .messages
+                    .lock()
+                    .ok()
+                    .and_then(|m| m.last().map(|x| x.1.clone()));
+                return Err(format!(
+                    "an honest state was refused: {}",
+                    why.unwrap_or_default()
+                ));
+            }
+            let set = unsafe { ffi::set_fmu_state::<M>(twin, st) };
+            unsafe { ffi::free_fmu_state::<M>(twin, &mut st) };
+            if set != 0 {
+                return Err("fmi3SetFMUState of an honest state failed".into());
+            }
+            let inputs = vrs_of::<M>(VarType::Real, |c| c == Causality::Input);
+            let outputs = vrs_of::<M>(VarType::Real, |c| c == Causality::Output);
+            // The inputs the instance has, moved a little from round to round (the model's own
+            // range: random ones would make some models, the controller, discard the step).
+            let mut now = vec![0.0; inputs.len()];
+            if unsafe {
+                ffi::get_float64::<M>(
+                    self.c,
+                    inputs.as_ptr(),
+                    inputs.len(),
+                    now.as_mut_ptr(),
+                    now.len(),
+                )
+            } != 0
+            {
+                return Ok(false);
+            }
+            for round in 0..3 {
+                let vals: Vec<f64> = now
+                    .iter()
+                    .map(|x| x * (1.0 + 1e-3 * round as f64 * (rng.below(3) as f64 - 1.0)))
+                    .collect();
+                let mut outs = [vec![0.0; outputs.len()], vec![0.0; outputs.len()]];
+                for (k, c) in [self.c, twin].into_iter().enumerate() {
+                    let mut flags = [0 as Fmi3Boolean; 3];
+                    let mut last = 0.0;
+                    let p = flags.as_mut_ptr();
+                    let statuses = unsafe {
+                        [
+                            ffi::set_float64::<M>(
+                                c,
+                                inputs.as_ptr(),
+                                inputs.len(),
+                                vals.as_ptr(),
+                                vals.len(),
+                            ),
+                            ffi::do_step::<M>(c, self.t, 1e-5, 1, p, p.add(1), p.add(2), &mut last),
+                            ffi::get_float64::<M>(
+                                c,
+                                outputs.as_ptr(),
+                                outputs.len(),
+                                outs[k].as_mut_ptr(),
+                                outputs.len(),
+                            ),
+                        ]
+                    };
+                    if k == 0 && statuses != [0; 3] {
+                        // The original itself cannot go on (the plant discards): nothing to compare.
+                        return Ok(false);
+                    }
+                    if k == 1 && statuses != [0; 3] {
+                        return Err(format!("the restored honest state answers {statuses:?} where the original answers fmi3OK"));
+                    }
+                }
+                if outs[0]
+                    .iter()
+                    .zip(&outs[1])
+                    .any(|(a, b)| a.to_bits() != b.to_bits())
+                {
+                    return Err(format!(
+                        "a restored honest state continues differently: {:?} vs {:?}",
+                        outs[0], outs[1]
+                    ));
+                }
+                self.t += 1e-5;
+            }
+            Ok(true)
+        })();
+        unsafe { ffi::free_instance::<M>(twin) };
+        r.honest_continued += result? as usize;
+        Ok(())
+    }
+
+    /// A serialized state with one thing changed: refused (those with what no honest state
+    /// has must be), or accepted, restored and run on.
+    fn tampered_state(
+        &mut self,
+        rng: &mut Rng,
+        cfg: &Config,
+        r: &mut Report,
+    ) -> Result<(), String> {
+        let Some(mut bytes) = self.serialized(cfg, r)? else {
+            return Ok(());
+        };
+        let must_refuse = if rng.chance(0.25) {
+            Some(tamper_structure_within::<M>(
+                rng,
+                &mut bytes,
+                crate::fmu_state::max_state_bytes::<M>(),
+            ))
+        } else {
+            tamper(rng, &mut bytes);
+            None
+        };
+        r.tampered_states += 1;
+        let mut st: *mut c_void = null_mut();
+        let status = self.checked(
+            cfg,
+            r,
+            "fmi3DeserializeFMUState",
+            Some(Call::FmuState),
+            Then::Same,
+            |c| unsafe { ffi::deserialize_fmu_state::<M>(c, bytes.as_ptr(), bytes.len(), &mut st) },
+        )?;
+        if status != 0 {
+            r.tampered_refused += 1;
+            return Ok(());
+        }
+        if let Some(what) = must_refuse {
+            unsafe { ffi::free_fmu_state::<M>(self.c, &mut st) };
+            return Err(format!(
+                "fmi3DeserializeFMUState accepted a state with {what} ({} bytes)",
+                bytes.len()
+            ));
+        }
+        r.tampered_accepted += 1;
+        // The state it restores is the one its bytes name (checked by the layer to be consistent).
+        let named = serde_json::from_slice::<serde_json::Value>(&bytes)
+            .ok()
+            .and_then(|v| v.pointer("/snapshot/state").cloned())
+            .and_then(|s| serde_json::from_value::<State>(s).ok());
+        let then = named.map_or(Then::Any, Then::To);
+        if self.checked(
+            cfg,
+            r,
+            "fmi3SetFMUState",
+            Some(Call::FmuState),
+            then,
+            |c| unsafe { ffi::set_fmu_state::<M>(c, st) },
+        )? == 0
+        {
+            self.t = unsafe { time_of::<M>(self.c) };
+        }
+        unsafe { ffi::free_fmu_state::<M>(self.c, &mut st) };
+        Ok(())
+    }
+}

@@ -65,6 +65,8 @@ pub struct Report {
     pub tampered_refused: usize,
     pub tampered_accepted: usize,
     pub slowest_call: Duration,
+    /// The function of the slowest call.
+    pub slowest_function: &'static str,
 }
 
 impl std::fmt::Display for Report {
@@ -74,7 +76,7 @@ impl std::fmt::Display for Report {
             "{} cases ({} with eventModeUsed; {} instantiations refused as they must be), {} calls ({} fmi3Error, each logged where logging was on; {} forbidden by \
              the standard's table in the instance's state and {} of functions not offered, all refused); serialized \
              states: {} honest (all accepted, {} continued bit for bit in a fresh instance), {} tampered ({} refused, \
-             {} accepted and run on); slowest call {:.1} ms",
+             {} accepted and run on); slowest call {:.1} ms ({})",
             self.cases,
             self.event_mode_cases,
             self.refused_instantiations,
@@ -87,7 +89,8 @@ impl std::fmt::Display for Report {
             self.tampered_states,
             self.tampered_refused,
             self.tampered_accepted,
-            self.slowest_call.as_secs_f64() * 1e3
+            self.slowest_call.as_secs_f64() * 1e3,
+            self.slowest_function
         )
     }
 }
@@ -109,7 +112,10 @@ impl Report {
         self.tampered_states += o.tampered_states;
         self.tampered_refused += o.tampered_refused;
         self.tampered_accepted += o.tampered_accepted;
-        self.slowest_call = self.slowest_call.max(o.slowest_call);
+        if o.slowest_call > self.slowest_call {
+            self.slowest_call = o.slowest_call;
+            self.slowest_function = o.slowest_function;
+        }
     }
 }
 
@@ -409,7 +415,10 @@ impl<M: Model> Subject<'_, M> {
         let took = t0.elapsed();
         report.calls += 1;
         *report.by_function.entry(function).or_default() += 1;
-        report.slowest_call = report.slowest_call.max(took);
+        if took > report.slowest_call {
+            report.slowest_call = took;
+            report.slowest_function = function;
+        }
         if took > cfg.max_call {
             return Err(format!(
                 "{function} took {took:?}, more than {:?}",

@@ -137,8 +137,10 @@ pub struct MeLoop<P: MeSlave, C: MeSlave> {
     /// the time event that carries the new `cycle`).
     pub next_event: Option<f64>,
     controller_event: Option<f64>,
-    /// The plant's event indicators at the last accepted point.
+    /// The plant's event indicators at the last accepted point, and the buffer the next
+    /// point's are read into.
     z: Vec<f64>,
+    z_new: Vec<f64>,
     /// The (t, state) the FMUs were last set to, and whether the outputs were passed on
     /// there: a repeated evaluation is skipped.
     placed: Option<(f64, Y)>,
@@ -208,6 +210,7 @@ impl<P: MeSlave, C: MeSlave> MeLoop<P, C> {
             u: f64::NAN,
             next_event: None,
             controller_event: None,
+            z_new: z.clone(),
             z,
             placed: None,
             exchanged: false,
@@ -565,19 +568,20 @@ impl<P: MeSlave, C: MeSlave> MeLoop<P, C> {
     /// it); otherwise the trace samples due, the inputs at t and fmi2CompletedIntegratorStep.
     fn accepted(&mut self, prev: &Point, t: f64, y: &Y, dy: &Y) -> Result<Accepted> {
         self.place(t, y)?;
-        let mut z = std::mem::take(&mut self.z);
-        let mut z_new = z.clone();
+        // The indicators at the new point into the second buffer (no allocation per step); they
+        // become the current ones unless they crossed.
+        let mut z_new = std::mem::take(&mut self.z_new);
+        z_new.resize(self.z.len(), 0.0);
         let r = self.indicators(&mut z_new);
-        if let Err(e) = r {
-            self.z = z;
-            return Err(e);
+        let cross = r.is_ok() && crossed(&self.z, &z_new);
+        if r.is_ok() && !cross {
+            std::mem::swap(&mut self.z, &mut z_new);
         }
-        if crossed(&z, &z_new) {
-            self.z = z;
+        self.z_new = z_new;
+        r?;
+        if cross {
             return Ok(Accepted::StateEvent);
         }
-        z.copy_from_slice(&z_new);
-        self.z = z;
         if !dy.iter().all(|d| d.is_finite()) {
             return Err(self.discarded.take().unwrap_or_else(|| {
                 Error::master(format!(

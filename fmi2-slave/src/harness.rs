@@ -277,20 +277,23 @@ pub fn check<M: Model>(what: &str) -> Report {
     report
 }
 
-/// Fuzz `M` with `cfg`; Err names the invariant, the case and the call (reproduce with the seed).
-/// The cases are independent (each is seeded by its number), so they are shared out over the
-/// machine's cores, one instance per thread at a time; the report is the same whatever the
-/// number of threads, except `slowest_call`.
-pub fn fuzz<M: Model>(cfg: &Config) -> Result<Report, String> {
+/// Run `run` on the cases `0..cases` shared out over the machine's cores (one contiguous range
+/// per thread, in order); the first error, else every range's result in order. A panic in a
+/// range is resumed here. The fuzz harnesses of both layers share it.
+pub fn over_cores<R: Send>(
+    cases: usize,
+    run: impl Fn(std::ops::Range<usize>) -> Result<R, String> + Sync,
+) -> Result<Vec<R>, String> {
     let threads = std::thread::available_parallelism()
         .map_or(1, |n| n.get())
-        .clamp(1, cfg.cases.max(1));
-    let chunk = cfg.cases.div_ceil(threads);
-    let parts: Vec<Result<Report, String>> = std::thread::scope(|scope| {
+        .clamp(1, cases.max(1));
+    let chunk = cases.div_ceil(threads);
+    let run = &run;
+    std::thread::scope(|scope| {
         let handles: Vec<_> = (0..threads)
             .map(|k| {
-                let cases = (k * chunk).min(cfg.cases)..((k + 1) * chunk).min(cfg.cases);
-                scope.spawn(move || fuzz_cases::<M>(cfg, cases))
+                let range = (k * chunk).min(cases)..((k + 1) * chunk).min(cases);
+                scope.spawn(move || run(range))
             })
             .collect();
         handles
@@ -300,10 +303,17 @@ pub fn fuzz<M: Model>(cfg: &Config) -> Result<Report, String> {
                     .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
             })
             .collect()
-    });
+    })
+}
+
+/// Fuzz `M` with `cfg`; Err names the invariant, the case and the call (reproduce with the seed).
+/// The cases are independent (each is seeded by its number), so they are shared out over the
+/// machine's cores, one instance per thread at a time; the report is the same whatever the
+/// number of threads, except `slowest_call`.
+pub fn fuzz<M: Model>(cfg: &Config) -> Result<Report, String> {
     let mut report = Report::default();
-    for part in parts {
-        report.add(part?);
+    for part in over_cores(cfg.cases, |cases| fuzz_cases::<M>(cfg, cases))? {
+        report.add(part);
     }
     Ok(report)
 }

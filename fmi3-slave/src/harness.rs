@@ -35,7 +35,9 @@ use std::ffi::{c_char, c_int, c_void, CStr, CString};
 use std::ptr::{null, null_mut};
 use std::time::{Duration, Instant};
 
-use fmi2_slave::harness::{check_no_panic, tamper, tamper_structure_within, Rng, STEPS, WILD};
+use fmi2_slave::harness::{
+    check_no_panic, over_cores, tamper, tamper_structure_within, Rng, STEPS, WILD,
+};
 pub use fmi2_slave::harness::{default_cases, Config, Recorder, DEFAULT_CASES};
 use fmi2_slave::{Causality, Model, VarType, Vr};
 
@@ -206,28 +208,9 @@ pub fn check<M: Model>(what: &str) -> Report {
 /// Fuzz `M` with `cfg`; Err names the invariant, the case and the call. The cases are
 /// independent (each seeded by its number) and shared out over the machine's cores.
 pub fn fuzz<M: Model>(cfg: &Config) -> Result<Report, String> {
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .clamp(1, cfg.cases.max(1));
-    let chunk = cfg.cases.div_ceil(threads);
-    let parts: Vec<Result<Report, String>> = std::thread::scope(|scope| {
-        let handles: Vec<_> = (0..threads)
-            .map(|k| {
-                let cases = (k * chunk).min(cfg.cases)..((k + 1) * chunk).min(cfg.cases);
-                scope.spawn(move || fuzz_cases::<M>(cfg, cases))
-            })
-            .collect();
-        handles
-            .into_iter()
-            .map(|h| {
-                h.join()
-                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
-            })
-            .collect()
-    });
     let mut report = Report::default();
-    for part in parts {
-        report.add(part?);
+    for part in over_cores(cfg.cases, |cases| fuzz_cases::<M>(cfg, cases))? {
+        report.add(part);
     }
     Ok(report)
 }

@@ -132,7 +132,8 @@ def test_scenario_files_round_trip_and_reject_unknown_keys(tmp_path):
 
 def test_the_main_job_writes_csv_json_figures_and_summary(fmus, tmp_path):
     assert experiment.main([str(ROOT / "scenarios" / "paper_regime.json"), "--large", str(ROOT / "scenarios" / "paper.json"),
-                            "--engines", "--out", str(tmp_path), "--cycles", "2", "--quiet"]) == 0
+                            "--engines", "--engine-steps", "5e-4,2e-4", "--out", str(tmp_path), "--cycles", "2",
+                            "--quiet"]) == 0
     for name in ("position_velocity.png", "velocity_zoom.png", "current_voltage.png", "cost.png", "gains.png",
                  "convergence.png", "large_uncertainty.png", "engines.png"):
         data = (tmp_path / name).read_bytes()
@@ -153,6 +154,13 @@ def test_the_main_job_writes_csv_json_figures_and_summary(fmus, tmp_path):
     text = (tmp_path / "summary.md").read_text()
     assert "| Q(1) |" in text and "## The paper's claims in the paper's regime" in text
     assert "## The large uncertainty" in text and "## Co-simulation engines" in text
+    # The engines' table at the steps asked for (test_engines.py checks their accuracy at the
+    # others): 5e-4 s fails the criteria, so the engines' SSP takes 2e-4 s; fmpy's simulate_ssp
+    # runs at the one of its steps among them.
+    engines = summary["engines"]
+    assert {(r["engine"], r["h"]) for r in engines["rows"]} == {
+        ("libcosim", 5e-4), ("libcosim", 2e-4), ("ecos", 5e-4), ("ecos", 2e-4), ("fmpy", 2e-4)}
+    assert engines["step_size"] == 2e-4 and len(engines["learning"]["ecos"]["Q"]) == 2
 
 
 @pytest.mark.slow

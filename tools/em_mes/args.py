@@ -4,6 +4,7 @@ refuse what a run cannot use (no cycles, a negative step)."""
 from __future__ import annotations
 
 import argparse
+import math
 import re
 
 
@@ -46,3 +47,14 @@ def positive_float(text: str) -> float:
     if not (0 < x < float("inf")):
         raise argparse.ArgumentTypeError(f"must be a positive number, not {text!r}")
     return x
+
+
+def step_list(text: str) -> tuple[float, ...]:
+    """A comma-separated list of positive finite steps [s], returned largest first."""
+    try:
+        steps = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be comma-separated steps in seconds, not {text!r}") from None
+    if not all(math.isfinite(h) and h > 0 for h in steps):
+        raise argparse.ArgumentTypeError(f"every step must be a positive finite number of seconds, not {text!r}")
+    return tuple(sorted(set(steps), reverse=True))

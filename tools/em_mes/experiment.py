@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from . import master, paths
-from .args import Parser, positive_int
+from .args import Parser, positive_int, step_list
 from .scenario import Scenario
 
 STUDY_STEPS = (1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5, 1e-5)
@@ -140,9 +140,10 @@ def convergence_study(scenario: Scenario, out: Path, progress: bool) -> dict:
     return {"Q_reference": q_ref, "rows": rows, "model_exchange": me}
 
 
-def engine_study(scenario: Scenario, out: Path, progress: bool) -> dict:
-    """The engines' convergence table on one passive cycle, the step chosen from it, the
-    engines' SSP of the scenario at that step, and the learning runs in libcosim and Ecos."""
+def engine_study(scenario: Scenario, out: Path, progress: bool, steps=ENGINE_STEPS) -> dict:
+    """The engines' convergence table on one passive cycle at `steps` (fmpy's simulate_ssp at
+    those of them in FMPY_SSP_STEPS), the step chosen from it, the engines' SSP of the scenario
+    at that step, and the learning runs in libcosim and Ecos."""
     from . import engines, ssp
 
     passive = scenario.with_(cycles=1, controller={"learning": False}, record_cycles=[])
@@ -152,9 +153,9 @@ def engine_study(scenario: Scenario, out: Path, progress: bool) -> dict:
     work = out / "engines"
     probe = ssp.write_ssp(work / "passive.ssp", passive)
     rows = []
-    for engine, steps, cycles in (("libcosim", ENGINE_STEPS, 1), ("ecos", ENGINE_STEPS, 1),
-                                  ("fmpy", FMPY_SSP_STEPS, FMPY_SSP_CYCLES)):
-        for h in steps:
+    fmpy_steps = tuple(h for h in FMPY_SSP_STEPS if h in steps)
+    for engine, hs, cycles in (("libcosim", steps, 1), ("ecos", steps, 1), ("fmpy", fmpy_steps, FMPY_SSP_CYCLES)):
+        for h in hs:
             try:
                 r = engines.run(engine, probe, cycles, h, record_every=max(1, round(1e-3 / h)))
             except engines.EngineFailure as e:
@@ -175,10 +176,10 @@ def engine_study(scenario: Scenario, out: Path, progress: bool) -> dict:
         return ("failed" not in row and max(row[f"dev_{s}"] for s in SIGNALS) <= ENGINE_SIGNAL_TOLERANCE
                 and abs(row["Q_rel_error"]) <= ENGINE_Q_TOLERANCE)
 
-    ok = [h for h in ENGINE_STEPS
+    ok = [h for h in steps
           if all(passes(r) for r in rows if r["h"] == h and r["engine"] in ("libcosim", "ecos"))]
     if not ok:
-        raise ValueError(f"no step of {ENGINE_STEPS} passes in libcosim and Ecos")
+        raise ValueError(f"no step of {steps} passes in libcosim and Ecos")
     h = max(ok)
     path = ssp.write_ssp(out / f"{scenario.name}.ssp", scenario.with_(controller={"learning": True}), step_size=h)
     learning = {}
@@ -632,6 +633,10 @@ def main(argv=None) -> int:
     ap.add_argument("--engines", action="store_true",
                     help="also the co-simulation engines (libcosim, Ecos, fmpy's simulate_ssp) on the large scenario, "
                          "else on the scenario")
+    ap.add_argument("--engine-steps", type=step_list, default=ENGINE_STEPS, metavar="H,H,...",
+                    help="the engines' convergence table at these steps [s] (default: "
+                         + ",".join(f"{h:g}" for h in ENGINE_STEPS) + "; fmpy's simulate_ssp at those of "
+                         + ",".join(f"{h:g}" for h in FMPY_SSP_STEPS) + " among them)")
     ap.add_argument("--out", default=None, help="output directory (default ./experiment-<scenario name>)")
     ap.add_argument("--cycles", type=positive_int, default=None, help="override the cycles of every run")
     ap.add_argument("--quiet", action="store_true")
@@ -692,7 +697,7 @@ def main(argv=None) -> int:
     engines_part = None
     if args.engines:
         print(f"[5/{n}] the co-simulation engines on {engine_case.name}: libcosim, Ecos, fmpy's simulate_ssp")
-        es = engine_study(engine_case, out, progress)
+        es = engine_study(engine_case, out, progress, args.engine_steps)
         pair = {"learning": large_runs[1]} if large_runs is not None else runs
         files.append(engines_figure(es, pair, engine_case, out))
         engines_part = engines_summary(es, pair, engine_case)

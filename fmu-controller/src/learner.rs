@@ -3,6 +3,8 @@
 //! counters the FMU outputs, and P for the gains in force. The learning law proposes
 //! ([`crate::learners`]), the safeguard decides ([`crate::safeguard`]).
 
+use std::sync::Mutex;
+
 use nalgebra::Matrix3;
 use serde::{Deserialize, Serialize};
 
@@ -41,9 +43,46 @@ pub struct Learner {
     fraction: f64,
 }
 
+/// Learners already made, by the exact settings and start time they were made for (see
+/// [`Learner::new`]); the most recent last.
+static MADE: Mutex<Vec<(String, Learner)>> = Mutex::new(Vec::new());
+
+/// How many learners [`MADE`] keeps.
+const MADE_KEPT: usize = 4;
+
+/// The key of a learner in [`MADE`].
+fn made_key(settings: &Settings, t0: f64) -> String {
+    format!("{settings:?} {t0:?}")
+}
+
 impl Learner {
     /// The learner of `settings` at the start of the first cycle (time t0).
+    ///
+    /// Making one is deterministic and costs up to about 30 predicted cycles when the learning
+    /// law proposes first gains (the safeguard's verdict on them, [`Safeguard::admit`]: 3–30 ms),
+    /// and every fmi2Instantiate, fmi2Reset and initialization makes one, mostly from the same
+    /// settings (the start values, or the master's parameters again). So the last few are kept,
+    /// keyed by the settings and t0 written out in full (`Debug` writes every float so that it
+    /// reads back to the same bits, -0.0 and the infinities included), and a learner made
+    /// before is handed out as a copy: bit for bit what making it again gives.
     pub fn new(settings: &Settings, t0: f64) -> Result<Learner, String> {
+        let key = made_key(settings, t0);
+        let lock = || MADE.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+        if let Some((_, learner)) = lock().iter().find(|(k, _)| *k == key) {
+            return Ok(learner.clone());
+        }
+        let learner = Learner::make(settings, t0)?;
+        let mut kept = lock();
+        kept.retain(|(k, _)| *k != key);
+        if kept.len() >= MADE_KEPT {
+            kept.remove(0);
+        }
+        kept.push((key, learner.clone()));
+        Ok(learner)
+    }
+
+    /// [`Learner::new`], made anew.
+    fn make(settings: &Settings, t0: f64) -> Result<Learner, String> {
         let nominal = settings.nominal;
         nominal
             .admissibility()
@@ -315,5 +354,65 @@ impl Learner {
     /// The safeguard's state (its sampled-data limit, for the tests and the log).
     pub fn safeguard(&self) -> &Safeguard {
         &self.safeguard
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn settings_with(name: &str, code: i32) -> Settings {
+        let mut values = fmi2_slave::Values::from_start(crate::VARIABLES);
+        let v = crate::VARIABLES
+            .iter()
+            .find(|v| v.name == name)
+            .expect("a parameter of the table");
+        values.set_i(v.vr, code);
+        Settings::from_values(&values).unwrap()
+    }
+
+    #[test]
+    fn a_learner_made_before_is_what_making_it_again_gives() {
+        // More keys than are kept, each asked for twice: made, then (if still kept) copied.
+        let mut asked = vec![];
+        for learner in 1..=3 {
+            for t0 in [0.0, -0.0, 0.25] {
+                asked.push((settings_with("learner", learner), t0));
+            }
+        }
+        for round in 0..2 {
+            for (settings, t0) in &asked {
+                let made = Learner::make(settings, *t0).unwrap();
+                assert_eq!(Learner::new(settings, *t0).unwrap(), made, "round {round}");
+                assert_eq!(
+                    Learner::new(settings, *t0).unwrap(),
+                    made,
+                    "round {round}, again"
+                );
+                // The restored-state check compares the serialized form: the copy is the same.
+                assert_eq!(
+                    serde_json::to_string(&Learner::new(settings, *t0).unwrap()).unwrap(),
+                    serde_json::to_string(&made).unwrap()
+                );
+            }
+        }
+        assert!(MADE.lock().unwrap().len() <= MADE_KEPT);
+    }
+
+    #[test]
+    fn the_key_tells_every_float_apart() {
+        let s = settings_with("learner", 1);
+        assert_ne!(made_key(&s, 0.0), made_key(&s, -0.0));
+        let mut t = s;
+        t.model.delta_stiffness_max = f64::from_bits(s.model.delta_stiffness_max.to_bits() + 1);
+        assert_ne!(made_key(&s, 0.0), made_key(&t, 0.0));
+        t.model.delta_stiffness_max = f64::INFINITY;
+        let mut u = s;
+        u.model.delta_stiffness_max = f64::NEG_INFINITY;
+        assert_ne!(made_key(&t, 0.0), made_key(&u, 0.0));
+        assert_eq!(
+            made_key(&s, 0.0),
+            made_key(&settings_with("learner", 1), 0.0)
+        );
     }
 }

@@ -54,7 +54,7 @@ setup_venv() {
     if [ ! -x "$VENV/bin/python" ]; then
         python3 -m venv "$VENV"
     fi
-    "$VENV/bin/python" -m pip install --disable-pip-version-check -q -r "$REQ"
+    "$VENV/bin/python" -m pip install --disable-pip-version-check -q --no-compile -r "$REQ"
     "$VENV/bin/python" -m pip install --disable-pip-version-check -q --no-deps -e "$ROOT/tools"
     echo "$want" > "$STAMP"
 }

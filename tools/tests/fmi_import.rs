@@ -61,16 +61,17 @@ fn fmu_path() -> &'static Path {
         let info = &fmu_plant::Plant::INFO;
         let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
         // Brings the library up to date with its sources; cargo decides, and does nothing when
-        // nothing changed.
+        // nothing changed. The whole workspace, as tools/setup.sh builds it: `-p em-actuator`
+        // alone resolves fmi2-slave's features differently, so it rebuilt the library (5 s) and
+        // the next workspace build rebuilt it back.
         run(
             Command::new(&cargo).current_dir(&root).args([
                 "build",
                 "--quiet",
                 "--release",
-                "-p",
-                "em-actuator",
+                "--workspace",
             ]),
-            "cargo build --release -p em-actuator",
+            "cargo build --release --workspace",
         );
         let target = std::env::var_os("CARGO_TARGET_DIR")
             .map(PathBuf::from)

@@ -360,16 +360,7 @@ impl Learner {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn settings_with(name: &str, code: i32) -> Settings {
-        let mut values = fmi2_slave::Values::from_start(crate::VARIABLES);
-        let v = crate::VARIABLES
-            .iter()
-            .find(|v| v.name == name)
-            .expect("a parameter of the table");
-        values.set_i(v.vr, code);
-        Settings::from_values(&values).unwrap()
-    }
+    use crate::settings::settings_with;
 
     #[test]
     fn a_learner_made_before_is_what_making_it_again_gives() {

@@ -363,19 +363,22 @@ pub fn first_difference(a: &Settings, b: &Settings) -> String {
     "no field differs".into()
 }
 
+/// The settings of the start values with the Integer parameter `name` set to `code` (the unit
+/// tests' settings).
+#[cfg(test)]
+pub(crate) fn settings_with(name: &str, code: i32) -> Settings {
+    let mut values = fmi2_slave::Values::from_start(crate::VARIABLES);
+    let v = crate::VARIABLES
+        .iter()
+        .find(|v| v.name == name)
+        .expect("a parameter of the table");
+    values.set_i(v.vr, code);
+    Settings::from_values(&values).unwrap()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn settings_with(name: &str, code: i32) -> Settings {
-        let mut values = fmi2_slave::Values::from_start(crate::VARIABLES);
-        let v = crate::VARIABLES
-            .iter()
-            .find(|v| v.name == name)
-            .expect("a parameter of the table");
-        values.set_i(v.vr, code);
-        Settings::from_values(&values).unwrap()
-    }
 
     #[test]
     fn the_first_difference_names_the_parameter_of_every_field() {

@@ -23,6 +23,12 @@
 //! x, v, acc, i at t + h;  plant.setReal(u at t + h)
 //! ```
 //!
+//! With [`Loop::plant_clock`] (FMI 3.0) the plant's boundary is its input clock
+//! [`crate::CYCLE_RESET`] instead of its Int32 `cycle`: after the plant's event step, Event Mode
+//! with the clock active ([`Slave::clock_event`]), then its outputs are read (the same reset at
+//! the same point: the outputs of the `cycle` path, bit for bit). The controller keeps its
+//! `cycle`.
+//!
 //! Why the reset is raised for the step that ends at the boundary and why the derivatives
 //! are forwarded: docs/design.md. Everything a caller wants beyond the exchange (recording,
 //! an external tuner deciding the next gains) is a [`Hooks`] implementation.
@@ -193,6 +199,9 @@ pub struct Loop<P: Slave, C: Slave> {
     /// Where the last macro step started; it ended at `step_start + clock.h` (the sum, as
     /// the masters have always dated their samples, not `clock.now()`).
     pub step_start: f64,
+    /// The plant's input clock that carries the cycle boundary instead of its `cycle` (FMI
+    /// 3.0; None: the Int32 `cycle`). Set with [`Loop::use_plant_clock`].
+    pub plant_clock: Option<Group>,
 }
 
 impl<P: Slave, C: Slave> Loop<P, C> {
@@ -254,7 +263,15 @@ impl<P: Slave, C: Slave> Loop<P, C> {
             y,
             u: u[0],
             step_start: 0.0,
+            plant_clock: None,
         })
+    }
+
+    /// From now on the plant's cycle boundary is its input clock `name` (FMI 3.0), activated
+    /// in Event Mode after the plant's event step, instead of its Int32 `cycle`.
+    pub fn use_plant_clock(&mut self, name: &str) -> Result<()> {
+        self.plant_clock = Some(self.plant.input_clock(name)?);
+        Ok(())
     }
 
     /// Continue with communication step `h` from the current time.
@@ -276,17 +293,31 @@ impl<P: Slave, C: Slave> Loop<P, C> {
     pub fn step(&mut self, event: Option<i32>) -> Result<()> {
         let s = &self.signals;
         let (t, h) = (self.clock.now(), self.clock.h);
+        // The plant's boundary through its clock, raised after its step.
+        let clock = if event.is_some() {
+            self.plant_clock.as_ref()
+        } else {
+            None
+        };
         if let Some(cycle) = event {
-            self.plant.set_integer(&s.cycle_plant, &[cycle])?;
+            if clock.is_none() {
+                self.plant.set_integer(&s.cycle_plant, &[cycle])?;
+            }
             self.controller.set_integer(&s.cycle_controller, &[cycle])?;
         }
         if self.coupling == Coupling::Jacobi {
             self.controller.set_real(&s.y_controller, &self.y)?;
             self.plant.do_step(t, h)?;
+            if let Some(clock) = clock {
+                self.plant.clock_event(clock)?;
+            }
             self.controller.do_step(t, h)?;
             self.plant.get_real(&s.y_plant, &mut self.y)?;
         } else {
             self.plant.do_step(t, h)?;
+            if let Some(clock) = clock {
+                self.plant.clock_event(clock)?;
+            }
             self.plant.get_real(&s.y_plant, &mut self.y)?;
             self.controller.set_real(&s.y_controller, &self.y)?;
             self.controller.do_step(t, h)?;

@@ -33,6 +33,8 @@ pub const MEASURED: [&str; 4] = ["x", "v", "acc", "i"];
 pub const U: &str = "u";
 /// The cycle counter input of both FMUs.
 pub const CYCLE: &str = "cycle";
+/// The plant's FMI 3.0 input clock of the cycle boundary (the reset a new `cycle` also does).
+pub const CYCLE_RESET: &str = "cycle_reset";
 /// The controller parameter that sets the cycle length.
 pub const CYCLE_TIME: &str = "cycle_time";
 /// The controller parameter that says what the master does with u.

@@ -132,6 +132,26 @@ pub trait Slave {
     ) -> Result<()>;
     fn do_step(&mut self, t: f64, h: f64) -> Result<()>;
 
+    /// FMI 3.0: the input clock `name` (a group of one), for [`Slave::clock_event`]. FMI 2.0
+    /// has no clocks: the default refuses.
+    fn input_clock(&self, name: &str) -> Result<Group> {
+        Err(Error::master(format!(
+            "{}: no input clock '{name}': clocks are FMI 3.0's",
+            self.name()
+        )))
+    }
+
+    /// FMI 3.0, after fmi3DoStep: an event at the communication point it reached with the input
+    /// clocks `clock` active (fmi3EnterEventMode, fmi3SetClock, fmi3UpdateDiscreteStates,
+    /// fmi3EnterStepMode). FMI 2.0 has no clocks: the default refuses.
+    fn clock_event(&mut self, clock: &Group) -> Result<()> {
+        Err(Error::master(format!(
+            "{}: no input clock '{}': clocks are FMI 3.0's",
+            self.name(),
+            clock.names.join(", ")
+        )))
+    }
+
     /// The value references of `names`, all of type `ty`.
     fn group(&self, names: &[&str], ty: VarType) -> Result<Group> {
         let mut vrs = Vec::with_capacity(names.len());

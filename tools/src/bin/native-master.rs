@@ -121,17 +121,22 @@ enum Cmd {
 
 #[derive(Args)]
 struct Fmus {
-    /// The plant FMU (default dist/em_actuator.fmu).
+    /// The plant FMU (default dist/em_actuator.fmu; with --fmi 3 dist/fmi3/em_actuator.fmu).
     #[arg(long, value_name = "FMU")]
     plant: Option<PathBuf>,
-    /// The controller FMU (default dist/mes_controller.fmu).
+    /// The controller FMU (default dist/mes_controller.fmu; with --fmi 3 in dist/fmi3/).
     #[arg(long, value_name = "FMU")]
     controller: Option<PathBuf>,
 }
 
 impl Fmus {
     fn paths(&self) -> (PathBuf, PathBuf) {
-        let (p, c) = native::default_fmus();
+        self.paths_of(2)
+    }
+
+    /// The FMUs given, else the project's of FMI version `fmi` (dist/ or dist/fmi3/).
+    fn paths_of(&self, fmi: u32) -> (PathBuf, PathBuf) {
+        let (p, c) = native::default_fmus_of(fmi);
         (
             self.plant.clone().unwrap_or(p),
             self.controller.clone().unwrap_or(c),
@@ -170,11 +175,26 @@ struct Common {
     /// Model Exchange: the solver's relative tolerance (absolute: 1e-3 of it).
     #[arg(long, default_value_t = DEFAULT_RTOL)]
     rtol: f64,
+    /// The FMI version of the FMUs: 2 (dist/) or 3 (the FMI 3.0 Co-Simulation FMUs of
+    /// dist/fmi3/, `run` only, held couplings only: FMI 3.0 has no fmi3SetInputDerivatives).
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(2..=3))]
+    fmi: u32,
+    /// Override the scenario's coupling: derivatives, held or jacobi (FMI 3.0: held or jacobi).
+    #[arg(long, value_parser = ["derivatives", "held", "jacobi"])]
+    coupling: Option<String>,
+    /// --fmi 3: the plant's cycle boundary through its input clock cycle_reset (Event Mode)
+    /// instead of its Int32 cycle.
+    #[arg(long)]
+    plant_clock: bool,
 }
 
 impl Common {
     fn scenario(&self) -> Result<Scenario, String> {
-        let sc = Scenario::load_with(&self.scenario, self.cycles, self.step_size)?;
+        let mut sc = Scenario::load_with(&self.scenario, self.cycles, self.step_size)?;
+        if let Some(coupling) = &self.coupling {
+            sc.coupling = serde_json::from_value(serde_json::json!(coupling))
+                .map_err(|e| format!("--coupling {coupling}: {e}"))?;
+        }
         sc.check_parameters(
             &fmu_plant::Plant::INFO,
             &fmu_controller::Controller::INFO,
@@ -189,6 +209,17 @@ impl Common {
         if self.interface == "me" || self.rtol != DEFAULT_RTOL {
             return Err(format!(
                 "{command} runs the FMUs as Co-Simulation only: --interface me and --rtol do not apply"
+            ));
+        }
+        Ok(())
+    }
+
+    /// `--fmi 3` and `--plant-clock` where the command runs the FMI 2.0 FMUs only are
+    /// refused, not ignored.
+    fn fmi2_only(&self, command: &str) -> Result<(), String> {
+        if self.fmi != 2 || self.plant_clock {
+            return Err(format!(
+                "{command} runs the FMI 2.0 FMUs only: --fmi 3 and --plant-clock are for `run`"
             ));
         }
         Ok(())
@@ -210,6 +241,8 @@ impl Common {
                 atol: self.rtol * 1e-3,
                 ..cosim::MeOptions::default()
             }),
+            fmi: self.fmi,
+            plant_clock: self.plant_clock,
         })
     }
 
@@ -241,8 +274,11 @@ fn print_cycles(out: &RunOutput, n: usize) {
 
 fn cmd_run(common: &Common) -> Result<(), String> {
     let sc = common.scenario()?;
-    let (p, c) = common.fmus.paths();
-    let (out, info) = native::run(&sc, &p, &c, &common.options()?).map_err(|e| e.to_string())?;
+    let opts = common.options()?;
+    // What FMI 3.0 cannot do is refused before anything is loaded.
+    native::check_fmi(&sc, &opts).map_err(|e| format!("{}: {e}", common.scenario.display()))?;
+    let (p, c) = common.fmus.paths_of(common.fmi);
+    let (out, info) = native::run(&sc, &p, &c, &opts).map_err(|e| e.to_string())?;
     let dir = common.out_dir(&sc.name);
     native::write(&dir, &out, Some(&info)).map_err(|e| e.to_string())?;
     println!(
@@ -256,6 +292,7 @@ fn cmd_run(common: &Common) -> Result<(), String> {
 
 fn cmd_branch(common: &Common, warmup: usize, specs: &[String]) -> Result<(), String> {
     common.co_simulation_only("branch")?;
+    common.fmi2_only("branch")?;
     let sc = common.scenario()?;
     let variants = specs
         .iter()
@@ -351,6 +388,7 @@ fn cmd_campaign(
     py: Option<&Path>,
 ) -> Result<(), String> {
     common.co_simulation_only("campaign")?;
+    common.fmi2_only("campaign")?;
     let base = common.scenario()?;
     let (p, c) = common.fmus.paths();
     let dir = common.out_dir(&format!("{}-campaign", base.name));
@@ -433,6 +471,7 @@ fn monolithic_default_rtol() -> f64 {
 
 fn cmd_bench_phase(phase: &str, common: &Common) -> Result<(), String> {
     common.co_simulation_only("bench-phase (its phase names the interface)")?;
+    common.fmi2_only("bench-phase")?;
     let sc = Scenario {
         record_every: 0,
         record_cycles: vec![],

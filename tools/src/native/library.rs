@@ -32,6 +32,85 @@ pub struct Var {
     pub start: Option<f64>,
 }
 
+/// The variables of a modelDescription with their index by name: what the FMI 2.0 import
+/// ([`FmuLib`]) and the FMI 3.0 import ([`super::library3::Fmu3Lib`]) share.
+#[derive(Clone, Debug)]
+pub struct Variables {
+    vars: Vec<Var>,
+    by_name: HashMap<String, usize>,
+}
+
+impl Variables {
+    /// `vars` in modelDescription order; a name given twice is refused.
+    pub fn new(vars: Vec<Var>) -> std::result::Result<Variables, String> {
+        let mut by_name = HashMap::with_capacity(vars.len());
+        for (i, v) in vars.iter().enumerate() {
+            if by_name.insert(v.name.clone(), i).is_some() {
+                return Err(format!("two variables are named '{}'", v.name));
+            }
+        }
+        Ok(Variables { vars, by_name })
+    }
+
+    pub fn all(&self) -> &[Var] {
+        &self.vars
+    }
+
+    /// A variable by name; the error names `fmu` and lists its variables.
+    pub fn get(&self, fmu: &str, name: &str) -> Result<&Var> {
+        match self.by_name.get(name) {
+            Some(&i) => Ok(&self.vars[i]),
+            None => Err(format!(
+                "{fmu}: no variable '{name}' (have: {})",
+                self.vars
+                    .iter()
+                    .map(|v| v.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+            .into()),
+        }
+    }
+}
+
+/// An FMU file that is not there: the error says how to build it.
+pub(crate) fn check_exists(path: &Path) -> Result<()> {
+    if path.is_file() {
+        return Ok(());
+    }
+    Err(format!(
+        "{} does not exist: build it with `cargo run --release -p tools --bin fmu-pack -- build`",
+        path.display()
+    )
+    .into())
+}
+
+/// What run.json says of a loaded FMU, for either FMI version.
+pub trait Described {
+    /// The .fmu file.
+    fn path(&self) -> &Path;
+    /// The FMI 2.0 guid or the FMI 3.0 instantiationToken.
+    fn guid(&self) -> &str;
+    fn generation_tool(&self) -> &str;
+    /// The modelDescription's fmiVersion ("2.0", "3.0").
+    fn fmi_version(&self) -> &str;
+}
+
+impl Described for FmuLib {
+    fn path(&self) -> &Path {
+        &self.path
+    }
+    fn guid(&self) -> &str {
+        &self.guid
+    }
+    fn generation_tool(&self) -> &str {
+        &self.generation_tool
+    }
+    fn fmi_version(&self) -> &str {
+        "2.0"
+    }
+}
+
 /// An FMU imported by the `fmi` crate with its binary loaded: what instances are made from.
 pub struct FmuLib {
     /// The .fmu file.
@@ -46,8 +125,7 @@ pub struct FmuLib {
     pub model_exchange: Option<(usize, usize)>,
     /// Why Model Exchange is not available, when it is not.
     no_model_exchange: String,
-    vars: Vec<Var>,
-    by_name: HashMap<String, usize>,
+    vars: Variables,
     resource_uri: CString,
     // Field order matters for Drop: the library is unloaded before the extracted directory
     // (owned by `import`) is removed.
@@ -60,13 +138,7 @@ impl FmuLib {
     /// Extract and parse `path` and load its Co-Simulation binary.
     pub fn load(path: &Path) -> Result<FmuLib> {
         install_logger();
-        if !path.is_file() {
-            return Err(format!(
-                "{} does not exist: build it with `cargo run --release -p tools --bin fmu-pack -- build`",
-                path.display()
-            )
-            .into());
-        }
+        check_exists(path)?;
         let import: Fmi2Import = fmi::import::from_path(path)
             .map_err(|e| format!("importing {}: {e}", path.display()))?;
         let md = import.model_description();
@@ -203,11 +275,7 @@ impl FmuLib {
                 start,
             });
         }
-        let by_name = vars
-            .iter()
-            .enumerate()
-            .map(|(i, v)| (v.name.clone(), i))
-            .collect();
+        let vars = Variables::new(vars).map_err(|e| format!("{}: {e}", path.display()))?;
         let resource_uri = CString::new(import.canonical_resource_path_string())
             .map_err(|e| format!("resource location: {e}"))?;
         Ok(FmuLib {
@@ -219,7 +287,6 @@ impl FmuLib {
             model_exchange,
             no_model_exchange,
             vars,
-            by_name,
             resource_uri,
             binding,
             import,
@@ -227,24 +294,12 @@ impl FmuLib {
     }
 
     pub fn variables(&self) -> &[Var] {
-        &self.vars
+        self.vars.all()
     }
 
     /// A variable by name; the error lists the FMU's variables.
     pub fn var(&self, name: &str) -> Result<&Var> {
-        match self.by_name.get(name) {
-            Some(&i) => Ok(&self.vars[i]),
-            None => Err(format!(
-                "{}: no variable '{name}' (have: {})",
-                self.model_identifier,
-                self.vars
-                    .iter()
-                    .map(|v| v.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            )
-            .into()),
-        }
+        self.vars.get(&self.model_identifier, name)
     }
 
     /// fmi2Instantiate a Co-Simulation instance named `name` (on this thread: it stays here).

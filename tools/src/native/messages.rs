@@ -1,11 +1,14 @@
 //! The FMUs' log messages.
 //!
-//! The logger callback handed to the FMUs is fmi-sys's C function `callback_logger_handler`
-//! (a printf-style variadic function cannot be written in stable Rust); it formats the message
-//! and forwards it to the `log` crate with the instance name as target and module path
-//! "logger". The logger installed here keeps the last messages per instance name in a
-//! thread-local buffer: the FMU calls the logger on the thread that made the call, and each
-//! thread has its own instances, so the same instance name on two threads does not mix.
+//! FMI 2.0: the logger callback handed to the FMUs is fmi-sys's C function
+//! `callback_logger_handler` (a printf-style variadic function cannot be written in stable
+//! Rust); it formats the message and forwards it to the `log` crate with the instance name as
+//! target and module path "logger", where the logger installed here ([`install_logger`]) takes
+//! it. FMI 3.0's callback is not variadic: it is a Rust function
+//! ([`super::imported3::log_message`]) that calls [`keep`] directly. Both keep the last messages
+//! per instance name in a thread-local buffer: the FMU calls the logger on the thread that made
+//! the call, and each thread has its own instances, so the same instance name on two threads
+//! does not mix.
 
 use std::cell::RefCell;
 use std::collections::{HashMap, VecDeque};
@@ -45,22 +48,31 @@ impl log::Log for Capture {
             return; // the importer's own trace output
         }
         // The C handler has undone the printf escapes (%%); FMI's '#' escape is undone here.
-        let text = record.args().to_string().replace("##", "#");
-        let status = level_status(record.level());
-        if ECHO.load(Ordering::Relaxed) {
-            eprintln!("[{status}] {}: {text}", record.target());
-        }
-        MESSAGES.with(|m| {
-            let mut m = m.borrow_mut();
-            let q = m.entry(record.target().to_string()).or_default();
-            if q.len() == KEEP_MESSAGES {
-                q.pop_front();
-            }
-            q.push_back(format!("[{status}] {text}"));
-        });
+        let text = record.args().to_string();
+        keep(record.target(), level_status(record.level()), &text);
     }
 
     fn flush(&self) {}
+}
+
+/// Keep (and with [`echo_fmu_messages`] print) a message the instance `instance` logged with
+/// status `status` ("OK", "Warning", ...): the last [`KEEP_MESSAGES`] per instance name on this
+/// thread. FMI's `#` escape (a literal `#` is doubled, FMI 2.0 and FMI 3.0 `2_3:156`) is undone
+/// here. The FMI 2.0 messages come through the `log` crate ([`Capture`]), the FMI 3.0 ones
+/// straight from the callback of [`super::imported3`].
+pub(crate) fn keep(instance: &str, status: &str, text: &str) {
+    let text = text.replace("##", "#");
+    if ECHO.load(Ordering::Relaxed) {
+        eprintln!("[{status}] {instance}: {text}");
+    }
+    MESSAGES.with(|m| {
+        let mut m = m.borrow_mut();
+        let q = m.entry(instance.to_string()).or_default();
+        if q.len() == KEEP_MESSAGES {
+            q.pop_front();
+        }
+        q.push_back(format!("[{status}] {text}"));
+    });
 }
 
 /// Install the capturing logger (once per process). Returns false if another `log` logger was

@@ -8,18 +8,21 @@ use cosim::records::{write_cycles, write_trace};
 use cosim::{Error, Result};
 use serde_json::json;
 
-use super::library::FmuLib;
+use super::library::Described;
 use super::run::RunOutput;
 
 /// Where an FMU came from, for run.json.
 #[derive(Clone, Debug)]
 pub struct FmuInfo {
-    /// (name, path relative to the workspace, guid, generationTool)
+    /// (name, path relative to the workspace, guid or instantiationToken, generationTool)
     pub entries: Vec<(String, String, String, String)>,
+    /// The FMUs' fmiVersion when it is FMI 3.0 (run.json then says so, as the fmpy master's
+    /// does; an FMI 2.0 run.json keeps its fields).
+    pub fmi3_version: Option<String>,
 }
 
 impl FmuInfo {
-    pub fn of(plant: &FmuLib, controller: &FmuLib) -> FmuInfo {
+    pub fn of(plant: &impl Described, controller: &impl Described) -> FmuInfo {
         let root = crate::workspace_root();
         let rel = |p: &Path| {
             let abs = std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf());
@@ -27,18 +30,19 @@ impl FmuInfo {
                 .map(|r| r.display().to_string())
                 .unwrap_or_else(|_| abs.display().to_string())
         };
+        let entry = |n: &str, l: &dyn Described| {
+            (
+                n.to_string(),
+                rel(l.path()),
+                l.guid().to_string(),
+                l.generation_tool().to_string(),
+            )
+        };
         FmuInfo {
-            entries: [("plant", plant), ("controller", controller)]
-                .iter()
-                .map(|(n, l)| {
-                    (
-                        n.to_string(),
-                        rel(&l.path),
-                        l.guid.clone(),
-                        l.generation_tool.clone(),
-                    )
-                })
-                .collect(),
+            entries: vec![entry("plant", plant), entry("controller", controller)],
+            fmi3_version: Some(plant.fmi_version())
+                .filter(|v| v.starts_with("3."))
+                .map(str::to_string),
         }
     }
 }
@@ -49,12 +53,14 @@ pub fn write(out: &Path, result: &RunOutput, fmus: Option<&FmuInfo>) -> Result<(
     write_trace(&out.join("trace.csv"), &result.trace)?;
     write_cycles(&out.join("cycles.csv"), &result.cycles)?;
     let mut fm = serde_json::Map::new();
+    let fmi3 = fmus.and_then(|i| i.fmi3_version.as_deref());
     if let Some(info) = fmus {
         for (name, path, guid, tool) in &info.entries {
-            fm.insert(
-                name.clone(),
-                json!({"path": path, "guid": guid, "generationTool": tool}),
-            );
+            let mut e = json!({"path": path, "guid": guid, "generationTool": tool});
+            if let Some(version) = fmi3 {
+                e["fmiVersion"] = json!(version);
+            }
+            fm.insert(name.clone(), e);
         }
     }
     let mut info = json!({
@@ -64,6 +70,9 @@ pub fn write(out: &Path, result: &RunOutput, fmus: Option<&FmuInfo>) -> Result<(
         "fmus": fm,
         "master": "native (tools/src/native)",
     });
+    if fmi3.is_some() {
+        info["fmi"] = json!(3);
+    }
     if let Some(me) = &result.model_exchange {
         info["model_exchange"] = json!(me);
     }

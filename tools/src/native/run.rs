@@ -1,13 +1,17 @@
 //! A whole run of a scenario through the FMUs' shared libraries, as the fmpy master's `run`:
-//! instantiate, initialize, the cycles with the [`Recorder`], the timing.
+//! instantiate, initialize, the cycles with the [`Recorder`], the timing. FMI 2.0
+//! ([`FmuLib`], Co-Simulation or Model Exchange) or FMI 3.0 Co-Simulation ([`Fmu3Lib`], the held
+//! couplings, the plant's boundary through its Int32 `cycle` or its clock `cycle_reset`).
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use cosim::{Loop, MeLoop, MeOptions, MeStats, Recorder, Result, Scenario};
+use cosim::{Coupling, Loop, MeLoop, MeOptions, MeStats, Recorder, Result, Scenario, Slave};
 
 use super::imported::Imported;
+use super::imported3::Imported3;
 use super::library::FmuLib;
+use super::library3::{fmi_version, Fmu3Lib};
 use super::output::FmuInfo;
 
 /// Options of a run that are not in the scenario.
@@ -22,6 +26,11 @@ pub struct Options {
     /// Run the FMUs as Model Exchange with this solver ([`cosim::MeLoop`]) instead of as
     /// Co-Simulation.
     pub model_exchange: Option<MeOptions>,
+    /// The FMI version of the FMUs: 2, or 3 (Co-Simulation, held couplings only).
+    pub fmi: u32,
+    /// FMI 3.0: the plant's cycle boundary through its input clock `cycle_reset` (Event Mode)
+    /// instead of its Int32 `cycle`.
+    pub plant_clock: bool,
 }
 
 impl Default for Options {
@@ -31,8 +40,45 @@ impl Default for Options {
             fmu_logging: false,
             no_set_prior: true,
             model_exchange: None,
+            fmi: 2,
+            plant_clock: false,
         }
     }
+}
+
+/// What an FMI 3.0 run cannot do, refused before anything is loaded (the messages of
+/// `em_mes.master.check_fmi`), and what needs FMI 3.0.
+pub fn check_fmi(scenario: &Scenario, opts: &Options) -> Result<()> {
+    match opts.fmi {
+        2 if opts.plant_clock => Err(
+            "--plant-clock: the plant's clock cycle_reset is FMI 3.0's: it needs --fmi 3".into(),
+        ),
+        2 => Ok(()),
+        3 if scenario.coupling == Coupling::Derivatives => Err(
+            "coupling \"derivatives\" needs fmi2SetRealInputDerivatives, which FMI 3.0 does not \
+             have (no fmi3SetInputDerivatives): with FMI 3.0 use coupling \"held\" (plant first, \
+             u held) or \"jacobi\" (--coupling held)"
+                .into(),
+        ),
+        3 if opts.model_exchange.is_some() => {
+            Err("FMI 3.0 runs as Co-Simulation only here: --interface me is FMI 2.0's".into())
+        }
+        3 => Ok(()),
+        other => Err(format!("FMI version {other} is not 2 or 3").into()),
+    }
+}
+
+/// An FMU of another FMI version than the run's, refused by path.
+pub fn check_version(fmu: &Path, fmi: u32) -> Result<()> {
+    let found = fmi_version(fmu)?;
+    if found != fmi {
+        return Err(format!(
+            "{} is an FMI {found}.0 FMU, but the run is FMI {fmi} (--fmi {found})",
+            fmu.display()
+        )
+        .into());
+    }
+    Ok(())
 }
 
 /// What the Model Exchange solver did in a run (run.json).
@@ -77,6 +123,13 @@ pub struct Timing {
     pub strict: bool,
     /// Peak resident memory of the process so far (VmHWM) [KiB].
     pub peak_rss_kib: Option<u64>,
+    /// 3 for an FMI 3.0 run (absent for FMI 2.0, whose run.json keeps its fields), as the fmpy
+    /// master writes it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fmi: Option<u32>,
+    /// FMI 3.0: how the plant's cycle boundary went ("Int32 cycle", "clock cycle_reset").
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plant_cycle: Option<String>,
 }
 
 impl Timing {
@@ -89,6 +142,8 @@ impl Timing {
             total_seconds,
             strict: false,
             peak_rss_kib: vm_hwm_kib(),
+            fmi: None,
+            plant_cycle: None,
         }
     }
 }
@@ -148,8 +203,8 @@ pub fn vm_hwm_kib() -> Option<u64> {
 }
 
 /// Run `cycles` cycles of `lp` with `recorder`, with a progress bar named `name`.
-pub fn run_recorded(
-    lp: &mut NativeLoop,
+pub fn run_recorded<P: Slave, C: Slave>(
+    lp: &mut Loop<P, C>,
     recorder: &mut Recorder,
     cycles: usize,
     name: &str,
@@ -178,7 +233,17 @@ pub fn run_loaded(
         return run_me_loaded(plant, controller, scenario, opts, me);
     }
     let t_wall = Instant::now();
-    let mut lp = initialize(plant, controller, scenario, opts)?;
+    let lp = initialize(plant, controller, scenario, opts)?;
+    run_cs(lp, scenario, opts, t_wall)
+}
+
+/// The cycles of an initialized Co-Simulation loop, recorded and timed.
+fn run_cs<P: Slave, C: Slave>(
+    mut lp: Loop<P, C>,
+    scenario: &Scenario,
+    opts: &Options,
+    t_wall: Instant,
+) -> Result<RunOutput> {
     let mut rec = Recorder::new(
         &mut lp.controller,
         scenario.record_every,
@@ -205,6 +270,64 @@ pub fn run_loaded(
         ),
         model_exchange: None,
     })
+}
+
+/// The loop of the native master on FMI 3.0 Co-Simulation FMUs.
+pub type Native3Loop<'a> = Loop<Imported3<'a>, Imported3<'a>>;
+
+/// Instantiate both FMI 3.0 FMUs ("plant", "controller"), set the scenario's parameters and
+/// initialize the loop, with the plant's boundary through its clock if `opts.plant_clock`.
+pub fn initialize3<'a>(
+    plant: &'a Fmu3Lib,
+    controller: &'a Fmu3Lib,
+    scenario: &'a Scenario,
+    opts: &Options,
+) -> Result<Native3Loop<'a>> {
+    check_fmi(
+        scenario,
+        &Options {
+            fmi: 3,
+            ..opts.clone()
+        },
+    )?;
+    let mut p = plant.instantiate("plant", opts.fmu_logging)?;
+    let mut c = controller.instantiate("controller", opts.fmu_logging)?;
+    p.no_set_prior = opts.no_set_prior;
+    c.no_set_prior = opts.no_set_prior;
+    let mut lp = Loop::initialize(
+        p,
+        c,
+        scenario.plant_parameters(),
+        scenario.controller_parameters(),
+        scenario.step_size,
+        scenario.coupling,
+    )?;
+    if opts.plant_clock {
+        lp.use_plant_clock(cosim::CYCLE_RESET)?;
+    }
+    Ok(lp)
+}
+
+/// Run the scenario on already loaded FMI 3.0 FMUs (Co-Simulation).
+pub fn run3_loaded(
+    plant: &Fmu3Lib,
+    controller: &Fmu3Lib,
+    scenario: &Scenario,
+    opts: &Options,
+) -> Result<RunOutput> {
+    let t_wall = Instant::now();
+    let lp = initialize3(plant, controller, scenario, opts)?;
+    let mut out = run_cs(lp, scenario, opts, t_wall)?;
+    out.timing.fmi = Some(3);
+    out.timing.plant_cycle = Some(
+        if opts.plant_clock {
+            "clock cycle_reset"
+        } else {
+            "Int32 cycle"
+        }
+        .to_string(),
+    );
+    Ok(out)
 }
 
 /// The loop of the native master on the FMUs as Model Exchange.
@@ -282,22 +405,40 @@ pub fn run_me_loaded(
     })
 }
 
-/// The FMUs of the project in dist/.
-pub fn default_fmus() -> (PathBuf, PathBuf) {
-    let dist = crate::workspace_root().join("dist");
+/// The FMUs of the project in dist/ (FMI 2.0) or dist/fmi3/ (FMI 3.0).
+pub fn default_fmus_of(fmi: u32) -> (PathBuf, PathBuf) {
+    let mut dist = crate::workspace_root().join("dist");
+    if fmi == 3 {
+        dist.push("fmi3");
+    }
     (
         dist.join("em_actuator.fmu"),
         dist.join("mes_controller.fmu"),
     )
 }
 
-/// Load both FMUs and run the scenario.
+/// The FMI 2.0 FMUs of the project in dist/.
+pub fn default_fmus() -> (PathBuf, PathBuf) {
+    default_fmus_of(2)
+}
+
+/// Load both FMUs (of `opts.fmi`'s version) and run the scenario.
 pub fn run(
     scenario: &Scenario,
     plant_fmu: &Path,
     controller_fmu: &Path,
     opts: &Options,
 ) -> Result<(RunOutput, FmuInfo)> {
+    check_fmi(scenario, opts)?;
+    for fmu in [plant_fmu, controller_fmu] {
+        check_version(fmu, opts.fmi)?;
+    }
+    if opts.fmi == 3 {
+        let plant = Fmu3Lib::load(plant_fmu)?;
+        let controller = Fmu3Lib::load(controller_fmu)?;
+        let out = run3_loaded(&plant, &controller, scenario, opts)?;
+        return Ok((out, FmuInfo::of(&plant, &controller)));
+    }
     let plant = FmuLib::load(plant_fmu)?;
     let controller = FmuLib::load(controller_fmu)?;
     let out = run_loaded(&plant, &controller, scenario, opts)?;

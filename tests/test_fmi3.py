@@ -6,8 +6,9 @@ through the clock `cycle_reset`; the counter and the controller against their FM
 the same inputs; and FMU states (a serialized state continues bit for bit in another instance;
 a tampered one is refused with fmi3Error). Then the fmpy master on the FMI 3.0 FMUs (em-mes run
 --fmi 3: the paper scenario gives the FMI 2.0 run's cycles.csv byte for byte with a held coupling,
-through the Int32 `cycle` and through the plant's clock; its refusals and errors) and Ecos on them
-(the counter and the controller).
+through the Int32 `cycle` and through the plant's clock; its refusals and errors), the native
+master on them (native-master run --fmi 3: the fmpy master's files byte for byte) and Ecos on
+them (the counter and the controller).
 """
 
 from __future__ import annotations
@@ -377,33 +378,73 @@ def cycles_csv_of(fmi: int, scenario, out, plant_clock: bool = False) -> bytes:
     return (out / "cycles.csv").read_bytes()
 
 
-def test_the_paper_experiment_through_fmi3_gives_the_fmi2_cycles_csv_byte_for_byte(tmp_path):
+@pytest.fixture(scope="module")
+def paper12(tmp_path_factory):
+    """The paper scenario over 12 cycles with the coupling "held" through the fmpy master: FMI
+    2.0 (fmi2/), FMI 3.0 through the Int32 cycle (fmi3/) and through the plant's clock (clock/),
+    each directory with cycles.csv, trace.csv and run.json. Returns (scenario, directory)."""
+    tmp_path = tmp_path_factory.mktemp("paper12")
+    sc = paper(coupling="held", cycles=12, record_cycles=[1, 12], record_every=20)
+    cycles_csv_of(2, sc, tmp_path / "fmi2")
+    cycles_csv_of(3, sc, tmp_path / "fmi3")
+    cycles_csv_of(3, sc, tmp_path / "clock", plant_clock=True)
+    return sc, tmp_path
+
+
+def test_the_paper_experiment_through_fmi3_gives_the_fmi2_cycles_csv_byte_for_byte(paper12, tmp_path):
     """Issue 21's target: scenarios/paper.json (learning, safeguard, amplitude schedule) with the
     coupling "held" through the FMI 3.0 FMUs and through the FMI 2.0 FMUs: the same cycles.csv
     and trace.csv, byte for byte (the 40-cycle run: docs/fmi3.md, Status)."""
     from em_mes import master
 
-    sc = paper(coupling="held", cycles=12, record_cycles=[1, 12], record_every=20)
-    fmi2 = cycles_csv_of(2, sc, tmp_path / "fmi2")
-    fmi3 = cycles_csv_of(3, sc, tmp_path / "fmi3")
+    sc, runs = paper12
+    fmi2 = (runs / "fmi2" / "cycles.csv").read_bytes()
+    fmi3 = (runs / "fmi3" / "cycles.csv").read_bytes()
     assert fmi3 == fmi2
-    assert (tmp_path / "fmi3" / "trace.csv").read_bytes() == (tmp_path / "fmi2" / "trace.csv").read_bytes()
+    assert (runs / "fmi3" / "trace.csv").read_bytes() == (runs / "fmi2" / "trace.csv").read_bytes()
     # The plant's boundary through its clock cycle_reset (Event Mode) instead of its Int32 cycle.
-    assert cycles_csv_of(3, sc, tmp_path / "clock", plant_clock=True) == fmi2
-    assert (tmp_path / "clock" / "trace.csv").read_bytes() == (tmp_path / "fmi2" / "trace.csv").read_bytes()
-    assert json.loads((tmp_path / "clock" / "run.json").read_text())["timing"]["plant_cycle"] == "clock cycle_reset"
+    assert (runs / "clock" / "cycles.csv").read_bytes() == fmi2
+    assert (runs / "clock" / "trace.csv").read_bytes() == (runs / "fmi2" / "trace.csv").read_bytes()
+    assert json.loads((runs / "clock" / "run.json").read_text())["timing"]["plant_cycle"] == "clock cycle_reset"
     # The comparison can fail: the learner moved the gains and lowered the cost, and another
     # coupling through FMI 3.0 gives another file.
-    rows = master.read_cycles(tmp_path / "fmi3" / "cycles.csv")
+    rows = master.read_cycles(runs / "fmi3" / "cycles.csv")
     assert len({r["K1"] for r in rows}) > 3 and min(r["Q"] for r in rows[1:]) < 0.5 * rows[0]["Q"], rows
     jacobi = cycles_csv_of(3, sc.with_(coupling="jacobi", cycles=2), tmp_path / "j3").splitlines()
     assert len(jacobi) == 3 and jacobi[1:] != fmi2.splitlines()[1:3]
-    info = json.loads((tmp_path / "fmi3" / "run.json").read_text())
+    info = json.loads((runs / "fmi3" / "run.json").read_text())
     assert info["fmi"] == 3 and info["timing"]["fmi"] == 3 and info["scenario"]["coupling"] == "held"
     assert {f["fmiVersion"] for f in info["fmus"].values()} == {"3.0"}
     assert info["fmus"]["plant"]["path"] == "dist/fmi3/em_actuator.fmu"
     # An FMI 2.0 run's run.json keeps the native master's fields (tests/test_native_master.py).
-    assert "fmi" not in json.loads((tmp_path / "fmi2" / "run.json").read_text())
+    assert "fmi" not in json.loads((runs / "fmi2" / "run.json").read_text())
+
+
+def test_the_native_master_on_fmi3_gives_the_fmpy_masters_files_byte_for_byte(paper12, tmp_path):
+    """The Rust side of step 9 (`native-master run --fmi 3`, tools/src/native/library3.rs and
+    imported3.rs): the same 12 cycles through the native master on the FMI 3.0 FMUs give the
+    fmpy master's FMI 3.0 cycles.csv and trace.csv byte for byte, through the Int32 cycle and
+    through the plant's clock (and so the FMI 2.0 run's: the test above). run.json has the fmpy
+    master's FMI 3.0 fields."""
+    from test_native_master import build_native_master, run_native
+
+    exe = build_native_master()
+    sc, runs = paper12
+    sc.save(tmp_path / "paper12.json")
+    for name, extra in (("fmi3", []), ("clock", ["--plant-clock"])):
+        run_native(exe, "run", tmp_path / "paper12.json", "--fmi", 3, *extra, "--quiet", "--out", tmp_path / name)
+        for f in ("cycles.csv", "trace.csv"):
+            assert (tmp_path / name / f).read_bytes() == (runs / name / f).read_bytes(), (name, f)
+        native, fmpy = (json.loads((d / name / "run.json").read_text()) for d in (tmp_path, runs))
+        assert native["fmi"] == fmpy["fmi"] == 3
+        assert native["fmus"] == fmpy["fmus"]
+        for key in ("fmi", "plant_cycle", "macro_steps"):
+            assert native["timing"][key] == fmpy["timing"][key], key
+    # The scenario's own coupling "derivatives" is refused before anything runs, with the way out.
+    out = run_native(exe, "run", PAPER_JSON, "--fmi", 3, "--cycles", 1, "--quiet", "--out", tmp_path / "d",
+                     check=False)
+    assert out.returncode != 0 and "no fmi3SetInputDerivatives" in out.stderr and "--coupling held" in out.stderr
+    assert not (tmp_path / "d").exists()
 
 
 def test_jacobi_through_fmi3_is_jacobi_through_fmi2(tmp_path):

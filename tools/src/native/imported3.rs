@@ -42,6 +42,12 @@ fn text(s: *const c_char) -> String {
 
 /// The fmi3LogMessageCallback given to every instance: the message is kept under the
 /// instance's name (and echoed with `--fmu-logging`). No panic leaves it.
+///
+/// # Safety
+///
+/// `env` is NULL or the [`InstanceEnvironment`] given at instantiation (alive until the
+/// instance is freed); `message` is NULL or a NUL-terminated string, as FMI 3.0 requires of an
+/// FMU calling its logger.
 pub unsafe extern "C" fn log_message(
     env: b::fmi3InstanceEnvironment,
     status: b::fmi3Status,

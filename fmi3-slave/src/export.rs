@@ -35,20 +35,16 @@ macro_rules! export_fmi3 {
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi3InstantiateModelExchange(
-                _name: Fmi3String,
-                _token: Fmi3String,
-                _resources: Fmi3String,
-                _visible: Fmi3Boolean,
+                name: Fmi3String,
+                token: Fmi3String,
+                resources: Fmi3String,
+                visible: Fmi3Boolean,
                 logging_on: Fmi3Boolean,
                 env: Fmi3InstanceEnvironment,
                 log: Option<Fmi3LogMessage>,
             ) -> Fmi3Instance {
-                ffi::instantiate_other::<M>(
-                    "fmi3InstantiateModelExchange",
-                    "Model Exchange",
-                    logging_on,
-                    env,
-                    log,
+                ffi::instantiate_model_exchange::<M>(
+                    name, token, resources, visible, logging_on, env, log,
                 )
             }
             #[no_mangle]
@@ -665,77 +661,77 @@ macro_rules! export_fmi3 {
             pub unsafe extern "C" fn fmi3EnterContinuousTimeMode(
                 c: Fmi3Instance,
             ) -> Fmi3Status {
-                ffi::refuse::<M>(c, Call::EnterContinuousTimeMode, "fmi3EnterContinuousTimeMode", "not offered: this instance is Co-Simulation")
+                ffi::enter_continuous_time_mode::<M>(c)
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi3CompletedIntegratorStep(
                 c: Fmi3Instance,
-                _no_set_prior: Fmi3Boolean,
-                _enter_event_mode: *mut Fmi3Boolean,
-                _terminate: *mut Fmi3Boolean,
+                no_set_prior: Fmi3Boolean,
+                enter_event_mode: *mut Fmi3Boolean,
+                terminate: *mut Fmi3Boolean,
             ) -> Fmi3Status {
-                ffi::refuse::<M>(c, Call::CompletedIntegratorStep, "fmi3CompletedIntegratorStep", "not offered: this instance is Co-Simulation")
+                ffi::completed_integrator_step::<M>(c, no_set_prior, enter_event_mode, terminate)
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi3SetTime(
                 c: Fmi3Instance,
-                _time: f64,
+                time: f64,
             ) -> Fmi3Status {
-                ffi::refuse::<M>(c, Call::SetTime, "fmi3SetTime", "not offered: this instance is Co-Simulation")
+                ffi::set_time::<M>(c, time)
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi3SetContinuousStates(
                 c: Fmi3Instance,
-                _x: *const f64,
-                _n: usize,
+                x: *const f64,
+                n: usize,
             ) -> Fmi3Status {
-                ffi::refuse::<M>(c, Call::SetContinuousStates, "fmi3SetContinuousStates", "not offered: this instance is Co-Simulation")
+                ffi::set_continuous_states::<M>(c, x, n)
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi3GetContinuousStateDerivatives(
                 c: Fmi3Instance,
-                _dx: *mut f64,
-                _n: usize,
+                dx: *mut f64,
+                n: usize,
             ) -> Fmi3Status {
-                ffi::refuse::<M>(c, Call::GetContinuousStateDerivatives, "fmi3GetContinuousStateDerivatives", "not offered: this instance is Co-Simulation")
+                ffi::get_continuous_state_derivatives::<M>(c, dx, n)
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi3GetEventIndicators(
                 c: Fmi3Instance,
-                _z: *mut f64,
-                _n: usize,
+                z: *mut f64,
+                n: usize,
             ) -> Fmi3Status {
-                ffi::refuse::<M>(c, Call::GetEventIndicators, "fmi3GetEventIndicators", "not offered: this instance is Co-Simulation")
+                ffi::get_event_indicators::<M>(c, z, n)
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi3GetContinuousStates(
                 c: Fmi3Instance,
-                _x: *mut f64,
-                _n: usize,
+                x: *mut f64,
+                n: usize,
             ) -> Fmi3Status {
-                ffi::refuse::<M>(c, Call::GetContinuousStates, "fmi3GetContinuousStates", "not offered: this instance is Co-Simulation")
+                ffi::get_continuous_states::<M>(c, x, n)
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi3GetNominalsOfContinuousStates(
                 c: Fmi3Instance,
-                _nominals: *mut f64,
-                _n: usize,
+                nominals: *mut f64,
+                n: usize,
             ) -> Fmi3Status {
-                ffi::refuse::<M>(c, Call::GetNominalsOfContinuousStates, "fmi3GetNominalsOfContinuousStates", "not offered: this instance is Co-Simulation")
+                ffi::get_nominals_of_continuous_states::<M>(c, nominals, n)
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi3GetNumberOfEventIndicators(
                 c: Fmi3Instance,
-                _n: *mut usize,
+                n: *mut usize,
             ) -> Fmi3Status {
-                ffi::refuse::<M>(c, Call::GetNumberOfEventIndicators, "fmi3GetNumberOfEventIndicators", "not offered: this instance is Co-Simulation")
+                ffi::get_number_of::<M>(c, Call::GetNumberOfEventIndicators, n)
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi3GetNumberOfContinuousStates(
                 c: Fmi3Instance,
-                _n: *mut usize,
+                n: *mut usize,
             ) -> Fmi3Status {
-                ffi::refuse::<M>(c, Call::GetNumberOfContinuousStates, "fmi3GetNumberOfContinuousStates", "not offered: this instance is Co-Simulation")
+                ffi::get_number_of::<M>(c, Call::GetNumberOfContinuousStates, n)
             }
             #[no_mangle]
             pub unsafe extern "C" fn fmi3ActivateModelPartition(

@@ -369,8 +369,61 @@ pub unsafe fn instantiate_co_simulation<M: Model>(
     result.unwrap_or(std::ptr::null_mut())
 }
 
-/// fmi3InstantiateModelExchange and fmi3InstantiateScheduledExecution: not offered by this
-/// layer, NULL with the reason.
+/// fmi3InstantiateModelExchange, for a model that offers Model Exchange
+/// ([`fmi2_slave::Model::MODEL_EXCHANGE`]; NULL with the reason otherwise).
+///
+/// # Safety
+/// String arguments are NULL or valid C strings.
+pub unsafe fn instantiate_model_exchange<M: Model>(
+    instance_name: Fmi3String,
+    instantiation_token: Fmi3String,
+    _resource_path: Fmi3String,
+    _visible: Fmi3Boolean,
+    logging_on: Fmi3Boolean,
+    instance_environment: Fmi3InstanceEnvironment,
+    log_message: Option<Fmi3LogMessage>,
+) -> Fmi3Instance {
+    const CALL: &str = "fmi3InstantiateModelExchange";
+    let result = catch_unwind(AssertUnwindSafe(|| {
+        let sink = CLogger {
+            log: log_message,
+            env: instance_environment,
+        };
+        let logging_on = logging_on != 0;
+        let Some(name) = str_arg(instance_name) else {
+            return refuse_instantiation::<M>(
+                &sink,
+                logging_on,
+                &format!("{CALL}: instanceName is a NULL pointer"),
+            );
+        };
+        let Some(token) = str_arg(instantiation_token) else {
+            return refuse_instantiation::<M>(
+                &sink,
+                logging_on,
+                &format!(
+                    "{CALL}: instantiationToken is a NULL pointer (2_3_common_states.adoc:66)"
+                ),
+            );
+        };
+        match Instance::<M, CLogger>::new_model_exchange(&name, &token, sink, logging_on) {
+            Ok(instance) => {
+                let p = Box::into_raw(Box::new(Component::<M> {
+                    magic: magic::<M>(),
+                    instance,
+                    strings: Vec::new(),
+                })) as Fmi3Instance;
+                lock().insert(p as usize);
+                p
+            }
+            // Instance::new_model_exchange has logged the reason.
+            Err(_) => std::ptr::null_mut(),
+        }
+    }));
+    result.unwrap_or(std::ptr::null_mut())
+}
+
+/// fmi3InstantiateScheduledExecution: not offered by this layer, NULL with the reason.
 pub fn instantiate_other<M: Model>(
     call: &str,
     interface: &str,
@@ -386,7 +439,9 @@ pub fn instantiate_other<M: Model>(
         refuse_instantiation::<M>(
             &sink,
             logging_on != 0,
-            &format!("{call}: this FMU offers FMI 3.0 Co-Simulation only, not {interface}"),
+            &format!(
+                "{call}: this FMU offers FMI 3.0 Co-Simulation and Model Exchange, not {interface}"
+            ),
         )
     }));
     result.unwrap_or(std::ptr::null_mut())
@@ -1039,5 +1094,170 @@ pub unsafe fn deserialize_fmu_state<M: Model>(
         let data = slice(comp, NAME, "serializedState", bytes, size)?;
         let snapshot = comp.instance.deserialize_snapshot(data)?;
         put_state(comp, NAME, state, snapshot)
+    })
+}
+
+/// # Safety
+/// `c` is NULL or a live instance.
+pub unsafe fn enter_continuous_time_mode<M: Model>(c: Fmi3Instance) -> Fmi3Status {
+    with::<M>(c, "fmi3EnterContinuousTimeMode", |comp| {
+        comp.instance.enter_continuous_time_mode()
+    })
+}
+
+/// # Safety
+/// `c` is NULL or a live instance; the output pointers are NULL or writable.
+pub unsafe fn completed_integrator_step<M: Model>(
+    c: Fmi3Instance,
+    _no_set_fmu_state_prior_to_current_point: Fmi3Boolean,
+    enter_event_mode: *mut Fmi3Boolean,
+    terminate_simulation: *mut Fmi3Boolean,
+) -> Fmi3Status {
+    const CALL: &str = "fmi3CompletedIntegratorStep";
+    with::<M>(c, CALL, |comp| {
+        for (p, what) in [
+            (enter_event_mode, "enterEventMode"),
+            (terminate_simulation, "terminateSimulation"),
+        ] {
+            if p.is_null() {
+                comp.instance.check(Call::CompletedIntegratorStep)?;
+                return Err(comp
+                    .instance
+                    .error(format!("{CALL}: {what} is a NULL pointer")));
+            }
+        }
+        let (enter, terminate) = comp.instance.completed_integrator_step()?;
+        enter_event_mode.write(enter as u8);
+        terminate_simulation.write(terminate as u8);
+        Ok(())
+    })
+}
+
+/// # Safety
+/// `c` is NULL or a live instance.
+pub unsafe fn set_time<M: Model>(c: Fmi3Instance, time: f64) -> Fmi3Status {
+    with::<M>(c, "fmi3SetTime", |comp| comp.instance.set_time(time))
+}
+
+/// # Safety
+/// `c` is NULL or a live instance; `x` holds `n` values.
+pub unsafe fn set_continuous_states<M: Model>(
+    c: Fmi3Instance,
+    x: *const f64,
+    n: usize,
+) -> Fmi3Status {
+    const CALL: &str = "fmi3SetContinuousStates";
+    with::<M>(c, CALL, |comp| {
+        comp.instance.check(Call::SetContinuousStates)?;
+        let x = slice(comp, CALL, "continuousStates", x, n)?;
+        comp.instance.set_continuous_states(x)
+    })
+}
+
+/// The four getters of a vector of Model Exchange (states, derivatives, event indicators,
+/// nominals): the state check first, then the array, then the instance's call.
+unsafe fn me_vector<M: Model>(
+    c: Fmi3Instance,
+    call: Call,
+    what: &str,
+    out: *mut f64,
+    n: usize,
+    f: impl FnOnce(&mut Instance<M, CLogger>, &mut [f64]) -> CallResult,
+) -> Fmi3Status {
+    let name = call.name();
+    with::<M>(c, name, |comp| {
+        comp.instance.check(call)?;
+        let out = slice_mut(comp, name, what, out, n)?;
+        f(&mut comp.instance, out)
+    })
+}
+
+/// # Safety
+/// `c` is NULL or a live instance; `x` holds `n` writable values.
+pub unsafe fn get_continuous_states<M: Model>(
+    c: Fmi3Instance,
+    x: *mut f64,
+    n: usize,
+) -> Fmi3Status {
+    me_vector::<M>(
+        c,
+        Call::GetContinuousStates,
+        "continuousStates",
+        x,
+        n,
+        |i, o| i.get_continuous_states(o),
+    )
+}
+
+/// # Safety
+/// `c` is NULL or a live instance; `dx` holds `n` writable values.
+pub unsafe fn get_continuous_state_derivatives<M: Model>(
+    c: Fmi3Instance,
+    dx: *mut f64,
+    n: usize,
+) -> Fmi3Status {
+    me_vector::<M>(
+        c,
+        Call::GetContinuousStateDerivatives,
+        "derivatives",
+        dx,
+        n,
+        |i, o| i.get_continuous_state_derivatives(o),
+    )
+}
+
+/// # Safety
+/// `c` is NULL or a live instance; `z` holds `n` writable values.
+pub unsafe fn get_event_indicators<M: Model>(c: Fmi3Instance, z: *mut f64, n: usize) -> Fmi3Status {
+    me_vector::<M>(
+        c,
+        Call::GetEventIndicators,
+        "eventIndicators",
+        z,
+        n,
+        |i, o| i.get_event_indicators(o),
+    )
+}
+
+/// # Safety
+/// `c` is NULL or a live instance; `nominals` holds `n` writable values.
+pub unsafe fn get_nominals_of_continuous_states<M: Model>(
+    c: Fmi3Instance,
+    nominals: *mut f64,
+    n: usize,
+) -> Fmi3Status {
+    me_vector::<M>(
+        c,
+        Call::GetNominalsOfContinuousStates,
+        "nominals",
+        nominals,
+        n,
+        |i, o| i.get_nominals_of_continuous_states(o),
+    )
+}
+
+/// fmi3GetNumberOfContinuousStates and fmi3GetNumberOfEventIndicators.
+///
+/// # Safety
+/// `c` is NULL or a live instance; `n` is NULL or writable.
+pub unsafe fn get_number_of<M: Model>(c: Fmi3Instance, call: Call, n: *mut usize) -> Fmi3Status {
+    let name = call.name();
+    with::<M>(c, name, |comp| {
+        comp.instance.check(call)?;
+        if n.is_null() {
+            let what = match call {
+                Call::GetNumberOfContinuousStates => "nContinuousStates",
+                _ => "nEventIndicators",
+            };
+            return Err(comp
+                .instance
+                .error(format!("{name}: {what} is a NULL pointer")));
+        }
+        let count = match call {
+            Call::GetNumberOfContinuousStates => comp.instance.number_of_continuous_states()?,
+            _ => comp.instance.number_of_event_indicators()?,
+        };
+        n.write(count);
+        Ok(())
     })
 }

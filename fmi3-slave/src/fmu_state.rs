@@ -17,11 +17,12 @@
 use serde::{Deserialize, Serialize};
 
 use fmi2_slave::fmu_state::{self as fmi2_state, longest_bytes, no_unknown_fields, short};
+use fmi2_slave::me::MeSnapshot;
 use fmi2_slave::model::{EventInfo, InputPolynomial, Model, Values};
 use fmi2_slave::{Causality, Num, Vr};
 
 use crate::instance::{instantiation_token, Instance, LogSink};
-use crate::state::{Call, CallResult, State};
+use crate::state::{Call, CallResult, Interface, State};
 
 /// Everything an FMI 3.0 FMU state captures.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -51,6 +52,10 @@ pub struct Snapshot<M> {
     pub event_info: EventInfo,
     /// The warning about an output beyond its declared range was given.
     pub out_of_range_warned: bool,
+    /// Model Exchange: the time line and the event iteration (`Some` exactly for a state saved
+    /// by a Model Exchange instance; absent from a Co-Simulation state's bytes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub me: Option<MeSnapshot>,
 }
 
 /// The envelope of a serialized state.
@@ -77,6 +82,13 @@ pub const STATE_VERSION: u32 = 1;
 pub fn max_state_bytes<M: Model>() -> usize {
     let mut start = fresh_snapshot::<M>();
     start.event_base = Some(start.model.clone());
+    start.me = Some(MeSnapshot {
+        event: EventInfo {
+            next_event_time: Some(0.0),
+            ..Default::default()
+        },
+        ..Default::default()
+    });
     let env = SerializedState {
         format: STATE_FORMAT.to_string(),
         version: STATE_VERSION,
@@ -116,6 +128,7 @@ fn fresh_snapshot<M: Model>() -> Snapshot<M> {
         update_needed: false,
         event_info: EventInfo::default(),
         out_of_range_warned: false,
+        me: None,
     }
 }
 
@@ -128,7 +141,22 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     pub fn snapshot(&mut self) -> CallResult<Snapshot<M>> {
         const CALL: &str = "fmi3GetFMUState";
         self.check_named(Call::FmuState, CALL)?;
-        if self.state == State::EventMode {
+        let me = self.interface == Interface::ModelExchange;
+        if me
+            && self.me_stale
+            && matches!(
+                self.state,
+                State::EventMode | State::ContinuousTimeMode | State::Terminated
+            )
+        {
+            // The values of the current time, states and inputs, so that the state is
+            // consistent (a state outside the model's domain is saved as it is), as FMI 2.0's
+            // Model Exchange saves it.
+            if self.model.me_values(&mut self.values, self.time).is_ok() {
+                self.me_stale = false;
+            }
+        }
+        if self.state == State::EventMode && !me {
             self.evaluate_event(CALL)?;
         }
         let terminated = self.state == State::Terminated;
@@ -156,6 +184,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                 EventInfo::default()
             },
             out_of_range_warned: self.out_of_range_warned,
+            me: me.then_some(self.me),
         })
     }
 
@@ -169,6 +198,17 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         {
             return Err(self.error(format!(
                 "{CALL}: the FMU state does not belong to this model"
+            )));
+        }
+        if snap.me.is_some() != (self.interface == Interface::ModelExchange) {
+            let saved = match snap.me {
+                Some(_) => Interface::ModelExchange,
+                None => Interface::CoSimulation,
+            };
+            return Err(self.error(format!(
+                "{CALL}: the FMU state was saved by a {} instance, this one is {}",
+                saved.name(),
+                self.interface.name()
             )));
         }
         if snap.event_mode_used != self.event_mode_used {
@@ -191,6 +231,8 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         self.update_needed = s.update_needed;
         self.event_info = s.event_info;
         self.out_of_range_warned = s.out_of_range_warned;
+        self.me = s.me.unwrap_or_default();
+        self.me_stale = true;
         self.event_pending = false;
         // Instantiated and Initialization Mode: the initial values are computed again from the
         // values at the next get, as after any set.
@@ -271,15 +313,22 @@ impl<M: Model, L: LogSink> Instance<M, L> {
 /// Mode and Step Mode are past initialization, like Step Complete.
 fn as_fmi2<M: Model>(snap: &Snapshot<M>) -> Result<fmi2_state::Snapshot<M>, String> {
     use fmi2_slave::State as S2;
-    let state = match snap.state {
-        State::Instantiated => S2::Instantiated,
-        State::InitializationMode => S2::InitializationMode,
-        State::EventMode | State::StepMode => S2::StepComplete,
-        State::Terminated => S2::Terminated,
-        State::ContinuousTimeMode => return Err(
-            "its state is Continuous-Time Mode, a Model Exchange state (this FMU is Co-Simulation)"
+    let me = snap.me.is_some();
+    let state = match (snap.state, me) {
+        (State::Instantiated, _) => S2::Instantiated,
+        (State::InitializationMode, _) => S2::InitializationMode,
+        (State::EventMode | State::StepMode, false) => S2::StepComplete,
+        (State::EventMode, true) => S2::EventMode,
+        (State::ContinuousTimeMode, true) => S2::ContinuousTimeMode,
+        (State::Terminated, _) => S2::Terminated,
+        (State::ContinuousTimeMode, false) => return Err(
+            "its state is Continuous-Time Mode, a Model Exchange state, but it has no Model Exchange bookkeeping \
+             (me)"
                 .into(),
         ),
+        (State::StepMode, true) => {
+            return Err("its state is Step Mode, a Co-Simulation state, but it has Model Exchange bookkeeping (me)".into())
+        }
     };
     Ok(fmi2_state::Snapshot {
         state,
@@ -292,8 +341,11 @@ fn as_fmi2<M: Model>(snap: &Snapshot<M>) -> Result<fmi2_state::Snapshot<M>, Stri
         values: snap.values.clone(),
         inputs: snap.inputs.clone(),
         model: snap.model.clone(),
-        interface: fmi2_slave::Interface::CoSimulation,
-        me: Default::default(),
+        interface: match me {
+            true => fmi2_slave::Interface::ModelExchange,
+            false => fmi2_slave::Interface::CoSimulation,
+        },
+        me: snap.me.unwrap_or_default(),
     })
 }
 
@@ -340,6 +392,23 @@ pub fn check_snapshot<M: Model>(snap: &Snapshot<M>) -> Result<(), String> {
                 snap.state.name()
             ));
         }
+    }
+    if snap.me.is_some() {
+        // Model Exchange: the event iteration is the FMI 2.0 layer's bookkeeping, checked
+        // above; none of Co-Simulation's Event Mode fields is used.
+        if !snap.event_mode_used {
+            return Err("a Model Exchange state with event_mode_used false".into());
+        }
+        if snap.event_base.is_some()
+            || snap.update_needed
+            || snap.event_info != EventInfo::default()
+        {
+            return Err(
+                "a Model Exchange state with Co-Simulation's Event Mode fields (event_base, update_needed, event_info)"
+                    .into(),
+            );
+        }
+        return Ok(());
     }
     if !event {
         if snap.event_base.is_some() {

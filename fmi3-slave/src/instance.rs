@@ -15,6 +15,8 @@ use fmi2_slave::model::{EventInfo, EventLog, InputPolynomial, Model, StepError, 
 use fmi2_slave::variables::{check_table, Causality, Initial, VarType, Variability, Variable, Vr};
 use fmi2_slave::{Clock, Num};
 
+use fmi2_slave::me::MeSnapshot;
+
 use crate::state::{Call, CallResult, Interface, Refused, State, Status};
 use State::*;
 
@@ -59,7 +61,10 @@ pub fn instantiation_token<M: Model>() -> &'static str {
         .lock()
         .unwrap_or_else(|poisoned| poisoned.into_inner());
     cache.entry(TypeId::of::<M>()).or_insert_with(|| {
-        Box::leak(crate::xml::instantiation_token(&M::INFO, M::CLOCKS).into_boxed_str())
+        Box::leak(
+            crate::xml::instantiation_token(&M::INFO, M::CLOCKS, M::MODEL_EXCHANGE.as_ref())
+                .into_boxed_str(),
+        )
     })
 }
 
@@ -71,6 +76,31 @@ pub const TIME_NAME: &str = "time";
 /// The value reference of the independent variable `time`: after the variables and clocks.
 pub fn time_vr<M: Model>() -> Vr {
     (M::INFO.variables.len() + M::CLOCKS.len()) as Vr
+}
+
+/// The number of event indicators of a model that offers Model Exchange (0 otherwise).
+pub fn event_indicator_count<M: Model>() -> usize {
+    fmi2_slave::me::ni::<M>()
+}
+
+/// The value reference of event indicator `k`: FMI 3.0 declares each event indicator as a
+/// variable (`<EventIndicator valueReference=…>`, `2_4_common_schema.adoc`), which the table
+/// does not have, so the layer adds them after `time`, as `time` is added after the clocks.
+pub fn event_indicator_vr<M: Model>(k: usize) -> Vr {
+    time_vr::<M>() + 1 + k as Vr
+}
+
+/// The name of event indicator `k` ([`event_indicator_vr`]).
+pub fn event_indicator_name(k: usize) -> String {
+    format!("event_indicator_{k}")
+}
+
+/// The event indicator a value reference names, if any.
+pub fn event_indicator_of<M: Model>(vr: Vr) -> Option<usize> {
+    let first = time_vr::<M>() as usize + 1;
+    (vr as usize)
+        .checked_sub(first)
+        .filter(|&k| k < event_indicator_count::<M>())
 }
 
 /// What fmi3DoStep returns besides its status.
@@ -97,6 +127,16 @@ pub struct DiscreteStates {
 pub struct Instance<M: Model, L: LogSink> {
     pub instance_name: String,
     pub(crate) sink: L,
+    /// The interface it was instantiated for.
+    pub(crate) interface: Interface,
+    /// Model Exchange: the continuous states and their derivatives, (state, derivative) by
+    /// value reference ([`fmi2_slave::me::states_of`]; empty in Co-Simulation).
+    pub(crate) states: &'static [(Vr, Vr)],
+    /// Model Exchange: the time line and the event iteration ([`crate::me`]).
+    pub(crate) me: MeSnapshot,
+    /// Model Exchange: a set, a new time or new states made the values stale; the next get in
+    /// Event or Continuous-Time Mode recomputes them ([`Model::me_values`]).
+    pub(crate) me_stale: bool,
     /// The categories, and whether each is enabled.
     pub(crate) categories: Vec<&'static str>,
     pub(crate) enabled: Vec<bool>,
@@ -135,12 +175,12 @@ pub struct Instance<M: Model, L: LogSink> {
 }
 
 /// The model's event messages through the instance's enabled categories.
-struct Events<'a, L: LogSink> {
-    sink: &'a L,
-    events: bool,
-    warnings: bool,
-    model: &'static str,
-    call: &'static str,
+pub(crate) struct Events<'a, L: LogSink> {
+    pub(crate) sink: &'a L,
+    pub(crate) events: bool,
+    pub(crate) warnings: bool,
+    pub(crate) model: &'static str,
+    pub(crate) call: &'static str,
 }
 
 impl<L: LogSink> EventLog for Events<'_, L> {
@@ -202,15 +242,59 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         logging_on: bool,
         event_mode_used: bool,
     ) -> Result<Self, (L, String)> {
+        Self::new_for(
+            Interface::CoSimulation,
+            instance_name,
+            token,
+            sink,
+            logging_on,
+            event_mode_used,
+        )
+    }
+
+    /// fmi3InstantiateModelExchange, for a model that offers it ([`Model::MODEL_EXCHANGE`]).
+    /// Event Mode is part of Model Exchange, so the clocks need no `eventModeUsed`.
+    pub fn new_model_exchange(
+        instance_name: &str,
+        token: &str,
+        sink: L,
+        logging_on: bool,
+    ) -> Result<Self, (L, String)> {
+        Self::new_for(
+            Interface::ModelExchange,
+            instance_name,
+            token,
+            sink,
+            logging_on,
+            true,
+        )
+    }
+
+    fn new_for(
+        interface: Interface,
+        instance_name: &str,
+        token: &str,
+        sink: L,
+        logging_on: bool,
+        event_mode_used: bool,
+    ) -> Result<Self, (L, String)> {
         let id = M::INFO.model_identifier;
-        let why = if instance_name.trim().is_empty() {
+        let call = match interface {
+            Interface::CoSimulation => "fmi3InstantiateCoSimulation",
+            Interface::ModelExchange => "fmi3InstantiateModelExchange",
+        };
+        let why = if interface == Interface::ModelExchange && M::MODEL_EXCHANGE.is_none() {
             Some(format!(
-                "fmi3InstantiateCoSimulation: instanceName {instance_name:?} must have a character that is not white \
+                "{call}: this FMU offers FMI 3.0 Co-Simulation only, not Model Exchange"
+            ))
+        } else if instance_name.trim().is_empty() {
+            Some(format!(
+                "{call}: instanceName {instance_name:?} must have a character that is not white \
                  space (2_3_common_states.adoc:60)"
             ))
         } else if token != instantiation_token::<M>() {
             Some(format!(
-                "fmi3InstantiateCoSimulation: instantiationToken '{token}' is not this FMU's '{}' (the \
+                "{call}: instantiationToken '{token}' is not this FMU's '{}' (the \
                  modelDescription.xml and the binary come from different builds)",
                 instantiation_token::<M>()
             ))
@@ -218,22 +302,30 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             check_table(M::INFO.variables)
                 .and_then(|()| check_clocks(M::INFO.variables, M::CLOCKS))
                 .and_then(|()| {
-                    let taken = M::INFO.variables.iter().any(|v| v.name == TIME_NAME)
-                        || M::CLOCKS.iter().any(|c| c.name == TIME_NAME);
+                    let added: Vec<String> = std::iter::once(TIME_NAME.to_string())
+                        .chain((0..event_indicator_count::<M>()).map(event_indicator_name))
+                        .collect();
+                    let taken = M::INFO
+                        .variables
+                        .iter()
+                        .map(|v| v.name)
+                        .chain(M::CLOCKS.iter().map(|c| c.name))
+                        .find(|n| added.iter().any(|a| a == n));
                     match taken {
-                        true => Err(format!(
-                            "'{TIME_NAME}' is the name of the independent variable the FMI 3.0 layer adds"
+                        Some(n) => Err(format!(
+                            "'{n}' is the name of a variable the FMI 3.0 layer adds (the independent variable, the \
+                             event indicators)"
                         )),
-                        false => Ok(()),
+                        None => Ok(()),
                     }
                 })
         {
             Some(format!(
-                "fmi3InstantiateCoSimulation: invalid variable table: {e}"
+                "{call}: invalid variable table: {e}"
             ))
         } else if !event_mode_used && !M::CLOCKS.is_empty() {
             Some(format!(
-                "fmi3InstantiateCoSimulation: eventModeUsed = fmi3False, but this FMU has clocks ({}), for which \
+                "{call}: eventModeUsed = fmi3False, but this FMU has clocks ({}), for which \
                  eventModeUsed = fmi3True is required (2_3_common_states.adoc:90)",
                 M::CLOCKS.iter().map(|c| c.name).collect::<Vec<_>>().join(", ")
             ))
@@ -252,6 +344,13 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         Ok(Instance {
             instance_name: instance_name.to_string(),
             sink,
+            interface,
+            states: match interface {
+                Interface::ModelExchange => fmi2_slave::me::states_of::<M>(),
+                Interface::CoSimulation => &[],
+            },
+            me: MeSnapshot::default(),
+            me_stale: true,
             categories,
             enabled,
             event_mode_used,
@@ -311,6 +410,10 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         self.event_mode_used
     }
 
+    pub fn interface(&self) -> Interface {
+        self.interface
+    }
+
     /// Whether messages of `category` reach the logger.
     pub fn category_enabled(&self, category: &str) -> bool {
         self.categories
@@ -319,7 +422,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             .any(|(c, &e)| e && (*c == category || *c == "logAll"))
     }
 
-    fn log(&self, status: Status, message: &str) {
+    pub(crate) fn log(&self, status: Status, message: &str) {
         let category = category_of(status);
         if self.category_enabled(category) {
             self.sink.log(
@@ -330,7 +433,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         }
     }
 
-    fn events(&self, call: &'static str) -> Events<'_, L> {
+    pub(crate) fn events(&self, call: &'static str) -> Events<'_, L> {
         Events {
             sink: &self.sink,
             events: self.category_enabled("logEvents"),
@@ -355,23 +458,24 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         self.refuse(Refused::Error, message)
     }
 
-    fn warn(&self, message: &str) {
+    pub(crate) fn warn(&self, message: &str) {
         self.log(Status::Warning, message);
     }
 
     /// The state-machine check, naming the exact function (`fmi3GetFloat64`, not the family).
     pub fn check_named(&mut self, call: Call, name: &str) -> CallResult {
-        let interface = Interface::CoSimulation;
+        let interface = self.interface;
         if call.allowed_in(interface, self.state) {
             Ok(())
         } else if !call.belongs_to(interface) {
+            let which = interface.name();
             Err(self.error(format!(
-                "{name} is not a function of FMI 3.0 Co-Simulation, the interface this instance was instantiated for"
+                "{name} is not a function of FMI 3.0 {which}, the interface this instance was instantiated for"
             )))
         } else {
-            let state = self.state.name();
+            let (state, which) = (self.state.name(), interface.name());
             Err(self.error(format!(
-                "{name} is not allowed in {state} (FMI 3.0 Co-Simulation state machine)"
+                "{name} is not allowed in {state} (FMI 3.0 {which} state machine)"
             )))
         }
     }
@@ -384,7 +488,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     /// A function of Co-Simulation that no state allows (fmi3ExitConfigurationMode, the
     /// variable dependencies) is refused with `why` alone.
     pub fn unsupported(&mut self, call: Call, name: &str, why: &str) -> Refused {
-        let interface = Interface::CoSimulation;
+        let interface = self.interface;
         if call.belongs_to(interface) && call.allowed(interface) == 0 {
             return self.error(format!("{name}: {why}"));
         }
@@ -468,7 +572,13 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     }
 
     /// Initialization Mode: recompute the initial values if a set made them stale.
-    fn refresh(&mut self, call: &str) -> CallResult {
+    pub(crate) fn refresh(&mut self, call: &str) -> CallResult {
+        if self.me_stale
+            && self.interface == Interface::ModelExchange
+            && matches!(self.state, EventMode | ContinuousTimeMode)
+        {
+            return self.me_refresh(call);
+        }
         if self.dirty && self.state == InitializationMode {
             if let Err(e) = self.model.initialize(&mut self.values, self.start_time) {
                 return Err(self.error(format!("{call}: initialization failed: {e}")));
@@ -489,7 +599,16 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         self.dirty = true;
         self.refresh("fmi3ExitInitializationMode")?;
         self.set_since_step = false;
-        if self.event_mode_used {
+        if self.interface == Interface::ModelExchange {
+            // Event Mode at the start time (`2_3_common_states.adoc:432`), the first event
+            // iteration to come.
+            self.state = EventMode;
+            self.me = MeSnapshot {
+                committed_time: self.time,
+                ..Default::default()
+            };
+            self.me_stale = true;
+        } else if self.event_mode_used {
             self.begin_event();
         } else {
             self.state = StepMode;
@@ -510,6 +629,10 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     pub fn enter_event_mode(&mut self) -> CallResult {
         const CALL: &str = "fmi3EnterEventMode";
         self.check(Call::EnterEventMode)?;
+        if self.interface == Interface::ModelExchange {
+            self.me_enter_event_mode();
+            return Ok(());
+        }
         if !self.event_mode_used {
             return Err(self.error(format!(
                 "{CALL}: the instance was instantiated with eventModeUsed = fmi3False, so Event Mode must not be \
@@ -568,6 +691,9 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     pub fn update_discrete_states(&mut self) -> CallResult<DiscreteStates> {
         const CALL: &str = "fmi3UpdateDiscreteStates";
         self.check(Call::UpdateDiscreteStates)?;
+        if self.interface == Interface::ModelExchange {
+            return self.me_update_discrete_states();
+        }
         self.evaluate_event(CALL)?;
         let info = std::mem::take(&mut self.event_info);
         self.clocks.fill(false);
@@ -621,11 +747,22 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     }
 
     fn unknown(&mut self, call: &str, vr: Vr) -> Refused {
-        let (n, c) = (M::INFO.variables.len(), M::CLOCKS.len());
+        if let Some(k) = event_indicator_of::<M>(vr) {
+            let name = event_indicator_name(k);
+            return self.error(format!(
+                "{call}: value reference {vr} is '{name}', an event indicator (a Float64 that only \
+                 fmi3GetFloat64 reads): this call does not take it"
+            ));
+        }
+        let (n, c, z) = (
+            M::INFO.variables.len(),
+            M::CLOCKS.len(),
+            event_indicator_count::<M>(),
+        );
+        let last = time_vr::<M>() as usize + z;
         self.error(format!(
-            "{call}: unknown value reference {vr} (this FMU has {n} variables, {c} clocks and the independent variable \
-             '{TIME_NAME}', value references 0 to {})",
-            time_vr::<M>()
+            "{call}: unknown value reference {vr} (this FMU has {n} variables, {c} clocks, the independent variable \
+             '{TIME_NAME}' and {z} event indicators, value references 0 to {last})"
         ))
     }
 
@@ -677,11 +814,16 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             let i = vr as usize - M::INFO.variables.len();
             if self.clocks[i] != a {
                 self.clocks[i] = a;
-                self.event_pending = true;
+                self.event_pending = self.interface == Interface::CoSimulation;
             }
         }
         if !vrs.is_empty() {
-            self.update_needed = true;
+            match self.interface {
+                Interface::CoSimulation => self.update_needed = true,
+                // Model Exchange applies the clocks at fmi3UpdateDiscreteStates, which must
+                // follow before Continuous-Time Mode.
+                Interface::ModelExchange => self.me.discrete_done = false,
+            }
         }
         Ok(())
     }
@@ -782,6 +924,9 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         }
         match self.state {
             InitializationMode => self.refresh(call),
+            EventMode | ContinuousTimeMode if self.interface == Interface::ModelExchange => {
+                self.refresh(call)
+            }
             EventMode => self.evaluate_event(call),
             StepMode if self.set_since_step => Err(self.error(format!(
                 "{call} after fmi3Set{{VariableType}} without fmi3DoStep in between is not allowed in Step Mode \
@@ -798,6 +943,10 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             if vr == time_vr::<M>() {
                 // The independent variable: its value is inquired like any other (2_4:978).
                 *o = self.time;
+                continue;
+            }
+            if let Some(k) = event_indicator_of::<M>(vr) {
+                *o = self.event_indicator(CALL, k)?;
                 continue;
             }
             self.lookup(CALL, vr, VarType::Real)?;
@@ -852,7 +1001,12 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             }
             InitializationMode => not_constant && (input || v.initial == Some(Initial::Exact)),
             EventMode | StepMode => v.settable_in_step_mode(),
-            ContinuousTimeMode | Terminated => false,
+            // Continuous-time inputs and continuous states (`3_2_model_exchange_api.adoc:79`).
+            ContinuousTimeMode => {
+                (input && v.variability == Variability::Continuous)
+                    || self.states.iter().any(|(s, _)| *s == v.vr)
+            }
+            Terminated => false,
         }
     }
 
@@ -896,8 +1050,16 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         if n == 0 {
             return;
         }
+        if self.interface == Interface::ModelExchange {
+            self.me_stale = true;
+        }
         match self.state {
             Instantiated | InitializationMode => self.dirty = true,
+            // Model Exchange: a value set at an event takes effect through the event
+            // iteration: fmi3UpdateDiscreteStates must follow before Continuous-Time Mode.
+            EventMode if self.interface == Interface::ModelExchange => {
+                self.me.discrete_done = false
+            }
             EventMode => self.event_pending = true,
             StepMode => self.set_since_step = true,
             ContinuousTimeMode | Terminated => {}
@@ -922,6 +1084,10 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                 None
             }
         })?;
+        if self.state == ContinuousTimeMode {
+            // A continuous state set by its variable: the state vector with this value.
+            self.set_states_by_variable(vrs, vals);
+        }
         let t = self.time;
         for (&vr, &x) in vrs.iter().zip(vals) {
             self.values.real[vr as usize] = x;
@@ -1126,6 +1292,8 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         self.update_needed = false;
         self.event_info = EventInfo::default();
         self.out_of_range_warned = false;
+        self.me = MeSnapshot::default();
+        self.me_stale = true;
         Ok(())
     }
 }

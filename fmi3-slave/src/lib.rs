@@ -13,6 +13,7 @@ pub mod ffi;
 pub mod fmu_state;
 pub mod harness;
 pub mod instance;
+pub mod me;
 pub mod standard;
 pub mod state;
 pub mod xml;

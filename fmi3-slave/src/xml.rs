@@ -10,19 +10,27 @@
 //! elements. Every Float64 has a unit: the table's, or "1" for a dimensionless one. No variable
 //! of this project is clocked (`clocks=`): the plant's `resets` changes at the clock's events
 //! and in fmi3DoStep (the Int32 `cycle` path), and a clocked variable can be neither got nor
-//! set in Step Mode (`4_2_co-simulation_api.adoc:16`). `<ContinuousStateDerivative>` is not
-//! written: the FMUs are Co-Simulation without directional derivatives, for which these
-//! elements "are ignored" (`2_4_common_schema.adoc:1646`).
+//! set in Step Mode (`4_2_co-simulation_api.adoc:16`).
+//!
+//! A model that offers Model Exchange ([`Model::MODEL_EXCHANGE`], the FMUs that FMI 2.0 offers
+//! as Model Exchange) gets `<ModelExchange>` before `<CoSimulation>`, one
+//! `<ContinuousStateDerivative>` per derivative of the table (the `derivative` attribute names
+//! its state), its states and derivatives among the `<InitialUnknown>`s
+//! (`2_4_common_schema.adoc:1659-1670`), and one `<EventIndicator>` per event indicator, each a
+//! Float64 variable the layer adds after `time` (`event_indicator_<k>`, local, continuous).
+//! Without Model Exchange the outputs' dependencies keep only the inputs (the continuous states
+//! are not exposed, and `<ContinuousStateDerivative>` "are ignored" in Co-Simulation without
+//! directional derivatives, `2_4_common_schema.adoc:1646`).
 
 use std::fmt::Write;
 
-use fmi2_slave::model::{Model, ModelInfo};
+use fmi2_slave::model::{Model, ModelExchange, ModelInfo};
 use fmi2_slave::units;
 use fmi2_slave::variables::{Causality, Dependencies, Initial, Start, VarType, Variable, Vr};
 use fmi2_slave::xml::escape;
 use fmi2_slave::Clock;
 
-use crate::instance::{LOG_CATEGORIES, TIME_NAME};
+use crate::instance::{event_indicator_name, LOG_CATEGORIES, TIME_NAME};
 
 /// A float as xs:double, shortest representation that reads back exactly.
 fn num(x: f64) -> String {
@@ -55,18 +63,23 @@ fn digest_uuid(text: &str) -> String {
 /// The instantiation token: a digest of the modelDescription itself (without the token), so
 /// that any change of the interface changes it and a binary refuses a modelDescription of
 /// another build.
-pub fn instantiation_token(info: &ModelInfo, clocks: &[Clock]) -> String {
-    digest_uuid(&render(info, clocks, "{TOKEN}"))
+pub fn instantiation_token(
+    info: &ModelInfo,
+    clocks: &[Clock],
+    me: Option<&ModelExchange>,
+) -> String {
+    digest_uuid(&render(info, clocks, me, "{TOKEN}"))
 }
 
-/// The FMI 3.0 modelDescription of a table and its clocks.
-pub fn model_description(info: &ModelInfo, clocks: &[Clock]) -> String {
-    render(info, clocks, &instantiation_token(info, clocks))
+/// The FMI 3.0 modelDescription of a table, its clocks and its Model Exchange side (`None`:
+/// Co-Simulation only).
+pub fn model_description(info: &ModelInfo, clocks: &[Clock], me: Option<&ModelExchange>) -> String {
+    render(info, clocks, me, &instantiation_token(info, clocks, me))
 }
 
 /// The FMI 3.0 modelDescription of a model type.
 pub fn model_description_of<M: Model>() -> String {
-    model_description(&M::INFO, M::CLOCKS)
+    model_description(&M::INFO, M::CLOCKS, M::MODEL_EXCHANGE.as_ref())
 }
 
 /// The unit a Float64 is written with: the table's, or "1" (dimensionless).
@@ -199,18 +212,22 @@ fn cs_knowns(info: &ModelInfo, deps: &[Vr]) -> Vec<Vr> {
 /// The initial unknowns (`2_4_common_schema.adoc:1659-1670`): outputs with initial approx or
 /// calculated, and calculated parameters (no continuous states are exposed in Co-Simulation,
 /// and no variable is clocked).
-pub fn initial_unknowns(info: &ModelInfo) -> Vec<&'static Variable> {
+pub fn initial_unknowns(info: &ModelInfo, me: bool) -> Vec<&'static Variable> {
     info.variables
         .iter()
         .filter(|v| {
             let calculated = matches!(v.initial, Some(Initial::Approx | Initial::Calculated));
-            (v.causality == Causality::Output && calculated)
+            // Model Exchange: the continuous states and their derivatives too (b).
+            let state_or_derivative = me
+                && (v.derivative.is_some()
+                    || info.variables.iter().any(|w| w.derivative == Some(v.vr)));
+            ((v.causality == Causality::Output || state_or_derivative) && calculated)
                 || v.causality == Causality::CalculatedParameter
         })
         .collect()
 }
 
-fn render(info: &ModelInfo, clocks: &[Clock], token: &str) -> String {
+fn render(info: &ModelInfo, clocks: &[Clock], me: Option<&ModelExchange>, token: &str) -> String {
     let mut out = String::new();
     let caps = info.capabilities;
     let de = info.default_experiment;
@@ -226,6 +243,16 @@ fn render(info: &ModelInfo, clocks: &[Clock], token: &str) -> String {
         escape(info.version),
         env!("CARGO_PKG_VERSION"),
     );
+    if me.is_some() {
+        let _ = writeln!(
+            out,
+            "  <ModelExchange modelIdentifier=\"{}\" canGetAndSetFMUState=\"true\" canSerializeFMUState=\"true\" \
+             providesDirectionalDerivatives=\"false\" providesAdjointDerivatives=\"false\" \
+             providesPerElementDependencies=\"false\" needsCompletedIntegratorStep=\"true\" \
+             providesEvaluateDiscreteStates=\"false\"/>",
+            escape(info.model_identifier)
+        );
+    }
     let _ = writeln!(
         out,
         "  <CoSimulation modelIdentifier=\"{}\" canGetAndSetFMUState=\"true\" canSerializeFMUState=\"true\" \
@@ -289,15 +316,31 @@ fn render(info: &ModelInfo, clocks: &[Clock], token: &str) -> String {
          variability=\"continuous\" unit=\"s\"/>",
         info.variables.len() + clocks.len()
     );
+    // The event indicators as variables, after `time`.
+    let n_indicators = me.map_or(0, |m| m.event_indicators);
+    let first_indicator = info.variables.len() + clocks.len() + 1;
+    for k in 0..n_indicators {
+        let _ = writeln!(
+            out,
+            "    <Float64 name=\"{}\" valueReference=\"{}\" description=\"Model Exchange event indicator {k}: its \
+             sign change is a state event (fmi3GetEventIndicators)\" causality=\"local\" variability=\"continuous\" \
+             initial=\"calculated\" unit=\"1\"/>",
+            event_indicator_name(k),
+            first_indicator + k
+        );
+    }
     out.push_str("  </ModelVariables>\n  <ModelStructure>\n");
     for v in info
         .variables
         .iter()
         .filter(|v| v.causality == Causality::Output)
     {
-        let mut deps = match v.dependencies {
-            Dependencies::None => vec![],
-            Dependencies::On(d) => cs_knowns(info, d),
+        let mut deps = match (v.dependencies, me) {
+            (Dependencies::None, _) => vec![],
+            // Model Exchange exposes the continuous states: the table's lists as they are
+            // (inputs and states, as in the FMI 2.0 description).
+            (Dependencies::On(d), Some(_)) => d.to_vec(),
+            (Dependencies::On(d), None) => cs_knowns(info, d),
         };
         // In Event Mode an output follows the input clocks set (the event of
         // `Model::clock_event` may change any output): every input clock is a known it
@@ -316,7 +359,20 @@ fn render(info: &ModelInfo, clocks: &[Clock], token: &str) -> String {
             v.vr
         );
     }
-    for v in initial_unknowns(info) {
+    if me.is_some() {
+        for v in info.variables.iter().filter(|v| v.derivative.is_some()) {
+            let deps = match v.dependencies {
+                Dependencies::None => String::new(),
+                Dependencies::On(d) => vr_list(d),
+            };
+            let _ = writeln!(
+                out,
+                "    <ContinuousStateDerivative valueReference=\"{}\" dependencies=\"{deps}\"/>",
+                v.vr
+            );
+        }
+    }
+    for v in initial_unknowns(info, me.is_some()) {
         match v.initial_dependencies {
             Some(d) => {
                 let _ = writeln!(
@@ -331,6 +387,13 @@ fn render(info: &ModelInfo, clocks: &[Clock], token: &str) -> String {
             }
         }
     }
+    for k in 0..n_indicators {
+        let _ = writeln!(
+            out,
+            "    <EventIndicator valueReference=\"{}\"/>",
+            first_indicator + k
+        );
+    }
     out.push_str("  </ModelStructure>\n</fmiModelDescription>\n");
     out
 }
@@ -340,11 +403,17 @@ fn render(info: &ModelInfo, clocks: &[Clock], token: &str) -> String {
 /// independent variable.
 pub fn documentation_html_of<M: Model>() -> String {
     let info = &M::INFO;
-    let page = fmi2_slave::xml::documentation_html(info);
-    let title = format!("({}, FMI 2.0 Co-Simulation)", escape(info.model_identifier));
+    let me = M::MODEL_EXCHANGE.is_some();
+    let page = fmi2_slave::xml::documentation_html_me(info, me);
+    let interfaces = if me {
+        "Model Exchange and Co-Simulation"
+    } else {
+        "Co-Simulation"
+    };
+    let title = format!("({}, FMI 2.0 {interfaces})", escape(info.model_identifier));
     let page = page.replace(
         &title,
-        &format!("({}, FMI 3.0 Co-Simulation)", escape(info.model_identifier)),
+        &format!("({}, FMI 3.0 {interfaces})", escape(info.model_identifier)),
     );
     let mut page = page
         .replace("<td>Real</td>", "<td>Float64</td>")
@@ -373,6 +442,16 @@ pub fn documentation_html_of<M: Model>() -> String {
          simulation time, got with fmi3GetFloat64, never set.</p>",
         info.variables.len() + M::CLOCKS.len()
     );
+    let n = fmi2_slave::me::ni::<M>();
+    if n > 0 {
+        let _ = writeln!(
+            clocks,
+            "<h2>Event indicators</h2>\n<p>Model Exchange: {n} event indicator(s), also the Float64 variables \
+             <code>event_indicator_0</code>… (value references from {}; read with fmi3GetEventIndicators or \
+             fmi3GetFloat64).</p>",
+            info.variables.len() + M::CLOCKS.len() + 1
+        );
+    }
     if let Some(i) = page.rfind("</body>") {
         page.insert_str(i, &clocks);
     }

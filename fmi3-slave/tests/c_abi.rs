@@ -361,9 +361,12 @@ fn instantiation_failures_return_null_with_the_reason() {
         assert!(messages(env as usize)[3]
             .2
             .contains("eventModeUsed = fmi3False"));
+        // Model Exchange: a wrong token is refused as for Co-Simulation; the right one gives an
+        // instance (plant_me.rs runs it).
+        let wrong = CString::new("{00000000-0000-0000-0000-000000000000}").unwrap();
         let c = fmi3InstantiateModelExchange(
             name.as_ptr(),
-            token.as_ptr(),
+            wrong.as_ptr(),
             null(),
             0,
             1,
@@ -373,7 +376,18 @@ fn instantiation_failures_return_null_with_the_reason() {
         assert!(c.is_null());
         assert!(messages(env as usize)[4]
             .2
-            .contains("fmi3InstantiateModelExchange: this FMU offers FMI 3.0 Co-Simulation only"));
+            .contains("fmi3InstantiateModelExchange: instantiationToken"));
+        let c = fmi3InstantiateModelExchange(
+            name.as_ptr(),
+            token.as_ptr(),
+            null(),
+            0,
+            1,
+            env,
+            Some(logger),
+        );
+        assert!(!c.is_null());
+        fmi3FreeInstance(c);
         let c = fmi3InstantiateScheduledExecution(
             name.as_ptr(),
             token.as_ptr(),

@@ -45,13 +45,13 @@ fn every_variable_clock_and_unit_of_the_table_is_declared() {
         .filter_map(|u| attr(u, "name"))
         .collect();
     let floats = elements(&xml, "Float64");
-    // The table's Float64 variables and the independent variable.
+    // The table's Float64 variables, the independent variable and the event indicator.
     let n_real = Plant::INFO
         .variables
         .iter()
         .filter(|v| v.ty == fmi2_slave::VarType::Real)
         .count();
-    assert_eq!(floats.len(), n_real + 1);
+    assert_eq!(floats.len(), n_real + 2);
     for f in &floats {
         let unit = attr(f, "unit").unwrap_or_else(|| panic!("no unit: {f}"));
         assert!(units.contains(&unit), "unit {unit} not declared: {f}");
@@ -103,15 +103,52 @@ fn the_model_structure_lists_outputs_and_initial_unknowns_by_value_reference() {
         .filter_map(|o| attr(o, "valueReference"))
         .collect();
     assert_eq!(got, expected);
-    // No output depends algebraically on an input at a communication point; every one follows
-    // the clock in Event Mode.
-    for o in &outputs {
-        assert_eq!(
-            attr(o, "dependencies"),
-            Some(CYCLE_RESET.to_string().as_str()),
-            "{o}"
-        );
+    // No output depends algebraically on an input; the states (x, v, i, exposed by Model
+    // Exchange) are knowns as in FMI 2.0; every output follows the clock in Event Mode.
+    let c = CYCLE_RESET;
+    for (o, deps) in outputs.iter().zip([
+        format!("{} {c}", vr::X),
+        format!("{} {c}", vr::V),
+        format!("{} {} {} {c}", vr::X, vr::V, vr::I),
+        format!("{} {c}", vr::I),
+        format!("{} {} {c}", vr::X, vr::I),
+        format!("{c}"),
+    ]) {
+        assert_eq!(attr(o, "dependencies"), Some(deps.as_str()), "{o}");
     }
+    // Model Exchange: one ContinuousStateDerivative per derivative, whose `derivative` names
+    // the state, its states and derivatives among the initial unknowns, and the event
+    // indicator as a variable.
+    let der: Vec<&str> = elements(&xml, "ContinuousStateDerivative")
+        .iter()
+        .filter_map(|o| attr(o, "valueReference"))
+        .collect();
+    let expected: Vec<String> = [vr::DER_X, vr::DER_V, vr::DER_I]
+        .iter()
+        .map(|v| v.to_string())
+        .collect();
+    assert_eq!(der, expected);
+    let floats = elements(&xml, "Float64");
+    for (d, s) in [(vr::DER_X, vr::X), (vr::DER_V, vr::V), (vr::DER_I, vr::I)] {
+        let line = floats
+            .iter()
+            .find(|f| attr(f, "valueReference") == Some(d.to_string().as_str()))
+            .unwrap();
+        assert_eq!(attr(line, "derivative"), Some(s.to_string().as_str()));
+    }
+    let indicators = elements(&xml, "EventIndicator");
+    let z = fmi3_slave::instance::event_indicator_vr::<Plant>(0).to_string();
+    assert_eq!(indicators.len(), 1);
+    assert_eq!(attr(indicators[0], "valueReference"), Some(z.as_str()));
+    let zv = floats
+        .iter()
+        .find(|f| attr(f, "valueReference") == Some(z.as_str()))
+        .unwrap();
+    assert_eq!(attr(zv, "name"), Some("event_indicator_0"));
+    assert_eq!(attr(zv, "causality"), Some("local"));
+    let me = elements(&xml, "ModelExchange");
+    assert_eq!(me.len(), 1);
+    assert_eq!(attr(me[0], "canSerializeFMUState"), Some("true"));
     let initial: Vec<&str> = elements(&xml, "InitialUnknown")
         .iter()
         .filter_map(|o| attr(o, "valueReference"))
@@ -120,7 +157,9 @@ fn the_model_structure_lists_outputs_and_initial_unknowns_by_value_reference() {
         initial.contains(&vr::I_START.to_string().as_str()),
         "the calculated parameter"
     );
-    assert!(initial.contains(&vr::X.to_string().as_str()));
+    for v in [vr::X, vr::V, vr::I, vr::DER_X, vr::DER_V, vr::DER_I] {
+        assert!(initial.contains(&v.to_string().as_str()), "{v}");
+    }
     let cs = elements(&xml, "CoSimulation");
     for (k, v) in [
         ("hasEventMode", "true"),
@@ -138,11 +177,20 @@ fn the_token_is_the_documents_digest_and_the_one_the_binary_accepts() {
     let xml = model_description_of::<Plant>();
     let token = fmi3_slave::instantiation_token::<Plant>();
     assert_eq!(attr(&xml, "instantiationToken"), Some(token));
-    assert_eq!(token, instantiation_token(&Plant::INFO, Plant::CLOCKS));
+    assert_eq!(
+        token,
+        instantiation_token(&Plant::INFO, Plant::CLOCKS, Plant::MODEL_EXCHANGE.as_ref())
+    );
     assert_ne!(token, fmi2_slave::instance::guid_of::<Plant>());
     // Another interface (no clock) is another token.
-    assert_ne!(instantiation_token(&Plant::INFO, &[]), token);
-    assert_ne!(model_description(&Plant::INFO, &[]), xml);
+    assert_ne!(
+        instantiation_token(&Plant::INFO, &[], Plant::MODEL_EXCHANGE.as_ref()),
+        token
+    );
+    assert_ne!(
+        model_description(&Plant::INFO, &[], Plant::MODEL_EXCHANGE.as_ref()),
+        xml
+    );
     let ok = Instance::<Plant, Sink>::new("p", token, Sink::default(), true, true);
     assert!(ok.is_ok());
     let guid = fmi2_slave::instance::guid_of::<Plant>();
@@ -186,7 +234,22 @@ fn the_independent_variable_is_got_as_the_time_and_never_set() {
     );
     p.reset().unwrap();
     p.enter_initialization_mode(None, 0.0, None).unwrap();
-    assert_eq!(p.get_float64(&[t + 1], &mut [0.0]), Err(Refused::Error));
+    // After `time`, the event indicator: got (the gap (b + x) / 0.1 mm), never set.
+    let mut z = [0.0];
+    p.get_float64(&[t + 1], &mut z).unwrap();
+    assert!((z[0] - (4e-5 + 1e-5) / 1e-4).abs() < 1e-12, "{}", z[0]);
+    assert_eq!(p.set_float64(&[t + 1], &[0.0]), Err(Refused::Error));
     let m = p.sink().0.borrow().last().cloned().unwrap();
-    assert!(m.contains(&format!("value references 0 to {t}")), "{m}");
+    assert!(
+        m.contains("is 'event_indicator_0', an event indicator"),
+        "{m}"
+    );
+    p.reset().unwrap();
+    p.enter_initialization_mode(None, 0.0, None).unwrap();
+    assert_eq!(p.get_float64(&[t + 2], &mut [0.0]), Err(Refused::Error));
+    let m = p.sink().0.borrow().last().cloned().unwrap();
+    assert!(
+        m.contains(&format!("value references 0 to {}", t + 1)),
+        "{m}"
+    );
 }

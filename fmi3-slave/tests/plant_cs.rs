@@ -563,10 +563,10 @@ const ILLEGAL: &[Illegal] = &[
     Illegal {
         state: stepping3,
         // CYCLE_RESET + 1 is the independent variable `time`.
-        call: |p| p.get_float64(&[CYCLE_RESET + 2], &mut [0.0]),
+        call: |p| p.get_float64(&[CYCLE_RESET + 3], &mut [0.0]),
         reason: &[
             "fmi3GetFloat64: unknown value reference",
-            "and the independent variable 'time', value references 0 to",
+            "the independent variable 'time' and 1 event indicators, value references 0 to",
         ],
     },
     Illegal {

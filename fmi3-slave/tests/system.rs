@@ -7,4 +7,5 @@ mod c_abi;
 mod fmu_state;
 mod model_description;
 mod plant_cs;
+mod plant_me;
 mod state_machine;

@@ -45,11 +45,13 @@ pub const FMUS: &[Fmu] = &[
     },
 ];
 
-/// One FMU of the project as FMI 3.0 Co-Simulation: its description, its clocks, the Cargo
+/// One FMU of the project as FMI 3.0 (Co-Simulation, and Model Exchange where FMI 2.0 has it): its description, its clocks, the Cargo
 /// package that builds its FMI 3.0 binary and that binary's library name.
 pub struct Fmu3 {
     pub info: &'static ModelInfo,
     pub clocks: &'static [fmi2_slave::Clock],
+    /// Its Model Exchange side (`None`: Co-Simulation only), as in FMI 2.0.
+    pub model_exchange: Option<fmi2_slave::ModelExchange>,
     pub package: &'static str,
     /// The cdylib's name (`lib<name>.so` in the target directory); inside the FMU the binary is
     /// `binaries/x86_64-linux/<modelIdentifier>.so`.
@@ -60,7 +62,7 @@ pub struct Fmu3 {
 impl Fmu3 {
     /// Its FMI 3.0 modelDescription.xml.
     pub fn model_description(&self) -> String {
-        fmi3_slave::xml::model_description(self.info, self.clocks)
+        fmi3_slave::xml::model_description(self.info, self.clocks, self.model_exchange.as_ref())
     }
 
     /// Its FMI 3.0 documentation/index.html.
@@ -74,6 +76,7 @@ pub const FMUS3: &[Fmu3] = &[
     Fmu3 {
         info: &fmu_plant::Plant::INFO,
         clocks: fmu_plant::Plant::CLOCKS,
+        model_exchange: fmu_plant::Plant::MODEL_EXCHANGE,
         package: "em-actuator-fmi3",
         library: "em_actuator_fmi3",
         documentation: fmi3_slave::xml::documentation_html_of::<fmu_plant::Plant>,
@@ -81,6 +84,7 @@ pub const FMUS3: &[Fmu3] = &[
     Fmu3 {
         info: &fmu_controller::Controller::INFO,
         clocks: fmu_controller::Controller::CLOCKS,
+        model_exchange: fmu_controller::Controller::MODEL_EXCHANGE,
         package: "mes-controller-fmi3",
         library: "mes_controller_fmi3",
         documentation: fmi3_slave::xml::documentation_html_of::<fmu_controller::Controller>,
@@ -88,6 +92,7 @@ pub const FMUS3: &[Fmu3] = &[
     Fmu3 {
         info: &fmu_counter::Counter::INFO,
         clocks: fmu_counter::Counter::CLOCKS,
+        model_exchange: fmu_counter::Counter::MODEL_EXCHANGE,
         package: "cycle-counter-fmi3",
         library: "cycle_counter_fmi3",
         documentation: fmi3_slave::xml::documentation_html_of::<fmu_counter::Counter>,

@@ -1,5 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="3.0" modelName="em_actuator" instantiationToken="{1c8b241a-4123-5fda-3c18-24e77546e4c7}" description="Electromagnetic actuator (armature, spring, coil) of Benosman, CDC 2015, eq. nonlin_model, with its state reset at every cycle through the discrete input &apos;cycle&apos;" author="MES auto-tuning project" version="0.1.0" generationTool="fmi3-slave 0.1.0" variableNamingConvention="flat">
+<fmiModelDescription fmiVersion="3.0" modelName="em_actuator" instantiationToken="{03cc1e58-b85e-de34-f42a-5b8e602c0d8b}" description="Electromagnetic actuator (armature, spring, coil) of Benosman, CDC 2015, eq. nonlin_model, with its state reset at every cycle through the discrete input &apos;cycle&apos;" author="MES auto-tuning project" version="0.1.0" generationTool="fmi3-slave 0.1.0" variableNamingConvention="flat">
+  <ModelExchange modelIdentifier="em_actuator" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" needsCompletedIntegratorStep="true" providesEvaluateDiscreteStates="false"/>
   <CoSimulation modelIdentifier="em_actuator" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="true" providesEvaluateDiscreteStates="false"/>
   <UnitDefinitions>
     <Unit name="1">
@@ -84,14 +85,18 @@
     <Float64 name="der(i)" valueReference="26" description="Time derivative of the coil current, (b+x)/a (u - R i) + i v/(b+x)" causality="local" variability="continuous" initial="calculated" unit="A/s" derivative="18"/>
     <Clock name="cycle_reset" valueReference="27" description="FMI 3.0: activated by the importer in Event Mode at a cycle boundary, it resets the state to (x_start, v_start, i_start) at that event and counts one reset (the clock path of the cycle reset; the Int32 input &apos;cycle&apos; is the other, for importers without clocks: use one of the two)" causality="input" variability="discrete" canBeDeactivated="false" intervalVariability="triggered"/>
     <Float64 name="time" valueReference="28" description="Simulation time" causality="independent" variability="continuous" unit="s"/>
+    <Float64 name="event_indicator_0" valueReference="29" description="Model Exchange event indicator 0: its sign change is a state event (fmi3GetEventIndicators)" causality="local" variability="continuous" initial="calculated" unit="1"/>
   </ModelVariables>
   <ModelStructure>
-    <Output valueReference="15" dependencies="27"/>
-    <Output valueReference="16" dependencies="27"/>
-    <Output valueReference="17" dependencies="27"/>
-    <Output valueReference="18" dependencies="27"/>
-    <Output valueReference="19" dependencies="27"/>
+    <Output valueReference="15" dependencies="15 27"/>
+    <Output valueReference="16" dependencies="16 27"/>
+    <Output valueReference="17" dependencies="15 16 18 27"/>
+    <Output valueReference="18" dependencies="18 27"/>
+    <Output valueReference="19" dependencies="15 18 27"/>
     <Output valueReference="20" dependencies="27"/>
+    <ContinuousStateDerivative valueReference="24" dependencies="16"/>
+    <ContinuousStateDerivative valueReference="25" dependencies="15 16 18"/>
+    <ContinuousStateDerivative valueReference="26" dependencies="13 15 16 18"/>
     <InitialUnknown valueReference="12" dependencies="3 4 5 6 7 9"/>
     <InitialUnknown valueReference="15" dependencies="9"/>
     <InitialUnknown valueReference="16" dependencies="10"/>
@@ -99,5 +104,9 @@
     <InitialUnknown valueReference="18" dependencies="3 4 5 6 7 9"/>
     <InitialUnknown valueReference="19" dependencies="3 4 5 6 7 9"/>
     <InitialUnknown valueReference="20" dependencies=""/>
+    <InitialUnknown valueReference="24" dependencies="10"/>
+    <InitialUnknown valueReference="25" dependencies="0 2 3 4 5 6 7 8 9 10"/>
+    <InitialUnknown valueReference="26" dependencies="1 3 4 5 6 7 9 10 13"/>
+    <EventIndicator valueReference="29"/>
   </ModelStructure>
 </fmiModelDescription>

@@ -1,5 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="3.0" modelName="mes_controller" instantiationToken="{e40a8a0d-75fb-c772-4ecf-621d0146d099}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi3-slave 0.1.0" variableNamingConvention="flat">
+<fmiModelDescription fmiVersion="3.0" modelName="mes_controller" instantiationToken="{f6223905-c4a2-7b11-c94a-bc925c81d7d8}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi3-slave 0.1.0" variableNamingConvention="flat">
+  <ModelExchange modelIdentifier="mes_controller" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" needsCompletedIntegratorStep="true" providesEvaluateDiscreteStates="false"/>
   <CoSimulation modelIdentifier="mes_controller" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="2" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="true" providesEvaluateDiscreteStates="false"/>
   <UnitDefinitions>
     <Unit name="1">
@@ -199,6 +200,7 @@
     <Output valueReference="100" dependencies=""/>
     <Output valueReference="101" dependencies=""/>
     <Output valueReference="102" dependencies=""/>
+    <ContinuousStateDerivative valueReference="104" dependencies="71 72 73 74"/>
     <InitialUnknown valueReference="76"/>
     <InitialUnknown valueReference="77"/>
     <InitialUnknown valueReference="78"/>
@@ -226,5 +228,7 @@
     <InitialUnknown valueReference="100"/>
     <InitialUnknown valueReference="101"/>
     <InitialUnknown valueReference="102"/>
+    <InitialUnknown valueReference="103" dependencies=""/>
+    <InitialUnknown valueReference="104"/>
   </ModelStructure>
 </fmiModelDescription>

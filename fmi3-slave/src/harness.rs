@@ -1,5 +1,6 @@
 //! The fuzz harness over the FMI 3.0 C ABI, for any [`Model`]: seeded random call sequences
-//! over the FMI 3.0 Co-Simulation functions ([`crate::ffi`], what [`crate::export_fmi3!`]
+//! over the FMI 3.0 Co-Simulation and (for a model that offers it, one case in three) Model
+//! Exchange functions ([`crate::ffi`], what [`crate::export_fmi3!`]
 //! exports) with random (often illegal) arguments and serialized FMU states, honest and
 //! tampered. It is `fmi2_slave::harness` for FMI 3.0 and shares its pieces: the configuration
 //! and budget ([`Config`], [`DEFAULT_CASES`], `FUZZ_SEED` / `FUZZ_CASES`), the generator, the
@@ -26,9 +27,16 @@
 //!   like the instance it was saved from; a tampered one is refused (those with what no honest
 //!   one has must be) or accepted and run on under the invariants above.
 //!
-//! Instantiation: `eventModeUsed` true or false, with logging on or off; a wrong or NULL
-//! instantiation token, Model Exchange and Scheduled Execution return NULL. Calls on a NULL or
-//! foreign instance pointer are fmi3Error.
+//! Instantiation: Co-Simulation with `eventModeUsed` true or false, or Model Exchange, with
+//! logging on or off; a wrong or NULL instantiation token (for either interface) and Scheduled
+//! Execution return NULL. Calls on a NULL or foreign instance pointer are fmi3Error. A Model
+//! Exchange case runs the same calls (the Co-Simulation functions among them, which it must
+//! refuse) with the importer's integrator in place of fmi3DoStep: fmi3SetTime,
+//! fmi3SetContinuousStates, fmi3GetContinuousStates, fmi3GetContinuousStateDerivatives,
+//! fmi3GetEventIndicators, fmi3GetNominalsOfContinuousStates, fmi3CompletedIntegratorStep,
+//! fmi3EnterContinuousTimeMode and the counts, with wild times, states and array lengths; every
+//! Float64 they pass out with fmi3OK must be finite, and an honest state saved after
+//! fmi3CompletedIntegratorStep must continue bit for bit in a fresh Model Exchange instance.
 
 use std::collections::BTreeMap;
 use std::ffi::{c_char, c_int, c_void, CStr, CString};
@@ -51,6 +59,10 @@ pub struct Report {
     pub cases: usize,
     /// Cases instantiated with eventModeUsed = true.
     pub event_mode_cases: usize,
+    /// Cases instantiated as Model Exchange.
+    pub me_cases: usize,
+    /// Honest states saved by a Model Exchange instance that continued bit for bit.
+    pub me_honest_continued: usize,
     /// Instantiations that must return NULL and did (eventModeUsed = false for an FMU with
     /// clocks, a wrong or NULL token, Model Exchange).
     pub refused_instantiations: usize,
@@ -75,12 +87,13 @@ impl std::fmt::Display for Report {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "{} cases ({} with eventModeUsed; {} instantiations refused as they must be), {} calls ({} fmi3Error, each logged where logging was on; {} forbidden by \
+            "{} cases ({} with eventModeUsed, {} Model Exchange; {} instantiations refused as they must be), {} calls ({} fmi3Error, each logged where logging was on; {} forbidden by \
              the standard's table in the instance's state and {} of functions not offered, all refused); serialized \
-             states: {} honest (all accepted, {} continued bit for bit in a fresh instance), {} tampered ({} refused, \
+             states: {} honest (all accepted, {} continued bit for bit in a fresh instance, {} of them Model Exchange), {} tampered ({} refused, \
              {} accepted and run on); slowest call {:.1} ms ({})",
             self.cases,
             self.event_mode_cases,
+            self.me_cases,
             self.refused_instantiations,
             self.calls,
             self.errors,
@@ -88,6 +101,7 @@ impl std::fmt::Display for Report {
             self.unoffered_refused,
             self.honest_states,
             self.honest_continued,
+            self.me_honest_continued,
             self.tampered_states,
             self.tampered_refused,
             self.tampered_accepted,
@@ -101,6 +115,8 @@ impl Report {
     fn add(&mut self, o: Report) {
         self.cases += o.cases;
         self.event_mode_cases += o.event_mode_cases;
+        self.me_cases += o.me_cases;
+        self.me_honest_continued += o.me_honest_continued;
         self.refused_instantiations += o.refused_instantiations;
         self.calls += o.calls;
         for (f, n) in o.by_function {
@@ -145,6 +161,23 @@ unsafe extern "C" fn record(
 
 const ERROR: c_int = 3;
 
+/// fmi3InstantiateModelExchange with the recorder as environment.
+unsafe fn instantiate_me<M: Model>(
+    rec: &Recorder,
+    token: Fmi3String,
+    logging: bool,
+) -> Fmi3Instance {
+    ffi::instantiate_model_exchange::<M>(
+        c"fuzz".as_ptr(),
+        token,
+        null(),
+        0,
+        logging as u8,
+        rec as *const Recorder as *mut c_void,
+        Some(record),
+    )
+}
+
 /// fmi3InstantiateCoSimulation with the recorder as environment.
 unsafe fn instantiate<M: Model>(
     rec: &Recorder,
@@ -184,6 +217,8 @@ pub fn check<M: Model>(what: &str) -> Report {
             && report.unoffered_refused > 0
             && report.event_mode_cases > 0
             && report.refused_instantiations > 0
+            && (M::MODEL_EXCHANGE.is_none()
+                || (report.me_cases > 0 && report.me_honest_continued > 0))
             && (report.event_mode_cases < report.cases || !M::CLOCKS.is_empty()),
         "{what}: the run did not reach every part: {report}"
     );
@@ -196,7 +231,20 @@ pub fn check<M: Model>(what: &str) -> Report {
         "fmi3GetClock",
         "fmi3GetOutputDerivatives",
         "fmi3DeserializeFMUState",
-    ] {
+    ]
+    .into_iter()
+    .chain(M::MODEL_EXCHANGE.iter().flat_map(|_| {
+        [
+            "fmi3EnterContinuousTimeMode",
+            "fmi3SetTime",
+            "fmi3SetContinuousStates",
+            "fmi3GetContinuousStateDerivatives",
+            "fmi3GetEventIndicators",
+            "fmi3GetNominalsOfContinuousStates",
+            "fmi3CompletedIntegratorStep",
+            "fmi3GetNumberOfContinuousStates",
+        ]
+    })) {
         assert!(
             report.by_function.get(f).is_some_and(|&n| n > 0),
             "{what}: {f} never called: {report}"
@@ -223,7 +271,10 @@ fn fuzz_cases<M: Model>(cfg: &Config, cases: std::ops::Range<usize>) -> Result<R
         let mut rng = Rng(cfg.seed ^ 3 ^ (case as u64).wrapping_mul(0x2545_f491_4f6c_dd1d));
         let rec = Recorder::default();
         let logging = rng.chance(0.5);
-        let mut emu = rng.chance(0.5);
+        // One case in three is Model Exchange (for a model that offers it): the budget of
+        // cases is the same as before Model Exchange existed.
+        let me = M::MODEL_EXCHANGE.is_some() && rng.below(3) == 0;
+        let mut emu = me || rng.chance(0.5);
         if !emu && !M::CLOCKS.is_empty() {
             // An FMU with clocks needs Event Mode (2_3_common_states.adoc:90): NULL, the reason
             // logged; the case goes on with eventModeUsed = true.
@@ -246,9 +297,14 @@ fn fuzz_cases<M: Model>(cfg: &Config, cases: std::ops::Range<usize>) -> Result<R
         if rng.chance(0.05) {
             refused_instantiations::<M>(&rec, logging)
                 .map_err(|e| format!("seed {:#x} case {case}: {e}", cfg.seed))?;
-            report.refused_instantiations += 3;
+            report.refused_instantiations += 4;
         }
-        let c = unsafe { instantiate::<M>(&rec, token.as_ptr(), logging, emu) };
+        let c = unsafe {
+            match me {
+                true => instantiate_me::<M>(&rec, token.as_ptr(), logging),
+                false => instantiate::<M>(&rec, token.as_ptr(), logging, emu),
+            }
+        };
         if c.is_null() {
             let log = rec
                 .messages
@@ -257,7 +313,8 @@ fn fuzz_cases<M: Model>(cfg: &Config, cases: std::ops::Range<usize>) -> Result<R
                 .ok()
                 .flatten();
             return Err(format!(
-                "case {case}: fmi3InstantiateCoSimulation with the right token returned NULL (logging {logging}): {}",
+                "case {case}: fmi3Instantiate{} with the right token returned NULL (logging {logging}): {}",
+                if me { "ModelExchange" } else { "CoSimulation" },
                 log.unwrap_or_default()
             ));
         }
@@ -265,6 +322,7 @@ fn fuzz_cases<M: Model>(cfg: &Config, cases: std::ops::Range<usize>) -> Result<R
             c,
             rec: &rec,
             emu,
+            me,
             t: 0.0,
             log_errors: logging,
             log_all: logging,
@@ -289,12 +347,14 @@ fn fuzz_cases<M: Model>(cfg: &Config, cases: std::ops::Range<usize>) -> Result<R
         run.map_err(|e| format!("seed {:#x} case {case}: {e}", cfg.seed))?;
         check_no_panic(&rec).map_err(|e| format!("case {case}: {e}"))?;
         report.cases += 1;
-        report.event_mode_cases += emu as usize;
+        report.event_mode_cases += (emu && !me) as usize;
+        report.me_cases += me as usize;
     }
     Ok(report)
 }
 
-/// A wrong and a NULL instantiation token, Model Exchange and Scheduled Execution: NULL, with
+/// A wrong and a NULL instantiation token (Co-Simulation, and Model Exchange where the model
+/// offers it, or Model Exchange at all where it does not) and Scheduled Execution: NULL, with
 /// the reason logged when logging is on.
 fn refused_instantiations<M: Model>(rec: &Recorder, logging: bool) -> Result<(), String> {
     let before = errors_in(rec);
@@ -307,10 +367,20 @@ fn refused_instantiations<M: Model>(rec: &Recorder, logging: bool) -> Result<(),
             instantiate::<M>(rec, null(), logging, false)
         }),
         (
-            "Model Exchange",
+            "Model Exchange and a wrong token (or Model Exchange not offered)",
+            unsafe {
+                let token = CString::new(crate::instantiation_token::<M>()).expect("token");
+                match M::MODEL_EXCHANGE {
+                    Some(_) => instantiate_me::<M>(rec, wrong.as_ptr(), logging),
+                    None => instantiate_me::<M>(rec, token.as_ptr(), logging),
+                }
+            },
+        ),
+        (
+            "Scheduled Execution",
             ffi::instantiate_other::<M>(
-                "fmi3InstantiateModelExchange",
-                "Model Exchange",
+                "fmi3InstantiateScheduledExecution",
+                "Scheduled Execution",
                 logging as u8,
                 rec as *const Recorder as *mut c_void,
                 Some(record),
@@ -322,7 +392,7 @@ fn refused_instantiations<M: Model>(rec: &Recorder, logging: bool) -> Result<(),
             return Err(format!("instantiation with {what} returned an instance"));
         }
     }
-    if logging && errors_in(rec) < before + 3 {
+    if logging && errors_in(rec) < before + 4 {
         return Err("a refused instantiation logged no reason".into());
     }
     Ok(())
@@ -348,7 +418,9 @@ struct Subject<'a, M: Model> {
     c: Fmi3Instance,
     rec: &'a Recorder,
     emu: bool,
-    /// The communication point after the last successful fmi3DoStep (or the start time).
+    /// A Model Exchange instance (the table's Model Exchange column applies).
+    me: bool,
+    /// The communication point (Model Exchange: the time set last) after the last successful fmi3DoStep (or the start time).
     t: f64,
     /// Whether logStatusError and logAll are enabled (the harness's model of the categories).
     log_errors: bool,
@@ -413,7 +485,7 @@ impl<M: Model> Subject<'_, M> {
         }
         let state = unsafe { state_of::<M>(self.c) };
         match call {
-            Some(call) if !Row::of(call).cs_allows(before_state) => {
+            Some(call) if !Row::of(call).allows(self.me, before_state) => {
                 if status != ERROR {
                     return Err(format!(
                         "{function} returned {status} in {} where the standard's table forbids it ({})",
@@ -469,7 +541,7 @@ impl<M: Model> Subject<'_, M> {
     }
 
     fn after_init(&self) -> State {
-        if self.emu {
+        if self.emu || self.me {
             State::EventMode
         } else {
             State::StepMode
@@ -499,7 +571,17 @@ impl<M: Model> Subject<'_, M> {
         if !ok {
             return Err("the start values do not initialize".into());
         }
-        if self.emu {
+        if self.me {
+            self.update(cfg, r, false)?;
+            self.checked(
+                cfg,
+                r,
+                "fmi3EnterContinuousTimeMode",
+                Some(Call::EnterContinuousTimeMode),
+                Then::To(State::ContinuousTimeMode),
+                |c| unsafe { ffi::enter_continuous_time_mode::<M>(c) },
+            )?;
+        } else if self.emu {
             self.update(cfg, r, false)?;
             self.checked(
                 cfg,
@@ -568,7 +650,10 @@ impl<M: Model> Subject<'_, M> {
         let clocks: Vec<Vr> = M::CLOCKS.iter().map(|k| k.vr).collect();
         let any_vr = |rng: &mut Rng| {
             if rng.chance(0.05) {
-                rng.pick(&[nvars + clocks.len() as Vr, nvars + 7, u32::MAX])
+                // The independent variable, the first event indicator (or what follows),
+                // unknown ones.
+                let t = nvars + clocks.len() as Vr;
+                rng.pick(&[t, t + 1, nvars + 7, u32::MAX])
             } else if !clocks.is_empty() && rng.chance(0.05) {
                 rng.pick(&clocks)
             } else {
@@ -621,6 +706,17 @@ impl<M: Model> Subject<'_, M> {
                 )?;
             }
             4 => self.update(cfg, r, rng.chance(0.1))?,
+            5 if self.me && rng.chance(0.7) => {
+                self.checked(
+                    cfg,
+                    r,
+                    "fmi3EnterContinuousTimeMode",
+                    Some(Call::EnterContinuousTimeMode),
+                    Then::To(State::ContinuousTimeMode),
+                    |c| unsafe { ffi::enter_continuous_time_mode::<M>(c) },
+                )?;
+            }
+            8..=11 if self.me && rng.chance(0.9) => self.me_call(rng, cfg, r)?,
             5 => {
                 self.checked(
                     cfg,
@@ -702,6 +798,11 @@ impl<M: Model> Subject<'_, M> {
                     |c| unsafe { ffi::do_step::<M>(c, tc, h, 1, a, b, c2, lp) },
                 )?;
                 if st == 0 {
+                    if self.me {
+                        return Err(
+                            "fmi3DoStep returned fmi3OK on a Model Exchange instance".into()
+                        );
+                    }
                     if !last.is_finite() {
                         return Err(format!("fmi3DoStep returned lastSuccessfulTime {last}"));
                     }
@@ -980,16 +1081,121 @@ impl<M: Model> Subject<'_, M> {
                 })?;
             }
             1 => {
-                let (call, name) = rng.pick(&[
-                    (Call::SetTime, "fmi3SetTime"),
-                    (Call::GetContinuousStates, "fmi3GetContinuousStates"),
-                    (Call::EnterContinuousTimeMode, "fmi3EnterContinuousTimeMode"),
-                    (Call::CompletedIntegratorStep, "fmi3CompletedIntegratorStep"),
-                    (Call::ActivateModelPartition, "fmi3ActivateModelPartition"),
-                ]);
-                self.checked(cfg, r, name, None, Then::Same, |c| {
-                    ffi::refuse::<M>(c, call, name, "not offered: this instance is Co-Simulation")
-                })?;
+                // The other interface's functions (the table has them as not of this one) and
+                // Scheduled Execution's, which no instance offers.
+                let mut x = [0.0f64; 4];
+                let mut b = [0 as Fmi3Boolean; 4];
+                let xp = x.as_mut_ptr();
+                let bp = b.as_mut_ptr();
+                let mut n = 0usize;
+                match (self.me, rng.below(6)) {
+                    (_, 0) => {
+                        self.checked(
+                            cfg,
+                            r,
+                            "fmi3ActivateModelPartition",
+                            None,
+                            Then::Same,
+                            |c| {
+                                ffi::refuse::<M>(
+                                    c,
+                                    Call::ActivateModelPartition,
+                                    "fmi3ActivateModelPartition",
+                                    "a function of Scheduled Execution",
+                                )
+                            },
+                        )?;
+                    }
+                    (false, 1) => {
+                        self.checked(
+                            cfg,
+                            r,
+                            "fmi3SetTime",
+                            Some(Call::SetTime),
+                            Then::Same,
+                            |c| unsafe { ffi::set_time::<M>(c, 0.0) },
+                        )?;
+                    }
+                    (false, 2) => {
+                        self.checked(
+                            cfg,
+                            r,
+                            "fmi3GetContinuousStates",
+                            Some(Call::GetContinuousStates),
+                            Then::Same,
+                            |c| unsafe { ffi::get_continuous_states::<M>(c, xp, 1) },
+                        )?;
+                    }
+                    (false, 3) => {
+                        self.checked(
+                            cfg,
+                            r,
+                            "fmi3EnterContinuousTimeMode",
+                            Some(Call::EnterContinuousTimeMode),
+                            Then::Same,
+                            |c| unsafe { ffi::enter_continuous_time_mode::<M>(c) },
+                        )?;
+                    }
+                    (false, 4) => {
+                        self.checked(
+                            cfg,
+                            r,
+                            "fmi3CompletedIntegratorStep",
+                            Some(Call::CompletedIntegratorStep),
+                            Then::Same,
+                            |c| unsafe { ffi::completed_integrator_step::<M>(c, 1, bp, bp.add(1)) },
+                        )?;
+                    }
+                    (false, _) => {
+                        self.checked(
+                            cfg,
+                            r,
+                            "fmi3GetNumberOfEventIndicators",
+                            Some(Call::GetNumberOfEventIndicators),
+                            Then::Same,
+                            |c| unsafe {
+                                ffi::get_number_of::<M>(c, Call::GetNumberOfEventIndicators, &mut n)
+                            },
+                        )?;
+                    }
+                    (true, 1 | 2) => {
+                        self.checked(
+                            cfg,
+                            r,
+                            "fmi3EnterStepMode",
+                            Some(Call::EnterStepMode),
+                            Then::Same,
+                            |c| unsafe { ffi::enter_step_mode::<M>(c) },
+                        )?;
+                    }
+                    (true, 3 | 4) => {
+                        let st = self.t;
+                        self.checked(
+                            cfg,
+                            r,
+                            "fmi3DoStep",
+                            Some(Call::DoStep),
+                            Then::Same,
+                            |c| unsafe {
+                                ffi::do_step::<M>(c, st, 1e-5, 1, bp, bp.add(1), bp.add(2), xp)
+                            },
+                        )?;
+                    }
+                    (true, _) => {
+                        let outputs = vrs_of::<M>(VarType::Real, |c| c == Causality::Output);
+                        let vrs = [outputs.first().copied().unwrap_or(0)];
+                        self.checked(
+                            cfg,
+                            r,
+                            "fmi3GetOutputDerivatives",
+                            Some(Call::GetOutputDerivatives),
+                            Then::Same,
+                            |c| unsafe {
+                                ffi::get_output_derivatives::<M>(c, vrs.as_ptr(), 1, &1, xp, 1)
+                            },
+                        )?;
+                    }
+                }
             }
             2 => {
                 let (name, ty, call) = rng.pick(&[
@@ -1045,6 +1251,193 @@ impl<M: Model> Subject<'_, M> {
         Ok(())
     }
 
+    /// One call of the importer's integrator on a Model Exchange instance: the time, the
+    /// states, their derivatives, the event indicators, the nominals, the counts and
+    /// fmi3CompletedIntegratorStep, with wild values, wrong lengths and NULL arrays now and
+    /// then. Every Float64 passed out with fmi3OK must be finite.
+    fn me_call(&mut self, rng: &mut Rng, cfg: &Config, r: &mut Report) -> Result<(), String> {
+        let nx = fmi2_slave::me::nx::<M>();
+        let ni = fmi2_slave::me::ni::<M>();
+        let len = |rng: &mut Rng, n: usize| {
+            if rng.chance(0.9) {
+                n
+            } else {
+                rng.pick(&[0, n + 1, n.saturating_sub(1), 5])
+            }
+        };
+        let finite = |what: &str, v: &[f64]| match v.iter().all(|x| x.is_finite()) {
+            true => Ok(()),
+            false => Err(format!("{what} returned fmi3OK with {v:?}")),
+        };
+        match rng.below(8) {
+            0 | 1 => {
+                let h = if rng.chance(0.8) {
+                    1e-6
+                } else {
+                    rng.pick(&STEPS)
+                };
+                let t = if rng.chance(0.9) {
+                    self.t + h
+                } else {
+                    rng.pick(&[self.t - 1.0, f64::NAN, f64::INFINITY, self.t])
+                };
+                if self.checked(
+                    cfg,
+                    r,
+                    "fmi3SetTime",
+                    Some(Call::SetTime),
+                    Then::Same,
+                    |c| unsafe { ffi::set_time::<M>(c, t) },
+                )? == 0
+                {
+                    self.t = t;
+                }
+            }
+            2 => {
+                // The states moved along their derivatives (or wild), as an integrator sets them.
+                let mut x = vec![0.0; nx];
+                let mut dx = vec![0.0; nx];
+                let ok = unsafe {
+                    ffi::get_continuous_states::<M>(self.c, x.as_mut_ptr(), nx) == 0
+                        && ffi::get_continuous_state_derivatives::<M>(self.c, dx.as_mut_ptr(), nx)
+                            == 0
+                };
+                // Those two were legal or refused: the state they left is checked below.
+                let h = rng.pick(&[1e-6, 1e-6, 1e-4, -1e-6]);
+                let mut vals: Vec<f64> = x.iter().zip(&dx).map(|(a, b)| a + h * b).collect();
+                let wild = !ok || rng.chance(0.1);
+                if wild {
+                    for v in vals.iter_mut() {
+                        if rng.chance(0.5) {
+                            *v = rng.pick(&WILD);
+                        }
+                    }
+                }
+                let n = len(rng, nx);
+                vals.resize(n.max(nx), 0.0);
+                let vp = if n > 0 && rng.chance(0.03) {
+                    null()
+                } else {
+                    vals.as_ptr()
+                };
+                let st = self.checked(
+                    cfg,
+                    r,
+                    "fmi3SetContinuousStates",
+                    Some(Call::SetContinuousStates),
+                    Then::Same,
+                    |c| unsafe { ffi::set_continuous_states::<M>(c, vp, n) },
+                )?;
+                // An honest state where the model is in its domain (its derivatives were
+                // finite), as the FMI 2.0 harness takes them: after an integrator's step.
+                let mut b = [0 as Fmi3Boolean; 2];
+                let p = b.as_mut_ptr();
+                if !wild
+                    && n == nx
+                    && st == 0
+                    && h > 0.0
+                    && rng.chance(0.3)
+                    && self.checked(
+                        cfg,
+                        r,
+                        "fmi3CompletedIntegratorStep",
+                        Some(Call::CompletedIntegratorStep),
+                        Then::Same,
+                        |c| unsafe { ffi::completed_integrator_step::<M>(c, 1, p, p.add(1)) },
+                    )? == 0
+                {
+                    self.honest_state(rng, cfg, r)?;
+                }
+            }
+            3 | 4 => {
+                let (name, call, n) = rng.pick(&[
+                    ("fmi3GetContinuousStates", Call::GetContinuousStates, nx),
+                    (
+                        "fmi3GetContinuousStateDerivatives",
+                        Call::GetContinuousStateDerivatives,
+                        nx,
+                    ),
+                    ("fmi3GetEventIndicators", Call::GetEventIndicators, ni),
+                    (
+                        "fmi3GetNominalsOfContinuousStates",
+                        Call::GetNominalsOfContinuousStates,
+                        nx,
+                    ),
+                ]);
+                let n = len(rng, n);
+                let mut out = vec![0.0; n];
+                let op = if n > 0 && rng.chance(0.03) {
+                    null_mut()
+                } else {
+                    out.as_mut_ptr()
+                };
+                let st = self.checked(cfg, r, name, Some(call), Then::Same, |c| unsafe {
+                    match call {
+                        Call::GetContinuousStates => ffi::get_continuous_states::<M>(c, op, n),
+                        Call::GetContinuousStateDerivatives => {
+                            ffi::get_continuous_state_derivatives::<M>(c, op, n)
+                        }
+                        Call::GetEventIndicators => ffi::get_event_indicators::<M>(c, op, n),
+                        _ => ffi::get_nominals_of_continuous_states::<M>(c, op, n),
+                    }
+                })?;
+                if st == 0 {
+                    finite(name, &out)?;
+                    if call == Call::GetNominalsOfContinuousStates && out.iter().any(|&v| v <= 0.0)
+                    {
+                        return Err(format!("{name} returned fmi3OK with {out:?}"));
+                    }
+                }
+            }
+            5 => {
+                let (name, call) = rng.pick(&[
+                    (
+                        "fmi3GetNumberOfContinuousStates",
+                        Call::GetNumberOfContinuousStates,
+                    ),
+                    (
+                        "fmi3GetNumberOfEventIndicators",
+                        Call::GetNumberOfEventIndicators,
+                    ),
+                ]);
+                let mut n = usize::MAX;
+                let np: *mut usize = if rng.chance(0.05) { null_mut() } else { &mut n };
+                let st = self.checked(cfg, r, name, Some(call), Then::Same, |c| unsafe {
+                    ffi::get_number_of::<M>(c, call, np)
+                })?;
+                let expected = match call {
+                    Call::GetNumberOfContinuousStates => nx,
+                    _ => ni,
+                };
+                if st == 0 && n != expected {
+                    return Err(format!("{name} returned {n}, the FMU has {expected}"));
+                }
+            }
+            _ => {
+                let mut b = [0 as Fmi3Boolean; 2];
+                let p = b.as_mut_ptr();
+                let null_at = if rng.chance(0.03) { rng.below(2) } else { 9 };
+                let (a, e) = (
+                    if null_at == 0 { null_mut() } else { p },
+                    if null_at == 1 {
+                        null_mut()
+                    } else {
+                        unsafe { p.add(1) }
+                    },
+                );
+                self.checked(
+                    cfg,
+                    r,
+                    "fmi3CompletedIntegratorStep",
+                    Some(Call::CompletedIntegratorStep),
+                    Then::Same,
+                    |c| unsafe { ffi::completed_integrator_step::<M>(c, 1, a, e) },
+                )?;
+            }
+        }
+        Ok(())
+    }
+
     fn serialized(&mut self, cfg: &Config, r: &mut Report) -> Result<Option<Vec<u8>>, String> {
         let mut st: *mut c_void = null_mut();
         if self.checked(
@@ -1090,9 +1483,14 @@ impl<M: Model> Subject<'_, M> {
         r.honest_states += 1;
         let rec = Recorder::default();
         let token = CString::new(crate::instantiation_token::<M>()).expect("token");
-        let twin = unsafe { instantiate::<M>(&rec, token.as_ptr(), true, self.emu) };
+        let twin = unsafe {
+            match self.me {
+                true => instantiate_me::<M>(&rec, token.as_ptr(), true),
+                false => instantiate::<M>(&rec, token.as_ptr(), true, self.emu),
+            }
+        };
         if twin.is_null() {
-            return Err("fmi3InstantiateCoSimulation of the twin failed".into());
+            return Err("the instantiation of the twin failed".into());
         }
         let result = (|| {
             let mut st: *mut c_void = null_mut();
@@ -1131,6 +1529,9 @@ impl<M: Model> Subject<'_, M> {
             } != 0
             {
                 return Ok(false);
+            }
+            if self.me {
+                return self.me_continue(twin, &inputs, &now);
             }
             for round in 0..3 {
                 let vals: Vec<f64> = now
@@ -1184,8 +1585,75 @@ impl<M: Model> Subject<'_, M> {
             Ok(true)
         })();
         unsafe { ffi::free_instance::<M>(twin) };
-        r.honest_continued += result? as usize;
+        let continued = result? as usize;
+        r.honest_continued += continued;
+        if self.me {
+            r.me_honest_continued += continued;
+        }
         Ok(())
+    }
+
+    /// Model Exchange: the instance and its twin (restored from the instance's state) through
+    /// three steps of an explicit Euler integrator (the inputs as they are, the time, the
+    /// states moved along their derivatives, fmi3CompletedIntegratorStep): the states,
+    /// derivatives and Float64 outputs bit for bit. `Ok(false)`: the instance itself cannot go
+    /// on (outside its domain), nothing to compare.
+    fn me_continue(
+        &mut self,
+        twin: Fmi3Instance,
+        inputs: &[Vr],
+        now: &[f64],
+    ) -> Result<bool, String> {
+        let nx = fmi2_slave::me::nx::<M>();
+        let outputs = vrs_of::<M>(VarType::Real, |c| c == Causality::Output);
+        let h = 1e-6;
+        for _ in 0..3 {
+            let t1 = unsafe { time_of::<M>(self.c) } + h;
+            let mut seen: [Vec<u64>; 2] = [vec![], vec![]];
+            for (k, c) in [self.c, twin].into_iter().enumerate() {
+                let (mut x, mut dx, mut y) =
+                    (vec![0.0; nx], vec![0.0; nx], vec![0.0; outputs.len()]);
+                let mut b = [0 as Fmi3Boolean; 2];
+                let p = b.as_mut_ptr();
+                let statuses = unsafe {
+                    let s0 = ffi::set_float64::<M>(
+                        c,
+                        inputs.as_ptr(),
+                        inputs.len(),
+                        now.as_ptr(),
+                        now.len(),
+                    );
+                    let s1 = ffi::get_continuous_states::<M>(c, x.as_mut_ptr(), nx);
+                    let s2 = ffi::get_continuous_state_derivatives::<M>(c, dx.as_mut_ptr(), nx);
+                    let x1: Vec<f64> = x.iter().zip(&dx).map(|(a, b)| a + h * b).collect();
+                    let s3 = ffi::set_time::<M>(c, t1);
+                    let s4 = ffi::set_continuous_states::<M>(c, x1.as_ptr(), nx);
+                    let s5 = ffi::completed_integrator_step::<M>(c, 1, p, p.add(1));
+                    let s6 = ffi::get_float64::<M>(
+                        c,
+                        outputs.as_ptr(),
+                        outputs.len(),
+                        y.as_mut_ptr(),
+                        y.len(),
+                    );
+                    [s0, s1, s2, s3, s4, s5, s6]
+                };
+                if k == 0 && statuses != [0; 7] {
+                    return Ok(false);
+                }
+                if k == 1 && statuses != [0; 7] {
+                    return Err(format!(
+                        "the restored honest Model Exchange state answers {statuses:?} where the original answers fmi3OK"
+                    ));
+                }
+                seen[k] = x.iter().chain(&dx).chain(&y).map(|v| v.to_bits()).collect();
+            }
+            if seen[0] != seen[1] {
+                return Err("a restored honest Model Exchange state continues differently".into());
+            }
+            self.t = t1;
+        }
+        Ok(true)
     }
 
     /// A serialized state with one thing changed: refused (those with what no honest state

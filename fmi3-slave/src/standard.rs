@@ -349,4 +349,17 @@ impl Row {
     pub fn cs_allows(&self, state: State) -> bool {
         self.cs.is_some_and(|c| c.contains(&state))
     }
+
+    /// Whether the standard allows the call in `state` of Model Exchange.
+    pub fn me_allows(&self, state: State) -> bool {
+        self.me.is_some_and(|c| c.contains(&state))
+    }
+
+    /// Whether the standard allows the call in `state` of the interface (`me`: Model Exchange).
+    pub fn allows(&self, me: bool, state: State) -> bool {
+        match me {
+            true => self.me_allows(state),
+            false => self.cs_allows(state),
+        }
+    }
 }

@@ -7,7 +7,9 @@ the same inputs; and FMU states (a serialized state continues bit for bit in ano
 a tampered one is refused with fmi3Error). Then the fmpy master on the FMI 3.0 FMUs (em-mes run
 --fmi 3: the paper scenario gives the FMI 2.0 run's cycles.csv byte for byte with a held coupling,
 through the Int32 `cycle` and through the plant's clock; its refusals and errors) and Ecos on them
-(the counter and the controller).
+(the counter and the controller). Model Exchange through FMI 3.0: the ModelExchange part of the
+modelDescriptions (validated by fmpy with the rest), and the fmpy master's Model Exchange loop
+(em-mes run --fmi 3 --interface me, fmpy's FMU3Model) against its FMI 2.0 run, byte for byte.
 """
 
 from __future__ import annotations
@@ -71,7 +73,7 @@ def test_each_archive_has_the_fmi3_layout_and_the_committed_model_description(mi
             f"dist/fmi3/{mid}.fmu carries another modelDescription.xml than modelDescription/fmi3/{mid}/"
         )
         doc = z.read("documentation/index.html").decode()
-        assert "FMI 3.0 Co-Simulation" in doc and "<code>time</code>" in doc
+        assert "FMI 3.0 Model Exchange and Co-Simulation" in doc and "<code>time</code>" in doc
         assert "<td>Real</td>" not in doc, "FMI 3.0 type names"
     md = read_model_description(str(FMU3_PATHS[mid]))
     assert md.fmiVersion == "3.0"
@@ -101,6 +103,27 @@ def test_the_model_description_declares_units_clock_and_capabilities(md3):
     assert md3.guid == md3.instantiationToken != read_model_description(str(PLANT_FMU)).guid
     outputs = {o.variable.name for o in md3.outputs}
     assert outputs == {"x", "v", "acc", "i", "magnetic_force", "resets"}
+
+
+@pytest.mark.parametrize("mid", MODEL_IDS)
+def test_the_model_exchange_part_is_fmi2s_model_exchange(mid):
+    """Every FMU that FMI 2.0 offers as Model Exchange declares <ModelExchange> in FMI 3.0 too,
+    with the same continuous states (ContinuousStateDerivative, whose `derivative` names the
+    state) and event indicators (EventIndicator, each a local Float64 variable), which fmpy's
+    validation (with the model structure: the states and derivatives among the initial
+    unknowns) accepts with no message (test_fmpy_validates_each_fmi3_fmu_with_no_message)."""
+    md2 = read_model_description(str(FMU_PATHS[mid]))
+    md3 = read_model_description(str(FMU3_PATHS[mid]))
+    assert md2.modelExchange is not None and md3.modelExchange is not None
+    assert md3.modelExchange.modelIdentifier == mid
+    assert [d.variable.name for d in md3.derivatives] == [d.variable.name for d in md2.derivatives]
+    assert [d.variable.derivative.name for d in md3.derivatives] == [d.variable.derivative.name for d in md2.derivatives]
+    assert md3.numberOfEventIndicators == md2.numberOfEventIndicators
+    for k, e in enumerate(md3.eventIndicators):
+        assert (e.variable.name, e.variable.causality, e.variable.type) == (f"event_indicator_{k}", "local", "Float64")
+    initial = {u.variable.name for u in md3.initialUnknowns}
+    for d in md3.derivatives:
+        assert {d.variable.name, d.variable.derivative.name} <= initial
 
 
 def voltage(k: int, i_start: float) -> float:
@@ -478,6 +501,34 @@ def test_em_mes_run_fmi3_on_the_command_line(tmp_path):
     assert proc.returncode == 2, proc
     assert "no fmi3SetInputDerivatives" in proc.stderr and "--coupling held" in proc.stderr, proc.stderr
     assert not (tmp_path / "d").exists()
+
+
+def test_the_model_exchange_loop_through_fmi3_is_the_fmi2_loop_byte_for_byte(tmp_path):
+    """The fmpy master's Model Exchange loop (em_mes.me_loop: scipy DOP853 over the plant's x, v,
+    i and the controller's cost integral, the cycle end the controller's time event) through the
+    FMI 3.0 FMUs (FMU3Model) and through the FMI 2.0 FMUs (FMU2Model): three learning cycles of
+    scenarios/paper.json give the same cycles.csv and trace.csv byte for byte (the same
+    equations, the same calls in the same order; the 40-cycle runs and their distance to the
+    monolithic reference: docs/results.md). On the command line."""
+    from em_mes import master
+
+    out2, out3 = tmp_path / "2", tmp_path / "3"
+    common = [str(PAPER_JSON), "--interface", "me", "--cycles", "3", "--quiet"]
+    assert master.main(common + ["--out", str(out2)]) == 0
+    assert master.main(common + ["--fmi", "3", "--out", str(out3)]) == 0
+    for f in ("cycles.csv", "trace.csv"):
+        assert (out3 / f).read_bytes() == (out2 / f).read_bytes(), f
+    cycles = master.read_cycles(out3 / "cycles.csv")
+    assert len(cycles) == 3 and cycles[2]["K1"] != cycles[0]["K1"], "the gains were learned"
+    info = json.loads((out3 / "run.json").read_text())
+    assert (info["fmi"], info["interface"]) == (3, "ModelExchange")
+    assert {f["fmiVersion"] for f in info["fmus"].values()} == {"3.0"}
+    assert info["timing"]["stats"]["time_events"] == 3
+    # The Model Exchange loop passes the cycle through the Int32 `cycle`: no clock path there.
+    proc = subprocess.run([sys.executable, "-m", "em_mes", "run", str(PAPER_JSON), "--fmi", "3", "--interface", "me",
+                           "--plant-clock", "--cycles", "1", "--quiet", "--out", str(tmp_path / "c")],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and "--plant-clock is for Co-Simulation" in proc.stderr, proc.stderr
 
 
 # --- Ecos (ecospy 0.7.2) on the FMI 3.0 FMUs ------------------------------------------------------

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Callable, Iterable, Sequence
 
 from fmpy import calloc, extract, free, read_model_description
-from fmpy.fmi3 import FMU3Slave
+from fmpy.fmi3 import FMU3Model, FMU3Slave
 from fmpy.fmi2 import (
     FMU2Model,
     FMU2Slave,
@@ -355,7 +355,8 @@ STATUS_CATEGORIES = ("logStatusWarning", "logStatusDiscard", "logStatusError", "
 
 class Fmu3(Fmu):
     """One FMI 3.0 Co-Simulation instance (fmpy's FMU3Slave) with the methods of `Fmu`, so that
-    em_mes.loop drives it as it drives an FMI 2.0 one. Instantiated with eventModeUsed exactly
+    em_mes.loop drives it as it drives an FMI 2.0 one; with interface="me" a Model Exchange
+    instance (fmpy's FMU3Model), whose calls are em_mes.me_loop's, as for FMI 2.0. Instantiated with eventModeUsed exactly
     when the FMU declares clocks (required then, FMI 3.0 `2_3_common_states.adoc:90`); it then
     enters Event Mode at fmi3ExitInitializationMode, and `exit_init` leaves it for Step Mode
     with fmi3UpdateDiscreteStates and fmi3EnterStepMode. The cycle boundary goes through the
@@ -370,26 +371,28 @@ class Fmu3(Fmu):
         path = Path(path)
         if not path.exists():
             raise FileNotFoundError(f"{path} does not exist: build the FMUs with `bash tools/setup.sh`")
-        if interface != "cs":
-            raise ValueError(f"{path}: FMI 3.0 runs as Co-Simulation only here (interface {interface!r})")
+        if interface not in ("cs", "me"):
+            raise ValueError(f"interface {interface!r} is not 'cs' or 'me'")
         if strict:
             raise ValueError("strict mode checks the FMI 2.0 state machine: it does not apply to FMI 3.0")
         md = read_model_description(str(path))
         if not md.fmiVersion.startswith("3."):
             raise ValueError(f"{path}: an FMI {md.fmiVersion} FMU, not FMI 3.0")
-        if md.coSimulation is None:
-            raise ValueError(f"{path}: the FMU does not declare <CoSimulation>")
+        me = interface == "me"
+        if (md.modelExchange if me else md.coSimulation) is None:
+            raise ValueError(f"{path}: the FMU does not declare <{'ModelExchange' if me else 'CoSimulation'}>")
         self._describe(path, md, instance_name, False)
-        self.interface = "cs"
+        self.interface = interface
         self.unzip = str(self.path) if self.path.is_dir() else extract(str(self.path))
         self.clocks = [v for v in md.modelVariables if v.type == "Clock"]
-        self.event_mode_used = bool(self.clocks)
+        # Model Exchange always has Event Mode (em_mes.me_loop runs its event iterations).
+        self.event_mode_used = bool(self.clocks) and not me
         if self.event_mode_used and not md.coSimulation.hasEventMode:
             raise ValueError(f"{path}: the FMU has clocks but does not declare hasEventMode")
-        self.slave = FMU3Slave(
+        self.slave = (FMU3Model if me else FMU3Slave)(
             guid=md.instantiationToken,
             unzipDirectory=self.unzip,
-            modelIdentifier=md.coSimulation.modelIdentifier,
+            modelIdentifier=(md.modelExchange if me else md.coSimulation).modelIdentifier,
             instanceName=instance_name,
         )
         self._callbacks = None
@@ -398,11 +401,15 @@ class Fmu3(Fmu):
         # are), every category with `logging`.
         status = [c.name for c in md.logCategories if c.name in STATUS_CATEGORIES]
         try:
-            self.slave.instantiate(loggingOn=logging or bool(status), eventModeUsed=self.event_mode_used,
-                                   logMessage=self._log3)
+            if me:
+                self.slave.instantiate(loggingOn=logging or bool(status), logMessage=self._log3)
+            else:
+                self.slave.instantiate(loggingOn=logging or bool(status), eventModeUsed=self.event_mode_used,
+                                       logMessage=self._log3)
         except Exception:
             log = "; ".join(self.messages) or "no message logged"
-            raise FmuCallError(f"{instance_name}: fmi3InstantiateCoSimulation returned NULL: {log}") from None
+            call = "fmi3InstantiateModelExchange" if me else "fmi3InstantiateCoSimulation"
+            raise FmuCallError(f"{instance_name}: {call} returned NULL: {log}") from None
         self.dll = self.slave.dll
         self.c = self.slave.component
         if status and not logging:
@@ -586,6 +593,10 @@ class Fmu3(Fmu):
 
     def exit_init(self) -> None:
         self.check(self.dll.fmi3ExitInitializationMode(self.c), "fmi3ExitInitializationMode")
+        if self.interface == "me":
+            # Event Mode: em_mes.me_loop runs the initial event iteration (as for FMI 2.0).
+            self.state = "eventMode"
+            return
         if self.event_mode_used:
             # In Event Mode now (`4_2`, eventModeUsed): the initial event, then Step Mode.
             self._update_discrete_states()
@@ -594,7 +605,8 @@ class Fmu3(Fmu):
 
     def close(self) -> None:
         try:
-            if self.state == "stepMode":
+            if self.state == "stepMode" or (self.interface == "me" and self.state == "eventMode"):
+                # (Model Exchange: Event or Continuous-Time Mode, which em_mes.me_loop tracks.)
                 self.dll.fmi3Terminate(self.c)
         finally:
             self.slave.freeInstance()

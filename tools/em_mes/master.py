@@ -15,6 +15,8 @@ runs in.
 loop; FMI 3.0 has no fmi3SetInputDerivatives, so it needs a held coupling (`--coupling held` or
 `jacobi`, or the scenario's `coupling`), and run.json records `"fmi": 3` (an FMI 2.0 run's
 run.json has no `fmi` key: its fields stay those the native master also writes).
+`--fmi 3 --interface me` runs the FMI 3.0 FMUs as Model Exchange through em_mes.me_loop, the
+loop of FMI 2.0 Model Exchange with the FMI 3.0 calls (no coupling is used there, none refused).
 
 In strict mode every call first goes through an independent model of the FMI 2.0 state
 machine that raises StrictViolation on any call the standard does not allow; the tests run in
@@ -82,13 +84,16 @@ def run(scenario: Scenario, plant_fmu=None, controller_fmu=None, strict: bool = 
     default to those of `em_mes.paths` (for fmi=3, dist/fmi3/). interface "me": both FMUs as
     Model Exchange in em_mes.me_loop (scipy DOP853 at `rtol`, default 1e-11; the scenario's
     step_size only sets the trace's sampling, record_every*step_size seconds). fmi=3: the FMI 3.0
-    Co-Simulation FMUs through the same loop, with a held coupling only (FMI 3.0 has no
-    fmi3SetInputDerivatives) and without strict mode (its checker is FMI 2.0's); plant_clock
+    FMUs through the same loops: Co-Simulation with a held coupling only (FMI 3.0 has no
+    fmi3SetInputDerivatives), Model Exchange with any, and without strict mode (its checker is FMI 2.0's); plant_clock
     (FMI 3.0 only): the plant's cycle boundary through its input clock `cycle_reset` in Event
     Mode instead of its Int32 `cycle`."""
     check_fmi(fmi, scenario.coupling, strict, interface)
     if plant_clock and fmi != 3:
         raise ValueError("plant_clock: the plant's clock cycle_reset is FMI 3.0's (fmi=3)")
+    if plant_clock and interface == "me":
+        raise ValueError("plant_clock is for the Co-Simulation loop: the Model Exchange loop passes the cycle "
+                         "through the Int32 cycle of both FMUs")
     plant_fmu, controller_fmu = plant_fmu or paths.plant_fmu(fmi=fmi), controller_fmu or paths.controller_fmu(fmi=fmi)
     for f in (plant_fmu, controller_fmu):
         version = read_model_description(str(f)).fmiVersion if Path(f).exists() else None
@@ -114,14 +119,15 @@ def check_fmi(fmi: int, coupling: str, strict: bool = False, interface: str = "c
     if fmi not in (2, 3):
         raise ValueError(f"FMI version {fmi!r} is not 2 or 3")
     if fmi == 3:
-        if coupling == "derivatives":
+        # Model Exchange passes u continuously: no coupling is used, none is refused.
+        if coupling == "derivatives" and interface == "cs":
             raise ValueError('coupling "derivatives" needs fmi2SetRealInputDerivatives, which FMI 3.0 does not '
                              'have (no fmi3SetInputDerivatives): with FMI 3.0 use coupling "held" (plant first, '
                              'u held) or "jacobi" (--coupling held)')
         if strict:
             raise ValueError("strict mode checks the FMI 2.0 state machine: it does not apply to FMI 3.0")
-        if interface != "cs":
-            raise ValueError("FMI 3.0 runs as Co-Simulation only (interface 'cs')")
+        if interface not in ("cs", "me"):
+            raise ValueError(f"interface {interface!r} is not 'cs' or 'me'")
 
 
 def check(scenario: Scenario, plant_fmu=None, controller_fmu=None) -> None:
@@ -199,6 +205,8 @@ def _run_me(scenario: Scenario, plant: Fmu, controller: Fmu, progress: bool, out
         "total_seconds": time.perf_counter() - t_wall,
         "strict": False,
     }
+    if plant.fmi == 3:
+        timing.update(fmi=3)
     result = Result(scenario, rec.cycles, rec.trace, timing, None)
     if out_dir is not None:
         write(result, out_dir, plant, controller)
@@ -290,8 +298,8 @@ def main(argv=None) -> int:
                          "DOP853, the cycle end a time event (the step size then only sets the trace's sampling)")
     ap.add_argument("--rtol", type=positive_float, default=None, help="Model Exchange: the solver's rtol (1e-11)")
     ap.add_argument("--fmi", type=int, choices=(2, 3), default=2,
-                    help="2: the FMI 2.0 FMUs (default, dist/); 3: the FMI 3.0 Co-Simulation FMUs (dist/fmi3/), "
-                         "held couplings only")
+                    help="2: the FMI 2.0 FMUs (default, dist/); 3: the FMI 3.0 FMUs (dist/fmi3/): Co-Simulation with "
+                         "the held couplings only, or Model Exchange with --interface me")
     ap.add_argument("--coupling", choices=sorted(COUPLINGS), default=None,
                     help="override the scenario's coupling (FMI 3.0: held or jacobi)")
     ap.add_argument("--plant-clock", action="store_true",
@@ -303,8 +311,8 @@ def main(argv=None) -> int:
         ap.error("--strict checks the Co-Simulation state machine; it does not apply to --interface me")
     if args.rtol is not None and args.interface != "me":
         ap.error("--rtol is the Model Exchange solver's: it needs --interface me")
-    if args.fmi == 3 and args.interface == "me":
-        ap.error("--fmi 3 runs the FMI 3.0 Co-Simulation FMUs: --interface me is FMI 2.0's")
+    if args.plant_clock and args.interface == "me":
+        ap.error("--plant-clock is for Co-Simulation: the Model Exchange loop passes the cycle through the Int32 cycle")
     if args.plant_clock and args.fmi != 3:
         ap.error("--plant-clock: the plant's clock cycle_reset is FMI 3.0's: it needs --fmi 3")
     if args.fmi == 3 and args.strict:
@@ -317,7 +325,7 @@ def main(argv=None) -> int:
     if args.coupling is not None:
         sc = sc.with_(coupling=args.coupling)
     try:
-        check_fmi(args.fmi, sc.coupling)
+        check_fmi(args.fmi, sc.coupling, interface=args.interface)
     except ValueError as e:
         ap.error(f"{args.scenario}: {e}")
     plant_fmu, controller_fmu = fmus_of(args, args.fmi)

@@ -1,5 +1,6 @@
 """The Model Exchange loop of the fmpy master: the plant and the controller as FMI 2.0 Model
-Exchange FMUs (fmpy's FMU2Model), their continuous states (the plant's x, v, i and the
+Exchange FMUs (fmpy's FMU2Model) or as FMI 3.0 ones (FMU3Model, `em-mes run --fmi 3 --interface
+me`: the same loop, each call its FMI 3.0 counterpart, `MeFmu`), their continuous states (the plant's x, v, i and the
 controller's cost_integral) integrated together by scipy's DOP853, stepped one step at a time,
 the controller's cycle end a time event. The FMI calls at each evaluation and at each event are
 the Rust masters' (cosim::MeLoop, cosim/src/me.rs, which says why each is where it is); the
@@ -21,6 +22,12 @@ earliest announced nextEventTime, re-read after every event. At the controller's
 time: fmi2EnterEventMode on both, the new `cycle` to both, and the event iteration
 (fmi2NewDiscreteStates on both, outputs passed on where they changed) until neither needs
 another round; then Continuous-Time Mode and the states read back.
+
+FMI 3.0 names the calls fmi3SetTime, fmi3SetContinuousStates, fmi3GetContinuousStateDerivatives,
+fmi3GetEventIndicators, fmi3EnterEventMode, fmi3UpdateDiscreteStates (fmi2NewDiscreteStates,
+its out-arguments for fmi2EventInfo's fields), fmi3EnterContinuousTimeMode and
+fmi3CompletedIntegratorStep; nothing else in the loop differs, so the two runs are the same
+numbers where the FMUs compute the same ones (tests/test_fmi3.py).
 
 fmpy's own simulate_fmu (CVode) is not used: it sets every input, the discrete `cycle`
 included, in Continuous-Time Mode, which FMI 2.0 forbids and the plant refuses. An
@@ -49,9 +56,26 @@ MAX_EVENT_ITERATIONS, MAX_EVENTS_PER_CYCLE = 20, 10_000
 PLANT_STATES, CONTROLLER_STATES = 3, 1
 
 
+class _EventInfo3:
+    """fmi3UpdateDiscreteStates's out-arguments under fmi2EventInfo's names (what the loop reads)."""
+
+    def __init__(self):
+        self.flags = [ctypes.c_bool() for _ in range(5)]
+        self.next_time = ctypes.c_double()
+        self.args = (*map(ctypes.byref, self.flags), ctypes.byref(self.next_time))
+
+    newDiscreteStatesNeeded = property(lambda self: self.flags[0].value)
+    terminateSimulation = property(lambda self: self.flags[1].value)
+    nominalsOfContinuousStatesChanged = property(lambda self: self.flags[2].value)
+    valuesOfContinuousStatesChanged = property(lambda self: self.flags[3].value)
+    nextEventTimeDefined = property(lambda self: self.flags[4].value)
+    nextEventTime = property(lambda self: self.next_time.value)
+
+
 class MeFmu:
-    """The Model Exchange calls of one Fmu instantiated with interface="me", on preallocated
-    ctypes arrays."""
+    """The Model Exchange calls of one Fmu (FMI 2.0) or Fmu3 (FMI 3.0) instantiated with
+    interface="me", on preallocated ctypes arrays: each method is one call of either version,
+    bound once here."""
 
     def __init__(self, fmu: Fmu):
         if fmu.interface != "me":
@@ -62,55 +86,72 @@ class MeFmu:
         self._x = (ctypes.c_double * max(self.nx, 1))()
         self._dx = (ctypes.c_double * max(self.nx, 1))()
         self._z = (ctypes.c_double * max(self.ni, 1))()
-        self._info = fmi2EventInfo()
-        self._enter, self._terminate = ctypes.c_int(0), ctypes.c_int(0)
+        v3 = fmu.fmi == 3
+        self.prefix = p = "fmi3" if v3 else "fmi2"
+        #: The name of each call in this FMI version (for the errors).
+        self.names = {k: p + k for k in ("SetTime", "SetContinuousStates", "GetContinuousStates",
+                                          "GetEventIndicators", "EnterEventMode", "EnterContinuousTimeMode",
+                                          "CompletedIntegratorStep")}
+        self.names["GetDerivatives"] = "fmi3GetContinuousStateDerivatives" if v3 else "fmi2GetDerivatives"
+        self.names["NewDiscreteStates"] = "fmi3UpdateDiscreteStates" if v3 else "fmi2NewDiscreteStates"
+        self._f = {k: getattr(self.dll, name) for k, name in self.names.items()}
+        if v3:
+            self._info = _EventInfo3()
+            self._info_args = self._info.args
+            self._enter, self._terminate = ctypes.c_bool(False), ctypes.c_bool(False)
+        else:
+            self._info = fmi2EventInfo()
+            self._info_args = (ctypes.byref(self._info),)
+            self._enter, self._terminate = ctypes.c_int(0), ctypes.c_int(0)
+        self._step_args = (1, ctypes.byref(self._enter), ctypes.byref(self._terminate))
 
     def _check(self, status: int, call: str):
         if status > 1:
-            self.fmu.check(status, call)
+            self.fmu.check(status, self.names[call])
 
     def set_time(self, t: float):
-        self._check(self.dll.fmi2SetTime(self.c, t), "fmi2SetTime")
+        self._check(self._f["SetTime"](self.c, t), "SetTime")
 
     def set_states(self, x) -> None:
         for k in range(self.nx):
             self._x[k] = x[k]
-        self._check(self.dll.fmi2SetContinuousStates(self.c, self._x, self.nx), "fmi2SetContinuousStates")
+        self._check(self._f["SetContinuousStates"](self.c, self._x, self.nx), "SetContinuousStates")
 
     def states(self) -> list[float]:
-        self._check(self.dll.fmi2GetContinuousStates(self.c, self._x, self.nx), "fmi2GetContinuousStates")
+        self._check(self._f["GetContinuousStates"](self.c, self._x, self.nx), "GetContinuousStates")
         return list(self._x[:self.nx])
 
     def derivatives(self) -> list[float]:
-        self._check(self.dll.fmi2GetDerivatives(self.c, self._dx, self.nx), "fmi2GetDerivatives")
+        self._check(self._f["GetDerivatives"](self.c, self._dx, self.nx), "GetDerivatives")
         return self._dx[:self.nx]
 
     def indicators(self) -> list[float]:
         if self.ni == 0:
             return []
-        self._check(self.dll.fmi2GetEventIndicators(self.c, self._z, self.ni), "fmi2GetEventIndicators")
+        self._check(self._f["GetEventIndicators"](self.c, self._z, self.ni), "GetEventIndicators")
         return list(self._z[:self.ni])
 
     def enter_event_mode(self):
-        self._check(self.dll.fmi2EnterEventMode(self.c), "fmi2EnterEventMode")
+        self._check(self._f["EnterEventMode"](self.c), "EnterEventMode")
 
-    def new_discrete_states(self) -> fmi2EventInfo:
-        self._check(self.dll.fmi2NewDiscreteStates(self.c, ctypes.byref(self._info)), "fmi2NewDiscreteStates")
+    def new_discrete_states(self):
+        """fmi2NewDiscreteStates or fmi3UpdateDiscreteStates: the answer under fmi2EventInfo's
+        field names."""
+        self._check(self._f["NewDiscreteStates"](self.c, *self._info_args), "NewDiscreteStates")
         return self._info
 
     def enter_continuous_time_mode(self):
-        self._check(self.dll.fmi2EnterContinuousTimeMode(self.c), "fmi2EnterContinuousTimeMode")
+        self._check(self._f["EnterContinuousTimeMode"](self.c), "EnterContinuousTimeMode")
 
     def completed_integrator_step(self) -> tuple[bool, bool]:
-        self._check(self.dll.fmi2CompletedIntegratorStep(self.c, 1, ctypes.byref(self._enter),
-                                                         ctypes.byref(self._terminate)),
-                    "fmi2CompletedIntegratorStep")
+        self._check(self._f["CompletedIntegratorStep"](self.c, *self._step_args), "CompletedIntegratorStep")
         return bool(self._enter.value), bool(self._terminate.value)
 
 
 def _terminated(me: MeFmu, call: str, t: float) -> FmuCallError:
     log = "; ".join(me.fmu.messages) or "no message logged (instantiate with logging=True to see the reason)"
-    return FmuCallError(f"{me.fmu.name}: {call} at t = {t:.12g} returned terminateSimulation = fmi2True: {log}")
+    return FmuCallError(f"{me.fmu.name}: {me.names[call]} at t = {t:.12g} returned terminateSimulation = "
+                        f"{me.prefix}True: {log}")
 
 
 def _crossed(z0, z1) -> bool:
@@ -229,7 +270,7 @@ class MeLoop:
             for me in (self.plant, self.controller):
                 info = me.new_discrete_states()
                 if info.terminateSimulation:
-                    raise _terminated(me, "fmi2NewDiscreteStates", self.t)
+                    raise _terminated(me, "NewDiscreteStates", self.t)
                 needed |= bool(info.newDiscreteStatesNeeded)
                 if info.nextEventTimeDefined:
                     times[me] = info.nextEventTime
@@ -259,7 +300,7 @@ class MeLoop:
         for me in (self.plant, self.controller):
             e, terminate = me.completed_integrator_step()
             if terminate:
-                raise _terminated(me, "fmi2CompletedIntegratorStep", self.t)
+                raise _terminated(me, "CompletedIntegratorStep", self.t)
             enter |= e
         return enter
 

@@ -503,17 +503,19 @@ def test_em_mes_run_fmi3_on_the_command_line(tmp_path):
     assert not (tmp_path / "d").exists()
 
 
-def test_the_model_exchange_loop_through_fmi3_is_the_fmi2_loop_byte_for_byte(tmp_path):
+def test_the_model_exchange_loop_through_fmi3_is_the_fmi2_loop_byte_for_byte(tmp_path, capsys):
     """The fmpy master's Model Exchange loop (em_mes.me_loop: scipy DOP853 over the plant's x, v,
     i and the controller's cost integral, the cycle end the controller's time event) through the
-    FMI 3.0 FMUs (FMU3Model) and through the FMI 2.0 FMUs (FMU2Model): three learning cycles of
-    scenarios/paper.json give the same cycles.csv and trace.csv byte for byte (the same
+    FMI 3.0 FMUs (FMU3Model) and through the FMI 2.0 FMUs (FMU2Model): three cycles of
+    scenarios/paper.json (the gains learned at the third) give the same cycles.csv and trace.csv byte for byte (the same
     equations, the same calls in the same order; the 40-cycle runs and their distance to the
     monolithic reference: docs/results.md). On the command line."""
     from em_mes import master
 
     out2, out3 = tmp_path / "2", tmp_path / "3"
-    common = [str(PAPER_JSON), "--interface", "me", "--cycles", "3", "--quiet"]
+    # (rtol 1e-8 for a short test: the claim is the same at any tolerance; the 40-cycle runs at
+    # the default 1e-11 are in docs/results.md.)
+    common = [str(PAPER_JSON), "--interface", "me", "--cycles", "3", "--rtol", "1e-8", "--quiet"]
     assert master.main(common + ["--out", str(out2)]) == 0
     assert master.main(common + ["--fmi", "3", "--out", str(out3)]) == 0
     for f in ("cycles.csv", "trace.csv"):
@@ -525,10 +527,12 @@ def test_the_model_exchange_loop_through_fmi3_is_the_fmi2_loop_byte_for_byte(tmp
     assert {f["fmiVersion"] for f in info["fmus"].values()} == {"3.0"}
     assert info["timing"]["stats"]["time_events"] == 3
     # The Model Exchange loop passes the cycle through the Int32 `cycle`: no clock path there.
-    proc = subprocess.run([sys.executable, "-m", "em_mes", "run", str(PAPER_JSON), "--fmi", "3", "--interface", "me",
-                           "--plant-clock", "--cycles", "1", "--quiet", "--out", str(tmp_path / "c")],
-                          capture_output=True, text=True)
-    assert proc.returncode == 2 and "--plant-clock is for Co-Simulation" in proc.stderr, proc.stderr
+    with pytest.raises(SystemExit) as exit_:
+        master.main([str(PAPER_JSON), "--fmi", "3", "--interface", "me", "--plant-clock", "--cycles", "1",
+                     "--quiet", "--out", str(tmp_path / "c")])
+    assert exit_.value.code == 2
+    assert "--plant-clock is for Co-Simulation" in capsys.readouterr().err
+    assert not (tmp_path / "c").exists()
 
 
 # --- Ecos (ecospy 0.7.2) on the FMI 3.0 FMUs ------------------------------------------------------

@@ -446,17 +446,24 @@ mod tests {
             for c in ["logStatusError", "logStatusWarning"] {
                 assert!(d.log_categories.iter().any(|d| d == c), "{c}");
             }
-            assert_eq!(d.variables.len(), info.variables.len() + 1);
+            // The table's variables, then `time`, then (Model Exchange) one variable per event
+            // indicator, which the layer adds after `time`.
+            let indicators = fmu.model_exchange.map_or(0, |me| me.event_indicators);
+            assert_eq!(d.variables.len(), info.variables.len() + 1 + indicators);
             for (v, t) in d.variables.iter().zip(info.variables) {
                 assert_eq!((v.name.as_str(), v.vr, v.ty), (t.name, t.vr, t.ty));
                 assert_eq!(v.causality, t.causality.xml_name(), "{}", t.name);
                 assert_eq!(v.variability, t.variability.xml_name(), "{}", t.name);
             }
-            let time = d.variables.last().unwrap();
+            let time = &d.variables[info.variables.len()];
             assert_eq!(
                 (time.name.as_str(), time.causality.as_str()),
                 ("time", "independent")
             );
+            for (k, v) in d.variables[info.variables.len() + 1..].iter().enumerate() {
+                assert_eq!(v.name, fmi3_slave::instance::event_indicator_name(k));
+                assert_eq!((v.ty, v.causality.as_str()), (VarType::Real, "local"));
+            }
             let clocks: Vec<_> = fmu
                 .clocks
                 .iter()

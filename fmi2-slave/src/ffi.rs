@@ -7,6 +7,7 @@
 //! call-log descriptions, kept in one file on purpose (about 900 lines): reading one function
 //! next to the others is how a reviewer checks that they treat pointers and lengths alike.
 
+use crate::registry;
 use std::ffi::{c_char, c_int, c_uint, c_void, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
@@ -111,97 +112,8 @@ fn magic<M: Model>() -> u64 {
     h
 }
 
-/// The live components and FMU states of this library, by address: a handle is dereferenced only
-/// if this library made it and has not freed it, so that a stale, foreign or wild pointer (into
-/// unmapped memory too) is refused without being read. The magic number then tells the model
-/// types apart (one registry serves every model type of the library).
-struct Registry {
-    components: Set,
-    states: Set,
-}
-
-/// The hash of an address: the heap address times an odd constant (Fibonacci hashing); the
-/// set is looked up on every call, where SipHash's cost shows.
-#[derive(Default)]
-struct AddressHasher(u64);
-
-impl std::hash::Hasher for AddressHasher {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.0 = (self.0 << 8 | b as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
-        }
-    }
-    fn write_usize(&mut self, x: usize) {
-        self.0 = (x as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15);
-    }
-}
-
-fn registry() -> &'static Registry {
-    static REGISTRY: std::sync::OnceLock<Registry> = std::sync::OnceLock::new();
-    REGISTRY.get_or_init(|| Registry {
-        components: Default::default(),
-        states: Default::default(),
-    })
-}
-
-type Set = std::sync::RwLock<
-    std::collections::HashSet<usize, std::hash::BuildHasherDefault<AddressHasher>>,
->;
-
-fn live(set: &Set, p: *mut c_void) -> bool {
-    set.read()
-        .unwrap_or_else(|poisoned| poisoned.into_inner())
-        .contains(&(p as usize))
-}
-
-fn register(set: &Set, p: *mut c_void) -> *mut c_void {
-    set.write()
-        .unwrap_or_else(|poisoned| poisoned.into_inner())
-        .insert(p as usize);
-    p
-}
-
-/// Remove `p`; false if it was not live.
-fn unregister(set: &Set, p: *mut c_void) -> bool {
-    let removed = set
-        .write()
-        .unwrap_or_else(|poisoned| poisoned.into_inner())
-        .remove(&(p as usize));
-    // After the removal: a thread that read the old generation before its registry check
-    // finds the new one at its next call and checks the registry again.
-    FREED.fetch_add(1, std::sync::atomic::Ordering::AcqRel);
-    removed
-}
-
-/// Bumped whenever a component or an FMU state is freed: the per-thread memo of the last
-/// live component ([`live_component`]) holds only while nothing was freed since its check.
-static FREED: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-
-thread_local! {
-    /// The last component this thread found live, with the generation of [`FREED`] read
-    /// before that check. An importer calls one instance of a library many times in a row.
-    static LAST_LIVE: std::cell::Cell<(usize, u64)> = const { std::cell::Cell::new((0, u64::MAX)) };
-}
-
-/// Whether `c` is a live component of this library: the memo while nothing was freed since
-/// it was made, else the registry (its read lock is most of a trivial call's cost).
-fn live_component(c: *mut c_void) -> bool {
-    let generation = FREED.load(std::sync::atomic::Ordering::Acquire);
-    if LAST_LIVE.with(|l| l.get()) == (c as usize, generation) {
-        return true;
-    }
-    let ok = live(&registry().components, c);
-    if ok {
-        LAST_LIVE.with(|l| l.set((c as usize, generation)));
-    }
-    ok
-}
-
 unsafe fn component<'a, M: Model>(c: Fmi2Component) -> Option<&'a mut Component<M>> {
-    if c.is_null() || !live_component(c) {
+    if c.is_null() || !registry::is_live_component(c) {
         return None;
     }
     let comp = &mut *(c as *mut Component<M>);
@@ -388,25 +300,19 @@ pub unsafe fn instantiate<M: Model>(
                     ),
                     Status::Ok,
                 );
-                register(
-                    &registry().components,
-                    Box::into_raw(Box::new(Component::<M> {
-                        magic: magic::<M>(),
-                        instance,
-                        strings: Vec::new(),
-                        string_ptrs: Vec::new(),
-                    })) as Fmi2Component,
-                )
-            }
-            Ok(instance) => register(
-                &registry().components,
-                Box::into_raw(Box::new(Component::<M> {
+                registry::register_component(Box::into_raw(Box::new(Component::<M> {
                     magic: magic::<M>(),
                     instance,
                     strings: Vec::new(),
                     string_ptrs: Vec::new(),
-                })) as Fmi2Component,
-            ),
+                })) as Fmi2Component)
+            }
+            Ok(instance) => registry::register_component(Box::into_raw(Box::new(Component::<M> {
+                magic: magic::<M>(),
+                instance,
+                strings: Vec::new(),
+                string_ptrs: Vec::new(),
+            })) as Fmi2Component),
             Err((sink, msg)) => fail(sink, msg),
         }
     }));
@@ -422,7 +328,7 @@ pub unsafe fn free_instance<M: Model>(c: Fmi2Component) {
                 comp.instance.log_call("fmi2FreeInstance()", Status::Ok)
             }));
         }
-        if !unregister(&registry().components, c) {
+        if !registry::unregister_component(c) {
             return;
         }
         let _ = catch_unwind(AssertUnwindSafe(|| {
@@ -661,7 +567,7 @@ unsafe fn state_box<'a, M: Model>(
             .instance
             .error(format!("{call}: FMUstate is a null pointer")));
     }
-    if !live(&registry().states, s) {
+    if !registry::is_live_state(s) {
         return Err(comp.instance.error(format!(
             "{call}: FMUstate was not created by this FMU (or was freed)"
         )));
@@ -689,13 +595,10 @@ pub unsafe fn get_fmu_state<M: Model>(c: Fmi2Component, state: *mut Fmi2FmuState
             }
             let snapshot = comp.instance.snapshot()?;
             if (*state).is_null() {
-                *state = register(
-                    &registry().states,
-                    Box::into_raw(Box::new(StateBox {
-                        magic: magic::<M>(),
-                        snapshot,
-                    })) as Fmi2FmuState,
-                );
+                *state = registry::register_state(Box::into_raw(Box::new(StateBox {
+                    magic: magic::<M>(),
+                    snapshot,
+                })) as Fmi2FmuState);
             } else {
                 state_box(comp, "fmi2GetFMUstate", *state)?.snapshot = snapshot;
             }
@@ -730,7 +633,7 @@ pub unsafe fn free_fmu_state<M: Model>(c: Fmi2Component, state: *mut Fmi2FmuStat
                 return Ok(());
             }
             state_box(comp, "fmi2FreeFMUstate", *state)?;
-            unregister(&registry().states, *state);
+            registry::unregister_state(*state);
             let mut b = Box::from_raw(*state as *mut StateBox<M>);
             b.magic = 0;
             drop(b);
@@ -826,13 +729,10 @@ pub unsafe fn deserialize_fmu_state<M: Model>(
             )?;
             let snapshot = comp.instance.deserialize_snapshot(data)?;
             if (*state).is_null() {
-                *state = register(
-                    &registry().states,
-                    Box::into_raw(Box::new(StateBox {
-                        magic: magic::<M>(),
-                        snapshot,
-                    })) as Fmi2FmuState,
-                );
+                *state = registry::register_state(Box::into_raw(Box::new(StateBox {
+                    magic: magic::<M>(),
+                    snapshot,
+                })) as Fmi2FmuState);
             } else {
                 state_box(comp, "fmi2DeSerializeFMUstate", *state)?.snapshot = snapshot;
             }

@@ -106,6 +106,12 @@ fn derived<M: Model>() -> &'static Derived {
     })
 }
 
+/// The Real outputs of a model with a declared range, which [`outputs_in_range`] checks
+/// (computed once per process).
+pub fn bounded_outputs_of<M: Model>() -> &'static [&'static crate::Variable] {
+    &derived::<M>().bounded_outputs
+}
+
 /// The continuous states of a model and their derivatives (computed once per process).
 pub fn states_of<M: Model>() -> &'static [(Vr, Vr)] {
     &derived::<M>().states

@@ -17,6 +17,7 @@ pub mod instance;
 pub mod log;
 pub mod me;
 pub mod model;
+pub mod registry;
 pub mod state;
 pub mod status;
 pub mod table;

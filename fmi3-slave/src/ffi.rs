@@ -1,23 +1,20 @@
-//! The FMI 3.0 C ABI of Co-Simulation, generic over the model: [`crate::export_fmi3!`]
+//! The FMI 3.0 C ABI of Co-Simulation and Model Exchange, generic over the model: [`crate::export_fmi3!`]
 //! instantiates it for one model type. Every entry point checks its pointers, catches panics
 //! (none crosses the C boundary: a panic moves the instance to Terminated with the panic's
 //! message logged) and answers misuse with fmi3Error and a logged reason.
 //!
 //! All 75 functions of `headers/fmi3Functions.h` (FMI 3.0.2) are exported ([`EXPORTED`]).
-//! Those of Co-Simulation that the FMUs use work, the FMU-state functions included (their
-//! states live in a registry of addresses, as the instances do); the others are refused with
-//! fmi3Error and the reason: the types no variable has (Float32, Int8, ..., Binary),
-//! configuration (no structural parameters), directional and adjoint derivatives, intervals and
-//! shifts (every clock is triggered), fmi3EvaluateDiscreteStates, the variable dependencies, and
-//! the functions of Model Exchange and Scheduled Execution, whose instantiation returns NULL
-//! with the reason logged.
+//! Those of Co-Simulation and Model Exchange that the FMUs use work, the FMU-state functions
+//! included (their states live in a registry of addresses, as the instances do); the others are
+//! refused with fmi3Error and the reason: the types no variable has (Float32, Int8, ...,
+//! Binary), configuration (no structural parameters), directional and adjoint derivatives,
+//! intervals and shifts (every clock is triggered), fmi3EvaluateDiscreteStates, the variable
+//! dependencies, and Scheduled Execution, whose instantiation returns NULL with the reason logged.
 
-use std::collections::HashSet;
 use std::ffi::{c_char, c_int, c_void, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
-use std::sync::{Mutex, OnceLock};
 
-use fmi2_slave::{Model, Vr};
+use fmi2_slave::{registry, Model, Vr};
 
 use crate::fmu_state::Snapshot;
 use crate::instance::{Instance, LogSink};
@@ -175,21 +172,11 @@ fn magic<M: Model>() -> u64 {
     h
 }
 
-/// The live instances of this library by address: an instance pointer is dereferenced only if
-/// this library made it and has not freed it.
-fn live() -> &'static Mutex<HashSet<usize>> {
-    static LIVE: OnceLock<Mutex<HashSet<usize>>> = OnceLock::new();
-    LIVE.get_or_init(Default::default)
-}
-
-fn lock() -> std::sync::MutexGuard<'static, HashSet<usize>> {
-    live()
-        .lock()
-        .unwrap_or_else(|poisoned| poisoned.into_inner())
-}
-
+/// The live instances and FMU states of this library are kept by address in the FMI 2.0
+/// layer's registry (`fmi2_slave::registry`): a pointer is dereferenced only if this library
+/// made it and has not freed it.
 unsafe fn component<'a, M: Model>(c: Fmi3Instance) -> Option<&'a mut Component<M>> {
-    if c.is_null() || !lock().contains(&(c as usize)) {
+    if c.is_null() || !registry::is_live_component(c) {
         return None;
     }
     let comp = &mut *(c as *mut Component<M>);
@@ -359,8 +346,7 @@ pub unsafe fn instantiate_co_simulation<M: Model>(
                     instance,
                     strings: Vec::new(),
                 })) as Fmi3Instance;
-                lock().insert(p as usize);
-                p
+                registry::register_component(p)
             }
             // Instance::new has logged the reason.
             Err(_) => std::ptr::null_mut(),
@@ -413,8 +399,7 @@ pub unsafe fn instantiate_model_exchange<M: Model>(
                     instance,
                     strings: Vec::new(),
                 })) as Fmi3Instance;
-                lock().insert(p as usize);
-                p
+                registry::register_component(p)
             }
             // Instance::new_model_exchange has logged the reason.
             Err(_) => std::ptr::null_mut(),
@@ -452,7 +437,7 @@ pub fn instantiate_other<M: Model>(
 /// # Safety
 /// `c` is NULL or an instance of this library.
 pub unsafe fn free_instance<M: Model>(c: Fmi3Instance) {
-    if component::<M>(c).is_none() || !lock().remove(&(c as usize)) {
+    if component::<M>(c).is_none() || !registry::unregister_component(c) {
         return;
     }
     let _ = catch_unwind(AssertUnwindSafe(|| {
@@ -909,15 +894,6 @@ fn state_magic<M: Model>() -> u64 {
     magic::<M>() ^ 0x5354_4154_4533_0000
 }
 
-/// The live FMU states of this library by address: a state pointer is dereferenced only if
-/// this library made it and has not freed it.
-fn live_states() -> std::sync::MutexGuard<'static, HashSet<usize>> {
-    static LIVE: OnceLock<Mutex<HashSet<usize>>> = OnceLock::new();
-    LIVE.get_or_init(Default::default)
-        .lock()
-        .unwrap_or_else(|poisoned| poisoned.into_inner())
-}
-
 unsafe fn state_box<'a, M: Model>(
     comp: &mut Component<M>,
     call: &str,
@@ -928,7 +904,7 @@ unsafe fn state_box<'a, M: Model>(
             .instance
             .error(format!("{call}: FMUState is a NULL pointer")));
     }
-    if live_states().contains(&(s as usize)) {
+    if registry::is_live_state(s) {
         let b = &mut *(s as *mut StateBox<M>);
         if b.magic == state_magic::<M>() {
             return Ok(b);
@@ -953,8 +929,7 @@ unsafe fn put_state<M: Model>(
             magic: state_magic::<M>(),
             snapshot,
         })) as *mut c_void;
-        live_states().insert(p as usize);
-        *state = p;
+        *state = registry::register_state(p);
     } else {
         state_box(comp, call, *state)?.snapshot = snapshot;
     }
@@ -1009,7 +984,7 @@ pub unsafe fn free_fmu_state<M: Model>(c: Fmi3Instance, state: *mut *mut c_void)
             return Ok(());
         }
         state_box(comp, NAME, *state)?;
-        live_states().remove(&(*state as usize));
+        registry::unregister_state(*state);
         let mut b = Box::from_raw(*state as *mut StateBox<M>);
         b.magic = 0;
         drop(b);

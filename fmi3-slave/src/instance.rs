@@ -10,7 +10,7 @@
 //! `file.adoc:line` of the standard at tag v3.0.2.
 
 use fmi2_slave::clock::check_clocks;
-use fmi2_slave::instance::outputs_in_range;
+use fmi2_slave::instance::{bounded_outputs_of, outputs_in_range};
 use fmi2_slave::model::{EventInfo, EventLog, InputPolynomial, Model, StepError, Values};
 use fmi2_slave::variables::{check_table, Causality, Initial, VarType, Variability, Variable, Vr};
 use fmi2_slave::{Clock, Num};
@@ -583,7 +583,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             if let Err(e) = self.model.initialize(&mut self.values, self.start_time) {
                 return Err(self.error(format!("{call}: initialization failed: {e}")));
             }
-            let bounded = M::INFO.variables.iter();
+            let bounded = bounded_outputs_of::<M>().iter().copied();
             if let Err(e) = outputs_in_range(bounded, &self.values) {
                 return Err(self.error(format!("{call}: initialization failed: {e}")));
             }
@@ -1194,7 +1194,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             Ok(()) => {
                 self.time = t + h;
                 self.set_since_step = false;
-                match outputs_in_range(M::INFO.variables.iter(), &self.values) {
+                match outputs_in_range(bounded_outputs_of::<M>().iter().copied(), &self.values) {
                     Ok(()) => self.out_of_range_warned = false,
                     Err(e) if !self.out_of_range_warned => {
                         self.out_of_range_warned = true;

@@ -33,8 +33,12 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         match self.model.me_values(&mut self.values, self.time) {
             Ok(()) => {
                 self.me_stale = false;
-                match fmi2_slave::instance::outputs_in_range(M::INFO.variables.iter(), &self.values)
-                {
+                match fmi2_slave::instance::outputs_in_range(
+                    fmi2_slave::instance::bounded_outputs_of::<M>()
+                        .iter()
+                        .copied(),
+                    &self.values,
+                ) {
                     Ok(()) => self.out_of_range_warned = false,
                     Err(e) if !self.out_of_range_warned => {
                         self.out_of_range_warned = true;

@@ -114,29 +114,15 @@ impl<M: Model, L: LogSink> Instance<M, L> {
 
     /// Refuse an array argument of the wrong length: the number the FMU has and the call's.
     fn check_len(&mut self, call: &str, what: &str, given: usize, expected: usize) -> CallResult {
-        if given == expected {
-            Ok(())
-        } else {
-            Err(self.error(format!(
-                "{call}: {what} = {given}, but this FMU has {expected} (modelDescription.xml)"
-            )))
+        match wrong_length(call, what, given, expected) {
+            None => Ok(()),
+            Some(why) => Err(self.error(why)),
         }
     }
 
     /// In Continuous-Time Mode fmi2SetReal may set continuous states by their variables.
     pub(crate) fn set_states_by_variable(&mut self, vrs: &[Vr], vals: &[f64]) {
-        let states = self.states;
-        if states.is_empty() || !vrs.iter().any(|vr| states.iter().any(|(s, _)| s == vr)) {
-            return;
-        }
-        let mut x = vec![0.0; states.len()];
-        self.snapshot.model.me_states(&mut x);
-        for (&vr, &v) in vrs.iter().zip(vals) {
-            if let Some(k) = states.iter().position(|(s, _)| *s == vr) {
-                x[k] = v;
-            }
-        }
-        self.snapshot.model.me_set_states(&x);
+        set_states_by_variable(&mut self.snapshot.model, self.states, vrs, vals);
     }
 
     pub fn enter_event_mode(&mut self) -> CallResult {
@@ -299,22 +285,16 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         if self.snapshot.state == State::InitializationMode {
             self.refresh(CALL)?;
         }
-        let s = &self.snapshot;
+        let (s, states) = (&self.snapshot, self.states);
         let t = s.time;
-        if let Err(e) = s.model.me_derivatives(&s.values, t, out) {
-            return Err(self.refuse(Refused::Discard, format!("{CALL} at t = {}: {e}", Num(t))));
-        }
-        if let Some(k) = out.iter().position(|v| !v.is_finite()) {
-            let name = M::INFO.variables[self.states[k].1 as usize].name;
-            let v = out[k];
-            // Nothing that is not finite is passed on.
-            out.fill(0.0);
-            return Err(self.refuse(
-                Refused::Discard,
-                format!("{CALL} at t = {}: '{name}' = {v} is not finite", Num(t)),
-            ));
-        }
-        Ok(())
+        checked_values(
+            CALL,
+            t,
+            out,
+            |o| s.model.me_derivatives(&s.values, t, o),
+            |k| format!("'{}'", M::INFO.variables[states[k].1 as usize].name),
+        )
+        .map_err(|why| self.refuse(Refused::Discard, why))
     }
 
     pub fn get_event_indicators(&mut self, out: &mut [f64]) -> CallResult {
@@ -326,20 +306,70 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         }
         let s = &self.snapshot;
         let t = s.time;
-        if let Err(e) = s.model.me_event_indicators(&s.values, t, out) {
-            return Err(self.refuse(Refused::Discard, format!("{CALL} at t = {}: {e}", Num(t))));
-        }
-        if let Some(k) = out.iter().position(|v| !v.is_finite()) {
-            let v = out[k];
-            out.fill(0.0);
-            return Err(self.refuse(
-                Refused::Discard,
-                format!(
-                    "{CALL} at t = {}: event indicator {k} = {v} is not finite",
-                    Num(t)
-                ),
-            ));
-        }
-        Ok(())
+        checked_values(
+            CALL,
+            t,
+            out,
+            |o| s.model.me_event_indicators(&s.values, t, o),
+            |k| format!("event indicator {k}"),
+        )
+        .map_err(|why| self.refuse(Refused::Discard, why))
     }
+}
+
+/// What the model computes into `out` (its derivatives or event indicators) at `t`, checked
+/// for both FMI layers: Err with the reason for fmi2Discard / fmi3Discard when the model refuses
+/// or a value is not finite (`name(k)` names value k), and then `out` is all 0: nothing that is
+/// not finite is passed on.
+pub fn checked_values(
+    call: &str,
+    t: f64,
+    out: &mut [f64],
+    compute: impl FnOnce(&mut [f64]) -> Result<(), String>,
+    name: impl Fn(usize) -> String,
+) -> Result<(), String> {
+    let why = match compute(out) {
+        Err(e) => format!("{call} at t = {}: {e}", Num(t)),
+        Ok(()) => match out.iter().position(|v| !v.is_finite()) {
+            None => return Ok(()),
+            Some(k) => format!(
+                "{call} at t = {}: {} = {} is not finite",
+                Num(t),
+                name(k),
+                out[k]
+            ),
+        },
+    };
+    out.fill(0.0);
+    Err(why)
+}
+
+/// Why an array argument of `given` items is refused where the FMU has `expected` (None: the
+/// lengths agree). Both FMI layers' Model Exchange calls.
+pub fn wrong_length(call: &str, what: &str, given: usize, expected: usize) -> Option<String> {
+    (given != expected).then(|| {
+        format!("{call}: {what} = {given}, but this FMU has {expected} (modelDescription.xml)")
+    })
+}
+
+/// Set the continuous states among `vrs` to `vals` in the model (`states`: its (state,
+/// derivative) value references, [`crate::instance::states_of`]); nothing if `vrs` names none.
+/// In Continuous-Time Mode fmi2SetReal and fmi3SetFloat64 may set states by their variables.
+pub fn set_states_by_variable<M: Model>(
+    model: &mut M,
+    states: &[(Vr, Vr)],
+    vrs: &[Vr],
+    vals: &[f64],
+) {
+    if states.is_empty() || !vrs.iter().any(|vr| states.iter().any(|(s, _)| s == vr)) {
+        return;
+    }
+    let mut x = vec![0.0; states.len()];
+    model.me_states(&mut x);
+    for (&vr, &v) in vrs.iter().zip(vals) {
+        if let Some(k) = states.iter().position(|(s, _)| *s == vr) {
+            x[k] = v;
+        }
+    }
+    model.me_set_states(&x);
 }

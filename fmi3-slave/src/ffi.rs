@@ -307,52 +307,24 @@ pub unsafe fn instantiate_co_simulation<M: Model>(
     _intermediate_update: Option<Fmi3IntermediateUpdate>,
 ) -> Fmi3Instance {
     const CALL: &str = "fmi3InstantiateCoSimulation";
-    let result = catch_unwind(AssertUnwindSafe(|| {
-        let sink = CLogger {
+    let required = (n_required > 0).then(|| {
+        format!(
+            "{CALL}: nRequiredIntermediateVariables = {n_required}, but this FMU has no variable with \
+             intermediateUpdate = true (2_3_common_states.adoc:97-100)"
+        )
+    });
+    instantiate::<M>(
+        CALL,
+        (instance_name, instantiation_token, logging_on),
+        CLogger {
             log: log_message,
             env: instance_environment,
-        };
-        let logging_on = logging_on != 0;
-        let Some(name) = str_arg(instance_name) else {
-            return refuse_instantiation::<M>(
-                &sink,
-                logging_on,
-                &format!("{CALL}: instanceName is a NULL pointer"),
-            );
-        };
-        let Some(token) = str_arg(instantiation_token) else {
-            return refuse_instantiation::<M>(
-                &sink,
-                logging_on,
-                &format!(
-                    "{CALL}: instantiationToken is a NULL pointer (2_3_common_states.adoc:66)"
-                ),
-            );
-        };
-        if n_required > 0 {
-            return refuse_instantiation::<M>(
-                &sink,
-                logging_on,
-                &format!(
-                    "{CALL}: nRequiredIntermediateVariables = {n_required}, but this FMU has no variable with \
-                     intermediateUpdate = true (2_3_common_states.adoc:97-100)"
-                ),
-            );
-        }
-        match Instance::<M, CLogger>::new(&name, &token, sink, logging_on, event_mode_used != 0) {
-            Ok(instance) => {
-                let p = Box::into_raw(Box::new(Component::<M> {
-                    magic: magic::<M>(),
-                    instance,
-                    strings: Vec::new(),
-                })) as Fmi3Instance;
-                registry::register_component(p)
-            }
-            // Instance::new has logged the reason.
-            Err(_) => std::ptr::null_mut(),
-        }
-    }));
-    result.unwrap_or(std::ptr::null_mut())
+        },
+        required,
+        |name, token, sink, logging_on| {
+            Instance::<M, CLogger>::new(name, token, sink, logging_on, event_mode_used != 0)
+        },
+    )
 }
 
 /// fmi3InstantiateModelExchange, for a model that offers Model Exchange
@@ -370,17 +342,38 @@ pub unsafe fn instantiate_model_exchange<M: Model>(
     log_message: Option<Fmi3LogMessage>,
 ) -> Fmi3Instance {
     const CALL: &str = "fmi3InstantiateModelExchange";
-    let result = catch_unwind(AssertUnwindSafe(|| {
-        let sink = CLogger {
+    instantiate::<M>(
+        CALL,
+        (instance_name, instantiation_token, logging_on),
+        CLogger {
             log: log_message,
             env: instance_environment,
-        };
+        },
+        None,
+        Instance::<M, CLogger>::new_model_exchange,
+    )
+}
+
+/// The frame of both instantiation functions, panics caught: the instance name and the
+/// instantiation token checked, then the `refused` reason if there is one, then `make` (which
+/// logs its own reason when it refuses); NULL on every refusal.
+///
+/// # Safety
+/// The strings are NULL or valid C strings.
+unsafe fn instantiate<M: Model>(
+    call: &str,
+    (instance_name, instantiation_token, logging_on): (Fmi3String, Fmi3String, Fmi3Boolean),
+    sink: CLogger,
+    refused: Option<String>,
+    make: impl FnOnce(&str, &str, CLogger, bool) -> Result<Instance<M, CLogger>, (CLogger, String)>,
+) -> Fmi3Instance {
+    let result = catch_unwind(AssertUnwindSafe(|| {
         let logging_on = logging_on != 0;
         let Some(name) = str_arg(instance_name) else {
             return refuse_instantiation::<M>(
                 &sink,
                 logging_on,
-                &format!("{CALL}: instanceName is a NULL pointer"),
+                &format!("{call}: instanceName is a NULL pointer"),
             );
         };
         let Some(token) = str_arg(instantiation_token) else {
@@ -388,11 +381,14 @@ pub unsafe fn instantiate_model_exchange<M: Model>(
                 &sink,
                 logging_on,
                 &format!(
-                    "{CALL}: instantiationToken is a NULL pointer (2_3_common_states.adoc:66)"
+                    "{call}: instantiationToken is a NULL pointer (2_3_common_states.adoc:66)"
                 ),
             );
         };
-        match Instance::<M, CLogger>::new_model_exchange(&name, &token, sink, logging_on) {
+        if let Some(why) = refused {
+            return refuse_instantiation::<M>(&sink, logging_on, &why);
+        }
+        match make(&name, &token, sink, logging_on) {
             Ok(instance) => {
                 let p = Box::into_raw(Box::new(Component::<M> {
                     magic: magic::<M>(),
@@ -401,7 +397,7 @@ pub unsafe fn instantiate_model_exchange<M: Model>(
                 })) as Fmi3Instance;
                 registry::register_component(p)
             }
-            // Instance::new_model_exchange has logged the reason.
+            // The instance has logged the reason.
             Err(_) => std::ptr::null_mut(),
         }
     }));

@@ -61,29 +61,15 @@ impl<M: Model, L: LogSink> Instance<M, L> {
 
     /// Refuse an array argument of the wrong length: the number the FMU has and the call's.
     fn check_len(&mut self, call: &str, what: &str, given: usize, expected: usize) -> CallResult {
-        if given == expected {
-            Ok(())
-        } else {
-            Err(self.error(format!(
-                "{call}: {what} = {given}, but this FMU has {expected} (modelDescription.xml)"
-            )))
+        match fmi2_slave::me::wrong_length(call, what, given, expected) {
+            None => Ok(()),
+            Some(why) => Err(self.error(why)),
         }
     }
 
     /// In Continuous-Time Mode fmi3SetFloat64 may set continuous states by their variables.
     pub(crate) fn set_states_by_variable(&mut self, vrs: &[Vr], vals: &[f64]) {
-        let states = self.states;
-        if states.is_empty() || !vrs.iter().any(|vr| states.iter().any(|(s, _)| s == vr)) {
-            return;
-        }
-        let mut x = vec![0.0; states.len()];
-        self.model.me_states(&mut x);
-        for (&vr, &v) in vrs.iter().zip(vals) {
-            if let Some(k) = states.iter().position(|(s, _)| *s == vr) {
-                x[k] = v;
-            }
-        }
-        self.model.me_set_states(&x);
+        fmi2_slave::me::set_states_by_variable(&mut self.model, self.states, vrs, vals);
     }
 
     /// Event indicator `k` as a variable (fmi3GetFloat64 of its value reference), after the
@@ -289,22 +275,15 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         if self.state == State::InitializationMode {
             self.refresh(CALL)?;
         }
-        let t = self.time;
-        if let Err(e) = self.model.me_derivatives(&self.values, t, out) {
-            out.fill(0.0);
-            return Err(self.refuse(Refused::Discard, format!("{CALL} at t = {}: {e}", Num(t))));
-        }
-        if let Some(k) = out.iter().position(|v| !v.is_finite()) {
-            let name = M::INFO.variables[self.states[k].1 as usize].name;
-            let v = out[k];
-            // Nothing that is not finite is passed on.
-            out.fill(0.0);
-            return Err(self.refuse(
-                Refused::Discard,
-                format!("{CALL} at t = {}: '{name}' = {v} is not finite", Num(t)),
-            ));
-        }
-        Ok(())
+        let (t, states) = (self.time, self.states);
+        fmi2_slave::me::checked_values(
+            CALL,
+            t,
+            out,
+            |o| self.model.me_derivatives(&self.values, t, o),
+            |k| format!("'{}'", M::INFO.variables[states[k].1 as usize].name),
+        )
+        .map_err(|why| self.refuse(Refused::Discard, why))
     }
 
     pub fn get_event_indicators(&mut self, out: &mut [f64]) -> CallResult {
@@ -320,23 +299,14 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             self.refresh(CALL)?;
         }
         let t = self.time;
-        if let Err(e) = self.model.me_event_indicators(&self.values, t, out) {
-            out.fill(0.0);
-            return Err(self.refuse(Refused::Discard, format!("{CALL} at t = {}: {e}", Num(t))));
-        }
-        if let Some(k) = out.iter().position(|v| !v.is_finite()) {
-            let v = out[k];
-            out.fill(0.0);
-            return Err(self.refuse(
-                Refused::Discard,
-                format!(
-                    "{CALL} at t = {}: '{}' = {v} is not finite",
-                    Num(t),
-                    event_indicator_name(k)
-                ),
-            ));
-        }
-        Ok(())
+        fmi2_slave::me::checked_values(
+            CALL,
+            t,
+            out,
+            |o| self.model.me_event_indicators(&self.values, t, o),
+            |k| format!("'{}'", event_indicator_name(k)),
+        )
+        .map_err(|why| self.refuse(Refused::Discard, why))
     }
 
     /// fmi3GetNumberOfContinuousStates (`2_3:245-262`).

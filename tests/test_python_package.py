@@ -24,7 +24,8 @@ def test_pip_install_and_the_console_script_run_a_cycle(tmp_path, plant_fmu, con
     shutil.copytree(ROOT / "tools" / "em_mes", src / "em_mes", ignore=shutil.ignore_patterns("__pycache__"))
     for f in ("pyproject.toml", "README.md"):
         shutil.copy2(ROOT / "tools" / f, src / f)
-    install = subprocess.run([str(py), "-m", "pip", "install", "--disable-pip-version-check", "-q", str(src)],
+    # --no-compile as tools/setup.sh: Python compiles what it imports.
+    install = subprocess.run([str(py), "-m", "pip", "install", "--disable-pip-version-check", "-q", "--no-compile", str(src)],
                              capture_output=True, text=True, timeout=900)
     assert install.returncode == 0, install.stdout + install.stderr
     # Installed, not linked to the checkout: it knows nothing of dist/ until told.

@@ -57,7 +57,8 @@ def test_a_bad_number_on_the_command_line_is_refused_in_one_line(option, value, 
 
 
 @pytest.mark.parametrize("verb, args", [("experiment", ["--cycles", "0"]), ("experiment", ["--engine-steps", "2e-4,0"]),
-                                        ("experiment", ["--engine-steps", "2e-4,x"]), ("engine", ["ecos", "x.ssp", "--step-size", "-1"]),
+                                        ("experiment", ["--engine-steps", "2e-4,x"]),
+                                        ("experiment", ["--engine-steps", "2e-4"]), ("engine", ["ecos", "x.ssp", "--step-size", "-1"]),
                                         ("ssp", ["--step-size", "0"]), ("bench", ["--cycles", "-1"])])
 def test_the_other_verbs_refuse_bad_numbers_too(verb, args, tmp_path):
     done = em_mes(verb, *([PAPER] if verb in ("experiment", "ssp", "bench") else []), *args, cwd=tmp_path)

@@ -92,8 +92,12 @@ pub fn is_live_component(c: *mut c_void) -> bool {
     ok
 }
 
-/// A new instance `c` (a `Box::into_raw` pointer), returned.
-pub fn register_component(c: *mut c_void) -> *mut c_void {
+/// A new instance `c`, returned.
+///
+/// # Safety
+/// `c` comes from `Box::into_raw` of this library's instance type, with its magic number
+/// first: the FFI layers dereference what the registry says is live.
+pub unsafe fn register_component(c: *mut c_void) -> *mut c_void {
     register(&registry().components, c)
 }
 
@@ -107,8 +111,11 @@ pub fn is_live_state(s: *mut c_void) -> bool {
     live(&registry().states, s)
 }
 
-/// A new FMU state `s` (a `Box::into_raw` pointer), returned.
-pub fn register_state(s: *mut c_void) -> *mut c_void {
+/// A new FMU state `s`, returned.
+///
+/// # Safety
+/// As [`register_component`], for this library's FMU-state type.
+pub unsafe fn register_state(s: *mut c_void) -> *mut c_void {
     register(&registry().states, s)
 }
 

@@ -980,7 +980,14 @@ pub unsafe fn free_fmu_state<M: Model>(c: Fmi3Instance, state: *mut *mut c_void)
             return Ok(());
         }
         state_box(comp, NAME, *state)?;
-        registry::unregister_state(*state);
+        // Only the call that takes it out of the registry frees it: two threads freeing one
+        // state at once both pass the check above.
+        if !registry::unregister_state(*state) {
+            return Err(comp.instance.error(format!(
+                "{NAME}: {:p} is being freed by another call",
+                *state
+            )));
+        }
         let mut b = Box::from_raw(*state as *mut StateBox<M>);
         b.magic = 0;
         drop(b);

@@ -132,6 +132,9 @@ pub struct Instance<M: Model, L: LogSink> {
     /// Model Exchange: the continuous states and their derivatives, (state, derivative) by
     /// value reference ([`fmi2_slave::me::states_of`]; empty in Co-Simulation).
     pub(crate) states: &'static [(Vr, Vr)],
+    /// The Real outputs with a declared range, checked after every step and evaluation
+    /// ([`fmi2_slave::instance::bounded_outputs_of`]).
+    pub(crate) bounded_outputs: &'static [&'static fmi2_slave::Variable],
     /// Model Exchange: the time line and the event iteration ([`crate::me`]).
     pub(crate) me: MeSnapshot,
     /// Model Exchange: a set, a new time or new states made the values stale; the next get in
@@ -349,6 +352,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                 Interface::ModelExchange => fmi2_slave::me::states_of::<M>(),
                 Interface::CoSimulation => &[],
             },
+            bounded_outputs: bounded_outputs_of::<M>(),
             me: MeSnapshot::default(),
             me_stale: true,
             categories,
@@ -583,7 +587,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             if let Err(e) = self.model.initialize(&mut self.values, self.start_time) {
                 return Err(self.error(format!("{call}: initialization failed: {e}")));
             }
-            let bounded = bounded_outputs_of::<M>().iter().copied();
+            let bounded = self.bounded_outputs.iter().copied();
             if let Err(e) = outputs_in_range(bounded, &self.values) {
                 return Err(self.error(format!("{call}: initialization failed: {e}")));
             }
@@ -1194,7 +1198,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             Ok(()) => {
                 self.time = t + h;
                 self.set_since_step = false;
-                match outputs_in_range(bounded_outputs_of::<M>().iter().copied(), &self.values) {
+                match outputs_in_range(self.bounded_outputs.iter().copied(), &self.values) {
                     Ok(()) => self.out_of_range_warned = false,
                     Err(e) if !self.out_of_range_warned => {
                         self.out_of_range_warned = true;

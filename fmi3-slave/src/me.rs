@@ -34,9 +34,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             Ok(()) => {
                 self.me_stale = false;
                 match fmi2_slave::instance::outputs_in_range(
-                    fmi2_slave::instance::bounded_outputs_of::<M>()
-                        .iter()
-                        .copied(),
+                    self.bounded_outputs.iter().copied(),
                     &self.values,
                 ) {
                     Ok(()) => self.out_of_range_warned = false,

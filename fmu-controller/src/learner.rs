@@ -62,11 +62,16 @@ impl Learner {
     /// law proposes first gains (the safeguard's verdict on them, [`Safeguard::admit`]: 3–30 ms),
     /// and every fmi2Instantiate, fmi2Reset and initialization makes one, mostly from the same
     /// settings (the start values, or the master's parameters again). So the last few are kept,
-    /// keyed by the settings and t0 written out in full (`Debug` writes every float so that it
-    /// reads back to the same bits, -0.0 and the infinities included), and a learner made
-    /// before is handed out as a copy: bit for bit what making it again gives.
+    /// keyed by the settings and t0 written out in full (`Debug` writes every finite float so
+    /// that it reads back to the same bits, -0.0 and the infinities told apart too), and a
+    /// learner made before is handed out as a copy: bit for bit what making it again gives.
+    /// Every NaN is written `NaN` whatever its bits, so settings with a NaN are made anew (the
+    /// FMUs refuse non-finite values; only the Rust API can pass one).
     pub fn new(settings: &Settings, t0: f64) -> Result<Learner, String> {
         let key = made_key(settings, t0);
+        if key.contains("NaN") {
+            return Learner::make(settings, t0);
+        }
         let lock = || MADE.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
         if let Some((_, learner)) = lock().iter().find(|(k, _)| *k == key) {
             return Ok(learner.clone());
@@ -391,7 +396,16 @@ mod tests {
     }
 
     #[test]
-    fn the_key_tells_every_float_apart() {
+    fn settings_with_a_nan_are_not_kept() {
+        let mut s = settings_with("learner", 1);
+        s.mes.amplitudes[0] = f64::NAN;
+        assert!(made_key(&s, 0.0).contains("NaN"));
+        let _ = Learner::new(&s, 0.0);
+        assert!(!MADE.lock().unwrap().iter().any(|(k, _)| k.contains("NaN")));
+    }
+
+    #[test]
+    fn the_key_tells_every_finite_float_apart() {
         let s = settings_with("learner", 1);
         assert_ne!(made_key(&s, 0.0), made_key(&s, -0.0));
         let mut t = s;

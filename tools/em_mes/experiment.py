@@ -644,6 +644,8 @@ def main(argv=None) -> int:
                     help="the passive and learning runs through Co-Simulation (default) or Model Exchange (scipy "
                          "DOP853 over both FMUs' states, rtol 1e-11)")
     args = ap.parse_args(argv)
+    if args.engine_steps != ENGINE_STEPS and not args.engines:
+        ap.error("argument --engine-steps: the steps of the engines' table, which only --engines runs")
     t0 = time.perf_counter()
     scenario = Scenario.load(args.scenario)
     large = Scenario.load(args.large) if args.large else None

@@ -211,8 +211,12 @@ fn write_zip(id: &str, entries: Vec<(String, Vec<u8>)>, out_dir: &Path) -> Resul
     std::fs::create_dir_all(out_dir).map_err(|e| format!("creating {}: {e}", out_dir.display()))?;
     let path = out_dir.join(format!("{id}.fmu"));
     let mut zip = zip::ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    // Every entry dated 1980-01-01 (the zip format's epoch): the same sources give the same
+    // bytes. zip's default is the current time whenever its `time` feature is on, which the
+    // `fmi` crate's zip 8 turns on.
     let deflate = zip::write::SimpleFileOptions::default()
-        .compression_method(zip::CompressionMethod::Deflated);
+        .compression_method(zip::CompressionMethod::Deflated)
+        .last_modified_time(zip::DateTime::DEFAULT);
     for (name, data) in entries {
         let options = if name.ends_with(".so") {
             deflate.unix_permissions(0o755)
@@ -238,4 +242,43 @@ fn write_zip(id: &str, entries: Vec<(String, Vec<u8>)>, out_dir: &Path) -> Resul
     std::fs::rename(&tmp, &path)
         .map_err(|e| format!("renaming {} to {}: {e}", tmp.display(), path.display()))?;
     Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The same entries give the same archive whenever it is written: every entry is dated
+    /// 1980-01-01, not with the time of writing (zip's default once its `time` feature is on).
+    #[test]
+    fn an_fmu_archive_does_not_depend_on_when_it_is_written() {
+        let dir = std::env::temp_dir().join(format!("write_zip_test_{}", std::process::id()));
+        let entries = || {
+            vec![
+                ("modelDescription.xml".to_string(), b"<x/>".to_vec()),
+                ("binaries/x86_64-linux/m.so".to_string(), vec![0u8; 64]),
+            ]
+        };
+        let path = write_zip("m", entries(), &dir).unwrap();
+        let first = std::fs::read(&path).unwrap();
+        let mut archive = zip::ZipArchive::new(std::io::Cursor::new(first.clone())).unwrap();
+        for k in 0..archive.len() {
+            let entry = archive.by_index(k).unwrap();
+            assert_eq!(
+                entry.last_modified(),
+                Some(zip::DateTime::DEFAULT),
+                "{}",
+                entry.name()
+            );
+            let executable = entry.name().ends_with(".so");
+            assert_eq!(
+                entry.unix_mode().map(|m| m & 0o777),
+                Some(if executable { 0o755 } else { 0o644 })
+            );
+        }
+        std::fs::remove_file(&path).unwrap();
+        let again = write_zip("m", entries(), &dir).unwrap();
+        assert_eq!(std::fs::read(&again).unwrap(), first);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -87,8 +87,8 @@ fn fmu_path() -> &'static Path {
         };
         if stale {
             // What `fmu-pack build` does for this FMU (the same `tools::package`), but only for
-            // the plant, so a half-finished other FMU in the tree cannot fail this test; written
-            // beside and renamed into dist/ so a concurrent reader never sees a partial zip.
+            // the plant (the workspace build above has built the others); written beside and
+            // renamed into dist/ so a concurrent reader never sees a partial zip.
             eprintln!("{} is missing or older than {}: packaging it", fmu.display(), lib.display());
             let scratch = target.join("fmi_import_test");
             let written = tools::package(info, &lib, &scratch).unwrap_or_else(|e| {

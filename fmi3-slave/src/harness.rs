@@ -626,20 +626,27 @@ impl<M: Model> Subject<'_, M> {
         Ok(())
     }
 
+    /// fmi3Reset, checked; true if it succeeded (the time is then 0 again).
+    fn reset(&mut self, cfg: &Config, r: &mut Report) -> Result<bool, String> {
+        let ok = self.checked(
+            cfg,
+            r,
+            "fmi3Reset",
+            Some(Call::Reset),
+            Then::To(State::Instantiated),
+            |c| unsafe { ffi::reset::<M>(c) },
+        )? == 0;
+        if ok {
+            self.t = 0.0;
+        }
+        Ok(ok)
+    }
+
     fn call(&mut self, rng: &mut Rng, cfg: &Config, r: &mut Report) -> Result<(), String> {
         let state = unsafe { state_of::<M>(self.c) };
         if state == State::Terminated && rng.chance(0.3) {
             // Start again the way FMI 3.0 allows, to spend the calls in every state.
-            if self.checked(
-                cfg,
-                r,
-                "fmi3Reset",
-                Some(Call::Reset),
-                Then::To(State::Instantiated),
-                |c| unsafe { ffi::reset::<M>(c) },
-            )? == 0
-            {
-                self.t = 0.0;
+            if self.reset(cfg, r)? {
                 if rng.chance(0.8) {
                     self.initialize(cfg, r)?;
                 }
@@ -1004,17 +1011,7 @@ impl<M: Model> Subject<'_, M> {
             22 => self.tampered_state(rng, cfg, r)?,
             23 => {
                 if rng.chance(0.5) {
-                    if self.checked(
-                        cfg,
-                        r,
-                        "fmi3Reset",
-                        Some(Call::Reset),
-                        Then::To(State::Instantiated),
-                        |c| unsafe { ffi::reset::<M>(c) },
-                    )? == 0
-                    {
-                        self.t = 0.0;
-                    }
+                    self.reset(cfg, r)?;
                 } else {
                     self.checked(
                         cfg,

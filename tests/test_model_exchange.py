@@ -54,6 +54,9 @@ def test_plant_model_exchange_matches_co_simulation():
 # where FMI 2.0.5 §3.2.3 does not allow fmi2SetInteger and the plant refuses it (fmi2Error).
 
 
+# fmpy's CVode callback raises FMICallException (the Discard) inside a ctypes callback, which
+# Python reports as an unraisable exception: that is the behaviour under test, not a warning.
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
 def test_plant_gap_closing_stops_with_a_message_and_no_nan():
     """A large voltage pulls the armature onto the magnet. The plant answers a state with the
     gap closed with fmi2Discard on fmi2GetDerivatives (FMI 2.0.5 §3.2.2 allows it; a NaN is

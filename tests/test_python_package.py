@@ -1,6 +1,13 @@
-"""The Python side as a package: `pip install tools/` into a fresh virtualenv outside the
+"""The Python side as a package: `pip install tools/` into a virtualenv of its own outside the
 checkout, then its console script runs one cycle of the paper's scenario against the built
-FMUs, with the same result as the package in the project's own environment."""
+FMUs, with the same result as the package in the project's own environment.
+
+The new virtualenv sees the project environment's third-party packages (a .pth line naming its
+site-packages, not a site directory: the project's editable em_mes hook stays out), so pip
+resolves the package's declared dependencies against those instead of downloading and unpacking
+numpy, lxml and fmpy again, and it is made without a pip of its own (the project's pip installs
+into it with --python): 5 s instead of 15 s, measured. What is installed, the package and its
+console script, is the new environment's own."""
 
 from __future__ import annotations
 
@@ -17,15 +24,20 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def test_pip_install_and_the_console_script_run_a_cycle(tmp_path, plant_fmu, controller_fmu):
     venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=300)
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=300)
     py = venv / "bin" / "python"
+    purelib = "import sysconfig; print(sysconfig.get_paths()['purelib'])"
+    site = Path(subprocess.run([str(py), "-c", purelib], capture_output=True, text=True, check=True).stdout.strip())
+    ours = subprocess.run([sys.executable, "-c", purelib], capture_output=True, text=True, check=True).stdout.strip()
+    (site / "project_environment.pth").write_text(ours + "\n")
     # A copy of the package's sources (setuptools builds in the source tree).
     src = tmp_path / "src"
     shutil.copytree(ROOT / "tools" / "em_mes", src / "em_mes", ignore=shutil.ignore_patterns("__pycache__"))
     for f in ("pyproject.toml", "README.md"):
         shutil.copy2(ROOT / "tools" / f, src / f)
     # --no-compile as tools/setup.sh: Python compiles what it imports.
-    install = subprocess.run([str(py), "-m", "pip", "install", "--disable-pip-version-check", "-q", "--no-compile", str(src)],
+    install = subprocess.run([sys.executable, "-m", "pip", "--python", str(py), "install", "--disable-pip-version-check",
+                              "-q", "--no-compile", str(src)],
                              capture_output=True, text=True, timeout=900)
     assert install.returncode == 0, install.stdout + install.stderr
     # Installed, not linked to the checkout: it knows nothing of dist/ until told.

@@ -38,10 +38,11 @@ lint_rc=$?
 
 # Both cores (pytest-xdist), one test file per worker: a file's module fixtures (the engines'
 # runs, the campaign, the learner benchmark) are computed once, and no two workers share a
-# directory (every fixture writes under pytest's tmp_path).
-echo "==> .venv/bin/python -m pytest tests -q -n 2 --dist loadfile"
+# directory (every fixture writes under pytest's tmp_path). The 15 slowest tests are listed, so
+# that a CI log shows where the time goes.
+echo "==> .venv/bin/python -m pytest tests -q -n 2 --dist loadfile --durations=15"
 start=$SECONDS
-.venv/bin/python -m pytest tests -q -n 2 --dist loadfile 2>&1 | tee "$LOGS/pytest.log"
+.venv/bin/python -m pytest tests -q -n 2 --dist loadfile --durations=15 2>&1 | tee "$LOGS/pytest.log"
 pytest_rc=${PIPESTATUS[0]}
 echo "==> pytest took $((SECONDS - start)) s"
 

@@ -176,8 +176,20 @@ impl Envelope {
         reset: [f64; 2],
         edges: &mut Edges,
     ) -> Vec<(Plant, f64)> {
+        Envelope::held_plants_with(model, edges, |c| {
+            self.predict(model, reference, cost, in_force, reset, c)
+        })
+    }
+
+    /// [`Envelope::held_plants_costed`] with the gains in force's prediction at a plant given
+    /// by `predict` (the check and the cost, as [`Envelope::predict`] gives them).
+    pub fn held_plants_with(
+        model: &NominalModel,
+        edges: &mut Edges,
+        predict: impl Fn(Plant) -> Result<f64, Refusal>,
+    ) -> Vec<(Plant, f64)> {
         let seen = std::cell::RefCell::new(Vec::<(Plant, f64)>::new());
-        let passes = |c: Plant| match self.predict(model, reference, cost, in_force, reset, c) {
+        let passes = |c: Plant| match predict(c) {
             Ok(q) => {
                 seen.borrow_mut().push((c, q));
                 true

@@ -13,7 +13,8 @@ pub mod envelope;
 pub mod projection;
 pub mod sampled;
 
-use std::cell::Cell;
+use std::cell::{Cell, RefCell};
+use std::collections::HashMap;
 use std::ops::Range;
 
 use serde::{Deserialize, Serialize};
@@ -107,6 +108,77 @@ impl PartialEq for BestCosts {
     }
 }
 
+/// A predicted cycle's key: the gains, the plant and the reset state (x, v), bit for bit.
+type PredictionKey = ([u64; 4], [u64; 2], [u64; 2]);
+
+/// The predicted cycles already made, for the verdicts of this cycle end and the one before:
+/// a prediction is deterministic (the same gains, plant, reset state and settings give the same
+/// cycle bit for bit), and about a fifth of a run's predictions repeat one of the two cycle
+/// ends' (measured on paper.json, 40 cycles: 1 029 of 4 500; the nominal gains and the gains in
+/// force are predicted at the same plants again and again). `context` is the settings the
+/// predictions were made with (written out in full; another context empties the memo). Not part
+/// of the FMU state, equal whatever it holds, like [`BestCosts`], and written without its
+/// contents (a restored instance, which starts with none, prints as the original does).
+#[derive(Clone, Default)]
+struct Predictions {
+    context: String,
+    now: HashMap<PredictionKey, Result<f64, Refusal>>,
+    before: HashMap<PredictionKey, Result<f64, Refusal>>,
+    /// How many predicted cycles were made (not found kept).
+    made: u64,
+}
+
+impl PartialEq for Predictions {
+    fn eq(&self, _: &Predictions) -> bool {
+        true
+    }
+}
+
+impl std::fmt::Debug for Predictions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Predictions").finish_non_exhaustive()
+    }
+}
+
+impl Predictions {
+    /// Predictions in `context` from now on: those kept for another are dropped.
+    fn use_context(&mut self, context: String) {
+        if context != self.context {
+            *self = Predictions {
+                context,
+                made: self.made,
+                ..Predictions::default()
+            };
+        }
+    }
+
+    /// A new cycle end: the last one's predictions become the ones before, older ones are
+    /// dropped.
+    fn next_cycle_end(&mut self) {
+        self.before = std::mem::take(&mut self.now);
+    }
+
+    /// The prediction under `key`, made by `predict` if neither cycle end has it.
+    fn get(
+        &mut self,
+        key: PredictionKey,
+        predict: impl FnOnce() -> Result<f64, Refusal>,
+    ) -> Result<f64, Refusal> {
+        if let Some(r) = self.now.get(&key) {
+            return r.clone();
+        }
+        let r = match self.before.get(&key) {
+            Some(r) => r.clone(),
+            None => {
+                self.made += 1;
+                predict()
+            }
+        };
+        self.now.insert(key, r.clone());
+        r
+    }
+}
+
 /// The cost bound at one plant: the reference gains' predicted Q there and the bound.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CostBound {
@@ -134,6 +206,8 @@ pub struct Safeguard {
     first: Option<Best>,
     #[serde(skip)]
     best_costs: BestCosts,
+    #[serde(skip)]
+    predictions: RefCell<Predictions>,
 }
 
 /// The anti-windup's move of a learner's centre: to `gains` in the components `which`.
@@ -216,6 +290,7 @@ impl Safeguard {
             best: None,
             first: None,
             best_costs: BestCosts::default(),
+            predictions: RefCell::default(),
         })
     }
 
@@ -265,16 +340,7 @@ impl Safeguard {
         let predicted = match cached {
             Some(q) => q,
             None => {
-                let q = env
-                    .predict(
-                        ctx.model,
-                        ctx.reference,
-                        ctx.cost,
-                        &best.gains,
-                        self.reset,
-                        plant,
-                    )
-                    .ok();
+                let q = self.predict(ctx, env, &best.gains, plant).ok();
                 self.best_costs.0.push((level, plant, q));
                 q
             }
@@ -325,13 +391,13 @@ impl Safeguard {
     fn verdict(&self, p: &Plants, gains: &Gains) -> Result<(), Refusal> {
         self.limit.applicability(gains)?;
         if let Some(env) = &p.ctx.settings.envelope {
-            let (m, r, c) = (p.ctx.model, p.ctx.reference, p.ctx.cost);
+            let m = p.ctx.model;
             let first = p.last_failed.get().min(p.held.len().saturating_sub(1));
             let order = std::iter::once(first).chain((0..p.held.len()).filter(|&j| j != first));
             for j in order.take(p.held.len()) {
                 let (plant, bound) = (p.held[j], &p.bounds[j]);
-                let q = env
-                    .predict(m, r, c, gains, self.reset, plant)
+                let q = self
+                    .predict(p.ctx, env, gains, plant)
                     .inspect_err(|_| p.last_failed.set(j))?;
                 if let Some(b) = bound.filter(|b| !(q <= b.bound)) {
                     p.last_failed.set(j);
@@ -350,6 +416,36 @@ impl Safeguard {
         Ok(())
     }
 
+    /// The predictions kept are for `ctx`'s settings: what they depend on besides the gains,
+    /// the plant and the reset state, written out in full.
+    fn use_context(&mut self, ctx: &Context) {
+        let context = format!(
+            "{:?} {:?} {:?} {:?}",
+            ctx.model, ctx.reference, ctx.cost, ctx.settings.envelope
+        );
+        self.predictions.get_mut().use_context(context);
+    }
+
+    /// The envelope's prediction of `gains`' cycle at `plant` from the reset state in force
+    /// ([`Envelope::predict`] with the learning cost), made once and kept for this cycle end's
+    /// verdicts and the next's ([`Predictions`]).
+    fn predict(
+        &self,
+        ctx: &Context,
+        env: &Envelope,
+        gains: &Gains,
+        plant: Plant,
+    ) -> Result<f64, Refusal> {
+        let key = (
+            gains.as_array().map(f64::to_bits),
+            [plant.0.to_bits(), plant.1.to_bits()],
+            self.reset.map(f64::to_bits),
+        );
+        self.predictions.borrow_mut().get(key, || {
+            env.predict(ctx.model, ctx.reference, ctx.cost, gains, self.reset, plant)
+        })
+    }
+
     /// The cost bounds at `plants` (see [`Safeguard::cost_bound_at`]).
     pub fn cost_bounds(
         &mut self,
@@ -357,6 +453,7 @@ impl Safeguard {
         plants: &[Plant],
         level: Level,
     ) -> Vec<Option<CostBound>> {
+        self.use_context(ctx);
         plants
             .iter()
             .map(|&c| self.cost_bound_at(ctx, c, level))
@@ -369,14 +466,12 @@ impl Safeguard {
         let Some(env) = &ctx.settings.envelope else {
             return vec![];
         };
-        let costed = env.held_plants_costed(
-            ctx.model,
-            ctx.reference,
-            ctx.cost,
-            in_force,
-            self.reset,
-            &mut self.edges,
-        );
+        self.use_context(ctx);
+        let mut edges = self.edges;
+        let costed = Envelope::held_plants_with(ctx.model, &mut edges, |c| {
+            self.predict(ctx, env, in_force, c)
+        });
+        self.edges = edges;
         // The gains in force's predicted costs there are the reference's when they are the best
         // or cycle 1's gains: kept for the cost bound (the same predictions, bit for bit).
         let bits = |p: &Plant| (p.0.to_bits(), p.1.to_bits());
@@ -426,6 +521,8 @@ impl Safeguard {
         centre: Option<Gains>,
         in_force: &Gains,
     ) -> Admission {
+        self.use_context(ctx);
+        self.predictions.get_mut().next_cycle_end();
         let held = self.held_plants(ctx, in_force);
         let bounds = self.cost_bounds(ctx, &held, Level::Best);
         let stuck = |a: &Admission| a.refused.is_some() && a.applied.is_none_or(|g| g == *in_force);
@@ -957,6 +1054,82 @@ mod tests {
         assert!(
             !matches!(again.refused, Some(Refusal::CycleCost { .. })),
             "{again:?}"
+        );
+    }
+
+    #[test]
+    fn a_kept_prediction_is_the_prediction_made_again() {
+        // The same cycle ends twice: one safeguard keeps its predictions from one cycle end to
+        // the next, the other forgets them before each. Every admission and every state is the
+        // same; the first makes fewer predicted cycles.
+        let (m, s) = lightly_damped();
+        let ctx = Context {
+            settings: &s,
+            model: &m,
+            reference: &REFERENCE,
+            nominal: &NOMINAL,
+            cost: &COST,
+        };
+        let mut warm = Safeguard::new(&m, &REFERENCE, s.sampled_margin).unwrap();
+        warm.set_step(Some(1e-4));
+        let mut cold = warm.clone();
+        let (mut in_force, mut cold_made, mut refused) = (NOMINAL, 0, 0);
+        let n = NOMINAL.as_array();
+        // Candidates log-uniform within a factor e^±2.5 of the nominal gains (SplitMix64),
+        // their centre halfway there.
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut uniform = || {
+            state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for i in 0..12 {
+            let f: [f64; 4] = std::array::from_fn(|_| 5.0 * uniform() - 2.5);
+            let candidate = Gains::from_array(std::array::from_fn(|j| n[j] * f[j].exp()));
+            let centre = Gains::from_array(std::array::from_fn(|j| n[j] * (0.5 * f[j]).exp()));
+            cold_made += cold.predictions.get_mut().made;
+            cold.predictions = RefCell::default();
+            let mode = SafeguardMode::ProjectCentre;
+            let a = warm.admit(&ctx, mode, candidate, Some(centre), &in_force);
+            let b = cold.admit(&ctx, mode, candidate, Some(centre), &in_force);
+            assert_eq!(a, b, "cycle end {i}");
+            assert_eq!(warm, cold);
+            refused += a.refused.is_some() as u32;
+            in_force = a.applied.unwrap_or(in_force);
+            // The cycle with the applied gains cost what the nominal model predicts at the
+            // plant of no grid point the scenario has (delta_stiffness = +73 N/m).
+            let env = s.envelope.unwrap();
+            let plant = (73.0 / 158.0, -0.031 / 0.0753);
+            if let Ok(q) = env.predict(&m, &REFERENCE, &COST, &in_force, warm.reset(), plant) {
+                warm.observe_cost(&in_force, q);
+                cold.observe_cost(&in_force, q);
+            }
+        }
+        cold_made += cold.predictions.get_mut().made;
+        let warm_made = warm.predictions.get_mut().made;
+        println!("{warm_made} predicted cycles made keeping them across cycle ends, {cold_made} forgetting them; {refused} of 12 refused");
+        assert!(refused >= 4, "{refused}");
+        assert!(
+            warm_made < cold_made && warm_made > 0,
+            "{warm_made} predicted cycles made keeping them, {cold_made} forgetting them"
+        );
+        // Another cost is another context: what was kept for this one is not used for it.
+        let terminal = Cost {
+            kind: crate::cost::CostKind::Terminal,
+            ..COST
+        };
+        let other = Context {
+            cost: &terminal,
+            ..ctx
+        };
+        let candidate = Gains::from_array(std::array::from_fn(|j| n[j] * 3.0));
+        cold.predictions = RefCell::default();
+        let mode = SafeguardMode::ProjectCentre;
+        assert_eq!(
+            warm.admit(&other, mode, candidate, None, &in_force),
+            cold.admit(&other, mode, candidate, None, &in_force)
         );
     }
 

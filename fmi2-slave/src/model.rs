@@ -338,4 +338,15 @@ pub trait Model: Clone + Serialize + DeserializeOwned + Sized + 'static {
         self.outputs_after_set(values).map_err(StepError::Error)?;
         Ok(EventInfo::default())
     }
+
+    /// FMI 3.0 Co-Simulation: whether the output clock `clock` (a value reference of
+    /// [`Model::CLOCKS`] with causality output) ticks at the end of the last [`Model::do_step`],
+    /// as that step left the model. The layer asks after every successful fmi3DoStep: a tick
+    /// activates the clock and the step returns eventHandlingNeeded, and the clock stays active
+    /// until fmi3UpdateDiscreteStates deactivates it (`2_3_common_states.adoc:575`). It must
+    /// depend on the model alone (the layer checks a restored state's active output clocks
+    /// with it), and stay what it was after the step until the next one. Default: no tick.
+    fn output_clock_active(&self, _clock: Vr) -> bool {
+        false
+    }
 }

@@ -41,7 +41,8 @@ pub struct Snapshot<M> {
     pub values: Values,
     pub inputs: Vec<InputPolynomial>,
     pub model: M,
-    /// The activation of each clock of [`Model::CLOCKS`], in list order (Event Mode only).
+    /// The activation of each clock of [`Model::CLOCKS`], in list order (Event Mode; in Step
+    /// Mode the output clocks a step ticked, until Event Mode handles them).
     pub clocks: Vec<bool>,
     /// Event Mode: the model at the start of the super-dense time instant.
     pub event_base: Option<M>,
@@ -171,7 +172,8 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             values: self.values.clone(),
             inputs: self.inputs.clone(),
             model: self.model.clone(),
-            clocks: if event {
+            // Step Mode: the output clocks of a step whose event is still to be handled.
+            clocks: if event || self.state == State::StepMode {
                 self.clocks.clone()
             } else {
                 vec![false; M::CLOCKS.len()]
@@ -384,13 +386,31 @@ pub fn check_snapshot<M: Model>(snap: &Snapshot<M>) -> Result<(), String> {
         ));
     }
     for (c, &a) in M::CLOCKS.iter().zip(&snap.clocks) {
-        if a && (!event || c.causality != Causality::Input) {
+        if !a {
+            continue;
+        }
+        if c.causality == Causality::Input && !event {
             return Err(format!(
-                "clock '{}' ({}) is active in {}: only input clocks set in Event Mode are",
+                "clock '{}' (input) is active in {}: input clocks are set in Event Mode only",
                 c.name,
-                c.causality.xml_name(),
                 snap.state.name()
             ));
+        }
+        // An output clock: ticked by the last fmi3DoStep (Co-Simulation with Event Mode),
+        // active until fmi3UpdateDiscreteStates, in Step Mode until Event Mode is entered.
+        if c.causality == Causality::Output {
+            let mode_ok = snap.me.is_none()
+                && snap.event_mode_used
+                && matches!(snap.state, State::EventMode | State::StepMode);
+            if !mode_ok || !snap.model.output_clock_active(c.vr) {
+                return Err(format!(
+                    "clock '{}' (output) is active in {}{}: an output clock is active only after the fmi3DoStep \
+                     it ticked at, until fmi3UpdateDiscreteStates",
+                    c.name,
+                    snap.state.name(),
+                    if mode_ok { ", but the model did not tick it" } else { "" }
+                ));
+            }
         }
     }
     if snap.me.is_some() {
@@ -444,7 +464,7 @@ pub fn check_snapshot<M: Model>(snap: &Snapshot<M>) -> Result<(), String> {
     let active: Vec<Vr> = M::CLOCKS
         .iter()
         .zip(&snap.clocks)
-        .filter(|(_, &a)| a)
+        .filter(|(c, &a)| a && c.causality == Causality::Input)
         .map(|(c, _)| c.vr)
         .collect();
     let mut model = base.clone();

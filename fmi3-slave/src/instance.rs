@@ -664,10 +664,12 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         };
         let mut model = base.clone();
         let mut values = self.values.clone();
+        // The input clocks: an active output clock is the FMU's own tick, already applied by
+        // the step that raised it ([`Model::output_clock_active`]).
         let active: Vec<Vr> = M::CLOCKS
             .iter()
             .zip(&self.clocks)
-            .filter(|(_, &a)| a)
+            .filter(|(c, &a)| a && c.causality == Causality::Input)
             .map(|(c, _)| c.vr)
             .collect();
         let result = {
@@ -728,6 +730,16 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         self.set_since_step = false;
         self.state = StepMode;
         Ok(())
+    }
+
+    /// Step Mode: an output clock that the last fmi3DoStep activated, whose event the importer
+    /// has not yet handled in Event Mode.
+    pub(crate) fn pending_output_clock(&self) -> Option<&'static Clock> {
+        M::CLOCKS
+            .iter()
+            .zip(&self.clocks)
+            .find(|(c, &a)| a && c.causality == Causality::Output)
+            .map(|(c, _)| c)
     }
 
     /// The clock of a value reference, or fmi3Error naming what the value reference is.
@@ -1182,6 +1194,15 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                 )));
             }
         }
+        if let Some(c) = self.pending_output_clock() {
+            return Err(self.error(format!(
+                "{CALL}: the last fmi3DoStep returned eventHandlingNeeded = fmi3True (the output clock '{}' ticked at \
+                 t = {}): the importer has to enter Event Mode with fmi3EnterEventMode before the next step \
+                 (4_2_co-simulation_api.adoc:105, :148)",
+                c.name,
+                Num(self.time)
+            )));
+        }
         let t = self.time;
         let events = Events {
             sink: &self.sink,
@@ -1209,8 +1230,30 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                     }
                     Err(_) => {}
                 }
+                // The output clocks the step ticked: active until fmi3UpdateDiscreteStates
+                // (2_3:575), announced by eventHandlingNeeded (only with eventModeUsed,
+                // `4_2:106`, which an FMU with clocks requires).
+                let mut ticked = false;
+                if self.event_mode_used {
+                    for (c, a) in M::CLOCKS.iter().zip(self.clocks.iter_mut()) {
+                        if c.causality == Causality::Output && self.model.output_clock_active(c.vr)
+                        {
+                            *a = true;
+                            ticked = true;
+                        }
+                    }
+                }
+                if ticked && self.category_enabled("logEvents") {
+                    self.log(
+                        Status::Ok,
+                        &format!(
+                            "{CALL}: output clock active at t = {}: eventHandlingNeeded = fmi3True",
+                            Num(self.time)
+                        ),
+                    );
+                }
                 Ok(StepOutcome {
-                    event_handling_needed: false,
+                    event_handling_needed: ticked,
                     terminate_simulation: false,
                     early_return: false,
                     last_successful_time: self.time,

@@ -106,6 +106,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
     pub(crate) fn me_update_discrete_states(&mut self) -> CallResult<DiscreteStates> {
         const CALL: &str = "fmi3UpdateDiscreteStates";
         let t = self.time;
+        // (No output clock is ever active in Model Exchange: only fmi3DoStep ticks them.)
         let active: Vec<Vr> = M::CLOCKS
             .iter()
             .zip(&self.clocks)

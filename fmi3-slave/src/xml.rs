@@ -359,6 +359,25 @@ fn render(info: &ModelInfo, clocks: &[Clock], me: Option<&ModelExchange>, token:
             v.vr
         );
     }
+    // The output clocks are outputs too ("every variable with causality = output must be
+    // listed", `2_4_common_schema.adoc:1628`), after the variables in value reference order.
+    // A tick of ours is the FMU's own, at a time: it depends on the independent variable
+    // (a known, `2_4:1722-1731`) and on the input clocks (`2_4:1631`).
+    let time_vr = info.variables.len() + clocks.len();
+    for c in clocks.iter().filter(|c| c.causality == Causality::Output) {
+        let mut deps: Vec<Vr> = clocks
+            .iter()
+            .filter(|c| c.causality == Causality::Input)
+            .map(|c| c.vr)
+            .collect();
+        deps.push(time_vr as Vr);
+        let _ = writeln!(
+            out,
+            "    <Output valueReference=\"{}\" dependencies=\"{}\"/>",
+            c.vr,
+            vr_list(&deps)
+        );
+    }
     if me.is_some() {
         for v in info.variables.iter().filter(|v| v.derivative.is_some()) {
             let deps = match v.dependencies {
@@ -386,6 +405,17 @@ fn render(info: &ModelInfo, clocks: &[Clock], me: Option<&ModelExchange>, token:
                 let _ = writeln!(out, "    <InitialUnknown valueReference=\"{}\"/>", v.vr);
             }
         }
+    }
+    // The output clocks among the initial unknowns too: fmpy 0.3.32's validation expects
+    // every output there (`2_4:1659-1670` lists outputs "with initial = approx or calculated",
+    // which a Clock has no attribute for). In Initialization Mode a clock of ours is inactive
+    // whatever the knowns, so it depends on none.
+    for c in clocks.iter().filter(|c| c.causality == Causality::Output) {
+        let _ = writeln!(
+            out,
+            "    <InitialUnknown valueReference=\"{}\" dependencies=\"\"/>",
+            c.vr
+        );
     }
     for k in 0..n_indicators {
         let _ = writeln!(

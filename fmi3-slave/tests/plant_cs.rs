@@ -299,12 +299,45 @@ fn instantiation_refusals_give_the_reason() {
     }
 }
 
+/// The counter without its output clock: every FMU of the project has a clock now, and this
+/// is the model of an FMU without one (the same equations, `Model::CLOCKS` empty).
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
+struct NoClocks(fmu_counter::Counter);
+
+impl fmi2_slave::Model for NoClocks {
+    const INFO: fmi2_slave::ModelInfo = <fmu_counter::Counter as fmi2_slave::Model>::INFO;
+    fn new(values: &fmi2_slave::Values) -> Self {
+        NoClocks(fmi2_slave::Model::new(values))
+    }
+    fn initialize(&mut self, values: &mut fmi2_slave::Values, t: f64) -> Result<(), String> {
+        self.0.initialize(values, t)
+    }
+    fn do_step(
+        &mut self,
+        values: &mut fmi2_slave::Values,
+        inputs: &[fmi2_slave::InputPolynomial],
+        t: f64,
+        h: f64,
+        log: &dyn fmi2_slave::EventLog,
+    ) -> Result<(), fmi2_slave::StepError> {
+        self.0.do_step(values, inputs, t, h, log)
+    }
+    fn check_restored(
+        &self,
+        values: &fmi2_slave::Values,
+        initialized: bool,
+    ) -> Result<fmi2_slave::Values, String> {
+        self.0.check_restored(values, initialized)
+    }
+}
+
 #[test]
 fn without_event_mode_a_model_without_clocks_steps_only() {
-    use fmu_counter::Counter;
-    let mut c = Instance::<Counter, Sink>::new(
+    use fmi2_slave::Model;
+    assert!(NoClocks::CLOCKS.is_empty());
+    let mut c = Instance::<NoClocks, Sink>::new(
         "counter",
-        instantiation_token::<Counter>(),
+        instantiation_token::<NoClocks>(),
         Sink::default(),
         true,
         false,

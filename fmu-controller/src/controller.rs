@@ -2,7 +2,9 @@
 //! communication step does, the output derivatives, and the checks of a restored state. The
 //! laws it runs are the plain modules of this crate; this is only the glue.
 
-use fmi2_slave::{EventLog, InputPolynomial, Model, ModelInfo, Num, StepError, Values};
+use fmi2_slave::{
+    Clock, EventInfo, EventLog, InputPolynomial, Model, ModelInfo, Num, StepError, Values, Vr,
+};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
@@ -20,6 +22,32 @@ use crate::variables::{vr, Parameters, VARIABLES};
 
 /// Horizon [s] of the prediction that gives the Taylor derivatives of u at initialization.
 const TAYLOR_HORIZON: f64 = 1e-6;
+
+/// The value reference of the input clock `cycle_reset` (FMI 3.0 only): after the variables.
+pub const CYCLE_RESET: Vr = VARIABLES.len() as Vr;
+
+/// The controller's clocks (FMI 3.0 only; FMI 2.0 has the Int32 input `cycle` alone).
+const CLOCKS: &[Clock] = &[Clock::input_triggered(
+    CYCLE_RESET,
+    "cycle_reset",
+    "FMI 3.0: activated by the importer in Event Mode at the end of the step that ends the running cycle \
+     (t_f = cycle_time after its start), it ends the cycle there as a new 'cycle' input does in that step: the \
+     cycle's cost, the learner's update, the safeguard's verdict, the next gains, the reference and the cost \
+     restarted, from the inputs as set in the Event Mode (the clock path of the cycle end; the Int32 input \
+     'cycle' is the other, for importers without clocks: use one of the two)",
+)];
+
+/// The controller before a step that reached the running cycle's end with no new `cycle`
+/// input, and that step's (t, h): the FMI 3.0 clock `cycle_reset` at the step's end ends the
+/// cycle by doing that step again from here as a step that sees a new `cycle` does
+/// ([`Controller::clock_event`]), so that both paths end a cycle with the same code and the
+/// same numbers.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct BoundaryStart {
+    pub(crate) before: Controller,
+    pub(crate) t: f64,
+    pub(crate) h: f64,
+}
 
 /// The controller as the FMI layer sees it.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -78,6 +106,11 @@ pub struct Controller {
     /// passes the plant's reset on), from which a cycle ending at that event takes its terminal
     /// cost.
     pub(crate) me_event_inputs: Option<Measurement>,
+    /// Co-Simulation, after a step that reached the running cycle's end with no new `cycle`:
+    /// the controller before it, for the clock `cycle_reset` (None after every other step; not
+    /// serialized when None, so the FMI 2.0 FMU states are as before).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub(crate) boundary_start: Option<Box<BoundaryStart>>,
 }
 
 pub(crate) fn measurement(values: &Values) -> Measurement {
@@ -164,9 +197,13 @@ impl Controller {
             .finish_cycle(s, t_end, q, h)
             .map_err(|e| StepError::Discard(format!("cycle {cycle}: {e}")))?;
         if log.events_enabled() {
+            let by = if cycle == self.last_cycle {
+                format!("clock cycle_reset (cycle {cycle})")
+            } else {
+                format!("cycle {} -> {cycle}", self.last_cycle)
+            };
             log.event(&format!(
-                "cycle {} -> {cycle} at t = {} s: Q = {q}; candidate gains {}; applied {}{}",
-                self.last_cycle,
+                "{by} at t = {} s: Q = {q}; candidate gains {}; applied {}{}",
                 Num(t_end),
                 outcome.candidate,
                 outcome.applied,
@@ -256,6 +293,126 @@ impl Controller {
         Ok(r)
     }
 
+    /// A restored `boundary_start`: a controller state of its own (the same checks), before a
+    /// step of this state's length that reached its cycle's end, in the same cycle, holding no
+    /// `boundary_start` itself, after a step that did not start a cycle, in Co-Simulation.
+    fn check_boundary_start(&self, b: &BoundaryStart, settings: &Settings) -> Result<(), String> {
+        let c = &b.before;
+        c.check_state(settings)
+            .map_err(|e| format!("boundary_start: {e}"))?;
+        let why = if c.boundary_start.is_some() {
+            "it holds a boundary_start itself"
+        } else if self.model_exchange || c.model_exchange {
+            "a Model Exchange state"
+        } else if self.new_cycle_last {
+            "the last step started a cycle"
+        } else if !(b.t.is_finite() && b.h > 0.0 && b.h.is_finite()) || self.h_last != Some(b.h) {
+            "its step is not the last step"
+        } else if !c.reaches_cycle_end(b.t + b.h, b.h) {
+            "its step does not reach the cycle's end"
+        } else if c.last_cycle != self.last_cycle
+            || c.cycle_started_at.to_bits() != self.cycle_started_at.to_bits()
+        {
+            "it is another cycle's"
+        } else {
+            return Ok(());
+        };
+        Err(format!(
+            "boundary_start (the controller before the step that reached the cycle's end): {why}"
+        ))
+    }
+
+    /// Whether a step ending at `t_end` ends where the running cycle's reference does: within
+    /// half a step of t_f after the cycle's start (the rule of [`Controller::check_cycle_boundary`]).
+    pub(crate) fn reaches_cycle_end(&self, t_end: f64, h: f64) -> bool {
+        let tf = self.settings.reference.cycle_time;
+        (t_end - self.cycle_started_at - tf).abs() <= 0.5 * h
+    }
+
+    /// The clock cycle_reset in Co-Simulation Event Mode at `t`: the step that ended here
+    /// done again from the controller before it, as a step that sees a new `cycle` does
+    /// (the same code, so the same cycle end: cost, learner, safeguard, gains, reference,
+    /// cost integral), with the inputs as set now. `cycle` stays the input's value.
+    fn clock_cycle_end(
+        &mut self,
+        values: &mut Values,
+        t: f64,
+        log: &dyn EventLog,
+    ) -> Result<(), StepError> {
+        let Some(start) = self.boundary_start.as_deref() else {
+            let tf = self.settings.reference.cycle_time;
+            return Err(StepError::Error(format!(
+                "the clock cycle_reset at t = {} s is not at the end of a step that ends the running cycle (it \
+                 started at {} s and lasts cycle_time = {} s, so it ends at {} s): activate it in the Event Mode \
+                 after the step that ends at the cycle boundary",
+                Num(t),
+                Num(self.cycle_started_at),
+                Num(tf),
+                Num(self.cycle_started_at + tf)
+            )));
+        };
+        if start.t + start.h != t {
+            return Err(StepError::Error(format!(
+                "the clock cycle_reset at t = {} s: the step that reached the cycle's end ended at {} s",
+                Num(t),
+                Num(start.t + start.h)
+            )));
+        }
+        let mut c = start.before.clone();
+        c.step_to(values, start.t, start.h, self.last_cycle, true, log)?;
+        *self = c;
+        Ok(())
+    }
+
+    /// One step from `t` to `t + h` (see `Model::do_step`), ending the running cycle at its
+    /// end if `new_cycle` (then `cycle` is the new value of `last_cycle`): the step of a new
+    /// `cycle` input, and the step the clock cycle_reset does again.
+    fn step_to(
+        &mut self,
+        values: &mut Values,
+        t: f64,
+        h: f64,
+        cycle: i32,
+        new_cycle: bool,
+        log: &dyn EventLog,
+    ) -> Result<(), StepError> {
+        let first = self.h_last.is_none();
+        // A cycle end changes the learner, the first step and the test of the order the
+        // coupling: keep a copy (plain data, once a cycle and over the first steps) to undo it
+        // if the step fails. Any other step computes everything before it changes anything.
+        let backup = (new_cycle || first || self.order_open).then(|| self.clone());
+        if first {
+            self.first_step(values, h, log);
+        } else if self.order_open {
+            self.test_order(values, new_cycle, h, t, log);
+        }
+        if new_cycle {
+            self.check_cycle_boundary(t + h, h, log);
+        }
+        match self.step(values, cycle, new_cycle, t + h, h, log) {
+            Ok(r) => {
+                self.h_last = Some(h);
+                self.after_set_du = None;
+                if new_cycle {
+                    // The multiple of cycle_time nearest the step's end (see check_cycle_boundary).
+                    let tf = self.settings.reference.cycle_time;
+                    let n = ((t + h - self.cycle_started_at) / tf).round().max(1.0);
+                    self.cycle_started_at += n * tf;
+                }
+                self.warn_missed_cycle_end(t + h, h, log);
+                self.check_diverging(values, t + h, h, log);
+                self.write_outputs(values, &r);
+                Ok(())
+            }
+            Err(e) => {
+                if let Some(b) = backup {
+                    *self = b;
+                }
+                Err(e)
+            }
+        }
+    }
+
     /// The end of a successful step: nothing can fail from here on. The first step tells the
     /// sampled-data limit; gains applied at initialization that fail it stay for the first
     /// cycle, with a message.
@@ -326,6 +483,7 @@ impl Model for Controller {
             diverging_warned: false,
             model_exchange: false,
             me_event_inputs: None,
+            boundary_start: None,
         }
     }
 
@@ -391,6 +549,7 @@ impl Model for Controller {
         self.diverging_warned = false;
         self.model_exchange = false;
         self.me_event_inputs = None;
+        self.boundary_start = None;
         self.write_outputs(values, &r);
         Ok(())
     }
@@ -405,38 +564,23 @@ impl Model for Controller {
     ) -> Result<(), StepError> {
         let cycle = values.i(vr::CYCLE);
         let new_cycle = cycle != self.last_cycle;
-        let first = self.h_last.is_none();
-        // A cycle end changes the learner, the first step and the test of the order the
-        // coupling: keep a copy (plain data, once a cycle and over the first steps) to undo it
-        // if the step fails. Any other step computes everything before it changes anything.
-        let backup = (new_cycle || first || self.order_open).then(|| self.clone());
-        if first {
-            self.first_step(values, h, log);
-        } else if self.order_open {
-            self.test_order(values, new_cycle, h, t, log);
-        }
-        if new_cycle {
-            self.check_cycle_boundary(t + h, h, log);
-        }
-        match self.step(values, cycle, new_cycle, t + h, h, log) {
-            Ok(r) => {
-                self.h_last = Some(h);
-                self.after_set_du = None;
-                if new_cycle {
-                    // The multiple of cycle_time nearest the step's end (see check_cycle_boundary).
-                    let tf = self.settings.reference.cycle_time;
-                    let n = ((t + h - self.cycle_started_at) / tf).round().max(1.0);
-                    self.cycle_started_at += n * tf;
-                }
-                self.warn_missed_cycle_end(t + h, h, log);
-                self.check_diverging(values, t + h, h, log);
-                self.write_outputs(values, &r);
+        let previous = self.boundary_start.take();
+        // A step that reaches the cycle's end with no new `cycle`: keep the controller before
+        // it for the clock cycle_reset (once a cycle).
+        let start = (!new_cycle && self.reaches_cycle_end(t + h, h)).then(|| {
+            Box::new(BoundaryStart {
+                before: self.clone(),
+                t,
+                h,
+            })
+        });
+        match self.step_to(values, t, h, cycle, new_cycle, log) {
+            Ok(()) => {
+                self.boundary_start = start;
                 Ok(())
             }
             Err(e) => {
-                if let Some(b) = backup {
-                    *self = b;
-                }
+                self.boundary_start = previous;
                 Err(e)
             }
         }
@@ -472,6 +616,9 @@ impl Model for Controller {
             ));
         }
         self.check_state(&settings)?;
+        if let Some(b) = &self.boundary_start {
+            self.check_boundary_start(b, &settings)?;
+        }
         let r = settings.reference.at(self.tau);
         self.write_outputs(&mut derived, &r);
         Ok(derived)
@@ -517,7 +664,48 @@ impl Model for Controller {
         t: f64,
         log: &dyn EventLog,
     ) -> Result<fmi2_slave::EventInfo, StepError> {
-        self.me_discrete_update(values, t, log)
+        self.me_discrete_update(values, t, false, log)
+    }
+
+    const CLOCKS: &'static [Clock] = CLOCKS;
+
+    /// FMI 3.0 Event Mode with `cycle_reset` active: the end of the running cycle, as a new
+    /// `cycle` input ends it. Co-Simulation: after the step that reached the cycle's end, that
+    /// step done again as one that sees a new `cycle` ([`Controller::clock_cycle_end`]). Model
+    /// Exchange: the cycle end at this event ([`crate::model_exchange`]). At the instant a cycle
+    /// started (initialization, or a `cycle` input that changed in the step ending here: the
+    /// two paths at once) the clock ends nothing more. Without the clock: the outputs follow
+    /// the inputs as set ([`Model::outputs_after_set`]).
+    fn clock_event(
+        &mut self,
+        values: &mut Values,
+        active: &[Vr],
+        t: f64,
+        log: &dyn EventLog,
+    ) -> Result<EventInfo, StepError> {
+        if let Some(&other) = active.iter().find(|&&c| c != CYCLE_RESET) {
+            return Err(StepError::Error(format!(
+                "value reference {other} is not a clock of this model"
+            )));
+        }
+        let tf = self.settings.reference.cycle_time;
+        let started_now =
+            (t - self.cycle_started_at).abs() <= crate::model_exchange::BOUNDARY_TOLERANCE * tf;
+        if active.is_empty() || started_now {
+            if !active.is_empty() && log.events_enabled() {
+                log.event(&format!(
+                    "clock cycle_reset at t = {} s: the running cycle started at this instant, nothing more ends",
+                    Num(t)
+                ));
+            }
+            self.outputs_after_set(values).map_err(StepError::Error)?;
+            return Ok(EventInfo::default());
+        }
+        if self.model_exchange {
+            return self.me_discrete_update(values, t, true, log);
+        }
+        self.clock_cycle_end(values, t, log)?;
+        Ok(EventInfo::default())
     }
 
     /// A get after a set at a communication point: z from the inputs as set; with coupling 1

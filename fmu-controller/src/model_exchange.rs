@@ -109,16 +109,18 @@ impl Controller {
     }
 
     /// fmi2NewDiscreteStates at `t`: the end of the cycle at its time event or at a new `cycle`
-    /// input (see the module), and the next time event.
+    /// input (see the module), and the next time event. `clock`: the FMI 3.0 clock
+    /// cycle_reset is active, which ends the cycle as a new `cycle` does.
     pub(crate) fn me_discrete_update(
         &mut self,
         values: &mut Values,
         t: f64,
+        clock: bool,
         log: &dyn EventLog,
     ) -> Result<EventInfo, StepError> {
         let tf = self.settings.reference.cycle_time;
         let cycle = values.i(vr::CYCLE);
-        let changed = cycle != self.last_cycle;
+        let changed = cycle != self.last_cycle || clock;
         let reached = t >= self.me_cycle_end() - BOUNDARY_TOLERANCE * tf;
         let started_now = t <= self.cycle_started_at;
         let mut info = EventInfo::default();

@@ -18,8 +18,8 @@
 //! bits: both measured in docs/design.md).
 
 use fmi2_slave::{
-    Capabilities, DefaultExperiment, EventInfo, EventLog, InputPolynomial, Model, ModelExchange,
-    ModelInfo, Num, StepError, Values, Variable,
+    Capabilities, Clock, DefaultExperiment, EventInfo, EventLog, InputPolynomial, Model,
+    ModelExchange, ModelInfo, Num, StepError, Values, Variable, Vr,
 };
 use serde::{Deserialize, Serialize};
 
@@ -57,6 +57,20 @@ fmi2_slave::variables! {
         .initially_depends_on(&[vr::CYCLE_TIME]);
     }
 }
+
+/// The value reference of the output clock `cycle_tick` (FMI 3.0 only): after the variables.
+pub const CYCLE_TICK: Vr = VARIABLES.len() as Vr;
+
+/// The counter's clocks (FMI 3.0 only; FMI 2.0 has the Int32 output `cycle` alone).
+const CLOCKS: &[Clock] = &[Clock::output_triggered(
+    CYCLE_TICK,
+    "cycle_tick",
+    "FMI 3.0 Co-Simulation: ticks at the end of the fmi3DoStep that ends at a cycle boundary k*cycle_time (the \
+     step whose end is within half a step of it), which then returns eventHandlingNeeded = true; active in the \
+     Event Mode that follows until fmi3UpdateDiscreteStates. For the plant's and the controller's input clocks \
+     cycle_reset; the Int32 output 'cycle' still counts, for importers without clocks (lead_steps does not \
+     move the tick)",
+)];
 
 /// The declared range of `cycle_time` [s], the controller's too (a test compares them): a
 /// cycle of at least 1 ms (the reference's jerk 60 x_f / t_f³ and the voltage that follows it
@@ -118,6 +132,18 @@ impl Counter {
             ));
         }
         Ok(c as i32)
+    }
+
+    /// FMI 3.0 Co-Simulation: the last step [t − h, t] ended at a cycle boundary k·T, i.e.
+    /// k·T lies in (t − h/2, t + h/2] (the step whose end is nearest the boundary, whatever
+    /// the importer's rounding of t; independent of `lead_steps`, which moves only `cycle`).
+    pub fn step_ended_cycle(&self) -> bool {
+        let (t, h) = self.at;
+        if self.event_cycle.is_some() || !(h > 0.0) {
+            return false;
+        }
+        let k = |s: f64| (s / self.cycle_time).floor();
+        k(t + 0.5 * h) != k(t - 0.5 * h)
     }
 
     /// Model Exchange: the counter at an event at time `t`, floor(t/T) with a boundary within
@@ -218,6 +244,13 @@ impl Model for Counter {
     const MODEL_EXCHANGE: Option<ModelExchange> = Some(ModelExchange {
         event_indicators: 0,
     });
+
+    const CLOCKS: &'static [Clock] = CLOCKS;
+
+    /// `cycle_tick` ticks at the end of the step that ends a cycle ([`Counter::step_ended_cycle`]).
+    fn output_clock_active(&self, clock: Vr) -> bool {
+        clock == CYCLE_TICK && self.step_ended_cycle()
+    }
 
     /// A time event at every cycle boundary.
     fn me_event(

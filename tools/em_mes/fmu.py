@@ -562,6 +562,60 @@ class Fmu3(Fmu):
 
         return event
 
+    def clock_event_with(self, name: str, real_names: Sequence[str]) -> Callable[[Sequence[float] | None], None]:
+        """As `clock_event`, with the Float64 inputs `real_names` set in the Event Mode before
+        the clock (fmi3SetFloat64 is allowed there for inputs, `2_3:555`; the event is evaluated
+        with them): `event(values)`, or `event(None)` to keep the inputs as they are."""
+        v = self.var(name)
+        if v.type != "Clock" or v.causality != "input":
+            raise TypeError(f"{self.name}: '{name}' is a {v.causality} {v.type} variable, not an input clock")
+        vr, active = (ctypes.c_uint * 1)(v.valueReference), (ctypes.c_bool * 1)(True)
+        set_real = self.real_setter(real_names)
+        dll, c, check, update = self.dll, self.c, self.check, self._update_discrete_states
+
+        def event(values=None):
+            check(dll.fmi3EnterEventMode(c), "fmi3EnterEventMode")
+            if values is not None:
+                set_real(values)
+            check(dll.fmi3SetClock(c, vr, 1, active), "fmi3SetClock", [name])
+            update()
+            check(dll.fmi3EnterStepMode(c), "fmi3EnterStepMode")
+
+        return event
+
+    def ticker(self, name: str) -> Callable[[float, float], bool]:
+        """fmi3DoStep of an FMU with the output clock `name`: True when the step ticked it.
+        A step that returns eventHandlingNeeded is followed by Event Mode, where fmi3GetClock
+        reads the clock (`2_2_common_mechanisms.adoc:770`), fmi3UpdateDiscreteStates (which
+        deactivates it, `2_3:575`) and fmi3EnterStepMode (`4_2:148`)."""
+        v = self.var(name)
+        if v.type != "Clock" or v.causality != "output":
+            raise TypeError(f"{self.name}: '{name}' is a {v.causality} {v.type} variable, not an output clock")
+        if not self.event_mode_used:
+            raise ValueError(f"{self.name}: the output clock '{name}' needs Event Mode (eventModeUsed)")
+        vr, active = (ctypes.c_uint * 1)(v.valueReference), (ctypes.c_bool * 1)()
+        f, dll, c, check, update = self.dll.fmi3DoStep, self.dll, self.c, self.check, self._update_discrete_states
+        event, terminate, early = ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool()
+        last = ctypes.c_double()
+        p_event, p_terminate, p_early, p_last = map(ctypes.pointer, (event, terminate, early, last))
+
+        def step(tc: float, h: float) -> bool:
+            status = f(c, tc, h, True, p_event, p_terminate, p_early, p_last)
+            if status > 1:
+                check(status, f"fmi3DoStep(t = {tc:.9g}, h = {h:g})")
+            if terminate.value or early.value:
+                self._after_step(tc, h, event.value, terminate.value, early.value, last.value)
+            if not event.value:
+                return False
+            check(dll.fmi3EnterEventMode(c), "fmi3EnterEventMode")
+            check(dll.fmi3GetClock(c, vr, 1, active), "fmi3GetClock", [name])
+            ticked = bool(active[0])
+            update()
+            check(dll.fmi3EnterStepMode(c), "fmi3EnterStepMode")
+            return ticked
+
+        return step
+
     def _update_discrete_states(self) -> None:
         """fmi3UpdateDiscreteStates until no discrete state needs an update (Event Mode)."""
         flags = [ctypes.c_bool() for _ in range(5)]

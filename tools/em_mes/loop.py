@@ -30,6 +30,24 @@ fmi3SetInputDerivatives, so there only the held couplings run ("derivatives" is 
 fmi3UpdateDiscreteStates, fmi3EnterStepMode, then its outputs are read (the same reset at the
 same point: the plant's outputs are those of the `cycle` path, bit for bit).
 
+With `clocks` (FMI 3.0, all three FMUs) the cycle boundary is a clock on both sides: the cycle
+counter FMU (`cycle_counter`) is stepped first, and the fmi3DoStep that ends at a boundary returns
+eventHandlingNeeded with its output clock `cycle_tick` active (fmi3GetClock in its Event Mode).
+That tick raises the input clocks `cycle_reset` of the plant and of the controller, after their
+steps of the same interval; the Int32 `cycle` of neither is set. Held order:
+
+    counter.doStep(t, h) -> cycle_tick?      (Event Mode, fmi3GetClock, Update, Step Mode)
+    plant.doStep(t, h); controller.setReal(x, v, acc, i at t + h); controller.doStep(t, h)
+    [tick] plant: Event Mode, fmi3SetClock(cycle_reset), Update, Step Mode -> the reset state
+    [tick] controller: Event Mode, setReal(the reset state), fmi3SetClock(cycle_reset), Update,
+           Step Mode (the step that ended here done again as the one that sees a new `cycle`)
+    plant.setReal(u at t + h)
+
+(Jacobi: the same events after both steps, the controller's inputs those of t.) Both FMUs end
+the cycle as on the Int32 path, bit for bit (tests/test_fmi3.py). A tick the loop's own
+schedule of the boundaries does not expect (or a boundary without a tick) ends the run with both
+times named.
+
 Why the reset is raised for the step that ends at the boundary and why the derivatives are
 forwarded: docs/design.md. What a caller wants beyond the exchange of the signals (recording, an external
 tuner deciding the next gains) is a `Hook`.
@@ -48,8 +66,11 @@ from .fmu import Fmu
 MEASURED = ("x", "v", "acc", "i")
 #: The coil voltage (controller -> plant), the cycle counter input of both, the cycle length.
 U, CYCLE, CYCLE_TIME = "u", "cycle", "cycle_time"
-#: The plant's FMI 3.0 input clock of the cycle boundary (the reset a new `cycle` also does).
+#: The FMI 3.0 input clock of the cycle boundary of the plant (the reset a new `cycle` also
+#: does) and of the controller (the cycle end a new `cycle` also does).
 CYCLE_RESET = "cycle_reset"
+#: The cycle counter's FMI 3.0 output clock, ticking at the end of the step that ends a cycle.
+CYCLE_TICK = "cycle_tick"
 #: What the master does with u, and the controller's `coupling` parameter that matches each.
 COUPLINGS = scenario.COUPLINGS
 #: The controller outputs of a trace sample.
@@ -129,9 +150,20 @@ class Loop:
     """Plant and controller in Step Mode, exchanging their signals."""
 
     def __init__(self, plant: Fmu, controller: Fmu, h: float, cycle_time: float, k: int = 0, cycle: int = 0,
-                 coupling: str = "derivatives", plant_clock: bool = False):
+                 coupling: str = "derivatives", plant_clock: bool = False, counter: Fmu | None = None):
         if coupling not in COUPLINGS:
             raise ValueError(f"coupling {coupling!r} is not one of {sorted(COUPLINGS)}")
+        #: The clock path (`counter` given): the counter's output clock CYCLE_TICK raises the
+        #: input clocks CYCLE_RESET of the plant and the controller.
+        self.counter = counter
+        self.clocks = counter is not None
+        if self.clocks:
+            for fmu in (plant, controller, counter):
+                if fmu.fmi != 3:
+                    raise ValueError(f"{fmu.name}: the clocks are FMI 3.0's: the FMU is FMI {fmu.fmi}")
+            self._counter_step = counter.ticker(CYCLE_TICK)
+            self._controller_event = controller.clock_event_with(CYCLE_RESET, MEASURED)
+            plant_clock = True
         #: The plant's cycle boundary through its FMI 3.0 input clock CYCLE_RESET (Event Mode
         #: after the step that ends at the boundary) instead of its Int32 `cycle`.
         self.plant_clock = plant_clock
@@ -163,10 +195,12 @@ class Loop:
 
     @classmethod
     def initialize(cls, plant: Fmu, controller: Fmu, plant_parameters: Mapping, controller_parameters: Mapping,
-                   h: float, coupling: str = "derivatives", plant_clock: bool = False) -> Loop:
+                   h: float, coupling: str = "derivatives", plant_clock: bool = False,
+                   counter: Fmu | None = None) -> Loop:
         """Set up both instances (just instantiated), set their parameters, and initialize them
         with the initial exchange in Initialization Mode (plant outputs -> controller inputs ->
-        controller u -> plant u), where interleaving set and get is legal."""
+        controller u -> plant u), where interleaving set and get is legal. A `counter` (the
+        clock path) is initialized after them with the controller's cycle_time."""
         if coupling not in COUPLINGS:
             raise ValueError(f"coupling {coupling!r} is not one of {sorted(COUPLINGS)}")
         check_coupling(plant, controller, coupling)
@@ -182,7 +216,12 @@ class Loop:
         plant.exit_init()
         controller.exit_init()
         cycle_time = float(controller.get(CYCLE_TIME))
-        loop = cls(plant, controller, h, cycle_time, coupling=coupling, plant_clock=plant_clock)
+        if counter is not None:
+            counter.setup(0.0, None)
+            counter.set_parameters({CYCLE_TIME: cycle_time})
+            counter.enter_init()
+            counter.exit_init()
+        loop = cls(plant, controller, h, cycle_time, coupling=coupling, plant_clock=plant_clock, counter=counter)
         if coupling == "derivatives":
             loop._set_du(loop._get_du())
         loop.y = y
@@ -196,6 +235,8 @@ class Loop:
         """One macro step from the current communication point; `event` is the new value of both
         FMUs' `cycle` input when this step ends at a cycle boundary."""
         t, h = self.k * self.h, self.h
+        if self.clocks:
+            return self._clock_step(t, h, event)
         clock = event is not None and self.plant_clock
         if event is not None:
             if not clock:
@@ -218,6 +259,38 @@ class Loop:
         self._set_u(self._get_u())
         if self.coupling == "derivatives":
             self._set_du(self._get_du())
+        self.y = y
+        self.step_start = t
+        self.k += 1
+
+    def _clock_step(self, t: float, h: float, event: int | None) -> None:
+        """One macro step of the clock path (see the module): the counter's tick raises the
+        plant's and the controller's input clocks after their steps."""
+        tick = self._counter_step(t, h)
+        if tick != (event is not None):
+            raise RuntimeError(
+                f"{self.counter.name}: its output clock {CYCLE_TICK} "
+                + (f"ticked at t = {t + h:.9g} s, which is not a cycle boundary of the loop (cycle_time "
+                   f"{self.cycle_time:g} s, {self.steps} steps)" if tick else
+                   f"did not tick at the cycle boundary t = {t + h:.9g} s"))
+        if self.coupling == "jacobi":
+            self._set_y(self.y)
+            self._plant_step(t, h)
+            self._controller_step(t, h)
+            if tick:
+                self._plant_event()
+                self._controller_event(None)
+            y = self._get_y()
+        else:
+            self._plant_step(t, h)
+            y = self._get_y()
+            self._set_y(y)
+            self._controller_step(t, h)
+            if tick:
+                self._plant_event()
+                y = self._get_y()
+                self._controller_event(y)
+        self._set_u(self._get_u())
         self.y = y
         self.step_start = t
         self.k += 1

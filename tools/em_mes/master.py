@@ -79,7 +79,7 @@ def _progress_of(rec, total: int, enabled: bool, desc: str):
 
 def run(scenario: Scenario, plant_fmu=None, controller_fmu=None, strict: bool = False, progress: bool = True,
         out_dir=None, interface: str = "cs", rtol: float | None = None, fmi: int = 2,
-        plant_clock: bool = False) -> Result:
+        plant_clock: bool = False, clocks: bool = False, counter_fmu=None) -> Result:
     """Run the scenario; write trace.csv, cycles.csv and run.json to out_dir if given. The FMUs
     default to those of `em_mes.paths` (for fmi=3, dist/fmi3/). interface "me": both FMUs as
     Model Exchange in em_mes.me_loop (scipy DOP853 at `rtol`, default 1e-11; the scenario's
@@ -87,8 +87,14 @@ def run(scenario: Scenario, plant_fmu=None, controller_fmu=None, strict: bool = 
     FMUs through the same loops: Co-Simulation with a held coupling only (FMI 3.0 has no
     fmi3SetInputDerivatives), Model Exchange with any, and without strict mode (its checker is FMI 2.0's); plant_clock
     (FMI 3.0 only): the plant's cycle boundary through its input clock `cycle_reset` in Event
-    Mode instead of its Int32 `cycle`."""
+    Mode instead of its Int32 `cycle`; clocks (FMI 3.0 Co-Simulation only): the cycle counter FMU
+    (`counter_fmu`, default dist/fmi3/cycle_counter.fmu) in the loop, its output clock
+    `cycle_tick` raising the input clocks `cycle_reset` of the plant and the controller (their
+    Int32 `cycle` unused; it includes plant_clock)."""
     check_fmi(fmi, scenario.coupling, strict, interface)
+    if clocks and (fmi != 3 or interface != "cs"):
+        raise ValueError("clocks: the cycle counter's output clock and the input clocks are FMI 3.0 Co-Simulation's "
+                         "(fmi=3, interface='cs')")
     if plant_clock and fmi != 3:
         raise ValueError("plant_clock: the plant's clock cycle_reset is FMI 3.0's (fmi=3)")
     if plant_clock and interface == "me":
@@ -105,13 +111,25 @@ def run(scenario: Scenario, plant_fmu=None, controller_fmu=None, strict: bool = 
     except BaseException:
         plant.close()
         raise
+    counter = None
     try:
+        if clocks:
+            counter_fmu = Path(counter_fmu) if counter_fmu else Path(plant_fmu).parent / f"{paths.COUNTER_ID}.fmu"
+            counter = open_fmu(counter_fmu, "counter")
+            if counter.fmi != 3:
+                raise ValueError(f"{counter_fmu} is an FMI {counter.fmi} FMU, but the run is FMI 3 (--fmi 3)")
         if interface == "me":
             return _run_me(scenario, plant, controller, progress, out_dir, rtol)
-        return _run(scenario, plant, controller, progress, out_dir, plant_clock)
+        return _run(scenario, plant, controller, progress, out_dir, plant_clock, counter)
     finally:
         plant.close()
         controller.close()
+        if counter is not None:
+            counter.close()
+
+
+#: run.json's timing.plant_cycle on the clock path (the native master writes the same).
+PLANT_CYCLE_CLOCKS = "clocks cycle_tick -> cycle_reset"
 
 
 def check_fmi(fmi: int, coupling: str, strict: bool = False, interface: str = "cs") -> None:
@@ -140,11 +158,12 @@ def check(scenario: Scenario, plant_fmu=None, controller_fmu=None) -> None:
     check_parameters(scenario, read_model_description(str(plant_fmu)), read_model_description(str(controller_fmu)))
 
 
-def _run(scenario: Scenario, plant: Fmu, controller: Fmu, progress: bool, out_dir, plant_clock: bool = False) -> Result:
+def _run(scenario: Scenario, plant: Fmu, controller: Fmu, progress: bool, out_dir, plant_clock: bool = False,
+         counter: Fmu | None = None) -> Result:
     t_wall = time.perf_counter()
     check_parameters(scenario, plant.md, controller.md)
     loop = Loop.initialize(plant, controller, scenario.plant, scenario.controller, float(scenario.step_size),
-                           coupling=scenario.coupling, plant_clock=plant_clock)
+                           coupling=scenario.coupling, plant_clock=plant_clock, counter=counter)
     rec = Recorder(loop, scenario.record_every, scenario.record_cycles)
     bar = _progress_of(rec, scenario.cycles, progress, scenario.name)
     t_loop = time.perf_counter()
@@ -165,7 +184,8 @@ def _run(scenario: Scenario, plant: Fmu, controller: Fmu, progress: bool, out_di
     }
     if plant.fmi == 3:
         # (Only for FMI 3.0: an FMI 2.0 run's run.json keeps the fields the native master writes.)
-        timing.update(fmi=3, plant_cycle="clock cycle_reset" if plant_clock else "Int32 cycle")
+        timing.update(fmi=3, plant_cycle=PLANT_CYCLE_CLOCKS if counter is not None
+                      else "clock cycle_reset" if plant_clock else "Int32 cycle")
     strict_calls = None
     if plant.checker is not None:
         strict_calls = {"plant": dict(plant.checker.calls), "controller": dict(controller.checker.calls)}
@@ -305,8 +325,18 @@ def main(argv=None) -> int:
     ap.add_argument("--plant-clock", action="store_true",
                     help="--fmi 3: the plant's cycle boundary through its input clock cycle_reset (Event Mode) "
                          "instead of its Int32 cycle")
+    ap.add_argument("--clocks", action="store_true",
+                    help="--fmi 3: the cycle boundary through clocks: the cycle counter FMU (FMUS/cycle_counter.fmu, "
+                         "or --counter) in the loop, its output clock cycle_tick raising the input clocks cycle_reset "
+                         "of the plant and the controller (extends --plant-clock, which keeps the controller's Int32 "
+                         "cycle)")
+    ap.add_argument("--counter", default=None, help="--clocks: the counter FMU (default: FMUS/cycle_counter.fmu)")
     add_fmu_arguments(ap)
     args = ap.parse_args(argv)
+    if args.clocks and (args.fmi != 3 or args.interface != "cs"):
+        ap.error("--clocks: the clocks are FMI 3.0 Co-Simulation's: it needs --fmi 3 (and --interface cs)")
+    if args.counter and not args.clocks:
+        ap.error("--counter is the clock path's counter FMU: it needs --clocks")
     if args.strict and args.interface == "me":
         ap.error("--strict checks the Co-Simulation state machine; it does not apply to --interface me")
     if args.rtol is not None and args.interface != "me":
@@ -331,7 +361,8 @@ def main(argv=None) -> int:
     plant_fmu, controller_fmu = fmus_of(args, args.fmi)
     res = run(sc, plant_fmu, controller_fmu, strict=args.strict, progress=not args.quiet,
               out_dir=args.out or paths.results_dir() / sc.name, interface=args.interface, rtol=args.rtol,
-              fmi=args.fmi, plant_clock=args.plant_clock)
+              fmi=args.fmi, plant_clock=args.plant_clock, clocks=args.clocks,
+              counter_fmu=args.counter or (paths.counter_fmu(args.fmus, 3) if args.clocks else None))
     print(json.dumps(res.timing, indent=2))
     for c in res.cycles[-3:]:
         print(f"cycle {c.cycle}: Q = {c.Q:.6g}, K = ({c.K1:.5g}, {c.K2:.5g}, {c.K3:.5g}, {c.k:.4g})")

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="3.0" modelName="mes_controller" instantiationToken="{f6223905-c4a2-7b11-c94a-bc925c81d7d8}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi3-slave 0.1.0" variableNamingConvention="flat">
+<fmiModelDescription fmiVersion="3.0" modelName="mes_controller" instantiationToken="{05e36bb3-f51f-3b2b-0b61-f6c8511211b8}" description="Robust input-output linearizing controller of the electromagnetic actuator with gains auto-tuned cycle after cycle by multi-parametric extremum seeking (Benosman, CDC 2015)" author="MES auto-tuning project" version="0.1.0" generationTool="fmi3-slave 0.1.0" variableNamingConvention="flat">
   <ModelExchange modelIdentifier="mes_controller" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" needsCompletedIntegratorStep="true" providesEvaluateDiscreteStates="false"/>
   <CoSimulation modelIdentifier="mes_controller" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="2" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="true" providesEvaluateDiscreteStates="false"/>
   <UnitDefinitions>
@@ -170,36 +170,37 @@
     <Float64 name="k_centre" valueReference="102" description="Dither-free centre of k (learner 1: nominal + its integrator state; 2, 3: the centre); else k" causality="output" variability="continuous" initial="calculated" unit="1"/>
     <Float64 name="cost_integral" valueReference="103" description="Integral cost of the running cycle so far (eq. cost_function2; a continuous state in Model Exchange, the trapezoid over the communication steps in Co-Simulation); 0 with cost_kind = 1" causality="local" variability="continuous" initial="calculated" unit="1"/>
     <Float64 name="der(cost_integral)" valueReference="104" description="Time derivative of cost_integral: the integrand C1 z1^2 + C2 z2^2 + C3 z3^2 + C_u u^2 (errors scaled by cost_scale) with cost_kind = 2, 0 with cost_kind = 1" causality="local" variability="continuous" initial="calculated" unit="1/s" derivative="103"/>
-    <Float64 name="time" valueReference="105" description="Simulation time" causality="independent" variability="continuous" unit="s"/>
+    <Clock name="cycle_reset" valueReference="105" description="FMI 3.0: activated by the importer in Event Mode at the end of the step that ends the running cycle (t_f = cycle_time after its start), it ends the cycle there as a new &apos;cycle&apos; input does in that step: the cycle&apos;s cost, the learner&apos;s update, the safeguard&apos;s verdict, the next gains, the reference and the cost restarted, from the inputs as set in the Event Mode (the clock path of the cycle end; the Int32 input &apos;cycle&apos; is the other, for importers without clocks: use one of the two)" causality="input" variability="discrete" canBeDeactivated="false" intervalVariability="triggered"/>
+    <Float64 name="time" valueReference="106" description="Simulation time" causality="independent" variability="continuous" unit="s"/>
   </ModelVariables>
   <ModelStructure>
-    <Output valueReference="76" dependencies="71 72 73 74"/>
-    <Output valueReference="77" dependencies=""/>
-    <Output valueReference="78" dependencies=""/>
-    <Output valueReference="79" dependencies=""/>
-    <Output valueReference="80" dependencies=""/>
-    <Output valueReference="81" dependencies=""/>
-    <Output valueReference="82" dependencies=""/>
-    <Output valueReference="83" dependencies=""/>
-    <Output valueReference="84" dependencies=""/>
-    <Output valueReference="85" dependencies="71"/>
-    <Output valueReference="86" dependencies="72"/>
-    <Output valueReference="87" dependencies="73"/>
-    <Output valueReference="88" dependencies=""/>
-    <Output valueReference="89" dependencies=""/>
-    <Output valueReference="90" dependencies=""/>
-    <Output valueReference="91" dependencies=""/>
-    <Output valueReference="92" dependencies=""/>
-    <Output valueReference="93" dependencies=""/>
-    <Output valueReference="94" dependencies=""/>
-    <Output valueReference="95" dependencies=""/>
-    <Output valueReference="96" dependencies=""/>
-    <Output valueReference="97" dependencies=""/>
-    <Output valueReference="98" dependencies=""/>
-    <Output valueReference="99" dependencies=""/>
-    <Output valueReference="100" dependencies=""/>
-    <Output valueReference="101" dependencies=""/>
-    <Output valueReference="102" dependencies=""/>
+    <Output valueReference="76" dependencies="71 72 73 74 105"/>
+    <Output valueReference="77" dependencies="105"/>
+    <Output valueReference="78" dependencies="105"/>
+    <Output valueReference="79" dependencies="105"/>
+    <Output valueReference="80" dependencies="105"/>
+    <Output valueReference="81" dependencies="105"/>
+    <Output valueReference="82" dependencies="105"/>
+    <Output valueReference="83" dependencies="105"/>
+    <Output valueReference="84" dependencies="105"/>
+    <Output valueReference="85" dependencies="71 105"/>
+    <Output valueReference="86" dependencies="72 105"/>
+    <Output valueReference="87" dependencies="73 105"/>
+    <Output valueReference="88" dependencies="105"/>
+    <Output valueReference="89" dependencies="105"/>
+    <Output valueReference="90" dependencies="105"/>
+    <Output valueReference="91" dependencies="105"/>
+    <Output valueReference="92" dependencies="105"/>
+    <Output valueReference="93" dependencies="105"/>
+    <Output valueReference="94" dependencies="105"/>
+    <Output valueReference="95" dependencies="105"/>
+    <Output valueReference="96" dependencies="105"/>
+    <Output valueReference="97" dependencies="105"/>
+    <Output valueReference="98" dependencies="105"/>
+    <Output valueReference="99" dependencies="105"/>
+    <Output valueReference="100" dependencies="105"/>
+    <Output valueReference="101" dependencies="105"/>
+    <Output valueReference="102" dependencies="105"/>
     <ContinuousStateDerivative valueReference="104" dependencies="71 72 73 74"/>
     <InitialUnknown valueReference="76"/>
     <InitialUnknown valueReference="77"/>

@@ -29,6 +29,15 @@
 //! the same point: the outputs of the `cycle` path, bit for bit). The controller keeps its
 //! `cycle`.
 //!
+//! With [`Loop::use_clocks`] (FMI 3.0, all three FMUs) the boundary is a clock on both sides:
+//! the cycle counter is stepped first, and its step that ends at a boundary returns
+//! eventHandlingNeeded with its output clock [`crate::CYCLE_TICK`] active
+//! ([`Slave::do_step_ticked`]); that tick raises the input clocks [`crate::CYCLE_RESET`] of the
+//! plant and the controller after their steps (held order: the controller's Event Mode gets the
+//! plant's reset state as its inputs first, [`Slave::clock_event_with_inputs`]); the Int32
+//! `cycle` of neither is set. A tick off the loop's schedule (or a boundary without one) ends
+//! the run with both times named. The same calls in the same order as `em_mes.loop`.
+//!
 //! Why the reset is raised for the step that ends at the boundary and why the derivatives
 //! are forwarded: docs/design.md. Everything a caller wants beyond the exchange (recording,
 //! an external tuner deciding the next gains) is a [`Hooks`] implementation.
@@ -202,6 +211,17 @@ pub struct Loop<P: Slave, C: Slave> {
     /// The plant's input clock that carries the cycle boundary instead of its `cycle` (FMI
     /// 3.0; None: the Int32 `cycle`). Set with [`Loop::use_plant_clock`].
     pub plant_clock: Option<Group>,
+    /// The clock path ([`Loop::use_clocks`]): the cycle counter (a slave of the controller's
+    /// type: in the native master all three are FMI 3.0 imports), its output clock and the
+    /// controller's input clock.
+    pub counter: Option<ClockPath<C>>,
+}
+
+/// The cycle counter of the clock path and the clocks it drives.
+pub struct ClockPath<C> {
+    pub counter: C,
+    pub tick: Group,
+    pub controller_clock: Group,
 }
 
 impl<P: Slave, C: Slave> Loop<P, C> {
@@ -264,7 +284,28 @@ impl<P: Slave, C: Slave> Loop<P, C> {
             u: u[0],
             step_start: 0.0,
             plant_clock: None,
+            counter: None,
         })
+    }
+
+    /// From now on the cycle boundary is a clock on both sides: `counter` (just instantiated)
+    /// is initialized with the loop's cycle_time and stepped first in every macro step; the
+    /// step in which its output clock `tick` ticks raises the input clock `reset` of the plant
+    /// and of the controller (see the module).
+    pub fn use_clocks(&mut self, mut counter: C, tick: &str, reset: &str) -> Result<()> {
+        let tick = counter.output_clock(tick)?;
+        let controller_clock = self.controller.input_clock(reset)?;
+        self.use_plant_clock(reset)?;
+        counter.setup_experiment(0.0, None)?;
+        counter.set_parameter(CYCLE_TIME, &crate::Value::Number(self.cycle_time))?;
+        counter.enter_initialization_mode()?;
+        counter.exit_initialization_mode()?;
+        self.counter = Some(ClockPath {
+            counter,
+            tick,
+            controller_clock,
+        });
+        Ok(())
     }
 
     /// From now on the plant's cycle boundary is its input clock `name` (FMI 3.0), activated
@@ -291,6 +332,9 @@ impl<P: Slave, C: Slave> Loop<P, C> {
     /// both FMUs' `cycle` input when this step ends at a cycle boundary.
     #[inline]
     pub fn step(&mut self, event: Option<i32>) -> Result<()> {
+        if self.counter.is_some() {
+            return self.clock_step(event.is_some());
+        }
         let s = &self.signals;
         let (t, h) = (self.clock.now(), self.clock.h);
         // The plant's boundary through its clock, raised after its step.
@@ -332,6 +376,74 @@ impl<P: Slave, C: Slave> Loop<P, C> {
             self.plant
                 .set_real_input_derivatives(&s.du_plant, &ORDERS, &du)?;
         }
+        self.u = u[0];
+        self.step_start = t;
+        self.clock.k += 1;
+        Ok(())
+    }
+
+    /// One macro step of the clock path (see the module); `boundary`: the loop's schedule
+    /// ends a cycle with this step.
+    fn clock_step(&mut self, boundary: bool) -> Result<()> {
+        let (t, h) = (self.clock.now(), self.clock.h);
+        let Some(cp) = self.counter.as_mut() else {
+            return Err(Error::master(
+                "the clock path without a counter".to_string(),
+            ));
+        };
+        let tick = cp.counter.do_step_ticked(t, h, &cp.tick)?;
+        if tick != boundary {
+            let name = cp.counter.name().to_string();
+            return Err(Error::master(if tick {
+                format!(
+                    "{name}: its output clock {} ticked at t = {} s, which is not a cycle boundary of the loop \
+                     (cycle_time {} s, {} steps)",
+                    cp.tick.names.join(", "),
+                    t + h,
+                    self.cycle_time,
+                    self.clock.steps
+                )
+            } else {
+                format!(
+                    "{name}: its output clock {} did not tick at the cycle boundary t = {} s",
+                    cp.tick.names.join(", "),
+                    t + h
+                )
+            }));
+        }
+        let s = &self.signals;
+        let reset = self
+            .plant_clock
+            .as_ref()
+            .ok_or_else(|| Error::master("the clock path without the plant's clock".to_string()))?;
+        let cp = self.counter.as_ref().expect("checked above");
+        if self.coupling == Coupling::Jacobi {
+            self.controller.set_real(&s.y_controller, &self.y)?;
+            self.plant.do_step(t, h)?;
+            self.controller.do_step(t, h)?;
+            if tick {
+                self.plant.clock_event(reset)?;
+                self.controller.clock_event(&cp.controller_clock)?;
+            }
+            self.plant.get_real(&s.y_plant, &mut self.y)?;
+        } else {
+            self.plant.do_step(t, h)?;
+            self.plant.get_real(&s.y_plant, &mut self.y)?;
+            self.controller.set_real(&s.y_controller, &self.y)?;
+            self.controller.do_step(t, h)?;
+            if tick {
+                self.plant.clock_event(reset)?;
+                self.plant.get_real(&s.y_plant, &mut self.y)?;
+                self.controller.clock_event_with_inputs(
+                    &cp.controller_clock,
+                    &s.y_controller,
+                    &self.y,
+                )?;
+            }
+        }
+        let mut u = [0.0];
+        self.controller.get_real(&s.u_controller, &mut u)?;
+        self.plant.set_real(&s.u_plant, &u)?;
         self.u = u[0];
         self.step_start = t;
         self.clock.k += 1;

@@ -21,7 +21,7 @@ pub mod records;
 pub mod scenario;
 pub mod slave;
 
-pub use coupled::{steps_per_cycle, Clock, Coupling, Hooks, Loop, NoHooks, Signals};
+pub use coupled::{steps_per_cycle, Clock, ClockPath, Coupling, Hooks, Loop, NoHooks, Signals};
 pub use me::{MeLoop, MeOptions, MeSlave, MeStats};
 pub use records::{fmt_g, py_repr, CycleRow, Recorder, TraceRow};
 pub use scenario::{Scenario, Value};
@@ -35,6 +35,8 @@ pub const U: &str = "u";
 pub const CYCLE: &str = "cycle";
 /// The plant's FMI 3.0 input clock of the cycle boundary (the reset a new `cycle` also does).
 pub const CYCLE_RESET: &str = "cycle_reset";
+/// The cycle counter's FMI 3.0 output clock, ticking at the end of the step that ends a cycle.
+pub const CYCLE_TICK: &str = "cycle_tick";
 /// The controller parameter that sets the cycle length.
 pub const CYCLE_TIME: &str = "cycle_time";
 /// The controller parameter that says what the master does with u.

@@ -152,6 +152,42 @@ pub trait Slave {
         )))
     }
 
+    /// FMI 3.0: the output clock `name` (a group of one), for [`Slave::do_step_ticked`]. FMI
+    /// 2.0 has no clocks: the default refuses.
+    fn output_clock(&self, name: &str) -> Result<Group> {
+        Err(Error::master(format!(
+            "{}: no output clock '{name}': clocks are FMI 3.0's",
+            self.name()
+        )))
+    }
+
+    /// FMI 3.0: fmi3DoStep, and when it returns eventHandlingNeeded, Event Mode with
+    /// fmi3GetClock of the output clock `clock`, fmi3UpdateDiscreteStates (which deactivates
+    /// it, `2_3:575`) and fmi3EnterStepMode: whether the step ticked the clock. The default
+    /// refuses.
+    fn do_step_ticked(&mut self, _t: f64, _h: f64, clock: &Group) -> Result<bool> {
+        Err(Error::master(format!(
+            "{}: no output clock '{}': clocks are FMI 3.0's",
+            self.name(),
+            clock.names.join(", ")
+        )))
+    }
+
+    /// FMI 3.0, after fmi3DoStep: [`Slave::clock_event`] with the Float64 inputs `g` set to
+    /// `values` in the Event Mode before the clock. The default refuses.
+    fn clock_event_with_inputs(
+        &mut self,
+        clock: &Group,
+        _g: &Group,
+        _values: &[f64],
+    ) -> Result<()> {
+        Err(Error::master(format!(
+            "{}: no input clock '{}': clocks are FMI 3.0's",
+            self.name(),
+            clock.names.join(", ")
+        )))
+    }
+
     /// The value references of `names`, all of type `ty`.
     fn group(&self, names: &[&str], ty: VarType) -> Result<Group> {
         let mut vrs = Vec::with_capacity(names.len());

@@ -186,6 +186,12 @@ struct Common {
     /// instead of its Int32 cycle.
     #[arg(long)]
     plant_clock: bool,
+    /// --fmi 3: the cycle boundary through clocks: the cycle counter FMU (cycle_counter.fmu
+    /// beside the plant) in the loop, its output clock cycle_tick raising the input clocks
+    /// cycle_reset of the plant and the controller (extends --plant-clock, which keeps the
+    /// controller's Int32 cycle).
+    #[arg(long)]
+    clocks: bool,
 }
 
 impl Common {
@@ -217,9 +223,9 @@ impl Common {
     /// `--fmi 3` and `--plant-clock` where the command runs the FMI 2.0 FMUs only are
     /// refused, not ignored.
     fn fmi2_only(&self, command: &str) -> Result<(), String> {
-        if self.fmi != 2 || self.plant_clock {
+        if self.fmi != 2 || self.plant_clock || self.clocks {
             return Err(format!(
-                "{command} runs the FMI 2.0 FMUs only: --fmi 3 and --plant-clock are for `run`"
+                "{command} runs the FMI 2.0 FMUs only: --fmi 3, --plant-clock and --clocks are for `run`"
             ));
         }
         Ok(())
@@ -243,6 +249,7 @@ impl Common {
             }),
             fmi: self.fmi,
             plant_clock: self.plant_clock,
+            clocks: self.clocks,
         })
     }
 

@@ -448,10 +448,86 @@ impl Slave for Imported3<'_> {
         }
     }
 
+    fn output_clock(&self, name: &str) -> Result<Group> {
+        match self.lib.clocks().iter().find(|c| c.name == name) {
+            Some(c) if c.causality == "output" => Ok(Group {
+                vrs: vec![c.vr],
+                names: vec![name.to_string()],
+            }),
+            Some(c) => Err(Error::master(format!(
+                "{}: '{name}' is an {} clock, not an output clock",
+                self.name, c.causality
+            ))),
+            None if self.variable(name).is_some() => Err(Error::master(format!(
+                "{}: '{name}' is not a clock",
+                self.name
+            ))),
+            None => Err(self.no_variable(name)),
+        }
+    }
+
+    /// fmi3DoStep; on eventHandlingNeeded Event Mode, fmi3GetClock(`clock`),
+    /// fmi3UpdateDiscreteStates, fmi3EnterStepMode (`4_2:148`, `2_3:575`).
+    fn do_step_ticked(&mut self, t: f64, h: f64, clock: &Group) -> Result<bool> {
+        let (mut event, mut terminate, mut early) = (false, false, false);
+        let mut last = 0.0;
+        // SAFETY: every pointer is to a local of the right type.
+        let st = unsafe {
+            self.lib.binding.fmi3DoStep(
+                self.c,
+                t,
+                h,
+                self.no_set_prior,
+                &mut event,
+                &mut terminate,
+                &mut early,
+                &mut last,
+            )
+        };
+        if st > b::fmi3Status_fmi3Warning {
+            let call = format!("fmi3DoStep(t = {}, h = {})", fmt_g(t, 9), fmt_g(h, 6));
+            return Err(self.error(st, &call, &[]));
+        }
+        if terminate | early {
+            self.after_step(t, h, event, terminate, early, last)?;
+        }
+        if !event {
+            return Ok(false);
+        }
+        self.enter_event_mode()?;
+        let mut active = vec![false; clock.vrs.len()];
+        // SAFETY: the arrays have the length passed.
+        let st = unsafe {
+            self.lib.binding.fmi3GetClock(
+                self.c,
+                clock.vrs.as_ptr(),
+                clock.vrs.len(),
+                active.as_mut_ptr(),
+            )
+        };
+        self.call(st, "fmi3GetClock", &clock.names)?;
+        self.update_discrete_states()?;
+        self.enter_step_mode()?;
+        Ok(active.iter().any(|&a| a))
+    }
+
+    fn clock_event_with_inputs(&mut self, clock: &Group, g: &Group, values: &[f64]) -> Result<()> {
+        self.enter_event_mode()?;
+        self.set_real(g, values)?;
+        self.set_clock_and_update(clock)
+    }
+
     /// Event Mode at the current communication point, `clock` activated with fmi3SetClock, the
     /// discrete states updated, Step Mode again (`4_2:154`, `2_3:575`, `2_3:625`).
     fn clock_event(&mut self, clock: &Group) -> Result<()> {
         self.enter_event_mode()?;
+        self.set_clock_and_update(clock)
+    }
+}
+
+impl Imported3<'_> {
+    /// In Event Mode: `clock` activated, the discrete states updated, Step Mode again.
+    fn set_clock_and_update(&mut self, clock: &Group) -> Result<()> {
         let active = vec![true; clock.vrs.len()];
         // SAFETY: the arrays have the length passed.
         let st = unsafe {

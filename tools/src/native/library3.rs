@@ -29,7 +29,7 @@ pub const STATUS_CATEGORIES: [&str; 4] = [
 ];
 
 /// The FMI 3.0 functions the native master calls: their absence refuses the FMU at load.
-const NEEDED: [&str; 17] = [
+const NEEDED: [&str; 18] = [
     "fmi3InstantiateCoSimulation",
     "fmi3FreeInstance",
     "fmi3SetDebugLogging",
@@ -39,6 +39,7 @@ const NEEDED: [&str; 17] = [
     "fmi3UpdateDiscreteStates",
     "fmi3EnterStepMode",
     "fmi3SetClock",
+    "fmi3GetClock",
     "fmi3Terminate",
     "fmi3GetFloat64",
     "fmi3SetFloat64",
@@ -348,6 +349,7 @@ fn missing_functions(binding: &b::Fmi3Binding) -> Vec<&'static str> {
         binding.fmi3UpdateDiscreteStates.is_ok(),
         binding.fmi3EnterStepMode.is_ok(),
         binding.fmi3SetClock.is_ok(),
+        binding.fmi3GetClock.is_ok(),
         binding.fmi3Terminate.is_ok(),
         binding.fmi3GetFloat64.is_ok(),
         binding.fmi3SetFloat64.is_ok(),

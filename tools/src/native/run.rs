@@ -31,6 +31,10 @@ pub struct Options {
     /// FMI 3.0: the plant's cycle boundary through its input clock `cycle_reset` (Event Mode)
     /// instead of its Int32 `cycle`.
     pub plant_clock: bool,
+    /// FMI 3.0: the cycle boundary through clocks: the cycle counter's output clock
+    /// `cycle_tick` raises the input clocks `cycle_reset` of the plant and the controller
+    /// ([`cosim::Loop::use_clocks`]; it includes `plant_clock`).
+    pub clocks: bool,
 }
 
 impl Default for Options {
@@ -42,6 +46,7 @@ impl Default for Options {
             model_exchange: None,
             fmi: 2,
             plant_clock: false,
+            clocks: false,
         }
     }
 }
@@ -52,6 +57,10 @@ pub fn check_fmi(scenario: &Scenario, opts: &Options) -> Result<()> {
     match opts.fmi {
         2 if opts.plant_clock => Err(
             "--plant-clock: the plant's clock cycle_reset is FMI 3.0's: it needs --fmi 3".into(),
+        ),
+        2 if opts.clocks => Err(
+            "--clocks: the cycle counter's output clock and the input clocks are FMI 3.0's: it needs --fmi 3"
+                .into(),
         ),
         2 => Ok(()),
         3 if scenario.coupling == Coupling::Derivatives => Err(
@@ -283,6 +292,17 @@ pub fn initialize3<'a>(
     scenario: &'a Scenario,
     opts: &Options,
 ) -> Result<Native3Loop<'a>> {
+    initialize3_with(plant, controller, None, scenario, opts)
+}
+
+/// [`initialize3`] with the cycle counter of the clock path (`opts.clocks`: required).
+pub fn initialize3_with<'a>(
+    plant: &'a Fmu3Lib,
+    controller: &'a Fmu3Lib,
+    counter: Option<&'a Fmu3Lib>,
+    scenario: &'a Scenario,
+    opts: &Options,
+) -> Result<Native3Loop<'a>> {
     check_fmi(
         scenario,
         &Options {
@@ -302,10 +322,26 @@ pub fn initialize3<'a>(
         scenario.step_size,
         scenario.coupling,
     )?;
-    if opts.plant_clock {
+    if opts.clocks {
+        let counter = counter.ok_or("--clocks needs the cycle counter FMU (cycle_counter.fmu)")?;
+        let mut k = counter.instantiate("counter", opts.fmu_logging)?;
+        k.no_set_prior = opts.no_set_prior;
+        lp.use_clocks(k, cosim::CYCLE_TICK, cosim::CYCLE_RESET)?;
+    } else if opts.plant_clock {
         lp.use_plant_clock(cosim::CYCLE_RESET)?;
     }
     Ok(lp)
+}
+
+/// run.json's `timing.plant_cycle` of an FMI 3.0 run (the fmpy master's words).
+pub fn plant_cycle(opts: &Options) -> &'static str {
+    if opts.clocks {
+        "clocks cycle_tick -> cycle_reset"
+    } else if opts.plant_clock {
+        "clock cycle_reset"
+    } else {
+        "Int32 cycle"
+    }
 }
 
 /// Run the scenario on already loaded FMI 3.0 FMUs (Co-Simulation).
@@ -315,18 +351,22 @@ pub fn run3_loaded(
     scenario: &Scenario,
     opts: &Options,
 ) -> Result<RunOutput> {
+    run3_loaded_with(plant, controller, None, scenario, opts)
+}
+
+/// [`run3_loaded`] with the cycle counter of the clock path (`opts.clocks`: required).
+pub fn run3_loaded_with(
+    plant: &Fmu3Lib,
+    controller: &Fmu3Lib,
+    counter: Option<&Fmu3Lib>,
+    scenario: &Scenario,
+    opts: &Options,
+) -> Result<RunOutput> {
     let t_wall = Instant::now();
-    let lp = initialize3(plant, controller, scenario, opts)?;
+    let lp = initialize3_with(plant, controller, counter, scenario, opts)?;
     let mut out = run_cs(lp, scenario, opts, t_wall)?;
     out.timing.fmi = Some(3);
-    out.timing.plant_cycle = Some(
-        if opts.plant_clock {
-            "clock cycle_reset"
-        } else {
-            "Int32 cycle"
-        }
-        .to_string(),
-    );
+    out.timing.plant_cycle = Some(plant_cycle(opts).to_string());
     Ok(out)
 }
 
@@ -436,7 +476,15 @@ pub fn run(
     if opts.fmi == 3 {
         let plant = Fmu3Lib::load(plant_fmu)?;
         let controller = Fmu3Lib::load(controller_fmu)?;
-        let out = run3_loaded(&plant, &controller, scenario, opts)?;
+        // The clock path's counter: beside the plant (dist/fmi3/cycle_counter.fmu).
+        let counter = if opts.clocks {
+            let path = plant_fmu.with_file_name("cycle_counter.fmu");
+            check_version(&path, 3)?;
+            Some(Fmu3Lib::load(&path)?)
+        } else {
+            None
+        };
+        let out = run3_loaded_with(&plant, &controller, counter.as_ref(), scenario, opts)?;
         return Ok((out, FmuInfo::of(&plant, &controller)));
     }
     let plant = FmuLib::load(plant_fmu)?;

@@ -289,14 +289,16 @@ def fmu2(mid: str, directory: str, name: str, params=None) -> tuple[FMU2Slave, d
 
 
 def fmu3(mid: str, directory: str, name: str, params=None) -> tuple[FMU3Slave, dict]:
-    """An FMI 3.0 instance without Event Mode (the counter and the controller have no clock)."""
+    """An FMI 3.0 instance in Step Mode (eventModeUsed: every FMU has a clock, 2_3:90)."""
     md = read_model_description(directory)
     fmu = FMU3Slave(guid=md.instantiationToken, unzipDirectory=directory, modelIdentifier=mid, instanceName=name)
-    fmu.instantiate(eventModeUsed=False)
+    fmu.instantiate(eventModeUsed=True)
     for k, x in (params or {}).items():
         fmu.setFloat64([vrs(md)[k]], [x])
     fmu.enterInitializationMode(startTime=0.0)
     fmu.exitInitializationMode()
+    fmu.updateDiscreteStates()
+    fmu.enterStepMode()
     return fmu, vrs(md)
 
 
@@ -307,14 +309,21 @@ def test_the_fmi3_counter_counts_as_the_fmi2_counter(tmp_path):
     a, vr = fmu2(mid, extract(str(FMU_PATHS[mid]), unzipdir=str(tmp_path / "2")), "c2", params)
     b, _ = fmu3(mid, extract(str(FMU3_PATHS[mid]), unzipdir=str(tmp_path / "3")), "c3", params)
     rows2, rows3, t = [], [], 0.0
+    ticks = 0
     for _ in range(3000):
         a.doStep(t, H)
-        b.doStep(t, H)
+        if b.doStep(t, H)[0]:
+            # eventHandlingNeeded: the output clock cycle_tick at a boundary.
+            ticks += 1
+            b.enterEventMode()
+            b.updateDiscreteStates()
+            b.enterStepMode()
         t += H
         rows2.append(a.getInteger([vr["cycle"]])[0])
         rows3.append(b.getInt32([vr["cycle"]])[0])
     assert rows3 == rows2
     assert rows2[-1] == 6, "the run crossed the boundaries of 30 ms / 5 ms"
+    assert ticks == 6
     for f in (a, b):
         f.terminate()
         f.freeInstance()
@@ -348,10 +357,13 @@ def closed_loop(version: int, tmp_path, steps: int, boundary: int) -> list[list]
         ctrl.setupExperiment(startTime=0.0)
     else:
         ctrl = FMU3Slave(guid=md.instantiationToken, unzipDirectory=cdir, modelIdentifier=cid, instanceName="ctrl3")
-        ctrl.instantiate(eventModeUsed=False)
+        ctrl.instantiate(eventModeUsed=True)
         ctrl.setFloat64([cvr[n] for n in y_names], y0)
     ctrl.enterInitializationMode(**({} if version == 2 else {"startTime": 0.0}))
     ctrl.exitInitializationMode()
+    if version == 3:
+        ctrl.updateDiscreteStates()
+        ctrl.enterStepMode()
     rows, t = [], 0.0
     for k in range(steps):
         (u,) = getattr(ctrl, get)([cvr["u"]])
@@ -393,10 +405,10 @@ def paper(**changes):
     return Scenario.load(PAPER_JSON).with_(**changes)
 
 
-def cycles_csv_of(fmi: int, scenario, out, plant_clock: bool = False) -> bytes:
+def cycles_csv_of(fmi: int, scenario, out, plant_clock: bool = False, clocks: bool = False) -> bytes:
     from em_mes import master
 
-    res = master.run(scenario, progress=False, out_dir=out, fmi=fmi, plant_clock=plant_clock)
+    res = master.run(scenario, progress=False, out_dir=out, fmi=fmi, plant_clock=plant_clock, clocks=clocks)
     assert len(res.cycles) == scenario.cycles
     return (out / "cycles.csv").read_bytes()
 
@@ -404,13 +416,16 @@ def cycles_csv_of(fmi: int, scenario, out, plant_clock: bool = False) -> bytes:
 @pytest.fixture(scope="module")
 def paper12(tmp_path_factory):
     """The paper scenario over 12 cycles with the coupling "held" through the fmpy master: FMI
-    2.0 (fmi2/), FMI 3.0 through the Int32 cycle (fmi3/) and through the plant's clock (clock/),
-    each directory with cycles.csv, trace.csv and run.json. Returns (scenario, directory)."""
+    2.0 (fmi2/), FMI 3.0 through the Int32 cycle (fmi3/), through the plant's clock (clock/) and
+    through the clocks of all three (clocks/: the counter's output clock raising the plant's and
+    the controller's input clocks), each directory with cycles.csv, trace.csv and run.json.
+    Returns (scenario, directory)."""
     tmp_path = tmp_path_factory.mktemp("paper12")
     sc = paper(coupling="held", cycles=12, record_cycles=[1, 12], record_every=20)
     cycles_csv_of(2, sc, tmp_path / "fmi2")
     cycles_csv_of(3, sc, tmp_path / "fmi3")
     cycles_csv_of(3, sc, tmp_path / "clock", plant_clock=True)
+    cycles_csv_of(3, sc, tmp_path / "clocks", clocks=True)
     return sc, tmp_path
 
 
@@ -429,6 +444,12 @@ def test_the_paper_experiment_through_fmi3_gives_the_fmi2_cycles_csv_byte_for_by
     assert (runs / "clock" / "cycles.csv").read_bytes() == fmi2
     assert (runs / "clock" / "trace.csv").read_bytes() == (runs / "fmi2" / "trace.csv").read_bytes()
     assert json.loads((runs / "clock" / "run.json").read_text())["timing"]["plant_cycle"] == "clock cycle_reset"
+    # The clock path: the counter's cycle_tick raises cycle_reset of the plant and the controller
+    # (the controller's cycle end in its Event Mode), no Int32 cycle set.
+    for f in ("cycles.csv", "trace.csv"):
+        assert (runs / "clocks" / f).read_bytes() == (runs / "fmi2" / f).read_bytes(), f
+    timing = json.loads((runs / "clocks" / "run.json").read_text())["timing"]
+    assert timing["plant_cycle"] == "clocks cycle_tick -> cycle_reset"
     # The comparison can fail: the learner moved the gains and lowered the cost, and another
     # coupling through FMI 3.0 gives another file.
     rows = master.read_cycles(runs / "fmi3" / "cycles.csv")
@@ -454,7 +475,7 @@ def test_the_native_master_on_fmi3_gives_the_fmpy_masters_files_byte_for_byte(pa
     exe = build_native_master()
     sc, runs = paper12
     sc.save(tmp_path / "paper12.json")
-    for name, extra in (("fmi3", []), ("clock", ["--plant-clock"])):
+    for name, extra in (("fmi3", []), ("clock", ["--plant-clock"]), ("clocks", ["--clocks"])):
         run_native(exe, "run", tmp_path / "paper12.json", "--fmi", 3, *extra, "--quiet", "--out", tmp_path / name)
         for f in ("cycles.csv", "trace.csv"):
             assert (tmp_path / name / f).read_bytes() == (runs / name / f).read_bytes(), (name, f)
@@ -475,6 +496,69 @@ def test_jacobi_through_fmi3_is_jacobi_through_fmi2(tmp_path):
     fmi2 = cycles_csv_of(2, sc, tmp_path / "2")
     assert cycles_csv_of(3, sc, tmp_path / "3") == fmi2
     assert cycles_csv_of(3, sc, tmp_path / "c", plant_clock=True) == fmi2
+    assert cycles_csv_of(3, sc, tmp_path / "k", clocks=True) == fmi2
+
+
+def test_the_counters_output_clock_ticks_at_the_steps_that_end_a_cycle(tmp_path):
+    """The counter's output clock cycle_tick under fmpy's FMU3Slave (em_mes.fmu.Fmu3.ticker):
+    fmi3DoStep returns eventHandlingNeeded exactly at the steps that end at k * cycle_time (5 ms
+    at h = 10 us: steps 500, 1000, 1500), fmi3GetClock reports it active in the Event Mode that
+    follows and inactive after fmi3UpdateDiscreteStates, its Int32 cycle still counts (one step
+    ahead, lead_steps = 1), and a step before the event is handled is refused by name."""
+    import ctypes
+
+    from em_mes.fmu import FmuCallError, Fmu3
+
+    k = Fmu3(FMU3_PATHS["cycle_counter"], "counter")
+    try:
+        assert k.event_mode_used
+        k.setup(0.0, None)
+        k.set_parameters({"cycle_time": 5e-3})
+        k.enter_init()
+        k.exit_init()
+        tick = k.ticker("cycle_tick")
+        h, ticks, cycles = 1e-5, [], []
+        for n in range(1, 1601):
+            if tick((n - 1) * h, h):
+                ticks.append(n)
+            cycles.append(k.get("cycle"))
+        assert ticks == [500, 1000, 1500]
+        # (cycles[n - 1] after step n: the counter changes after step 499, the tick is at 500.)
+        assert cycles[497:500] == [0, 1, 1] and cycles[999] == 2 and cycles[-1] == 3
+        # By hand: the step that ends the fourth cycle, then the clock before and after the update.
+        vr = (ctypes.c_uint * 1)(k.var("cycle_tick").valueReference)
+        event, terminate, early, last = ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(), ctypes.c_double()
+        t = 1600 * h
+        while not event.value:
+            assert k.dll.fmi3DoStep(k.c, t, h, True, *map(ctypes.byref, (event, terminate, early, last))) == 0
+            t += h
+        assert abs(t - 0.02) < 1e-12, t
+        # Not in Event Mode yet: the next step is refused, with the clock named.
+        assert k.dll.fmi3DoStep(k.c, t, h, True, *map(ctypes.byref, (event, terminate, early, last))) == 3
+        assert "eventHandlingNeeded" in k.messages[-1] and "'cycle_tick'" in k.messages[-1], k.messages[-1]
+    finally:
+        k.close()
+    k = Fmu3(FMU3_PATHS["cycle_counter"], "counter")
+    try:
+        k.setup(0.0, None)
+        k.set_parameters({"cycle_time": 5e-3})
+        k.enter_init()
+        k.exit_init()
+        vr = (ctypes.c_uint * 1)(k.var("cycle_tick").valueReference)
+        active = (ctypes.c_bool * 1)()
+        for n in range(500):
+            assert k.dll.fmi3DoStep(k.c, n * h, h, True, *map(ctypes.byref, (event, terminate, early, last))) == 0
+            assert event.value == (n == 499)
+        assert k.dll.fmi3EnterEventMode(k.c) == 0
+        assert k.dll.fmi3GetClock(k.c, vr, 1, active) == 0 and active[0]
+        k._update_discrete_states()
+        assert k.dll.fmi3GetClock(k.c, vr, 1, active) == 0 and not active[0]
+        # An output clock is not set by the importer.
+        active[0] = True
+        assert k.dll.fmi3SetClock(k.c, vr, 1, active) == 3
+        assert "only input clocks are set by the importer" in k.messages[-1], k.messages[-1]
+    finally:
+        k.close()
 
 
 def test_fmi3_refuses_the_derivatives_coupling_and_strict_mode_by_name():
@@ -523,8 +607,12 @@ def test_the_plant_refuses_eventmodeused_false_as_ecos_instantiates_it(monkeypat
     text = str(err.value)
     assert text.startswith("plant: fmi3InstantiateCoSimulation returned NULL") and "(cycle_reset)" in text, text
     assert "eventModeUsed = fmi3True is required" in text, text
-    # The counter has no clock: eventModeUsed = false is legal for it.
-    Fmu3(FMU3_PATHS["cycle_counter"], "counter").close()
+    # The controller (input clock cycle_reset) and the counter (output clock cycle_tick) have
+    # clocks too since the clock path: both refuse it the same way.
+    for mid, clock in (("mes_controller", "(cycle_reset)"), ("cycle_counter", "(cycle_tick)")):
+        with pytest.raises(FmuCallError) as err:
+            Fmu3(FMU3_PATHS[mid], mid)
+        assert "eventModeUsed = fmi3True is required" in str(err.value) and clock in str(err.value), str(err.value)
 
 
 def test_em_mes_run_fmi3_on_the_command_line(tmp_path):
@@ -599,17 +687,15 @@ def ecos_run(path, parameters: dict, h: float, reads, chunks: int, steps: int) -
     return rows
 
 
-def test_ecos_runs_the_fmi3_counter_and_controller_as_their_fmi2_fmus():
-    """Ecos loads FMI 3.0 Co-Simulation FMUs (through fmi4c). The counter and the controller,
-    which have no clock, run in it as their FMI 2.0 FMUs do. (The plant does not: Ecos
-    instantiates it with eventModeUsed = false, which an FMU with clocks must refuse:
-    docs/fmi3.md, Status.)"""
-    counter = [ecos_run(FMU3_PATHS["cycle_counter"] if v == 3 else FMU_PATHS["cycle_counter"],
-                        {"cycle_time": 5e-3}, 1e-5, {"cycle": "integer"}, 6, 500) for v in (2, 3)]
-    assert counter[1] == counter[0] == [(1,), (2,), (3,), (4,), (5,), (6,)]
+def test_ecos_runs_the_fmi2_counter_and_controller():
+    """Ecos loads FMI 3.0 Co-Simulation FMUs (through fmi4c) but instantiates them with
+    eventModeUsed = false, which an FMU with clocks must refuse (2_3:90). Since the clock path
+    all three FMI 3.0 FMUs have clocks, so none runs in Ecos (it would go on with the NULL
+    instance and abort the process, as measured for the plant: docs/fmi3.md, Status); the
+    refusal is checked through fmpy above. The FMI 2.0 counter and controller run in it."""
+    counter = ecos_run(FMU_PATHS["cycle_counter"], {"cycle_time": 5e-3}, 1e-5, {"cycle": "integer"}, 6, 500)
+    assert counter == [(1,), (2,), (3,), (4,), (5,), (6,)]
     reads = {"u": "real", "z1": "real", "x_ref": "real"}
-    ctrl = [ecos_run(FMU3_PATHS["mes_controller"] if v == 3 else FMU_PATHS["mes_controller"],
-                     {"x": 1e-5}, 1e-4, reads, 5, 100) for v in (2, 3)]
-    assert ctrl[1] == ctrl[0]
+    ctrl = ecos_run(FMU_PATHS["mes_controller"], {"x": 1e-5}, 1e-4, reads, 5, 100)
     # The comparison can fail: the controller's outputs moved from step to step.
-    assert len({r[0] for r in ctrl[1]}) == 5 and len({r[2] for r in ctrl[1]}) == 5
+    assert len({r[0] for r in ctrl}) == 5 and len({r[2] for r in ctrl}) == 5

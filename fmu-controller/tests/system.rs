@@ -5,6 +5,7 @@
 //! file's tests with its module name, e.g.
 //! `cargo test --release -p fmu-controller --test system safeguard::`.
 
+mod clock3;
 mod common;
 mod convergence;
 mod cosim_vs_monolithic;

@@ -174,6 +174,51 @@ fn the_paper_scenario_through_fmi3_gives_the_fmi2_files_byte_for_byte() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+#[test]
+fn the_clock_path_gives_the_fmi2_files_byte_for_byte() {
+    // `run --fmi 3 --clocks`: the counter's output clock cycle_tick raises the input clocks
+    // cycle_reset of the plant and the controller (cosim `Loop::use_clocks`).
+    let dir = scratch("clocks");
+    let clocks = |_: Coupling| Options {
+        clocks: true,
+        ..quiet(3, false)
+    };
+    for (coupling, cycles) in [(Coupling::Held, 3), (Coupling::Jacobi, 2)] {
+        let sc = paper(coupling, cycles);
+        let name = format!("{coupling:?}");
+        let (c2, t2, _) = files(&sc, &quiet(2, false), &dir.join(format!("{name}2")));
+        let (ck, tk, jk) = files(&sc, &clocks(coupling), &dir.join(format!("{name}k")));
+        assert!(
+            ck == c2,
+            "{name}: cycles.csv through the clocks differs from FMI 2.0"
+        );
+        assert!(
+            tk == t2,
+            "{name}: trace.csv through the clocks differs from FMI 2.0"
+        );
+        assert_eq!(
+            jk["timing"]["plant_cycle"],
+            "clocks cycle_tick -> cycle_reset"
+        );
+    }
+    // --clocks without --fmi 3 is refused before anything is loaded.
+    let sc = paper(Coupling::Held, 1);
+    let (p, c) = native::default_fmus_of(2);
+    let e = native::run(
+        &sc,
+        &p,
+        &c,
+        &Options {
+            clocks: true,
+            ..quiet(2, false)
+        },
+    )
+    .err()
+    .expect("refused");
+    assert!(e.to_string().contains("needs --fmi 3"), "{e}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 fn run_error(sc: &Scenario, opts: &Options, plant: Option<&Path>) -> String {
     fmus();
     let (p, c) = native::default_fmus_of(opts.fmi);

@@ -78,6 +78,11 @@ pub struct Report {
     pub tampered_states: usize,
     pub tampered_refused: usize,
     pub tampered_accepted: usize,
+    /// fmi3DoStep calls that returned eventHandlingNeeded (an output clock ticked), and those
+    /// handled in Event Mode with the clock active before fmi3UpdateDiscreteStates and inactive
+    /// after it; the others were left pending, and the next fmi3DoStep had to be refused.
+    pub output_ticks: usize,
+    pub ticks_handled: usize,
     pub slowest_call: Duration,
     /// The function of the slowest call.
     pub slowest_function: &'static str,
@@ -90,7 +95,7 @@ impl std::fmt::Display for Report {
             "{} cases ({} with eventModeUsed, {} Model Exchange; {} instantiations refused as they must be), {} calls ({} fmi3Error, each logged where logging was on; {} forbidden by \
              the standard's table in the instance's state and {} of functions not offered, all refused); serialized \
              states: {} honest (all accepted, {} continued bit for bit in a fresh instance, {} of them Model Exchange), {} tampered ({} refused, \
-             {} accepted and run on); slowest call {:.1} ms ({})",
+             {} accepted and run on); {} steps ticked an output clock ({} handled in Event Mode); slowest call {:.1} ms ({})",
             self.cases,
             self.event_mode_cases,
             self.me_cases,
@@ -105,6 +110,8 @@ impl std::fmt::Display for Report {
             self.tampered_states,
             self.tampered_refused,
             self.tampered_accepted,
+            self.output_ticks,
+            self.ticks_handled,
             self.slowest_call.as_secs_f64() * 1e3,
             self.slowest_function
         )
@@ -130,6 +137,8 @@ impl Report {
         self.tampered_states += o.tampered_states;
         self.tampered_refused += o.tampered_refused;
         self.tampered_accepted += o.tampered_accepted;
+        self.output_ticks += o.output_ticks;
+        self.ticks_handled += o.ticks_handled;
         if o.slowest_call > self.slowest_call {
             self.slowest_call = o.slowest_call;
             self.slowest_function = o.slowest_function;
@@ -205,8 +214,16 @@ unsafe fn instantiate<M: Model>(
 /// per FMU), the report printed; panics naming the broken invariant, or if the run did not
 /// reach what it is for.
 pub fn check<M: Model>(what: &str) -> Report {
+    check_with::<M>(what, &[])
+}
+
+/// [`check`] with Float64 parameters set to `start` in Instantiated before each
+/// initialization (for example a short cycle, so that the random steps reach the cycle
+/// boundaries at which an output clock ticks). A model with an output clock must have ticked
+/// it, and the harness must have handled ticks in Event Mode.
+pub fn check_with<M: Model>(what: &str, start: &'static [(Vr, f64)]) -> Report {
     let cfg = Config::from_env(default_cases::<M>());
-    let report = fuzz::<M>(&cfg).unwrap_or_else(|e| panic!("{what}: {e}"));
+    let report = fuzz_with::<M>(&cfg, start).unwrap_or_else(|e| panic!("{what}: {e}"));
     println!("{what} (FMI 3.0): {report}");
     assert_eq!(report.cases, cfg.cases);
     assert!(
@@ -219,7 +236,9 @@ pub fn check<M: Model>(what: &str) -> Report {
             && report.refused_instantiations > 0
             && (M::MODEL_EXCHANGE.is_none()
                 || (report.me_cases > 0 && report.me_honest_continued > 0))
-            && (report.event_mode_cases < report.cases || !M::CLOCKS.is_empty()),
+            && (report.event_mode_cases < report.cases || !M::CLOCKS.is_empty())
+            && (!M::CLOCKS.iter().any(|c| c.causality == Causality::Output)
+                || (report.output_ticks > report.ticks_handled && report.ticks_handled > 0)),
         "{what}: the run did not reach every part: {report}"
     );
     for f in [
@@ -256,14 +275,23 @@ pub fn check<M: Model>(what: &str) -> Report {
 /// Fuzz `M` with `cfg`; Err names the invariant, the case and the call. The cases are
 /// independent (each seeded by its number) and shared out over the machine's cores.
 pub fn fuzz<M: Model>(cfg: &Config) -> Result<Report, String> {
+    fuzz_with::<M>(cfg, &[])
+}
+
+/// [`fuzz`] with the Float64 parameters `start` set before each initialization ([`check_with`]).
+pub fn fuzz_with<M: Model>(cfg: &Config, start: &'static [(Vr, f64)]) -> Result<Report, String> {
     let mut report = Report::default();
-    for part in over_cores(cfg.cases, |cases| fuzz_cases::<M>(cfg, cases))? {
+    for part in over_cores(cfg.cases, |cases| fuzz_cases::<M>(cfg, cases, start))? {
         report.add(part);
     }
     Ok(report)
 }
 
-fn fuzz_cases<M: Model>(cfg: &Config, cases: std::ops::Range<usize>) -> Result<Report, String> {
+fn fuzz_cases<M: Model>(
+    cfg: &Config,
+    cases: std::ops::Range<usize>,
+    start: &'static [(Vr, f64)],
+) -> Result<Report, String> {
     let mut report = Report::default();
     let token = CString::new(crate::instantiation_token::<M>()).expect("token");
     for case in cases {
@@ -327,6 +355,7 @@ fn fuzz_cases<M: Model>(cfg: &Config, cases: std::ops::Range<usize>) -> Result<R
             log_errors: logging,
             log_all: logging,
             states: vec![],
+            start,
             _m: std::marker::PhantomData,
         };
         let run = (|| {
@@ -427,6 +456,8 @@ struct Subject<'a, M: Model> {
     log_all: bool,
     /// The FMU states got, with the state of the instance they were got in.
     states: Vec<(*mut c_void, State)>,
+    /// Float64 parameters set before each initialization ([`check_with`]).
+    start: &'static [(Vr, f64)],
     _m: std::marker::PhantomData<M>,
 }
 
@@ -443,6 +474,13 @@ fn vrs_of<M: Model>(ty: VarType, f: impl Fn(Causality) -> bool) -> Vec<Vr> {
 /// what the standard says it must be).
 unsafe fn state_of<M: Model>(c: Fmi3Instance) -> State {
     (*(c as *mut ffi::Component<M>)).instance.state()
+}
+
+/// Whether a live instance has an output clock ticked by its last fmi3DoStep and not yet
+/// handled in Event Mode (then fmi3DoStep must be refused).
+unsafe fn tick_pending<M: Model>(c: Fmi3Instance) -> bool {
+    let i = &(*(c as *mut ffi::Component<M>)).instance;
+    i.state() == State::StepMode && i.pending_output_clock().is_some()
 }
 
 /// The time of a live instance (after a state is restored, where the next step starts).
@@ -551,6 +589,21 @@ impl<M: Model> Subject<'_, M> {
     /// The way a master starts: Initialization Mode at t = 0, out of it, and with Event Mode
     /// the first update and Step Mode.
     fn initialize(&mut self, cfg: &Config, r: &mut Report) -> Result<(), String> {
+        for &(vr, x) in self.start {
+            let st = self.checked(
+                cfg,
+                r,
+                "fmi3SetFloat64",
+                Some(Call::Set),
+                Then::Same,
+                |c| unsafe { ffi::set_float64::<M>(c, &vr, 1, &x, 1) },
+            )?;
+            if st != 0 {
+                return Err(format!(
+                    "the start value {x} of value reference {vr} was refused"
+                ));
+            }
+        }
         let init = Some(Call::EnterInitializationMode);
         let ok = self.checked(
             cfg,
@@ -796,6 +849,7 @@ impl<M: Model> Subject<'_, M> {
                 };
                 let (a, b, c2) = (f(0), f(1), f(2));
                 let lp: *mut f64 = if null_at == 3 { null_mut() } else { &mut last };
+                let pending = unsafe { tick_pending::<M>(self.c) };
                 let st = self.checked(
                     cfg,
                     r,
@@ -804,6 +858,26 @@ impl<M: Model> Subject<'_, M> {
                     Then::Same,
                     |c| unsafe { ffi::do_step::<M>(c, tc, h, 1, a, b, c2, lp) },
                 )?;
+                if st == 0 && pending {
+                    return Err(
+                        "fmi3DoStep returned fmi3OK although the last step's eventHandlingNeeded was not handled in \
+                         Event Mode (4_2_co-simulation_api.adoc:105)"
+                            .into(),
+                    );
+                }
+                if st == 0 && flags[0] != 0 {
+                    if !self.emu {
+                        return Err(
+                            "fmi3DoStep returned eventHandlingNeeded with eventModeUsed = false (4_2:106)".into(),
+                        );
+                    }
+                    self.t = tc + h;
+                    r.output_ticks += 1;
+                    if rng.chance(0.8) {
+                        self.handle_tick(cfg, r)?;
+                    }
+                    return Ok(());
+                }
                 if st == 0 {
                     if self.me {
                         return Err(
@@ -1471,6 +1545,66 @@ impl<M: Model> Subject<'_, M> {
         Ok(ok.then_some(bytes))
     }
 
+    /// An fmi3DoStep returned eventHandlingNeeded: Event Mode, where an output clock must be
+    /// active (fmi3GetClock) until fmi3UpdateDiscreteStates deactivates it (`2_3:575`), then
+    /// Step Mode.
+    fn handle_tick(&mut self, cfg: &Config, r: &mut Report) -> Result<(), String> {
+        let outs: Vec<Vr> = M::CLOCKS
+            .iter()
+            .filter(|c| c.causality == Causality::Output)
+            .map(|c| c.vr)
+            .collect();
+        if self.checked(
+            cfg,
+            r,
+            "fmi3EnterEventMode",
+            Some(Call::EnterEventMode),
+            Then::To(State::EventMode),
+            |c| unsafe { ffi::enter_event_mode::<M>(c) },
+        )? != 0
+        {
+            return Err("fmi3EnterEventMode after eventHandlingNeeded was refused".into());
+        }
+        let mut active = vec![0 as Fmi3Boolean; outs.len()];
+        for (when, want) in [("before", true), ("after", false)] {
+            if !want {
+                self.update(cfg, r, false)?;
+            }
+            let p = active.as_mut_ptr();
+            let st = self.checked(
+                cfg,
+                r,
+                "fmi3GetClock",
+                Some(Call::GetClock),
+                Then::Same,
+                |c| unsafe { ffi::get_clock::<M>(c, outs.as_ptr(), outs.len(), p) },
+            )?;
+            if st != 0 {
+                return Err(format!(
+                    "fmi3GetClock of the output clocks {when} fmi3UpdateDiscreteStates failed"
+                ));
+            }
+            if active.iter().any(|&a| a != 0) != want {
+                return Err(format!(
+                    "after eventHandlingNeeded the output clocks are {active:?} {when} fmi3UpdateDiscreteStates"
+                ));
+            }
+        }
+        if self.checked(
+            cfg,
+            r,
+            "fmi3EnterStepMode",
+            Some(Call::EnterStepMode),
+            Then::To(State::StepMode),
+            |c| unsafe { ffi::enter_step_mode::<M>(c) },
+        )? != 0
+        {
+            return Err("fmi3EnterStepMode after the handled tick was refused".into());
+        }
+        r.ticks_handled += 1;
+        Ok(())
+    }
+
     /// A state saved right after a successful fmi3DoStep: a fresh instance must accept it and
     /// continue bit for bit like this one.
     fn honest_state(&mut self, rng: &mut Rng, cfg: &Config, r: &mut Report) -> Result<(), String> {
@@ -1565,6 +1699,33 @@ impl<M: Model> Subject<'_, M> {
                     }
                     if k == 1 && statuses != [0; 3] {
                         return Err(format!("the restored honest state answers {statuses:?} where the original answers fmi3OK"));
+                    }
+                    if flags[0] != 0 {
+                        // An output clock ticked: the event handled on both (each must).
+                        let mut f5 = [0 as Fmi3Boolean; 5];
+                        let mut next = 0.0;
+                        let q = f5.as_mut_ptr();
+                        let handled = unsafe {
+                            [
+                                ffi::enter_event_mode::<M>(c),
+                                ffi::update_discrete_states::<M>(
+                                    c,
+                                    q,
+                                    q.add(1),
+                                    q.add(2),
+                                    q.add(3),
+                                    q.add(4),
+                                    &mut next,
+                                ),
+                                ffi::enter_step_mode::<M>(c),
+                            ]
+                        };
+                        if handled != [0; 3] {
+                            return Err(format!(
+                                "the {} could not handle the event of eventHandlingNeeded: {handled:?}",
+                                if k == 0 { "original" } else { "restored honest state" }
+                            ));
+                        }
                     }
                 }
                 if outs[0]

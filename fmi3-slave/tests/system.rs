@@ -4,6 +4,7 @@
 //! `cargo test --release -p fmi3-slave --test system state_machine::`.
 
 mod c_abi;
+mod counter_cs;
 mod fmu_state;
 mod model_description;
 mod plant_cs;

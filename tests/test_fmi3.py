@@ -507,7 +507,7 @@ def test_the_counters_output_clock_ticks_at_the_steps_that_end_a_cycle(tmp_path)
     ahead, lead_steps = 1), and a step before the event is handled is refused by name."""
     import ctypes
 
-    from em_mes.fmu import FmuCallError, Fmu3
+    from em_mes.fmu import Fmu3
 
     k = Fmu3(FMU3_PATHS["cycle_counter"], "counter")
     try:

@@ -662,6 +662,42 @@ def test_the_model_exchange_loop_through_fmi3_is_the_fmi2_loop_byte_for_byte(tmp
     assert exit_.value.code == 2
     assert "--plant-clock is for Co-Simulation" in capsys.readouterr().err
     assert not (tmp_path / "c").exists()
+    with pytest.raises(SystemExit) as exit_:
+        master.main([str(PAPER_JSON), "--fmi", "3", "--interface", "me", "--clocks", "--cycles", "1",
+                     "--quiet", "--out", str(tmp_path / "k")])
+    assert exit_.value.code == 2
+    assert "--clocks: the clocks are FMI 3.0 Co-Simulation's" in capsys.readouterr().err
+    assert not (tmp_path / "k").exists()
+
+
+def test_the_native_master_runs_fmi3_model_exchange(tmp_path):
+    """`native-master run --fmi 3 --interface me` (Imported3 as cosim::MeSlave, the same MeLoop):
+    its files equal its FMI 2.0 Model Exchange run's byte for byte (checked in
+    tools/tests/native_fmi3.rs too), and its Q agrees with the fmpy master's FMI 3.0 Model
+    Exchange run to 1e-6 relative per cycle: the two masters' solvers differ (ode_solvers' and
+    scipy's DOP853), as on FMI 2.0 (tests/test_me_loop.py), so not byte for byte."""
+    from em_mes import master
+    from test_native_master import build_native_master, run_native
+
+    exe = build_native_master()
+    common = ["run", PAPER_JSON, "--interface", "me", "--cycles", 3, "--quiet"]
+    run_native(exe, *common, "--out", tmp_path / "n2")
+    run_native(exe, *common, "--fmi", 3, "--out", tmp_path / "n3")
+    for f in ("cycles.csv", "trace.csv"):
+        assert (tmp_path / "n3" / f).read_bytes() == (tmp_path / "n2" / f).read_bytes(), f
+    info = json.loads((tmp_path / "n3" / "run.json").read_text())
+    assert (info["fmi"], info["interface"]) == (3, "ModelExchange")
+    assert {f["fmiVersion"] for f in info["fmus"].values()} == {"3.0"}
+    py = master.run(master.Scenario.load(PAPER_JSON).with_(cycles=3), progress=False, interface="me", fmi=3,
+                    out_dir=tmp_path / "p3").q()
+    native = [c["Q"] for c in master.read_cycles(tmp_path / "n3" / "cycles.csv")]
+    assert len(native) == len(py) == 3
+    assert max(abs(a - b) / b for a, b in zip(native, py)) < 1e-6, (native, py)
+    # With a clock path it is refused before anything runs.
+    out = run_native(exe, "run", PAPER_JSON, "--fmi", 3, "--interface", "me", "--clocks", "--cycles", 1, "--quiet",
+                     "--out", tmp_path / "k", check=False)
+    assert out.returncode != 0 and "are for Co-Simulation" in out.stderr, out.stderr
+    assert not (tmp_path / "k").exists()
 
 
 # --- Ecos (ecospy 0.7.2) on the FMI 3.0 FMUs ------------------------------------------------------

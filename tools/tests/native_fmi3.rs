@@ -239,12 +239,16 @@ fn what_fmi3_cannot_run_is_refused_and_errors_name_the_fmu_the_call_and_the_reas
         e.contains("no fmi3SetInputDerivatives") && e.contains("coupling \"held\""),
         "{e}"
     );
+    // Model Exchange runs (the test below); with a clock path it is refused.
     let me = Options {
         model_exchange: Some(cosim::MeOptions::default()),
-        ..quiet(3, false)
+        ..quiet(3, true)
     };
     let e = run_error(&one(Coupling::Held), &me, None);
-    assert!(e.contains("Co-Simulation only"), "{e}");
+    assert!(
+        e.contains("--plant-clock and --clocks are for Co-Simulation"),
+        "{e}"
+    );
     let e = run_error(&one(Coupling::Held), &quiet(2, true), None);
     assert!(e.contains("cycle_reset is FMI 3.0's"), "{e}");
     // An FMU of the other version is refused by path, both ways.
@@ -284,4 +288,45 @@ fn what_fmi3_cannot_run_is_refused_and_errors_name_the_fmu_the_call_and_the_reas
     assert_eq!(e, "plant: 'x' is not a clock");
     let e = p.input_clock("nothing").unwrap_err().to_string();
     assert!(e.starts_with("plant: no variable 'nothing'"), "{e}");
+}
+
+#[test]
+fn model_exchange_through_fmi3_gives_the_fmi2_files_byte_for_byte() {
+    // `run --fmi 3 --interface me`: the same `cosim::MeLoop` (ode_solvers' DOP853) on the FMI
+    // 3.0 FMUs (fmi3InstantiateModelExchange, `Imported3` as `MeSlave`) against the FMI 2.0
+    // FMUs: cycles.csv and trace.csv byte for byte. (Not the fmpy master's files: its solver is
+    // scipy's, whose Q differs by ~1e-9 on FMI 2.0 already, tests/test_me_loop.py.)
+    let dir = scratch("me");
+    let me = |fmi| Options {
+        model_exchange: Some(cosim::MeOptions::default()),
+        ..quiet(fmi, false)
+    };
+    // The scenario's own coupling "derivatives" is no matter in Model Exchange.
+    let sc = paper(Coupling::Derivatives, 3);
+    let (c2, t2, j2) = files(&sc, &me(2), &dir.join("me2"));
+    let (c3, t3, j3) = files(&sc, &me(3), &dir.join("me3"));
+    assert!(
+        c3 == c2,
+        "cycles.csv: FMI 3.0 Model Exchange differs from FMI 2.0"
+    );
+    assert!(
+        t3 == t2,
+        "trace.csv: FMI 3.0 Model Exchange differs from FMI 2.0"
+    );
+    // The comparison can fail: three cycles learned, and Co-Simulation gives other rows.
+    assert_eq!(String::from_utf8(c3.clone()).unwrap().lines().count(), 4);
+    let (cs, _, _) = files(
+        &paper(Coupling::Held, 3),
+        &quiet(3, false),
+        &dir.join("cs3"),
+    );
+    assert_ne!(cs, c3);
+    assert_eq!(j3["interface"], "ModelExchange");
+    assert_eq!(j3["fmi"], 3);
+    assert_eq!(j3["fmus"]["controller"]["fmiVersion"], "3.0");
+    assert_eq!(
+        j3["model_exchange"]["stats"], j2["model_exchange"]["stats"],
+        "the solver did the same steps"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
 }

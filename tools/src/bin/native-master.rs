@@ -175,8 +175,9 @@ struct Common {
     /// Model Exchange: the solver's relative tolerance (absolute: 1e-3 of it).
     #[arg(long, default_value_t = DEFAULT_RTOL)]
     rtol: f64,
-    /// The FMI version of the FMUs: 2 (dist/) or 3 (the FMI 3.0 Co-Simulation FMUs of
-    /// dist/fmi3/, `run` only, held couplings only: FMI 3.0 has no fmi3SetInputDerivatives).
+    /// The FMI version of the FMUs: 2 (dist/) or 3 (the FMI 3.0 FMUs of dist/fmi3/, `run`
+    /// only; Co-Simulation with the held couplings only, FMI 3.0 has no
+    /// fmi3SetInputDerivatives; Model Exchange with --interface me).
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(2..=3))]
     fmi: u32,
     /// Override the scenario's coupling: derivatives, held or jacobi (FMI 3.0: held or jacobi).

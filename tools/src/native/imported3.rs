@@ -75,6 +75,9 @@ enum Mode {
     Instantiated,
     Initialization,
     Step,
+    /// Model Exchange, initialized: Event or Continuous-Time Mode (`cosim::MeLoop` keeps
+    /// track of which).
+    ModelExchange,
     /// After fmi3Terminate or an fmi3Error / fmi3Fatal (`2_3_common_states.adoc:24`).
     Terminated,
 }
@@ -89,6 +92,8 @@ pub struct Imported3<'a> {
     stop: Option<f64>,
     /// The noSetFMUStatePriorToCurrentPoint argument of fmi3DoStep.
     pub no_set_prior: bool,
+    /// Instantiated with fmi3InstantiateModelExchange ([`cosim::MeSlave`]).
+    me: bool,
     _not_send: PhantomData<*mut ()>,
 }
 
@@ -96,7 +101,7 @@ impl Drop for Imported3<'_> {
     fn drop(&mut self) {
         // SAFETY: the instance came from this library and is freed once.
         unsafe {
-            if matches!(self.mode.get(), Mode::Step) {
+            if matches!(self.mode.get(), Mode::Step | Mode::ModelExchange) {
                 self.lib.binding.fmi3Terminate(self.c);
             }
             self.lib.binding.fmi3FreeInstance(self.c);
@@ -150,6 +155,7 @@ impl<'a> Imported3<'a> {
         name: &str,
         c: b::fmi3Instance,
         env: Box<InstanceEnvironment>,
+        me: bool,
     ) -> Imported3<'a> {
         Imported3 {
             lib,
@@ -160,6 +166,7 @@ impl<'a> Imported3<'a> {
             start: 0.0,
             stop: None,
             no_set_prior: true,
+            me,
             _not_send: PhantomData,
         }
     }
@@ -344,6 +351,12 @@ impl Slave for Imported3<'_> {
         // SAFETY: a live instance.
         let st = unsafe { self.lib.binding.fmi3ExitInitializationMode(self.c) };
         self.call(st, "fmi3ExitInitializationMode", &[])?;
+        if self.me {
+            // Model Exchange: Event Mode at the start time, whose event iteration the loop runs
+            // (`2_3_common_states.adoc:432`).
+            self.mode.set(Mode::ModelExchange);
+            return Ok(());
+        }
         // Step Mode, or with eventModeUsed Event Mode: the initial event, then Step Mode
         // (`2_3_common_states.adoc:424-437`).
         self.mode.set(Mode::Step);
@@ -405,6 +418,12 @@ impl Slave for Imported3<'_> {
 
     #[inline]
     fn do_step(&mut self, t: f64, h: f64) -> Result<()> {
+        if self.me {
+            return Err(Error::master(format!(
+                "{}: a Model Exchange instance has no fmi3DoStep",
+                self.name
+            )));
+        }
         let (mut event, mut terminate, mut early) = (false, false, false);
         let mut last = 0.0;
         // SAFETY: every pointer is to a local of the right type.
@@ -541,5 +560,114 @@ impl Imported3<'_> {
         self.call(st, "fmi3SetClock", &clock.names)?;
         self.update_discrete_states()?;
         self.enter_step_mode()
+    }
+}
+
+/// One Model Exchange call with an array argument of length n, the status checked.
+macro_rules! me_array {
+    ($self:ident, $f:ident, $ptr:expr, $n:expr) => {{
+        // SAFETY: the array has the length passed.
+        let st = unsafe { $self.lib.binding.$f($self.c, $ptr, $n) };
+        $self.call(st, stringify!($f), &[])
+    }};
+}
+
+/// FMI 3.0 Model Exchange for `cosim::MeLoop`, the calls of the FMI 2.0 importer's
+/// (`super::imported`) under their FMI 3.0 names: fmi3GetContinuousStateDerivatives for
+/// fmi2GetDerivatives, fmi3UpdateDiscreteStates (its out-arguments as fmi2EventInfo) for
+/// fmi2NewDiscreteStates. The numbers of states and event indicators are the
+/// modelDescription's `<ContinuousStateDerivative>`s and `<EventIndicator>`s.
+impl cosim::MeSlave for Imported3<'_> {
+    fn number_of_states(&self) -> usize {
+        self.lib.model_exchange().map_or(0, |(nx, _)| nx)
+    }
+
+    fn number_of_event_indicators(&self) -> usize {
+        self.lib.model_exchange().map_or(0, |(_, ni)| ni)
+    }
+
+    #[inline]
+    fn set_time(&mut self, t: f64) -> Result<()> {
+        // SAFETY: a live instance.
+        let st = unsafe { self.lib.binding.fmi3SetTime(self.c, t) };
+        self.call(st, "fmi3SetTime", &[])
+    }
+
+    #[inline]
+    fn set_continuous_states(&mut self, x: &[f64]) -> Result<()> {
+        me_array!(self, fmi3SetContinuousStates, x.as_ptr(), x.len())
+    }
+
+    fn get_continuous_states(&mut self, x: &mut [f64]) -> Result<()> {
+        me_array!(self, fmi3GetContinuousStates, x.as_mut_ptr(), x.len())
+    }
+
+    #[inline]
+    fn get_derivatives(&mut self, dx: &mut [f64]) -> Result<()> {
+        me_array!(
+            self,
+            fmi3GetContinuousStateDerivatives,
+            dx.as_mut_ptr(),
+            dx.len()
+        )
+    }
+
+    fn get_event_indicators(&mut self, z: &mut [f64]) -> Result<()> {
+        me_array!(self, fmi3GetEventIndicators, z.as_mut_ptr(), z.len())
+    }
+
+    fn enter_event_mode(&mut self) -> Result<()> {
+        Imported3::enter_event_mode(self)
+    }
+
+    fn new_discrete_states(&mut self) -> Result<fmi2_slave::EventInfo> {
+        let (mut need, mut terminate, mut nominals, mut values, mut defined) =
+            (false, false, false, false, false);
+        let mut next = 0.0;
+        // SAFETY: every pointer is to a local of the right type.
+        let st = unsafe {
+            self.lib.binding.fmi3UpdateDiscreteStates(
+                self.c,
+                &mut need,
+                &mut terminate,
+                &mut nominals,
+                &mut values,
+                &mut defined,
+                &mut next,
+            )
+        };
+        self.call(st, "fmi3UpdateDiscreteStates", &[])?;
+        Ok(fmi2_slave::EventInfo {
+            new_discrete_states_needed: need,
+            terminate_simulation: terminate,
+            nominals_of_continuous_states_changed: nominals,
+            values_of_continuous_states_changed: values,
+            next_event_time: defined.then_some(next),
+        })
+    }
+
+    fn enter_continuous_time_mode(&mut self) -> Result<()> {
+        // SAFETY: a live instance.
+        let st = unsafe { self.lib.binding.fmi3EnterContinuousTimeMode(self.c) };
+        self.call(st, "fmi3EnterContinuousTimeMode", &[])
+    }
+
+    fn completed_integrator_step(&mut self, no_set_prior: bool) -> Result<(bool, bool)> {
+        let (mut enter, mut terminate) = (false, false);
+        // SAFETY: every pointer is to a local of the right type.
+        let st = unsafe {
+            self.lib.binding.fmi3CompletedIntegratorStep(
+                self.c,
+                no_set_prior,
+                &mut enter,
+                &mut terminate,
+            )
+        };
+        self.call(st, "fmi3CompletedIntegratorStep", &[])?;
+        Ok((enter, terminate))
+    }
+
+    fn recent_messages(&self) -> Vec<String> {
+        messages(&self.name)
     }
 }

@@ -263,10 +263,92 @@ impl Fmu3Lib {
         !self.description.clocks.is_empty()
     }
 
+    /// The functions Model Exchange calls beyond those every instance needs ([`NEEDED`]).
+    fn missing_me_functions(&self) -> Vec<&'static str> {
+        let b = &self.binding;
+        [
+            (
+                "fmi3InstantiateModelExchange",
+                b.fmi3InstantiateModelExchange.is_ok(),
+            ),
+            ("fmi3SetTime", b.fmi3SetTime.is_ok()),
+            ("fmi3SetContinuousStates", b.fmi3SetContinuousStates.is_ok()),
+            ("fmi3GetContinuousStates", b.fmi3GetContinuousStates.is_ok()),
+            (
+                "fmi3GetContinuousStateDerivatives",
+                b.fmi3GetContinuousStateDerivatives.is_ok(),
+            ),
+            ("fmi3GetEventIndicators", b.fmi3GetEventIndicators.is_ok()),
+            (
+                "fmi3EnterContinuousTimeMode",
+                b.fmi3EnterContinuousTimeMode.is_ok(),
+            ),
+            (
+                "fmi3CompletedIntegratorStep",
+                b.fmi3CompletedIntegratorStep.is_ok(),
+            ),
+        ]
+        .into_iter()
+        .filter(|(_, ok)| !ok)
+        .map(|(n, _)| n)
+        .collect()
+    }
+
+    /// Model Exchange: (the number of continuous states, of event indicators), `None` if the FMU
+    /// does not declare `<ModelExchange>`.
+    pub fn model_exchange(&self) -> Option<(usize, usize)> {
+        let d = &self.description;
+        d.model_exchange
+            .as_ref()
+            .map(|_| (d.continuous_states, d.event_indicators))
+    }
+
+    /// fmi3InstantiateModelExchange an instance named `name` (as [`Fmu3Lib::instantiate`]:
+    /// this thread, the logging). Refused if the FMU declares no `<ModelExchange>` (or another
+    /// modelIdentifier than its Co-Simulation's binary) or its binary lacks a Model Exchange
+    /// function.
+    pub fn instantiate_me(&self, name: &str, logging_on: bool) -> Result<Imported3<'_>> {
+        let d = &self.description;
+        match d.model_exchange.as_deref() {
+            None => {
+                return Err(format!(
+                    "{}: the FMU declares no <ModelExchange>: it runs as Co-Simulation only",
+                    self.path.display()
+                )
+                .into())
+            }
+            Some(id) if id != d.model_identifier => {
+                return Err(format!(
+                    "{}: <ModelExchange modelIdentifier=\"{id}\"> is not the Co-Simulation binary's \"{}\": \
+                     this master loads one binary",
+                    self.path.display(),
+                    d.model_identifier
+                )
+                .into())
+            }
+            Some(_) => {}
+        }
+        let missing = self.missing_me_functions();
+        if !missing.is_empty() {
+            return Err(format!(
+                "{}: the binary does not export {}, which Model Exchange calls",
+                self.path.display(),
+                missing.join(", ")
+            )
+            .into());
+        }
+        self.instantiate_with(name, logging_on, true)
+    }
+
     /// fmi3InstantiateCoSimulation an instance named `name` (on this thread: it stays here).
     /// With `logging_on` every category is enabled; otherwise loggingOn is still true but only
     /// the status categories are (fmi3SetDebugLogging), so that errors quote the FMU's reason.
     pub fn instantiate(&self, name: &str, logging_on: bool) -> Result<Imported3<'_>> {
+        self.instantiate_with(name, logging_on, false)
+    }
+
+    /// fmi3InstantiateCoSimulation, or fmi3InstantiateModelExchange if `me`.
+    fn instantiate_with(&self, name: &str, logging_on: bool, me: bool) -> Result<Imported3<'_>> {
         clear_messages(name);
         let cname = CString::new(name).map_err(|e| format!("instance name: {e}"))?;
         let token = CString::new(self.description.instantiation_token.as_str())
@@ -277,30 +359,50 @@ impl Fmu3Lib {
         let status_only = !logging_on && !self.status_categories.is_empty();
         // SAFETY: the strings outlive the call; the environment is boxed and kept with the
         // instance, so its address stays valid for every callback until fmi3FreeInstance.
+        let resource_path = self
+            .resource_path
+            .as_ref()
+            .map_or(std::ptr::null(), |p| p.as_ptr());
+        let environment = &*env as *const InstanceEnvironment as b::fmi3InstanceEnvironment;
         let c = unsafe {
-            self.binding.fmi3InstantiateCoSimulation(
-                cname.as_ptr(),
-                token.as_ptr(),
-                self.resource_path
-                    .as_ref()
-                    .map_or(std::ptr::null(), |p| p.as_ptr()),
-                false,
-                logging_on || status_only,
-                self.event_mode_used(),
-                false,
-                std::ptr::null(),
-                0,
-                &*env as *const InstanceEnvironment as b::fmi3InstanceEnvironment,
-                Some(log_message),
-                None,
-            )
+            if me {
+                self.binding.fmi3InstantiateModelExchange(
+                    cname.as_ptr(),
+                    token.as_ptr(),
+                    resource_path,
+                    false,
+                    logging_on || status_only,
+                    environment,
+                    Some(log_message),
+                )
+            } else {
+                self.binding.fmi3InstantiateCoSimulation(
+                    cname.as_ptr(),
+                    token.as_ptr(),
+                    resource_path,
+                    false,
+                    logging_on || status_only,
+                    self.event_mode_used(),
+                    false,
+                    std::ptr::null(),
+                    0,
+                    environment,
+                    Some(log_message),
+                    None,
+                )
+            }
+        };
+        let function = if me {
+            "fmi3InstantiateModelExchange"
+        } else {
+            "fmi3InstantiateCoSimulation"
         };
         if c.is_null() {
             let log = messages(name);
             return Err(Error {
                 fmu: name.to_string(),
                 call: format!(
-                    "{name}: fmi3InstantiateCoSimulation returned NULL: {}",
+                    "{name}: {function} returned NULL: {}",
                     if log.is_empty() {
                         "no message logged".to_string()
                     } else {
@@ -312,7 +414,7 @@ impl Fmu3Lib {
                 messages: log,
             });
         }
-        let instance = Imported3::new(self, name, c, env);
+        let instance = Imported3::new(self, name, c, env, me);
         if status_only {
             let names: Vec<b::fmi3String> =
                 self.status_categories.iter().map(|c| c.as_ptr()).collect();

@@ -3,10 +3,12 @@
 //! standard-conforming XML: docs/fmi3.md, *What remains*).
 //!
 //! Read: `fmiVersion` (3.x), `instantiationToken`, `generationTool`, `<CoSimulation
-//! modelIdentifier hasEventMode canGetAndSetFMUState>`, the `<LogCategories>` names, and every
+//! modelIdentifier hasEventMode canGetAndSetFMUState>`, `<ModelExchange modelIdentifier>` and the
+//! numbers of `<ContinuousStateDerivative>`s and `<EventIndicator>`s of `<ModelStructure>` (the
+//! continuous states and event indicators of Model Exchange), the `<LogCategories>` names, and every
 //! variable of `<ModelVariables>` with its name, value reference, type, causality, variability
 //! and scalar start. Skipped as this master does not use them: units and types, the default
-//! experiment, the model structure, annotations, a `<String>`'s `<Start>` and `<Alias>`es.
+//! experiment, the rest of the model structure, annotations, a `<String>`'s `<Start>` and `<Alias>`es.
 //! Refused with a message naming the FMU and the element: another fmiVersion, no
 //! instantiationToken, no `<CoSimulation>` or no modelIdentifier, a variable type other than
 //! Float64, Int32, Boolean, String and Clock (this master exchanges no other), an array
@@ -43,6 +45,12 @@ pub struct Description {
     /// The Float64, Int32, Boolean and String variables, in document order.
     pub variables: Vec<Var>,
     pub clocks: Vec<Clock>,
+    /// `<ModelExchange modelIdentifier>` if declared, and the `<ContinuousStateDerivative>`s
+    /// and `<EventIndicator>`s of `<ModelStructure>` (FMI 3.0 has no count attributes: the
+    /// number of continuous states and of event indicators).
+    pub model_exchange: Option<String>,
+    pub continuous_states: usize,
+    pub event_indicators: usize,
 }
 
 /// The variable types this master exchanges, with their FMI 2.0 names in the shared table.
@@ -143,6 +151,9 @@ pub fn parse(xml: &str, fmu: &str) -> Result<Description, String> {
         log_categories: Vec::new(),
         variables: Vec::new(),
         clocks: Vec::new(),
+        model_exchange: None,
+        continuous_states: 0,
+        event_indicators: 0,
     };
     let mut root_seen = false;
     let mut co_simulation = false;
@@ -266,6 +277,16 @@ fn element(
             d.has_event_mode = boolean(e, "hasEventMode")?;
             d.can_get_and_set_fmu_state = boolean(e, "canGetAndSetFMUState")?;
         }
+        (1, _, "ModelExchange") => {
+            d.model_exchange = Some(
+                e.get("modelIdentifier")
+                    .filter(|s| !s.is_empty())
+                    .ok_or("<ModelExchange> has no modelIdentifier")?
+                    .to_string(),
+            );
+        }
+        (2, Some("ModelStructure"), "ContinuousStateDerivative") => d.continuous_states += 1,
+        (2, Some("ModelStructure"), "EventIndicator") => d.event_indicators += 1,
         (2, Some("LogCategories"), "Category") => {
             let name = e
                 .get("name")
@@ -474,9 +495,25 @@ mod tests {
                 })
                 .collect();
             assert_eq!(d.clocks, clocks);
+            // Model Exchange: the states are the table's derivatives, the indicators its own.
+            let states = info
+                .variables
+                .iter()
+                .filter(|v| v.derivative.is_some())
+                .count();
+            assert_eq!(d.model_exchange.is_some(), fmu.model_exchange.is_some());
+            if d.model_exchange.is_some() {
+                assert_eq!(d.model_exchange.as_deref(), Some(info.model_identifier));
+                assert_eq!(
+                    (d.continuous_states, d.event_indicators),
+                    (states, indicators)
+                );
+            }
         }
-        // The plant's boundary clock, which --plant-clock raises.
+        // The plant: 3 states (x, v, i) and the gap's event indicator.
         let plant = parse(&crate::FMUS3[0].model_description(), "plant").unwrap();
+        assert_eq!((plant.continuous_states, plant.event_indicators), (3, 1));
+        // The plant's boundary clock, which --plant-clock raises.
         assert_eq!(plant.clocks[0].name, cosim::CYCLE_RESET);
         assert_eq!(plant.clocks[0].causality, "input");
     }

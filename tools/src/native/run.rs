@@ -63,15 +63,20 @@ pub fn check_fmi(scenario: &Scenario, opts: &Options) -> Result<()> {
                 .into(),
         ),
         2 => Ok(()),
+        3 if opts.model_exchange.is_some() && (opts.plant_clock || opts.clocks) => Err(
+            "--plant-clock and --clocks are for Co-Simulation: the Model Exchange loop passes the cycle \
+             through the Int32 cycle of both FMUs"
+                .into(),
+        ),
+        // Model Exchange passes u continuously: no coupling is used, none is refused (as
+        // `em_mes.master.check_fmi`).
+        3 if opts.model_exchange.is_some() => Ok(()),
         3 if scenario.coupling == Coupling::Derivatives => Err(
             "coupling \"derivatives\" needs fmi2SetRealInputDerivatives, which FMI 3.0 does not \
              have (no fmi3SetInputDerivatives): with FMI 3.0 use coupling \"held\" (plant first, \
              u held) or \"jacobi\" (--coupling held)"
                 .into(),
         ),
-        3 if opts.model_exchange.is_some() => {
-            Err("FMI 3.0 runs as Co-Simulation only here: --interface me is FMI 2.0's".into())
-        }
         3 => Ok(()),
         other => Err(format!("FMI version {other} is not 2 or 3").into()),
     }
@@ -406,7 +411,55 @@ pub fn run_me_loaded(
     me: MeOptions,
 ) -> Result<RunOutput> {
     let t_wall = Instant::now();
-    let mut lp = initialize_me(plant, controller, scenario, opts, me)?;
+    let lp = initialize_me(plant, controller, scenario, opts, me)?;
+    run_me(lp, scenario, opts, me, t_wall)
+}
+
+/// The loop of the native master on FMI 3.0 FMUs as Model Exchange.
+pub type Native3MeLoop<'a> = MeLoop<Imported3<'a>, Imported3<'a>>;
+
+/// [`initialize_me`] on FMI 3.0 FMUs (fmi3InstantiateModelExchange).
+pub fn initialize_me3<'a>(
+    plant: &'a Fmu3Lib,
+    controller: &'a Fmu3Lib,
+    scenario: &'a Scenario,
+    opts: &Options,
+    me: MeOptions,
+) -> Result<Native3MeLoop<'a>> {
+    let p = plant.instantiate_me("plant", opts.fmu_logging)?;
+    let c = controller.instantiate_me("controller", opts.fmu_logging)?;
+    MeLoop::initialize(
+        p,
+        c,
+        scenario.plant_parameters(),
+        scenario.controller_parameters(),
+        me,
+    )
+}
+
+/// [`run_me_loaded`] on FMI 3.0 FMUs: the same loop, the FMI 3.0 Model Exchange calls.
+pub fn run_me3_loaded(
+    plant: &Fmu3Lib,
+    controller: &Fmu3Lib,
+    scenario: &Scenario,
+    opts: &Options,
+    me: MeOptions,
+) -> Result<RunOutput> {
+    let t_wall = Instant::now();
+    let lp = initialize_me3(plant, controller, scenario, opts, me)?;
+    let mut out = run_me(lp, scenario, opts, me, t_wall)?;
+    out.timing.fmi = Some(3);
+    Ok(out)
+}
+
+/// The Model Exchange loop `lp` (initialized) through the scenario.
+fn run_me<P: cosim::MeSlave, C: cosim::MeSlave>(
+    mut lp: MeLoop<P, C>,
+    scenario: &Scenario,
+    opts: &Options,
+    me: MeOptions,
+    t_wall: Instant,
+) -> Result<RunOutput> {
     let mut rec = Recorder::new(
         &mut lp.controller,
         scenario.record_every,
@@ -476,6 +529,10 @@ pub fn run(
     if opts.fmi == 3 {
         let plant = Fmu3Lib::load(plant_fmu)?;
         let controller = Fmu3Lib::load(controller_fmu)?;
+        if let Some(me) = opts.model_exchange {
+            let out = run_me3_loaded(&plant, &controller, scenario, opts, me)?;
+            return Ok((out, FmuInfo::of(&plant, &controller)));
+        }
         // The clock path's counter: beside the plant (dist/fmi3/cycle_counter.fmu).
         let counter = if opts.clocks {
             let path = plant_fmu.with_file_name("cycle_counter.fmu");

@@ -201,3 +201,58 @@ fn a_clock_off_the_cycles_end_is_refused_by_name() {
     );
     assert_eq!(c.state(), State::Terminated);
 }
+
+#[test]
+fn both_paths_at_once_end_one_cycle_and_the_states_stay_within_the_bound() {
+    // A master that raises the Int32 `cycle` for the boundary step and the clock after it: the
+    // cycle ends once (the clock at the instant the cycle started ends nothing more).
+    let mut c = controller();
+    let mut t = 0.0;
+    for n in 0..STEPS {
+        let y = inputs(&c, n);
+        c.set_float64(&MEASURED, &y).unwrap();
+        if n + 1 == STEPS {
+            c.set_int32(&[vr::CYCLE], &[1]).unwrap();
+        }
+        c.do_step(t, H).unwrap();
+        t += H;
+    }
+    let learned = |c: &C3| {
+        let v = c.values();
+        let gains = [vr::K1, vr::K2, vr::K3, vr::K, vr::Q, vr::U].map(|r| v.r(r).to_bits());
+        (gains, v.i(vr::ITERATION))
+    };
+    let after_step = learned(&c);
+    assert_eq!(after_step.1, 1);
+    c.enter_event_mode().unwrap();
+    c.set_clock(&[CYCLE_RESET], &[true]).unwrap();
+    c.update_discrete_states().unwrap();
+    c.enter_step_mode().unwrap();
+    // (z follows the inputs as set, as in any Event Mode; the gains, Q and u do not move.)
+    assert_eq!(learned(&c), after_step, "the clock ended a second cycle");
+    // The serialized states with the controller before the boundary step (in the model and,
+    // in Event Mode, in the instant's model too) stay well within the layer's bound.
+    let mut a = controller();
+    let mut t = 0.0;
+    for n in 0..STEPS {
+        let y = inputs(&a, n);
+        a.set_float64(&MEASURED, &y).unwrap();
+        a.do_step(t, H).unwrap();
+        t += H;
+    }
+    let step_mode = a.snapshot().unwrap();
+    let step_bytes = a
+        .serialize_snapshot("fmi3SerializeFMUState", &step_mode)
+        .unwrap()
+        .len();
+    a.enter_event_mode().unwrap();
+    a.set_clock(&[CYCLE_RESET], &[true]).unwrap();
+    let event_mode = a.snapshot().unwrap();
+    let event_bytes = a
+        .serialize_snapshot("fmi3SerializeFMUState", &event_mode)
+        .unwrap()
+        .len();
+    let bound = fmi3_slave::fmu_state::max_state_bytes::<Controller>();
+    println!("serialized: Step Mode {step_bytes} B, Event Mode {event_bytes} B, bound {bound} B");
+    assert!(2 * event_bytes < bound, "{event_bytes} of {bound}");
+}

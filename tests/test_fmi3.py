@@ -630,6 +630,18 @@ def test_em_mes_run_fmi3_on_the_command_line(tmp_path):
     assert proc.returncode == 2, proc
     assert "no fmi3SetInputDerivatives" in proc.stderr and "--coupling held" in proc.stderr, proc.stderr
     assert not (tmp_path / "d").exists()
+    # --clocks on the command line (the counter beside the plant, or --counter), and refused
+    # without --fmi 3 or with --counter alone.
+    out_k = tmp_path / "k"
+    assert master.main(common + ["--fmi", "3", "--clocks", "--counter", str(FMU3_PATHS["cycle_counter"]),
+                                 "--out", str(out_k)]) == 0
+    assert (out_k / "cycles.csv").read_bytes() == (out2 / "cycles.csv").read_bytes()
+    for extra, needle in ((["--clocks"], "needs --fmi 3"), (["--fmi", "3", "--counter", "x.fmu"], "needs --clocks")):
+        proc = subprocess.run([sys.executable, "-m", "em_mes", "run", str(PAPER_JSON), "--coupling", "held",
+                               "--cycles", "1", "--quiet", "--out", str(tmp_path / "r"), *extra],
+                              capture_output=True, text=True)
+        assert proc.returncode == 2 and needle in proc.stderr, proc.stderr
+    assert not (tmp_path / "r").exists()
 
 
 def test_the_model_exchange_loop_through_fmi3_is_the_fmi2_loop_byte_for_byte(tmp_path, capsys):

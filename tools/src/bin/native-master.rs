@@ -175,8 +175,9 @@ struct Common {
     /// Model Exchange: the solver's relative tolerance (absolute: 1e-3 of it).
     #[arg(long, default_value_t = DEFAULT_RTOL)]
     rtol: f64,
-    /// The FMI version of the FMUs: 2 (dist/) or 3 (the FMI 3.0 Co-Simulation FMUs of
-    /// dist/fmi3/, `run` only, held couplings only: FMI 3.0 has no fmi3SetInputDerivatives).
+    /// The FMI version of the FMUs: 2 (dist/) or 3 (the FMI 3.0 FMUs of dist/fmi3/, `run`
+    /// only; Co-Simulation with the held couplings only, FMI 3.0 has no
+    /// fmi3SetInputDerivatives; Model Exchange with --interface me).
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(2..=3))]
     fmi: u32,
     /// Override the scenario's coupling: derivatives, held or jacobi (FMI 3.0: held or jacobi).
@@ -186,6 +187,12 @@ struct Common {
     /// instead of its Int32 cycle.
     #[arg(long)]
     plant_clock: bool,
+    /// --fmi 3: the cycle boundary through clocks: the cycle counter FMU (cycle_counter.fmu
+    /// beside the plant) in the loop, its output clock cycle_tick raising the input clocks
+    /// cycle_reset of the plant and the controller (extends --plant-clock, which keeps the
+    /// controller's Int32 cycle).
+    #[arg(long)]
+    clocks: bool,
 }
 
 impl Common {
@@ -217,9 +224,9 @@ impl Common {
     /// `--fmi 3` and `--plant-clock` where the command runs the FMI 2.0 FMUs only are
     /// refused, not ignored.
     fn fmi2_only(&self, command: &str) -> Result<(), String> {
-        if self.fmi != 2 || self.plant_clock {
+        if self.fmi != 2 || self.plant_clock || self.clocks {
             return Err(format!(
-                "{command} runs the FMI 2.0 FMUs only: --fmi 3 and --plant-clock are for `run`"
+                "{command} runs the FMI 2.0 FMUs only: --fmi 3, --plant-clock and --clocks are for `run`"
             ));
         }
         Ok(())
@@ -243,6 +250,7 @@ impl Common {
             }),
             fmi: self.fmi,
             plant_clock: self.plant_clock,
+            clocks: self.clocks,
         })
     }
 

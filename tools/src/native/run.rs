@@ -31,6 +31,10 @@ pub struct Options {
     /// FMI 3.0: the plant's cycle boundary through its input clock `cycle_reset` (Event Mode)
     /// instead of its Int32 `cycle`.
     pub plant_clock: bool,
+    /// FMI 3.0: the cycle boundary through clocks: the cycle counter's output clock
+    /// `cycle_tick` raises the input clocks `cycle_reset` of the plant and the controller
+    /// ([`cosim::Loop::use_clocks`]; it includes `plant_clock`).
+    pub clocks: bool,
 }
 
 impl Default for Options {
@@ -42,6 +46,7 @@ impl Default for Options {
             model_exchange: None,
             fmi: 2,
             plant_clock: false,
+            clocks: false,
         }
     }
 }
@@ -53,16 +58,25 @@ pub fn check_fmi(scenario: &Scenario, opts: &Options) -> Result<()> {
         2 if opts.plant_clock => Err(
             "--plant-clock: the plant's clock cycle_reset is FMI 3.0's: it needs --fmi 3".into(),
         ),
+        2 if opts.clocks => Err(
+            "--clocks: the cycle counter's output clock and the input clocks are FMI 3.0's: it needs --fmi 3"
+                .into(),
+        ),
         2 => Ok(()),
+        3 if opts.model_exchange.is_some() && (opts.plant_clock || opts.clocks) => Err(
+            "--plant-clock and --clocks are for Co-Simulation: the Model Exchange loop passes the cycle \
+             through the Int32 cycle of both FMUs"
+                .into(),
+        ),
+        // Model Exchange passes u continuously: no coupling is used, none is refused (as
+        // `em_mes.master.check_fmi`).
+        3 if opts.model_exchange.is_some() => Ok(()),
         3 if scenario.coupling == Coupling::Derivatives => Err(
             "coupling \"derivatives\" needs fmi2SetRealInputDerivatives, which FMI 3.0 does not \
              have (no fmi3SetInputDerivatives): with FMI 3.0 use coupling \"held\" (plant first, \
              u held) or \"jacobi\" (--coupling held)"
                 .into(),
         ),
-        3 if opts.model_exchange.is_some() => {
-            Err("FMI 3.0 runs as Co-Simulation only here: --interface me is FMI 2.0's".into())
-        }
         3 => Ok(()),
         other => Err(format!("FMI version {other} is not 2 or 3").into()),
     }
@@ -283,6 +297,17 @@ pub fn initialize3<'a>(
     scenario: &'a Scenario,
     opts: &Options,
 ) -> Result<Native3Loop<'a>> {
+    initialize3_with(plant, controller, None, scenario, opts)
+}
+
+/// [`initialize3`] with the cycle counter of the clock path (`opts.clocks`: required).
+pub fn initialize3_with<'a>(
+    plant: &'a Fmu3Lib,
+    controller: &'a Fmu3Lib,
+    counter: Option<&'a Fmu3Lib>,
+    scenario: &'a Scenario,
+    opts: &Options,
+) -> Result<Native3Loop<'a>> {
     check_fmi(
         scenario,
         &Options {
@@ -302,10 +327,26 @@ pub fn initialize3<'a>(
         scenario.step_size,
         scenario.coupling,
     )?;
-    if opts.plant_clock {
+    if opts.clocks {
+        let counter = counter.ok_or("--clocks needs the cycle counter FMU (cycle_counter.fmu)")?;
+        let mut k = counter.instantiate("counter", opts.fmu_logging)?;
+        k.no_set_prior = opts.no_set_prior;
+        lp.use_clocks(k, cosim::CYCLE_TICK, cosim::CYCLE_RESET)?;
+    } else if opts.plant_clock {
         lp.use_plant_clock(cosim::CYCLE_RESET)?;
     }
     Ok(lp)
+}
+
+/// run.json's `timing.plant_cycle` of an FMI 3.0 run (the fmpy master's words).
+pub fn plant_cycle(opts: &Options) -> &'static str {
+    if opts.clocks {
+        "clocks cycle_tick -> cycle_reset"
+    } else if opts.plant_clock {
+        "clock cycle_reset"
+    } else {
+        "Int32 cycle"
+    }
 }
 
 /// Run the scenario on already loaded FMI 3.0 FMUs (Co-Simulation).
@@ -315,18 +356,22 @@ pub fn run3_loaded(
     scenario: &Scenario,
     opts: &Options,
 ) -> Result<RunOutput> {
+    run3_loaded_with(plant, controller, None, scenario, opts)
+}
+
+/// [`run3_loaded`] with the cycle counter of the clock path (`opts.clocks`: required).
+pub fn run3_loaded_with(
+    plant: &Fmu3Lib,
+    controller: &Fmu3Lib,
+    counter: Option<&Fmu3Lib>,
+    scenario: &Scenario,
+    opts: &Options,
+) -> Result<RunOutput> {
     let t_wall = Instant::now();
-    let lp = initialize3(plant, controller, scenario, opts)?;
+    let lp = initialize3_with(plant, controller, counter, scenario, opts)?;
     let mut out = run_cs(lp, scenario, opts, t_wall)?;
     out.timing.fmi = Some(3);
-    out.timing.plant_cycle = Some(
-        if opts.plant_clock {
-            "clock cycle_reset"
-        } else {
-            "Int32 cycle"
-        }
-        .to_string(),
-    );
+    out.timing.plant_cycle = Some(plant_cycle(opts).to_string());
     Ok(out)
 }
 
@@ -366,7 +411,55 @@ pub fn run_me_loaded(
     me: MeOptions,
 ) -> Result<RunOutput> {
     let t_wall = Instant::now();
-    let mut lp = initialize_me(plant, controller, scenario, opts, me)?;
+    let lp = initialize_me(plant, controller, scenario, opts, me)?;
+    run_me(lp, scenario, opts, me, t_wall)
+}
+
+/// The loop of the native master on FMI 3.0 FMUs as Model Exchange.
+pub type Native3MeLoop<'a> = MeLoop<Imported3<'a>, Imported3<'a>>;
+
+/// [`initialize_me`] on FMI 3.0 FMUs (fmi3InstantiateModelExchange).
+pub fn initialize_me3<'a>(
+    plant: &'a Fmu3Lib,
+    controller: &'a Fmu3Lib,
+    scenario: &'a Scenario,
+    opts: &Options,
+    me: MeOptions,
+) -> Result<Native3MeLoop<'a>> {
+    let p = plant.instantiate_me("plant", opts.fmu_logging)?;
+    let c = controller.instantiate_me("controller", opts.fmu_logging)?;
+    MeLoop::initialize(
+        p,
+        c,
+        scenario.plant_parameters(),
+        scenario.controller_parameters(),
+        me,
+    )
+}
+
+/// [`run_me_loaded`] on FMI 3.0 FMUs: the same loop, the FMI 3.0 Model Exchange calls.
+pub fn run_me3_loaded(
+    plant: &Fmu3Lib,
+    controller: &Fmu3Lib,
+    scenario: &Scenario,
+    opts: &Options,
+    me: MeOptions,
+) -> Result<RunOutput> {
+    let t_wall = Instant::now();
+    let lp = initialize_me3(plant, controller, scenario, opts, me)?;
+    let mut out = run_me(lp, scenario, opts, me, t_wall)?;
+    out.timing.fmi = Some(3);
+    Ok(out)
+}
+
+/// The Model Exchange loop `lp` (initialized) through the scenario.
+fn run_me<P: cosim::MeSlave, C: cosim::MeSlave>(
+    mut lp: MeLoop<P, C>,
+    scenario: &Scenario,
+    opts: &Options,
+    me: MeOptions,
+    t_wall: Instant,
+) -> Result<RunOutput> {
     let mut rec = Recorder::new(
         &mut lp.controller,
         scenario.record_every,
@@ -436,7 +529,19 @@ pub fn run(
     if opts.fmi == 3 {
         let plant = Fmu3Lib::load(plant_fmu)?;
         let controller = Fmu3Lib::load(controller_fmu)?;
-        let out = run3_loaded(&plant, &controller, scenario, opts)?;
+        if let Some(me) = opts.model_exchange {
+            let out = run_me3_loaded(&plant, &controller, scenario, opts, me)?;
+            return Ok((out, FmuInfo::of(&plant, &controller)));
+        }
+        // The clock path's counter: beside the plant (dist/fmi3/cycle_counter.fmu).
+        let counter = if opts.clocks {
+            let path = plant_fmu.with_file_name("cycle_counter.fmu");
+            check_version(&path, 3)?;
+            Some(Fmu3Lib::load(&path)?)
+        } else {
+            None
+        };
+        let out = run3_loaded_with(&plant, &controller, counter.as_ref(), scenario, opts)?;
         return Ok((out, FmuInfo::of(&plant, &controller)));
     }
     let plant = FmuLib::load(plant_fmu)?;

@@ -58,6 +58,20 @@ fn inputs(_: &C3, k: usize) -> [f64; 4] {
 
 const MEASURED: [u32; 4] = [vr::X, vr::V, vr::ACC, vr::I];
 
+/// Steps 0 .. `steps` from t = 0 with [`inputs`], t advanced by H each step (as a master
+/// does): a whole cycle when `steps` is STEPS, ending at the cycle's end. Returns the time
+/// reached.
+fn run_steps(c: &mut C3, steps: usize) -> f64 {
+    let mut t = 0.0;
+    for n in 0..steps {
+        let y = inputs(c, n);
+        c.set_float64(&MEASURED, &y).unwrap();
+        c.do_step(t, H).unwrap();
+        t += H;
+    }
+    t
+}
+
 fn all_outputs(c: &C3) -> Vec<u64> {
     let v = c.values();
     (0..fmu_controller::VARIABLES.len() as u32)
@@ -107,13 +121,7 @@ fn the_clock_ends_a_cycle_as_the_int32_cycle_does_bit_for_bit() {
     // The comparison can fail: three cycles were learned (iteration), and the gains moved.
     let c = {
         let mut c = controller();
-        let mut t = 0.0;
-        for n in 0..STEPS {
-            let y = inputs(&c, n);
-            c.set_float64(&MEASURED, &y).unwrap();
-            c.do_step(t, H).unwrap();
-            t += H;
-        }
+        run_steps(&mut c, STEPS);
         c.enter_event_mode().unwrap();
         c.set_clock(&[CYCLE_RESET], &[true]).unwrap();
         c.update_discrete_states().unwrap();
@@ -123,24 +131,14 @@ fn the_clock_ends_a_cycle_as_the_int32_cycle_does_bit_for_bit() {
     assert_ne!(int32[STEPS - 2], int32[STEPS - 1]);
     // Without the clock the cycle does not end.
     let mut d = controller();
-    for n in 0..STEPS {
-        let y = inputs(&d, n);
-        d.set_float64(&MEASURED, &y).unwrap();
-        d.do_step(n as f64 * H, H).unwrap();
-    }
+    run_steps(&mut d, STEPS);
     assert_eq!(d.values().i(vr::ITERATION), 0);
 }
 
 #[test]
 fn a_state_with_the_clock_event_pending_continues_bit_for_bit() {
     let mut a = controller();
-    let mut t = 0.0;
-    for n in 0..STEPS {
-        let y = inputs(&a, n);
-        a.set_float64(&MEASURED, &y).unwrap();
-        a.do_step(t, H).unwrap();
-        t += H;
-    }
+    let mut t = run_steps(&mut a, STEPS);
     a.enter_event_mode().unwrap();
     a.set_clock(&[CYCLE_RESET], &[true]).unwrap();
     let snap = a.snapshot().unwrap();
@@ -185,11 +183,7 @@ fn a_state_with_the_clock_event_pending_continues_bit_for_bit() {
 #[test]
 fn a_clock_off_the_cycles_end_is_refused_by_name() {
     let mut c = controller();
-    for n in 0..STEPS / 2 {
-        let y = inputs(&c, n);
-        c.set_float64(&MEASURED, &y).unwrap();
-        c.do_step(n as f64 * H, H).unwrap();
-    }
+    run_steps(&mut c, STEPS / 2);
     c.enter_event_mode().unwrap();
     c.set_clock(&[CYCLE_RESET], &[true]).unwrap();
     assert_eq!(c.update_discrete_states().err(), Some(Refused::Error));
@@ -233,13 +227,7 @@ fn both_paths_at_once_end_one_cycle_and_the_states_stay_within_the_bound() {
     // The serialized states with the controller before the boundary step (in the model and,
     // in Event Mode, in the instant's model too) stay well within the layer's bound.
     let mut a = controller();
-    let mut t = 0.0;
-    for n in 0..STEPS {
-        let y = inputs(&a, n);
-        a.set_float64(&MEASURED, &y).unwrap();
-        a.do_step(t, H).unwrap();
-        t += H;
-    }
+    run_steps(&mut a, STEPS);
     let step_mode = a.snapshot().unwrap();
     let step_bytes = a
         .serialize_snapshot("fmi3SerializeFMUState", &step_mode)

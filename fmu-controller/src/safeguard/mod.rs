@@ -753,19 +753,24 @@ mod tests {
         }
     }
 
+    /// The verdicts' frame with the paper's reference, its nominal gains and [`COST`].
+    fn context<'a>(s: &'a SafeguardSettings, m: &'a NominalModel) -> Context<'a> {
+        Context {
+            settings: s,
+            model: m,
+            reference: &REFERENCE,
+            nominal: &NOMINAL,
+            cost: &COST,
+        }
+    }
+
     fn admit(
         s: &SafeguardSettings,
         m: &NominalModel,
         candidate: Gains,
         centre: Option<Gains>,
     ) -> (Safeguard, Admission) {
-        let ctx = Context {
-            settings: s,
-            model: m,
-            reference: &REFERENCE,
-            nominal: &NOMINAL,
-            cost: &COST,
-        };
+        let ctx = context(s, m);
         let mut sg = Safeguard::new(m, &REFERENCE, s.sampled_margin).unwrap();
         sg.set_step(Some(5e-4));
         let a = sg.admit(&ctx, s.mode, candidate, centre, &NOMINAL);
@@ -964,16 +969,21 @@ mod tests {
         (m, s)
     }
 
+    /// Uniform numbers in [0, 1) from SplitMix64 seeded with `state`.
+    fn splitmix(mut state: u64) -> impl FnMut() -> f64 {
+        move || {
+            state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
     #[test]
     fn no_admitted_candidate_is_predicted_to_cost_more_than_the_bound() {
         let (m, s) = lightly_damped();
-        let ctx = Context {
-            settings: &s,
-            model: &m,
-            reference: &REFERENCE,
-            nominal: &NOMINAL,
-            cost: &COST,
-        };
+        let ctx = context(&s, &m);
         let env = s.envelope.unwrap();
         let mut sg = Safeguard::new(&m, &REFERENCE, s.sampled_margin).unwrap();
         sg.set_step(Some(1e-4));
@@ -991,15 +1001,8 @@ mod tests {
             )
             .unwrap();
         sg.observe_cost(&NOMINAL, q1);
-        // Candidates log-uniform within a factor e^±2.5 of the nominal gains (SplitMix64).
-        let mut state = 0x2545_f491_4f6c_dd1d_u64;
-        let mut uniform = || {
-            state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-            let mut z = state;
-            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-        };
+        // Candidates log-uniform within a factor e^±2.5 of the nominal gains.
+        let mut uniform = splitmix(0x2545_f491_4f6c_dd1d);
         let (mut refused, mut checked, mut in_force) = (0, 0, NOMINAL);
         // The lightly damped gains learners 1 and 2 reached in this scenario first.
         let lightly_damped = [
@@ -1063,28 +1066,15 @@ mod tests {
         // the next, the other forgets them before each. Every admission and every state is the
         // same; the first makes fewer predicted cycles.
         let (m, s) = lightly_damped();
-        let ctx = Context {
-            settings: &s,
-            model: &m,
-            reference: &REFERENCE,
-            nominal: &NOMINAL,
-            cost: &COST,
-        };
+        let ctx = context(&s, &m);
         let mut warm = Safeguard::new(&m, &REFERENCE, s.sampled_margin).unwrap();
         warm.set_step(Some(1e-4));
         let mut cold = warm.clone();
         let (mut in_force, mut cold_made, mut refused) = (NOMINAL, 0, 0);
         let n = NOMINAL.as_array();
-        // Candidates log-uniform within a factor e^±2.5 of the nominal gains (SplitMix64),
-        // their centre halfway there.
-        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut uniform = || {
-            state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-            let mut z = state;
-            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
-        };
+        // Candidates log-uniform within a factor e^±2.5 of the nominal gains, their centre
+        // halfway there.
+        let mut uniform = splitmix(0x9e37_79b9_7f4a_7c15);
         for i in 0..12 {
             let f: [f64; 4] = std::array::from_fn(|_| 5.0 * uniform() - 2.5);
             let candidate = Gains::from_array(std::array::from_fn(|j| n[j] * f[j].exp()));

@@ -222,22 +222,8 @@ impl<'a> Imported3<'a> {
     /// fmi3UpdateDiscreteStates until no discrete state needs an update (Event Mode).
     fn update_discrete_states(&mut self) -> Result<()> {
         for _ in 0..MAX_UPDATES {
-            let (mut need, mut terminate, mut nominals, mut values, mut defined) =
-                (false, false, false, false, false);
-            let mut next = 0.0;
-            // SAFETY: every pointer is to a local of the right type.
-            let st = unsafe {
-                self.lib.binding.fmi3UpdateDiscreteStates(
-                    self.c,
-                    &mut need,
-                    &mut terminate,
-                    &mut nominals,
-                    &mut values,
-                    &mut defined,
-                    &mut next,
-                )
-            };
-            self.call(st, "fmi3UpdateDiscreteStates", &[])?;
+            let info = self.fmi3_update_discrete_states()?;
+            let (need, terminate) = (info.new_discrete_states_needed, info.terminate_simulation);
             if terminate {
                 return Err(self.refused("fmi3UpdateDiscreteStates set terminateSimulation".into()));
             }
@@ -424,25 +410,7 @@ impl Slave for Imported3<'_> {
                 self.name
             )));
         }
-        let (mut event, mut terminate, mut early) = (false, false, false);
-        let mut last = 0.0;
-        // SAFETY: every pointer is to a local of the right type.
-        let st = unsafe {
-            self.lib.binding.fmi3DoStep(
-                self.c,
-                t,
-                h,
-                self.no_set_prior,
-                &mut event,
-                &mut terminate,
-                &mut early,
-                &mut last,
-            )
-        };
-        if st > b::fmi3Status_fmi3Warning {
-            let call = format!("fmi3DoStep(t = {}, h = {})", fmt_g(t, 9), fmt_g(h, 6));
-            return Err(self.error(st, &call, &[]));
-        }
+        let (event, terminate, early, last) = self.fmi3_do_step(t, h)?;
         if event | terminate | early {
             return self.after_step(t, h, event, terminate, early, last);
         }
@@ -450,63 +418,17 @@ impl Slave for Imported3<'_> {
     }
 
     fn input_clock(&self, name: &str) -> Result<Group> {
-        match self.lib.clocks().iter().find(|c| c.name == name) {
-            Some(c) if c.causality == "input" => Ok(Group {
-                vrs: vec![c.vr],
-                names: vec![name.to_string()],
-            }),
-            Some(c) => Err(Error::master(format!(
-                "{}: '{name}' is an {} clock, not an input clock",
-                self.name, c.causality
-            ))),
-            None if self.variable(name).is_some() => Err(Error::master(format!(
-                "{}: '{name}' is not a clock",
-                self.name
-            ))),
-            None => Err(self.no_variable(name)),
-        }
+        self.clock(name, "input")
     }
 
     fn output_clock(&self, name: &str) -> Result<Group> {
-        match self.lib.clocks().iter().find(|c| c.name == name) {
-            Some(c) if c.causality == "output" => Ok(Group {
-                vrs: vec![c.vr],
-                names: vec![name.to_string()],
-            }),
-            Some(c) => Err(Error::master(format!(
-                "{}: '{name}' is an {} clock, not an output clock",
-                self.name, c.causality
-            ))),
-            None if self.variable(name).is_some() => Err(Error::master(format!(
-                "{}: '{name}' is not a clock",
-                self.name
-            ))),
-            None => Err(self.no_variable(name)),
-        }
+        self.clock(name, "output")
     }
 
     /// fmi3DoStep; on eventHandlingNeeded Event Mode, fmi3GetClock(`clock`),
     /// fmi3UpdateDiscreteStates, fmi3EnterStepMode (`4_2:148`, `2_3:575`).
     fn do_step_ticked(&mut self, t: f64, h: f64, clock: &Group) -> Result<bool> {
-        let (mut event, mut terminate, mut early) = (false, false, false);
-        let mut last = 0.0;
-        // SAFETY: every pointer is to a local of the right type.
-        let st = unsafe {
-            self.lib.binding.fmi3DoStep(
-                self.c,
-                t,
-                h,
-                self.no_set_prior,
-                &mut event,
-                &mut terminate,
-                &mut early,
-                &mut last,
-            )
-        };
-        if st > b::fmi3Status_fmi3Warning {
-            let call = format!("fmi3DoStep(t = {}, h = {})", fmt_g(t, 9), fmt_g(h, 6));
-            return Err(self.error(st, &call, &[]));
-        }
+        let (event, terminate, early, last) = self.fmi3_do_step(t, h)?;
         if terminate | early {
             self.after_step(t, h, event, terminate, early, last)?;
         }
@@ -545,6 +467,77 @@ impl Slave for Imported3<'_> {
 }
 
 impl Imported3<'_> {
+    /// One fmi3UpdateDiscreteStates, its out-arguments as FMI 2.0's event info.
+    fn fmi3_update_discrete_states(&mut self) -> Result<fmi2_slave::EventInfo> {
+        let (mut need, mut terminate, mut nominals, mut values, mut defined) =
+            (false, false, false, false, false);
+        let mut next = 0.0;
+        // SAFETY: every pointer is to a local of the right type.
+        let st = unsafe {
+            self.lib.binding.fmi3UpdateDiscreteStates(
+                self.c,
+                &mut need,
+                &mut terminate,
+                &mut nominals,
+                &mut values,
+                &mut defined,
+                &mut next,
+            )
+        };
+        self.call(st, "fmi3UpdateDiscreteStates", &[])?;
+        Ok(fmi2_slave::EventInfo {
+            new_discrete_states_needed: need,
+            terminate_simulation: terminate,
+            nominals_of_continuous_states_changed: nominals,
+            values_of_continuous_states_changed: values,
+            next_event_time: defined.then_some(next),
+        })
+    }
+
+    /// fmi3DoStep from `t` over `h`: (eventHandlingNeeded, terminateSimulation, earlyReturn,
+    /// lastSuccessfulTime), a status above fmi3Warning an [`Error`].
+    fn fmi3_do_step(&mut self, t: f64, h: f64) -> Result<(bool, bool, bool, f64)> {
+        let (mut event, mut terminate, mut early) = (false, false, false);
+        let mut last = 0.0;
+        // SAFETY: every pointer is to a local of the right type.
+        let st = unsafe {
+            self.lib.binding.fmi3DoStep(
+                self.c,
+                t,
+                h,
+                self.no_set_prior,
+                &mut event,
+                &mut terminate,
+                &mut early,
+                &mut last,
+            )
+        };
+        if st > b::fmi3Status_fmi3Warning {
+            let call = format!("fmi3DoStep(t = {}, h = {})", fmt_g(t, 9), fmt_g(h, 6));
+            return Err(self.error(st, &call, &[]));
+        }
+        Ok((event, terminate, early, last))
+    }
+
+    /// The clock `name` of `causality` ("input" or "output") as a group of one, else why not.
+    fn clock(&self, name: &str, causality: &str) -> Result<Group> {
+        match self.lib.clocks().iter().find(|c| c.name == name) {
+            Some(c) if c.causality == causality => Ok(Group {
+                vrs: vec![c.vr],
+                names: vec![name.to_string()],
+            }),
+            Some(c) => Err(Error::master(format!(
+                "{}: '{name}' is an {} clock, not an {causality} clock",
+                self.name, c.causality
+            ))),
+            None if self.variable(name).is_some() => Err(Error::master(format!(
+                "{}: '{name}' is not a clock",
+                self.name
+            ))),
+            None => Err(self.no_variable(name)),
+        }
+    }
+
     /// In Event Mode: `clock` activated, the discrete states updated, Step Mode again.
     fn set_clock_and_update(&mut self, clock: &Group) -> Result<()> {
         let active = vec![true; clock.vrs.len()];
@@ -621,29 +614,7 @@ impl cosim::MeSlave for Imported3<'_> {
     }
 
     fn new_discrete_states(&mut self) -> Result<fmi2_slave::EventInfo> {
-        let (mut need, mut terminate, mut nominals, mut values, mut defined) =
-            (false, false, false, false, false);
-        let mut next = 0.0;
-        // SAFETY: every pointer is to a local of the right type.
-        let st = unsafe {
-            self.lib.binding.fmi3UpdateDiscreteStates(
-                self.c,
-                &mut need,
-                &mut terminate,
-                &mut nominals,
-                &mut values,
-                &mut defined,
-                &mut next,
-            )
-        };
-        self.call(st, "fmi3UpdateDiscreteStates", &[])?;
-        Ok(fmi2_slave::EventInfo {
-            new_discrete_states_needed: need,
-            terminate_simulation: terminate,
-            nominals_of_continuous_states_changed: nominals,
-            values_of_continuous_states_changed: values,
-            next_event_time: defined.then_some(next),
-        })
+        self.fmi3_update_discrete_states()
     }
 
     fn enter_continuous_time_mode(&mut self) -> Result<()> {

@@ -390,8 +390,18 @@ pub fn initialize_me<'a>(
 ) -> Result<NativeMeLoop<'a>> {
     let p = plant.instantiate_me("plant", opts.fmu_logging)?;
     let c = controller.instantiate_me("controller", opts.fmu_logging)?;
-    // The master's coupling is a Co-Simulation matter: the scenario may name it for the
-    // controller, whose Model Exchange ignores it.
+    me_loop(p, c, scenario, me)
+}
+
+/// The Model Exchange loop of two instances with the scenario's parameters. The master's
+/// coupling is a Co-Simulation matter: the scenario may name it for the controller, whose
+/// Model Exchange ignores it.
+fn me_loop<S: cosim::MeSlave>(
+    p: S,
+    c: S,
+    scenario: &Scenario,
+    me: MeOptions,
+) -> Result<MeLoop<S, S>> {
     MeLoop::initialize(
         p,
         c,
@@ -428,13 +438,7 @@ pub fn initialize_me3<'a>(
 ) -> Result<Native3MeLoop<'a>> {
     let p = plant.instantiate_me("plant", opts.fmu_logging)?;
     let c = controller.instantiate_me("controller", opts.fmu_logging)?;
-    MeLoop::initialize(
-        p,
-        c,
-        scenario.plant_parameters(),
-        scenario.controller_parameters(),
-        me,
-    )
+    me_loop(p, c, scenario, me)
 }
 
 /// [`run_me_loaded`] on FMI 3.0 FMUs: the same loop, the FMI 3.0 Model Exchange calls.

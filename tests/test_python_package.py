@@ -6,8 +6,12 @@ The new virtualenv sees the project environment's third-party packages (a .pth l
 site-packages, not a site directory: the project's editable em_mes hook stays out), so pip
 resolves the package's declared dependencies against those instead of downloading and unpacking
 numpy, lxml and fmpy again, and it is made without a pip of its own (the project's pip installs
-into it with --python): 5 s instead of 15 s, measured. What is installed, the package and its
-console script, is the new environment's own."""
+into it with --python). Measured on this machine: the virtualenv with its pip took 4.6 s and
+the install 9.6 s before; the whole test takes 5.5 s. What is installed, the package
+and its console script, is the new environment's own. What this no longer shows is that the
+declared dependencies alone suffice in an empty environment (an import the package makes but
+does not declare would be found in the project's); it checks that pip resolved the declared one,
+fmpy, which brings numpy and lxml."""
 
 from __future__ import annotations
 
@@ -60,6 +64,10 @@ def test_pip_install_and_the_console_script_run_a_cycle(tmp_path, plant_fmu, con
     sc = Scenario.load(ROOT / "scenarios" / "paper.json").with_(cycles=1, step_size=1e-4)
     master.run(sc, plant_fmu, controller_fmu, progress=False, out_dir=tmp_path / "here")
     assert (out / "cycles.csv").read_bytes() == (tmp_path / "here" / "cycles.csv").read_bytes()
+    # The declared dependency is the installed package's metadata, resolved by pip.
+    requires = subprocess.run([str(py), "-c", "import importlib.metadata as m; print(m.requires('em-mes'))"],
+                              capture_output=True, text=True, check=True).stdout
+    assert "fmpy" in requires, requires
     # python -m em_mes is the same command.
     help_ = subprocess.run([str(py), "-m", "em_mes", "--help"], capture_output=True, text=True, check=True)
     assert "em-mes run" in help_.stdout

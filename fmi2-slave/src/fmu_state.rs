@@ -414,6 +414,9 @@ pub fn check_snapshot<M: Model>(snap: &Snapshot<M>) -> Result<(), String> {
     let model_exchange = snap.interface == crate::state::Interface::ModelExchange;
     snap.model.check_restored_interface(model_exchange)?;
     let mut derived = snap.model.check_restored(v, initialized)?;
+    if initialized {
+        snap.model.check_restored_time(snap.time)?;
+    }
     if initialized && model_exchange {
         // Model Exchange: the outputs are those of the state's time, continuous states and
         // inputs (they may depend on time: the controller's). A state whose outputs the model

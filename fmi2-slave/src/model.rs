@@ -251,6 +251,13 @@ pub trait Model: Clone + Serialize + DeserializeOwned + Sized + 'static {
         Ok(())
     }
 
+    /// A restored state against its time `t` (the layer's, initialized states only): `Err`
+    /// (naming the field) if the model holds a time that is not the state's. Default: the
+    /// model holds no time of its own to compare.
+    fn check_restored_time(&self, _t: f64) -> Result<(), String> {
+        Ok(())
+    }
+
     /// Model Exchange: `Some` if the model can be instantiated as fmi2ModelExchange. The
     /// methods `me_*` below are then its equations; their defaults serve a model without
     /// continuous states.

@@ -293,13 +293,25 @@ impl Controller {
         Ok(r)
     }
 
-    /// A restored `boundary_start`: a controller state of its own (the same checks), before a
-    /// step of this state's length that reached its cycle's end, in the same cycle, holding no
-    /// `boundary_start` itself, after a step that did not start a cycle, in Co-Simulation.
+    /// A restored `boundary_start`: a controller state of its own (the same checks, its
+    /// settings the parameter values), before a step of this state's length that reached its
+    /// cycle's end, in the same cycle, holding no `boundary_start` itself, after a step that did
+    /// not start a cycle, in Co-Simulation, with this state's learner and coupling (a step that
+    /// ends no cycle changes neither, except the first step and the steps that still tell the
+    /// order of the coupling). That the step ended at the state's time is
+    /// [`Model::check_restored_time`]'s.
     fn check_boundary_start(&self, b: &BoundaryStart, settings: &Settings) -> Result<(), String> {
         let c = &b.before;
+        if c.settings != *settings {
+            return Err(format!(
+                "boundary_start: the controller before the step that reached the cycle's end has \
+                 settings that are not the parameter values: {}",
+                settings::first_difference(settings, &c.settings)
+            ));
+        }
         c.check_state(settings)
             .map_err(|e| format!("boundary_start: {e}"))?;
+        let settled = c.h_last.is_some() && !c.order_open;
         let why = if c.boundary_start.is_some() {
             "it holds a boundary_start itself"
         } else if self.model_exchange || c.model_exchange {
@@ -314,6 +326,10 @@ impl Controller {
             || c.cycle_started_at.to_bits() != self.cycle_started_at.to_bits()
         {
             "it is another cycle's"
+        } else if settled && c.learner != self.learner {
+            "its learner is not this state's"
+        } else if settled && c.coupling != self.coupling {
+            "its coupling is not this state's"
         } else {
             return Ok(());
         };
@@ -353,9 +369,8 @@ impl Controller {
         };
         if start.t + start.h != t {
             return Err(StepError::Error(format!(
-                "the clock cycle_reset at t = {} s: the step that reached the cycle's end ended at {} s",
-                Num(t),
-                Num(start.t + start.h)
+                "the clock cycle_reset at t = {t:?} s: the step that reached the cycle's end ended at {:?} s",
+                start.t + start.h
             )));
         }
         let mut c = start.before.clone();
@@ -630,6 +645,19 @@ impl Model for Controller {
             return Err("a Co-Simulation state with the controller's Model Exchange flag".into());
         }
         Ok(())
+    }
+
+    /// The step a restored `boundary_start` was saved before ended at the state's time `t`
+    /// (the clock `cycle_reset` does that step again and refuses any other time).
+    fn check_restored_time(&self, t: f64) -> Result<(), String> {
+        match &self.boundary_start {
+            Some(b) if (b.t + b.h).to_bits() != t.to_bits() => Err(format!(
+                "boundary_start: the step that reached the cycle's end ends at {:?} s, the state's \
+                 time is {t:?} s",
+                b.t + b.h
+            )),
+            _ => Ok(()),
+        }
     }
 
     // Model Exchange: see crate::model_exchange.

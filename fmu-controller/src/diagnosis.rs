@@ -27,7 +27,8 @@ impl Controller {
             "at t = {} s the reference ended {} s ago (cycle_time = {} s) and the input 'cycle' has not \
              changed: no cycle cost is taken and nothing is learned; connect cycle_counter.cycle (or a \
              counter of your own, incremented for the step that ends at each multiple of cycle_time) to \
-             'cycle' of both FMUs",
+             'cycle' of both FMUs (FMI 3.0: or activate their clock cycle_reset in the Event Mode after that \
+             step)",
             Num(t_end),
             Num(self.tau - tf),
             Num(tf)

@@ -128,11 +128,21 @@ fn the_clock_ends_a_cycle_as_the_int32_cycle_does_bit_for_bit() {
         c
     };
     assert_eq!(c.values().i(vr::ITERATION), 1);
-    assert_ne!(int32[STEPS - 2], int32[STEPS - 1]);
-    // Without the clock the cycle does not end.
+    // Without the clock or the Int32 `cycle` no cycle ends: the outputs are the same up to
+    // the step that reaches the first cycle's end and differ from there on.
     let mut d = controller();
-    run_steps(&mut d, STEPS);
+    let mut t = 0.0;
+    let mut none = vec![];
+    for n in 0..3 * STEPS {
+        let y = inputs(&d, n);
+        d.set_float64(&MEASURED, &y).unwrap();
+        d.do_step(t, H).unwrap();
+        t += H;
+        none.push(all_outputs(&d));
+    }
     assert_eq!(d.values().i(vr::ITERATION), 0);
+    assert!(none[..STEPS - 1] == int32[..STEPS - 1]);
+    assert!((STEPS - 1..3 * STEPS).all(|k| none[k] != int32[k]));
 }
 
 #[test]
@@ -171,13 +181,74 @@ fn a_state_with_the_clock_event_pending_continues_bit_for_bit() {
     let text = String::from_utf8(bytes).unwrap();
     let tampered = text.replacen("\"h\":0.0001", "\"h\":0.0002", 1);
     assert_ne!(tampered, text);
+    assert_refused(&tampered, "its step is not the last step");
+    // The controller before the step with other settings (a cost bound of 3, the parameter
+    // says 2): refused, naming the field.
+    let at = text.find("\"boundary_start\"").unwrap();
+    let (head, tail) = text.split_at(at);
+    let other = format!(
+        "{head}{}",
+        tail.replacen("\"cost_bound\":2.0", "\"cost_bound\":3.0", 1)
+    );
+    assert_ne!(other, text);
+    assert_refused(&other, "cost_bound");
+}
+
+/// A state's bytes that a fresh controller must refuse, with `why` in the message.
+fn assert_refused(bytes: &str, why: &str) {
     let mut c = controller();
     assert_eq!(
-        c.deserialize_snapshot(tampered.as_bytes()).err(),
-        Some(Refused::Error)
+        c.deserialize_snapshot(bytes.as_bytes()).err(),
+        Some(Refused::Error),
+        "{why}"
     );
     let last = c.sink().0.borrow().last().cloned().unwrap_or_default();
-    assert!(last.contains("boundary_start"), "{last}");
+    assert!(
+        last.contains("boundary_start") && last.contains(why),
+        "{why}: {last}"
+    );
+}
+
+/// After cycle 1 ended by the clock and the coupling's order told, the controller before the
+/// step that reaches cycle 2's end holds this state's learner: one with another count of
+/// refusals is refused by name.
+#[test]
+fn a_boundary_start_with_another_learner_is_refused() {
+    let mut a = controller();
+    let mut t = run_steps(&mut a, STEPS);
+    a.enter_event_mode().unwrap();
+    a.set_clock(&[CYCLE_RESET], &[true]).unwrap();
+    a.update_discrete_states().unwrap();
+    a.enter_step_mode().unwrap();
+    for n in STEPS..2 * STEPS {
+        let y = inputs(&a, n);
+        a.set_float64(&MEASURED, &y).unwrap();
+        a.do_step(t, H).unwrap();
+        t += H;
+    }
+    let snap = a.snapshot().unwrap();
+    let bytes = a
+        .serialize_snapshot("fmi3SerializeFMUState", &snap)
+        .unwrap();
+    let text = String::from_utf8(bytes).unwrap();
+    // The honest state is accepted.
+    let mut b = controller();
+    assert!(b.deserialize_snapshot(text.as_bytes()).is_ok());
+    let at = text.find("\"boundary_start\"").unwrap();
+    let (head, tail) = text.split_at(at);
+    let r = tail.find("\"candidate\":{\"k1\":").unwrap() + "\"candidate\":{\"k1\":".len();
+    let end = r + tail[r..].find(',').unwrap();
+    let k1: f64 = tail[r..end].parse().unwrap();
+    let other = format!("{head}{}{}{}", &tail[..r], k1 * 1.01, &tail[end..]);
+    assert_refused(&other, "its learner is not this state's");
+    // The step shifted by 1e-12 s: it still reaches the cycle's end, but does not end at the
+    // state's time (the clock would refuse it then): refused now, naming both times.
+    let h_at = text.find("\"h\":0.0001").unwrap();
+    let t_at = text[..h_at].rfind("\"t\":").unwrap() + 4;
+    let t: f64 = text[t_at..h_at - 1].parse().unwrap();
+    let shifted = format!("{}{}{}", &text[..t_at], t + 1e-12, &text[h_at - 1..]);
+    assert_ne!(shifted, text);
+    assert_refused(&shifted, "the state's time");
 }
 
 #[test]

@@ -114,8 +114,8 @@ type PredictionKey = ([u64; 4], [u64; 2], [u64; 2]);
 /// The predicted cycles already made, for the verdicts of this cycle end and the one before:
 /// a prediction is deterministic (the same gains, plant, reset state and settings give the same
 /// cycle bit for bit), and about a fifth of a run's predictions repeat one of the two cycle
-/// ends' (measured on paper.json, 40 cycles: 1 029 of 4 500; the nominal gains and the gains in
-/// force are predicted at the same plants again and again). `context` is the settings the
+/// ends' (the nominal gains and the gains in force are predicted at the same plants again and
+/// again; docs/design.md, "What the safeguard costs", has the counts). `context` is the settings the
 /// predictions were made with (written out in full; another context empties the memo). Not part
 /// of the FMU state, equal whatever it holds, like [`BestCosts`], and written without its
 /// contents (a restored instance, which starts with none, prints as the original does).
@@ -1105,7 +1105,21 @@ mod tests {
             warm_made < cold_made && warm_made > 0,
             "{warm_made} predicted cycles made keeping them, {cold_made} forgetting them"
         );
-        // Another cost is another context: what was kept for this one is not used for it.
+        let mode = SafeguardMode::ProjectCentre;
+        let candidate = Gains::from_array(std::array::from_fn(|j| n[j] * 3.0));
+        // Another reset state is another key: the same admission as made afresh.
+        for sg in [&mut warm, &mut cold] {
+            sg.set_reset(1.2e-5, 0.0);
+        }
+        cold.predictions = RefCell::default();
+        let before = warm.predictions.get_mut().made;
+        assert_eq!(
+            warm.admit(&ctx, mode, candidate, None, &in_force),
+            cold.admit(&ctx, mode, candidate, None, &in_force)
+        );
+        assert!(warm.predictions.get_mut().made > before);
+        // Another cost is another context: nothing kept for the first is used for it (every
+        // prediction this cycle end holds was made for it).
         let terminal = Cost {
             kind: crate::cost::CostKind::Terminal,
             ..COST
@@ -1114,13 +1128,15 @@ mod tests {
             cost: &terminal,
             ..ctx
         };
-        let candidate = Gains::from_array(std::array::from_fn(|j| n[j] * 3.0));
         cold.predictions = RefCell::default();
-        let mode = SafeguardMode::ProjectCentre;
+        let before = warm.predictions.get_mut().made;
         assert_eq!(
             warm.admit(&other, mode, candidate, None, &in_force),
             cold.admit(&other, mode, candidate, None, &in_force)
         );
+        let kept = warm.predictions.get_mut();
+        assert!(kept.before.is_empty() && !kept.now.is_empty());
+        assert_eq!(kept.made - before, kept.now.len() as u64);
     }
 
     #[test]

@@ -146,6 +146,9 @@ macro_rules! get_set {
     };
 }
 
+// fmi3GetClock is read into bytes (see `do_step_ticked`): fmi3Clock must be one.
+const _: () = assert!(std::mem::size_of::<b::fmi3Clock>() == 1);
+
 /// How many fmi3UpdateDiscreteStates an event may take before the master gives up.
 const MAX_UPDATES: usize = 100;
 
@@ -435,21 +438,30 @@ impl Slave for Imported3<'_> {
         if !event {
             return Ok(false);
         }
+        if !self.lib.event_mode_used() {
+            return Err(self.refused(format!(
+                "fmi3DoStep(t = {}, h = {}) set eventHandlingNeeded although eventModeUsed = false",
+                fmt_g(t, 9),
+                fmt_g(h, 6)
+            )));
+        }
         self.enter_event_mode()?;
-        let mut active = vec![false; clock.vrs.len()];
-        // SAFETY: the arrays have the length passed.
+        // Bytes, not Rust bools: an FMU may write any byte to an fmi3Clock (C's bool), and only
+        // 0 and 1 are valid Rust bools. Any nonzero byte is an active clock.
+        let mut active = vec![0u8; clock.vrs.len()];
+        // SAFETY: the array has the length passed; fmi3Clock is one byte, as u8 is.
         let st = unsafe {
             self.lib.binding.fmi3GetClock(
                 self.c,
                 clock.vrs.as_ptr(),
                 clock.vrs.len(),
-                active.as_mut_ptr(),
+                active.as_mut_ptr().cast::<b::fmi3Clock>(),
             )
         };
         self.call(st, "fmi3GetClock", &clock.names)?;
         self.update_discrete_states()?;
         self.enter_step_mode()?;
-        Ok(active.iter().any(|&a| a))
+        Ok(active.iter().any(|&a| a != 0))
     }
 
     fn clock_event_with_inputs(&mut self, clock: &Group, g: &Group, values: &[f64]) -> Result<()> {

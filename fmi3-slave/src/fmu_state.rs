@@ -44,6 +44,10 @@ pub struct Snapshot<M> {
     /// The activation of each clock of [`Model::CLOCKS`], in list order (Event Mode; in Step
     /// Mode the output clocks a step ticked, until Event Mode handles them).
     pub clocks: Vec<bool>,
+    /// Co-Simulation: the output clocks the last fmi3DoStep ticked were handled by
+    /// fmi3UpdateDiscreteStates (so a tick the model holds with its clock inactive is not one
+    /// the importer still has to handle).
+    pub ticks_handled: bool,
     /// Event Mode: the model at the start of the super-dense time instant.
     pub event_base: Option<M>,
     /// Event Mode: fmi3UpdateDiscreteStates is still needed before fmi3EnterStepMode.
@@ -125,6 +129,7 @@ fn fresh_snapshot<M: Model>() -> Snapshot<M> {
         inputs,
         model,
         clocks: vec![false; M::CLOCKS.len()],
+        ticks_handled: false,
         event_base: None,
         update_needed: false,
         event_info: EventInfo::default(),
@@ -178,6 +183,8 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             } else {
                 vec![false; M::CLOCKS.len()]
             },
+            ticks_handled: self.ticks_handled
+                && matches!(self.state, State::EventMode | State::StepMode),
             event_base: if event { self.event_base.clone() } else { None },
             update_needed: self.update_needed && event,
             event_info: if event {
@@ -229,6 +236,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         self.inputs = s.inputs;
         self.model = s.model;
         self.clocks = s.clocks;
+        self.ticks_handled = s.ticks_handled;
         self.event_base = s.event_base;
         self.update_needed = s.update_needed;
         self.event_info = s.event_info;
@@ -385,7 +393,35 @@ pub fn check_snapshot<M: Model>(snap: &Snapshot<M>) -> Result<(), String> {
             M::CLOCKS.len()
         ));
     }
-    for (c, &a) in M::CLOCKS.iter().zip(&snap.clocks) {
+    // Co-Simulation with Event Mode, Step or Event Mode: the ticks the model holds from the
+    // last fmi3DoStep are either active (still to be handled) or handled, never both nor
+    // neither; a state without a tick has none handled.
+    let ticking = snap.me.is_none()
+        && snap.event_mode_used
+        && matches!(snap.state, State::EventMode | State::StepMode);
+    let ticked: Vec<bool> = M::CLOCKS
+        .iter()
+        .map(|c| {
+            ticking && c.causality == Causality::Output && snap.model.output_clock_active(c.vr)
+        })
+        .collect();
+    if snap.ticks_handled && !ticked.iter().any(|&t| t) {
+        return Err(format!(
+            "ticks_handled in {} with no output clock the model ticked",
+            snap.state.name()
+        ));
+    }
+    for ((c, &a), &t) in M::CLOCKS.iter().zip(&snap.clocks).zip(&ticked) {
+        if t && a == snap.ticks_handled {
+            return Err(format!(
+                "clock '{}' (output) was ticked by the last fmi3DoStep and is {} in {} with ticks_handled = {}: \
+                 a tick is active until fmi3UpdateDiscreteStates handles it, then inactive",
+                c.name,
+                if a { "active" } else { "inactive" },
+                snap.state.name(),
+                snap.ticks_handled
+            ));
+        }
         if !a {
             continue;
         }

@@ -155,6 +155,9 @@ pub struct Instance<M: Model, L: LogSink> {
     pub(crate) model: M,
     /// The activation of each clock of [`Model::CLOCKS`], in list order.
     pub(crate) clocks: Vec<bool>,
+    /// Co-Simulation: the output clocks the last fmi3DoStep ticked were handled (deactivated
+    /// by fmi3UpdateDiscreteStates); false again after the next step.
+    pub(crate) ticks_handled: bool,
     /// Initialization Mode: a set made the initial values stale.
     pub(crate) dirty: bool,
     /// Step Mode: a variable was set since the last fmi3DoStep (a get is then not allowed,
@@ -366,6 +369,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
             inputs,
             model,
             clocks: vec![false; M::CLOCKS.len()],
+            ticks_handled: false,
             dirty: true,
             set_since_step: false,
             event_base: None,
@@ -702,6 +706,11 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         }
         self.evaluate_event(CALL)?;
         let info = std::mem::take(&mut self.event_info);
+        let output_active = M::CLOCKS
+            .iter()
+            .zip(&self.clocks)
+            .any(|(c, &a)| a && c.causality == Causality::Output);
+        self.ticks_handled |= output_active;
         self.clocks.fill(false);
         self.event_base = Some(self.model.clone());
         self.update_needed = false;
@@ -1234,6 +1243,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
                 // (2_3:575), announced by eventHandlingNeeded (only with eventModeUsed,
                 // `4_2:106`, which an FMU with clocks requires).
                 let mut ticked = false;
+                self.ticks_handled = false;
                 if self.event_mode_used {
                     for (c, a) in M::CLOCKS.iter().zip(self.clocks.iter_mut()) {
                         if c.causality == Causality::Output && self.model.output_clock_active(c.vr)
@@ -1332,6 +1342,7 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         self.start_time = 0.0;
         self.stop_time = None;
         self.clocks.fill(false);
+        self.ticks_handled = false;
         self.dirty = true;
         self.set_since_step = false;
         self.event_base = None;

@@ -193,8 +193,45 @@ fn fmu_states_carry_a_pending_tick_and_refuse_an_invented_one() {
     assert!(clock(&mut twin));
     twin.update_discrete_states().unwrap();
     twin.enter_step_mode().unwrap();
+    // The same state with the tick erased (the clock inactive, not handled): refused, so that
+    // no state skips the Event Mode the tick asks for.
+    let text = String::from_utf8(bytes.clone()).unwrap();
+    let erased = text.replacen("\"clocks\":[true]", "\"clocks\":[false]", 1);
+    assert_ne!(erased, text);
+    assert_state_refused(
+        &erased,
+        "'cycle_tick' (output) was ticked by the last fmi3DoStep and is inactive",
+    );
+    // After the tick was handled (Step Mode again, before the next step) the state says so;
+    // without that it is the erased state above, refused alike.
+    let snap = twin.snapshot().unwrap();
+    let handled = String::from_utf8(
+        twin.serialize_snapshot("fmi3SerializeFMUState", &snap)
+            .unwrap(),
+    )
+    .unwrap();
+    assert!(handled.contains("\"clocks\":[false]") && handled.contains("\"ticks_handled\":true"));
+    assert!(counter().deserialize_snapshot(handled.as_bytes()).is_ok());
+    let unhandled = handled.replacen("\"ticks_handled\":true", "\"ticks_handled\":false", 1);
+    assert_state_refused(
+        &unhandled,
+        "'cycle_tick' (output) was ticked by the last fmi3DoStep and is inactive",
+    );
     let t = twin.time();
     assert!(!twin.do_step(t, H).unwrap().event_handling_needed);
+    // After an ordinary step nothing was handled.
+    let snap = twin.snapshot().unwrap();
+    let plain = String::from_utf8(
+        twin.serialize_snapshot("fmi3SerializeFMUState", &snap)
+            .unwrap(),
+    )
+    .unwrap();
+    let invented = plain.replacen("\"ticks_handled\":false", "\"ticks_handled\":true", 1);
+    assert_ne!(invented, plain);
+    assert_state_refused(
+        &invented,
+        "ticks_handled in Step Mode with no output clock the model ticked",
+    );
     // A state after an ordinary step with the clock made active: refused, the clock named.
     let mut k = counter();
     let t = k.time();
@@ -217,4 +254,16 @@ fn fmu_states_carry_a_pending_tick_and_refuse_an_invented_one() {
         m.contains("'cycle_tick' (output)") && m.contains("did not tick"),
         "{m}"
     );
+}
+
+/// A counter's state bytes that a fresh counter must refuse, with `why` in its message.
+fn assert_state_refused(bytes: &str, why: &str) {
+    let mut j = counter();
+    assert_eq!(
+        j.deserialize_snapshot(bytes.as_bytes()).err(),
+        Some(Refused::Error),
+        "{why}"
+    );
+    let m = j.sink().last();
+    assert!(m.contains(why), "{why}: {m}");
 }

@@ -138,6 +138,9 @@ struct RecorderSignals {
     rejected: Group,
 }
 
+/// What [`Recorder::on_cycle`] calls after every cycle.
+pub type OnCycle = Box<dyn FnMut(&CycleRow)>;
+
 /// The standard recording hook: cycle rows always, trace rows every `record_every` macro
 /// steps of the cycles in `record_cycles` (all cycles if empty; none if `record_every` is 0),
 /// never on the event step (its outputs are the reset state).
@@ -149,7 +152,7 @@ pub struct Recorder {
     pub carry: Carry,
     signals: RecorderSignals,
     /// Called after every cycle with its row (a progress bar).
-    pub on_cycle: Option<Box<dyn FnMut(&CycleRow)>>,
+    pub on_cycle: Option<OnCycle>,
 }
 
 impl Recorder {
@@ -289,7 +292,7 @@ impl<P: Slave, C: Slave> Hooks<P, C> for Recorder {
             // The last communication point before the reset: the cycle's end.
             self.end_of_cycle(&mut lp.controller, lp.y)?;
         }
-        if self.records(cycle) && (k + 1) % self.record_every == 0 && k + 1 != steps {
+        if self.records(cycle) && (k + 1).is_multiple_of(self.record_every) && k + 1 != steps {
             let t = lp.step_start + lp.clock.h;
             self.sample(&mut lp.controller, t, cycle, lp.y)?;
         }

@@ -228,7 +228,7 @@ impl MeSlave for Plant {
             info.values_of_continuous_states_changed = true;
         } else if self.s[0] <= 0.0 && self.s[1] < 0.0 {
             self.events.push(self.c.t);
-            self.s[1] = -self.e * self.s[1];
+            self.s[1] *= -self.e;
             info.values_of_continuous_states_changed = true;
         }
         Ok(info)

@@ -892,7 +892,9 @@ pub fn outputs_in_range<'a>(
     Ok(())
 }
 
-/// A Boolean as Rust's `bool` or as the C ABI's fmi2Boolean (an int, nonzero = true).
+/// A Boolean as Rust's `bool` or as the C ABI's fmi2Boolean (an int, nonzero = true). Both are
+/// `Copy` scalars, taken by value.
+#[allow(clippy::wrong_self_convention)]
 pub trait AsBool {
     fn as_bool(self) -> bool;
     fn from_bool(b: bool) -> Self;

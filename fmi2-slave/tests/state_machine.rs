@@ -544,7 +544,6 @@ fn causality_rules() {
     ] {
         let before = i.values().r(vr);
         let m = refused(&mut i, |i| i.set_real(&[vr], &[1.0]));
-        let m = m;
         assert!(
             m.contains(&format!("'{name}'")) && m.contains("cannot be set in state StepComplete"),
             "{m}"

@@ -699,10 +699,8 @@ impl<M: Model> Subject<'_, M> {
         let state = unsafe { state_of::<M>(self.c) };
         if state == State::Terminated && rng.chance(0.3) {
             // Start again the way FMI 3.0 allows, to spend the calls in every state.
-            if self.reset(cfg, r)? {
-                if rng.chance(0.8) {
-                    self.initialize(cfg, r)?;
-                }
+            if self.reset(cfg, r)? && rng.chance(0.8) {
+                self.initialize(cfg, r)?;
             }
             return Ok(());
         }

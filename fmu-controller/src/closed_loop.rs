@@ -10,6 +10,7 @@
 //! - [`Extrapolation::Tangent`]: u̇ along the nominal closed-loop trajectory, ü = 0.
 //! - [`Extrapolation::BackwardDifference`]: u̇ = (u_k − u_{k−1})/h, ü = 0 (the tangent at a
 //!   cycle reset, where the difference would be a spike).
+//!
 //! None of them jumps across a cycle reset: all are computed from the new cycle's state.
 
 use fmu_plant::rk4::{self, Rk4State};

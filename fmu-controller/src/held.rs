@@ -24,7 +24,7 @@
 //!    by the carried offset o. End state s*, RK4 mean ū of u. 4 law evaluations.
 //! 2. The model under a held value c from ŝ (the plant FMU's integrator at rtol 1e-10, no law evaluation):
 //!    end state s_c. c solves the force-consistent condition
-//!      r(c) = (a_c − a*) + 2·(v_c − v*)/h + o = 0
+//!    r(c) = (a_c − a*) + 2·(v_c − v*)/h + o = 0
 //!    ((v_c − v*)/h is the mean acceleration error over the interval, since ŝ and ṽ share v): the
 //!    mean acceleration error vanishes, so v and x do not drift by the ripple a held value leaves
 //!    within a step, and the end error settles in one step. r is nearly affine in c: one secant

@@ -19,6 +19,10 @@
 //!   tells of the master and the loop ([`diagnosis`]) and the checks of a restored state
 //!   ([`restore`]); the same FMU as Model Exchange ([`model_exchange`]).
 
+// `!(x > 0.0)` and `!(q <= bound)` are how a NaN is refused along with the values out of range
+// (every comparison with a NaN is false); `partial_cmp` would hide that.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod closed_loop;
 pub mod continuous;
 pub mod controller;

@@ -389,7 +389,7 @@ mod tests {
         assert_eq!(first_difference(&a, &a), "no field differs");
         let c = settings_with("coupling", 2);
         assert!(first_difference(&a, &c).starts_with("coupling is"));
-        let mut e = a.clone();
+        let mut e = a;
         e.safeguard.as_mut().unwrap().cost_bound = 3.0;
         assert!(first_difference(&a, &e).starts_with("cost_bound is"));
         let d = Settings {

@@ -96,6 +96,7 @@ fn five_learning_cycles_agree_between_h_2e5_and_1e5() {
 }
 
 #[test]
+#[allow(clippy::needless_range_loop)] // c indexes the expected and the recorded cycles alike
 fn the_two_mes_readings_differ_by_one_cycle_of_delay() {
     let h = 2e-5;
     let (held, finished) = (learn(h, 1), learn(h, 2));

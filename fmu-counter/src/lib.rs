@@ -17,6 +17,10 @@
 //! half step absorbs the engines' rounding of t (Ecos sums h, libcosim's h wobbles in the last
 //! bits: both measured in docs/design.md).
 
+// `!(x > 0.0)` and `!(q <= bound)` are how a NaN is refused along with the values out of range
+// (every comparison with a NaN is false); `partial_cmp` would hide that.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 use fmi2_slave::{
     Capabilities, Clock, DefaultExperiment, EventInfo, EventLog, InputPolynomial, Model,
     ModelExchange, ModelInfo, Num, StepError, Values, Variable, Vr,

@@ -1,6 +1,10 @@
 //! The electromagnetic actuator FMU (`em_actuator`): the variable table and the equations.
 //! The C ABI comes from the shared `fmi2-slave` layer, instantiated in `fmu-plant/cdylib`.
 
+// `!(x > 0.0)` and `!(q <= bound)` are how a NaN is refused along with the values out of range
+// (every comparison with a NaN is false); `partial_cmp` would hide that.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod adaptive;
 pub mod physics;
 pub mod rk4;

@@ -213,8 +213,7 @@ fn the_clock_path_gives_the_fmi2_files_byte_for_byte() {
             ..quiet(2, false)
         },
     )
-    .err()
-    .expect("refused");
+    .expect_err("refused");
     assert!(e.to_string().contains("needs --fmi 3"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -263,6 +263,7 @@ mod tests {
     }
 
     #[test]
+    #[allow(clippy::needless_range_loop)] // j indexes the amplitudes, frequencies and d alike
     fn exact_integral_matches_fine_quadrature() {
         let mut m = Mes::new(params(Integration::FinishedCycle, false), 0.0);
         let d = m.finish_cycle(1.0, 0.7).unwrap();

@@ -49,7 +49,7 @@ const H4: [[f64; 4]; 4] = [
 /// Row i of the fold-over design [H4; −H4].
 pub fn design_row(i: u32) -> [f64; 4] {
     let r = H4[(i % 4) as usize];
-    if (i / 4) % 2 == 0 {
+    if (i / 4).is_multiple_of(2) {
         r
     } else {
         r.map(|x| -x)
@@ -82,8 +82,10 @@ impl WindowLsParams {
                 self.window
             ));
         }
-        if !(self.step_min > 0.0 && self.step_min <= self.step && self.step <= self.step_max)
-            || !self.step_max.is_finite()
+        if !(self.step_min > 0.0
+            && self.step_min <= self.step
+            && self.step <= self.step_max
+            && self.step_max.is_finite())
         {
             return Err(format!(
                 "trust radii must satisfy 0 < min {} <= initial {} <= max {} < inf",

@@ -80,7 +80,7 @@ struct Sampler {
 
 impl Hooks<Safe<Plant, Log>, Safe<Controller, Log>> for Sampler {
     fn step_finished(&mut self, lp: &mut Inner, _cycle: usize, k: usize) -> cosim::Result<()> {
-        if self.every > 0 && (k + 1) % self.every == 0 && k + 1 < lp.clock.steps {
+        if self.every > 0 && (k + 1).is_multiple_of(self.every) && k + 1 < lp.clock.steps {
             self.record.sample(lp);
         }
         Ok(())

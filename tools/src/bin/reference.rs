@@ -61,7 +61,7 @@ fn run(args: &Args) -> Result<(), String> {
     let cycles = monolithic::run(&params, &start, &settings, sc.cycles, &opts)?;
     let elapsed = t0.elapsed().as_secs_f64();
     let out = args.out.as_ref().ok_or("no output directory")?;
-    std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
+    std::fs::create_dir_all(out).map_err(|e| e.to_string())?;
     let mut f = std::fs::File::create(out.join("cycles.csv")).map_err(|e| e.to_string())?;
     writeln!(f, "cycle,K1,K2,K3,k,Q,z1_end,z2_end,z3_end,steps").map_err(|e| e.to_string())?;
     for (n, c) in cycles.iter().enumerate() {

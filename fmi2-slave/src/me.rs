@@ -240,12 +240,8 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         const CALL: &str = "fmi2SetContinuousStates";
         self.check(Call::SetContinuousStates)?;
         self.check_len(CALL, "nx", x.len(), self.states.len())?;
-        if let Some(k) = x.iter().position(|v| !v.is_finite()) {
-            let name = M::INFO.variables[self.states[k].0 as usize].name;
-            return Err(self.error(format!(
-                "{CALL}: x[{k}] ('{name}') = {} is not finite",
-                x[k]
-            )));
+        if let Some(why) = non_finite_state::<M>(CALL, "x", self.states, x) {
+            return Err(self.error(why));
         }
         self.snapshot.model.me_set_states(x);
         self.me_stale = true;
@@ -342,6 +338,22 @@ pub fn checked_values(
     };
     out.fill(0.0);
     Err(why)
+}
+
+/// The first continuous state in `x` that is not finite, as the message both layers give:
+/// "{array}[k] ('name') = value is not finite" (`states`: the model's, [`states_of`]).
+pub fn non_finite_state<M: Model>(
+    call: &str,
+    array: &str,
+    states: &[(Vr, Vr)],
+    x: &[f64],
+) -> Option<String> {
+    let k = x.iter().position(|v| !v.is_finite())?;
+    let name = M::INFO.variables[states[k].0 as usize].name;
+    Some(format!(
+        "{call}: {array}[{k}] ('{name}') = {} is not finite",
+        x[k]
+    ))
 }
 
 /// Why an array argument of `given` items is refused where the FMU has `expected` (None: the

@@ -228,12 +228,10 @@ impl<M: Model, L: LogSink> Instance<M, L> {
         const CALL: &str = "fmi3SetContinuousStates";
         self.check(Call::SetContinuousStates)?;
         self.check_len(CALL, "nContinuousStates", x.len(), self.states.len())?;
-        if let Some(k) = x.iter().position(|v| !v.is_finite()) {
-            let name = M::INFO.variables[self.states[k].0 as usize].name;
-            return Err(self.error(format!(
-                "{CALL}: continuousStates[{k}] ('{name}') = {} is not finite",
-                x[k]
-            )));
+        if let Some(why) =
+            fmi2_slave::me::non_finite_state::<M>(CALL, "continuousStates", self.states, x)
+        {
+            return Err(self.error(why));
         }
         self.model.me_set_states(x);
         self.me_stale = true;

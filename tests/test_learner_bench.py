@@ -129,12 +129,14 @@ def test_external_gains_take_effect_in_the_next_cycle(scenario, plant_fmu, contr
         loop.close()
 
 
-@pytest.mark.parametrize("name", ["cma_es", "random"])
+@pytest.mark.parametrize("name", ["cma_es", "optuna_tpe", "random"])
 def test_the_further_peers_propose_inside_the_box_and_reproducibly(name, controller_fmu):
-    """CMA-ES (pycma, one candidate per cycle, a generation told once all its candidates ran)
-    and uniform random search: every proposal inside the box, the same sequence from the same
-    seed, and CMA-ES moving its mean toward lower costs on a quadratic in theta (measured: the
-    cost of its mean 8.5x lower after 120 proposals)."""
+    """CMA-ES (pycma, one candidate per cycle, a generation told once all its candidates ran),
+    Optuna's TPE and uniform random search: every proposal inside the box, the same sequence
+    from the same seed, CMA-ES moving its mean toward lower costs on a quadratic in theta
+    (measured: the cost of its mean 8.5x lower after 120 proposals) and TPE's last proposals
+    far cheaper than its random start-up ones (measured over seeds 3-5: the mean cost of the
+    last 40 is 36-53x below that of the first 10)."""
     box = lb.Box(controller_fmu)
     target = box.lo + 0.3 * (box.hi - box.lo)
     cost = lambda th: float(np.sum(((th - target) / (box.hi - box.lo)) ** 2))  # noqa: E731
@@ -152,5 +154,10 @@ def test_the_further_peers_propose_inside_the_box_and_reproducibly(name, control
     assert np.all(a >= box.lo - 1e-12) and np.all(a <= box.hi + 1e-12)
     if name == "cma_es":
         assert cost(peer.es.mean) < 0.2 * cost(np.zeros(4)), peer.es.mean
+    elif name == "optuna_tpe":
+        costs = [cost(th) for th in a]
+        assert np.mean(costs[-40:]) < 0.1 * np.mean(costs[:10]), costs
+        # The nominal cycle was told first: the study holds it and every proposal told since.
+        assert len(peer.study.trials) == 121 and peer.study.trials[0].params["theta0"] == 0.0
     else:
         assert len({tuple(x) for x in a}) == len(a)

@@ -19,6 +19,7 @@ Learners:
   cernml_es   cernml-extremum-seeking (PyPI) driving K1_external..k_external each cycle
   gp_minimize scikit-optimize's GP Bayesian optimisation (ask/tell), same driving
   cma_es      pycma's CMA-ES (ask/tell, one candidate per cycle), same driving
+  optuna_tpe  Optuna's TPE sampler (ask/tell, its defaults, the nominal cycle told first), same driving
   random      uniform random search over the box (the floor), same driving
 The external tuners search the same box of theta = ln(K / K_nominal) as learners 2 and 3 and
 see ln(Q/Q(1)); gains they propose that the controller's safeguard refuses (its verdict is read
@@ -56,9 +57,9 @@ from .tuner import TunedLoop
 
 BOX = ("theta_max_K1", "theta_max_K2", "theta_max_K3", "theta_max_k")
 NOMINAL_GAINS = ("K1_nominal", "K2_nominal", "K3_nominal", "k_nominal")
-LEARNERS = ("paper", "cycle_es", "window_ls", "cernml_es", "gp_minimize", "cma_es", "random")
+LEARNERS = ("paper", "cycle_es", "window_ls", "cernml_es", "gp_minimize", "cma_es", "optuna_tpe", "random")
 #: The peers: tuners outside the controller, driving K1_external..k_external each cycle.
-PEERS = ("cernml_es", "gp_minimize", "cma_es", "random")
+PEERS = ("cernml_es", "gp_minimize", "cma_es", "optuna_tpe", "random")
 
 
 class Box:
@@ -132,6 +133,18 @@ class Peer:
                                                {"bounds": [list(box.lo), list(box.hi)], "seed": seed + 1,
                                                 "verbose": -9})
             self.asked, self.told = [], []
+        elif name == "optuna_tpe":
+            import optuna
+
+            # Optuna's default sampler, TPE (10 random start-up trials, then the tree-structured
+            # Parzen estimator), seeded; in-memory study, no storage. The cycle run at the nominal
+            # gains is told as a finished trial, as the GP is told it.
+            optuna.logging.set_verbosity(optuna.logging.WARNING)
+            self.optuna = optuna
+            self.space = {f"theta{j}": optuna.distributions.FloatDistribution(float(lo), float(hi))
+                          for j, (lo, hi) in enumerate(zip(box.lo, box.hi))}
+            self.study = optuna.create_study(sampler=optuna.samplers.TPESampler(seed=seed))
+            self.trial = None
         elif name == "cernml_es":
             from cernml.extremum_seeking import ExtremumSeeker
 
@@ -160,6 +173,15 @@ class Peer:
             if not self.asked:
                 self.asked = list(self.es.ask())
             return np.asarray(self.asked[len(self.told)])
+        if self.name == "optuna_tpe":
+            if self.trial is None:
+                self.study.add_trial(self.optuna.trial.create_trial(
+                    params={f"theta{j}": float(x) for j, x in enumerate(theta)}, distributions=self.space,
+                    value=float(y)))
+            else:
+                self.study.tell(self.trial, float(y))
+            self.trial = self.study.ask(self.space)
+            return np.array([self.trial.params[f"theta{j}"] for j in range(4)])
         if self.name == "cernml_es":
             if self.step is None:
                 self.step = self.es.calc_next_step(self.box.u(theta), cost=y, bounds=(-np.ones(4), np.ones(4)))

@@ -180,7 +180,11 @@ fmi2_slave::variables! {
             "1",
             "Learner 3: trust radius factor after a step that achieved less than a tenth of the predicted decrease",
         );
-        LS_DITHER ls_dither: Real = Variable::parameter(VR, "ls_dither", 0.3, "1", "Learner 3: amplitude of the orthogonal +-1 dither in ln(gain)");
+        // 0.15, not 0.3: on the integral cost the best Q stays near Q(1), so the dither barely
+        // decays and its cycles count against the regret; measured on the learner benchmark's 7
+        // tuned scenarios (docs/results.md, the regret): median cycles to regret 0.01 16 -> 8
+        // (0.1: 9, 0.2: 8), terminal cost's cycles to 0.1 Q(1) unchanged (2 / 3).
+        LS_DITHER ls_dither: Real = Variable::parameter(VR, "ls_dither", 0.15, "1", "Learner 3: amplitude of the orthogonal +-1 dither in ln(gain)");
         LS_DITHER_FLOOR ls_dither_floor: Real = Variable::parameter(
             VR,
             "ls_dither_floor",

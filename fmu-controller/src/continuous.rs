@@ -10,8 +10,8 @@ use ode_solvers::{Dop853, OutputType, System, Vector5};
 
 use crate::cost::{Cost, CostKind};
 use crate::gains::{lyapunov_p, Gains};
-use crate::law::{tracking_error, Measurement, NominalModel};
-use crate::reference::Reference;
+use crate::law::{tracking_error, Measurement, NominalModel, Quotients};
+use crate::reference::{Curve, RefPoint, Reference};
 pub use crate::refusal::Extremes;
 
 pub(crate) struct ContinuousLoop<'a> {
@@ -21,6 +21,10 @@ pub(crate) struct ContinuousLoop<'a> {
     pub gains: Gains,
     pub p: Matrix3<f64>,
     pub cost: Cost,
+    /// `reference` and `model`'s quotients, divided out once ([`Reference::curve`],
+    /// [`NominalModel::quotients`]): the right-hand side is evaluated 16 times per step.
+    curve: Curve,
+    quotients: Quotients,
 }
 
 /// The state of the ODE: x, v, i, the integral cost so far and the time τ since the cycle
@@ -30,7 +34,27 @@ pub(crate) struct ContinuousLoop<'a> {
 /// explicit RK method integrates τ' = 1 exactly, so the stages see τ at their correct nodes.
 pub(crate) type Y = Vector5<f64>;
 
-impl ContinuousLoop<'_> {
+impl<'a> ContinuousLoop<'a> {
+    pub fn new(
+        plant: &'a Params,
+        model: &'a NominalModel,
+        reference: &'a Reference,
+        gains: Gains,
+        p: Matrix3<f64>,
+        cost: Cost,
+    ) -> Self {
+        ContinuousLoop {
+            plant,
+            model,
+            reference,
+            gains,
+            p,
+            cost,
+            curve: reference.curve(),
+            quotients: model.quotients(),
+        }
+    }
+
     pub fn measurement(&self, y: &Y) -> Measurement {
         let s = State {
             x: y[0],
@@ -46,8 +70,14 @@ impl ContinuousLoop<'_> {
     }
 
     pub fn voltage(&self, t: f64, m: &Measurement) -> f64 {
+        self.law(m, &self.curve.at(t))
+    }
+
+    /// u of eq. `example_u` at the measurement `m` and the reference point `r` (NaN where the
+    /// law is not defined).
+    fn law(&self, m: &Measurement, r: &RefPoint) -> f64 {
         self.model
-            .control(m, &self.reference.at(t), &self.gains, &self.p)
+            .control_with(&self.quotients, m, r, &self.gains, &self.p)
             .unwrap_or(f64::NAN)
     }
 }
@@ -58,15 +88,13 @@ impl System<f64, Y> for ContinuousLoop<'_> {
         // is held (zero jerk) instead of the polynomial's end value.
         let t = y[4].min(self.reference.cycle_time);
         let m = self.measurement(y);
-        let u = self.voltage(t, &m);
-        let s = State {
-            x: y[0],
-            v: y[1],
-            i: y[2],
-        };
-        let d = self.plant.derivatives(&s, u);
-        let z = tracking_error(&m, &self.reference.at(t));
-        *dy = Y::new(d.x, d.v, d.i, self.cost.rate(&z, u), 1.0);
+        let r = self.curve.at(t);
+        let u = self.law(&m, &r);
+        // The plant's derivatives (`Params::derivatives`) with the acceleration of `m`.
+        let s = m.state();
+        let di = self.plant.current_rate(&s, u);
+        let z = tracking_error(&m, &r);
+        *dy = Y::new(m.v, m.acc, di, self.cost.rate(&z, u), 1.0);
     }
 }
 
@@ -97,14 +125,7 @@ pub fn cycle_extremes(
     rtol: f64,
 ) -> Result<(Extremes, f64), String> {
     let p = lyapunov_p(gains).ok_or("no Lyapunov matrix for the gains")?;
-    let sys = ContinuousLoop {
-        plant,
-        model,
-        reference,
-        gains: *gains,
-        p,
-        cost: *cost,
-    };
+    let sys = ContinuousLoop::new(plant, model, reference, *gains, p, *cost);
     let tf = reference.cycle_time;
     let y0 = Y::new(start.x, start.v, start.i, 0.0, 0.0);
     let mut solver = Dop853::from_param(
@@ -149,14 +170,7 @@ pub fn cycle_extremes(
         .ok_or("the predicted cycle has no output")?;
     let q = match cost.kind {
         CostKind::Terminal => {
-            let sys = ContinuousLoop {
-                plant,
-                model,
-                reference,
-                gains: *gains,
-                p,
-                cost: *cost,
-            };
+            let sys = ContinuousLoop::new(plant, model, reference, *gains, p, *cost);
             cost.quadratic(&tracking_error(&sys.measurement(last), &reference.at(tf)))
         }
         CostKind::Integral => last[3],

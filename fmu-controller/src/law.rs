@@ -137,6 +137,15 @@ impl std::fmt::Display for LawError {
     }
 }
 
+/// k/m and η/m of a [`NominalModel`] ([`NominalModel::quotients`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Quotients {
+    /// k/m [1/s²]
+    pub stiffness: f64,
+    /// η/m [1/s]
+    pub damping: f64,
+}
+
 /// z = (x − x_ref, ẋ − ẋ_ref, ẍ − ẍ_ref).
 pub fn tracking_error(y: &Measurement, r: &RefPoint) -> Vector3<f64> {
     Vector3::new(y.x - r.x, y.v - r.v, y.acc - r.a)
@@ -199,6 +208,29 @@ impl NominalModel {
         gains: &Gains,
         p: &Matrix3<f64>,
     ) -> Result<f64, LawError> {
+        self.control_with(&self.quotients(), y, r, gains, p)
+    }
+
+    /// The model's quotients k/m and η/m that [`NominalModel::control`] divides out, for a
+    /// caller that evaluates the law many times with one model (the continuous loop).
+    pub fn quotients(&self) -> Quotients {
+        let pl = &self.plant;
+        Quotients {
+            stiffness: pl.spring_stiffness / pl.mass,
+            damping: pl.damping / pl.mass,
+        }
+    }
+
+    /// [`NominalModel::control`] with the model's `quotients` given (bit for bit the same
+    /// voltage: the same operations on the same numbers).
+    pub(crate) fn control_with(
+        &self,
+        quotients: &Quotients,
+        y: &Measurement,
+        r: &RefPoint,
+        gains: &Gains,
+        p: &Matrix3<f64>,
+    ) -> Result<f64, LawError> {
         let pl = &self.plant;
         let g = pl.coil_b + y.x;
         if !(g > 0.0) {
@@ -212,7 +244,7 @@ impl NominalModel {
         let m = pl.mass;
         let scale = m * g / y.i;
         let nominal = -scale
-            * (v_s + pl.spring_stiffness / m * y.v + pl.damping / m * y.acc
+            * (v_s + quotients.stiffness * y.v + quotients.damping * y.acc
                 - pl.coil_resistance * y.i * y.i / (g * m));
         let dv_dz3 = 2.0 * (p * z)[2];
         let robust = scale * dv_dz3 * gains.k * self.uncertainty_bound(y);

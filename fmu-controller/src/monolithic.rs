@@ -70,13 +70,15 @@ pub fn run(
     let mut learner = Learner::new(settings, 0.0)?;
     learner.set_reset(start.x, start.v);
     let mut results = Vec::with_capacity(cycles);
-    let sys_for = |learner: &Learner| ContinuousLoop {
-        plant,
-        model: &settings.model,
-        reference: &settings.reference,
-        gains: *learner.gains(),
-        p: learner.p(),
-        cost: settings.cost,
+    let sys_for = |learner: &Learner| {
+        ContinuousLoop::new(
+            plant,
+            &settings.model,
+            &settings.reference,
+            *learner.gains(),
+            learner.p(),
+            settings.cost,
+        )
     };
     for cycle in 0..cycles {
         let y0 = Y::new(start.x, start.v, start.i, 0.0, 0.0);

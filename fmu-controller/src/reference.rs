@@ -26,8 +26,40 @@ pub struct Reference {
 impl Reference {
     /// The reference at time `t` since the start of the cycle.
     pub fn at(&self, t: f64) -> RefPoint {
+        self.curve().at(t)
+    }
+
+    /// The polynomial's coefficients, for a caller that evaluates it many times (the
+    /// continuous loop, 16 times per solver step).
+    pub fn curve(&self) -> Curve {
         let tf = self.cycle_time;
         let xf = self.stroke;
+        Curve {
+            tf,
+            xf,
+            v: xf / tf,
+            a: xf / (tf * tf),
+            jerk: xf / (tf * tf * tf),
+        }
+    }
+}
+
+/// [`Reference`] with the quotients x_f/t_f, x_f/t_f², x_f/t_f³ of its derivatives divided
+/// out once: [`Curve::at`] is [`Reference::at`] bit for bit (the same operations on the same
+/// numbers) with one division per call instead of four.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Curve {
+    tf: f64,
+    xf: f64,
+    v: f64,
+    a: f64,
+    jerk: f64,
+}
+
+impl Curve {
+    /// The reference at time `t` since the start of the cycle.
+    pub fn at(&self, t: f64) -> RefPoint {
+        let (tf, xf) = (self.tf, self.xf);
         if t < 0.0 {
             return RefPoint::default();
         }
@@ -45,9 +77,9 @@ impl Reference {
         let s2 = s * s;
         RefPoint {
             x: xf * s2 * s * (10.0 - 15.0 * s + 6.0 * s2),
-            v: xf / tf * s2 * (30.0 - 60.0 * s + 30.0 * s2),
-            a: xf / (tf * tf) * s * (60.0 - 180.0 * s + 120.0 * s2),
-            jerk: xf / (tf * tf * tf) * (60.0 - 360.0 * s + 360.0 * s2),
+            v: self.v * s2 * (30.0 - 60.0 * s + 30.0 * s2),
+            a: self.a * s * (60.0 - 180.0 * s + 120.0 * s2),
+            jerk: self.jerk * (60.0 - 360.0 * s + 360.0 * s2),
         }
     }
 }

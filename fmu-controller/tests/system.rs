@@ -19,6 +19,7 @@ mod learning;
 mod me_loop;
 mod model_exchange;
 mod output_derivatives;
+mod prediction_cost;
 mod ranges;
 mod restored_derivatives;
 mod safeguard;

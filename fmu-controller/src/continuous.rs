@@ -1,14 +1,14 @@
 //! The continuous closed loop: plant (eq. `nonlin_model`) and controller (eq. `example_u`)
-//! as one ODE, integrated by an adaptive 8th-order Dormand–Prince method ([`crate::dop853`]). The monolithic
+//! as one ODE, integrated by an adaptive 8th-order Dormand–Prince method. The monolithic
 //! reference ([`crate::monolithic`]) runs it cycle after cycle; the safeguard's envelope
 //! ([`crate::safeguard::envelope`]) predicts one cycle with it, its extremes and its cost
 //! ([`cycle_extremes`]).
 
 use fmu_plant::physics::{Params, State};
 use nalgebra::Matrix3;
+use ode_solvers::{Dop853, OutputType, System, Vector5};
 
 use crate::cost::{Cost, CostKind};
-use crate::dop853::{self, Output, Rhs};
 use crate::gains::{lyapunov_p, Gains};
 use crate::law::{tracking_error, Measurement, NominalModel, Quotients};
 use crate::reference::{Curve, RefPoint, Reference};
@@ -28,12 +28,11 @@ pub(crate) struct ContinuousLoop<'a> {
 }
 
 /// The state of the ODE: x, v, i, the integral cost so far and the time τ since the cycle
-/// start. τ is a state (τ' = 1) so that the system is autonomous, as [`crate::dop853`]
-/// requires (and because ode_solvers 0.6's DOP853, whose arithmetic it repeats, has the wrong
-/// node c12 = 0 instead of 1, srenevey/ode-solvers PR #42, which evaluates stage 12 at the
-/// step start and makes the method first order in an explicit time argument). Every explicit
-/// RK method integrates τ' = 1 exactly, so the stages see τ at their correct nodes.
-pub(crate) type Y = [f64; 5];
+/// start. τ is a state (τ' = 1) so that the system is autonomous: ode_solvers 0.6's DOP853 has
+/// the wrong node c12 = 0 (instead of 1; srenevey/ode-solvers PR #42), which evaluates stage 12
+/// at the step start and makes the method first order in an explicit time argument. Every
+/// explicit RK method integrates τ' = 1 exactly, so the stages see τ at their correct nodes.
+pub(crate) type Y = Vector5<f64>;
 
 impl<'a> ContinuousLoop<'a> {
     pub fn new(
@@ -83,8 +82,8 @@ impl<'a> ContinuousLoop<'a> {
     }
 }
 
-impl Rhs<5> for ContinuousLoop<'_> {
-    fn rhs(&self, y: &Y) -> Y {
+impl System<f64, Y> for ContinuousLoop<'_> {
+    fn system(&self, _t: f64, y: &Y, dy: &mut Y) {
         // The cycle is [0, tf]: the integrated τ may end a few ulp past tf, where the reference
         // is held (zero jerk) instead of the polynomial's end value.
         let t = y[4].min(self.reference.cycle_time);
@@ -95,7 +94,7 @@ impl Rhs<5> for ContinuousLoop<'_> {
         let s = m.state();
         let di = self.plant.current_rate(&s, u);
         let z = tracking_error(&m, &r);
-        [m.v, m.acc, di, self.cost.rate(&z, u), 1.0]
+        *dy = Y::new(m.v, m.acc, di, self.cost.rate(&z, u), 1.0);
     }
 }
 
@@ -128,37 +127,51 @@ pub fn cycle_extremes(
     let p = lyapunov_p(gains).ok_or("no Lyapunov matrix for the gains")?;
     let sys = ContinuousLoop::new(plant, model, reference, *gains, p, *cost);
     let tf = reference.cycle_time;
-    let y0 = [start.x, start.v, start.i, 0.0, 0.0];
-    let settings = dop853::Settings {
+    let y0 = Y::new(start.x, start.v, start.i, 0.0, 0.0);
+    let mut solver = Dop853::from_param(
+        sys,
+        0.0,
+        tf,
+        1e-3,
+        y0,
         rtol,
-        atol: 1e-12,
-        h_max: ENVELOPE_MAX_STEP,
-        n_max: 1_000_000,
-    };
+        1e-12,
+        0.9,
+        0.0,
+        0.333,
+        6.0,
+        ENVELOPE_MAX_STEP,
+        0.0,
+        1_000_000,
+        u32::MAX,
+        OutputType::Dense,
+    );
+    solver
+        .integrate()
+        .map_err(|e| format!("the predicted cycle fails: {e:?}"))?;
     let mut ex = Extremes {
         min_gap: f64::INFINITY,
         max_current: 0.0,
     };
-    let mut finite = true;
-    let mut last: Option<(f64, Y)> = None;
-    // Only the extremes and the last point of the dense output are kept.
-    dop853::integrate(&sys, 0.0, y0, tf, &settings, Output::Every(1e-3), |t, y| {
-        finite &= y[0].is_finite() && y[2].is_finite();
+    for y in solver.y_out() {
+        if !(y[0].is_finite() && y[2].is_finite()) {
+            return Err("the predicted cycle leaves the finite numbers".into());
+        }
         ex.min_gap = ex.min_gap.min(plant.coil_b + y[0]);
         ex.max_current = ex.max_current.max(y[2].abs());
-        last = Some((t, *y));
-    })
-    .map_err(|e| format!("the predicted cycle fails: {e:?}"))?;
-    if !finite {
-        return Err("the predicted cycle leaves the finite numbers".into());
     }
-    let (end, last) = last.ok_or("the predicted cycle has no output")?;
+    let end = solver.x_out().last().copied().unwrap_or(0.0);
     if (end - tf).abs() > 1e-9 * tf {
         return Err(format!("the predicted cycle stops at t = {end} s"));
     }
+    let last = solver
+        .y_out()
+        .last()
+        .ok_or("the predicted cycle has no output")?;
     let q = match cost.kind {
         CostKind::Terminal => {
-            cost.quadratic(&tracking_error(&sys.measurement(&last), &reference.at(tf)))
+            let sys = ContinuousLoop::new(plant, model, reference, *gains, p, *cost);
+            cost.quadratic(&tracking_error(&sys.measurement(last), &reference.at(tf)))
         }
         CostKind::Integral => last[3],
     };

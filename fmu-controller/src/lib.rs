@@ -30,7 +30,6 @@ pub mod cost;
 pub mod coupling;
 pub mod diagnosis;
 pub mod documentation;
-pub mod dop853;
 pub mod gains;
 pub mod held;
 pub mod law;

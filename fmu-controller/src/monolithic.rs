@@ -4,10 +4,10 @@
 //! no sampling: the continuous loop the co-simulation approximates.
 
 use fmu_plant::physics::{Params, State};
+use ode_solvers::{Dop853, OutputType};
 
 use crate::continuous::{ContinuousLoop, Y};
 use crate::cost::CostKind;
-use crate::dop853::{self, Output};
 use crate::gains::Gains;
 use crate::law::tracking_error;
 use crate::learner::Learner;
@@ -81,26 +81,38 @@ pub fn run(
         )
     };
     for cycle in 0..cycles {
-        let y0: Y = [start.x, start.v, start.i, 0.0, 0.0];
-        let integrate = |out: Output| -> Result<(Vec<f64>, Vec<Y>, u32), String> {
+        let y0 = Y::new(start.x, start.v, start.i, 0.0, 0.0);
+        let integrate = |out: OutputType, dx: f64| -> Result<(Vec<f64>, Vec<Y>, u32), String> {
             let sys = sys_for(&learner);
-            let settings = dop853::Settings {
-                rtol: opts.rtol,
-                atol: opts.atol,
-                h_max: 1e-3,
-                n_max: 50_000_000,
-            };
-            let (mut ts, mut ys) = (Vec::new(), Vec::new());
-            let stats = dop853::integrate(&sys, 0.0, y0, tf, &settings, out, |t, y| {
-                ts.push(t);
-                ys.push(*y);
-            })
-            .map_err(|e| format!("cycle {}: integration failed: {e:?}", cycle + 1))?;
-            Ok((ts, ys, stats.accepted_steps))
+            let mut solver = Dop853::from_param(
+                sys,
+                0.0,
+                tf,
+                dx,
+                y0,
+                opts.rtol,
+                opts.atol,
+                0.9,
+                0.0,
+                0.333,
+                6.0,
+                1e-3,
+                0.0,
+                50_000_000,
+                u32::MAX,
+                out,
+            );
+            let stats = solver
+                .integrate()
+                .map_err(|e| format!("cycle {}: integration failed: {e:?}", cycle + 1))?;
+            Ok((
+                solver.x_out().clone(),
+                solver.y_out().clone(),
+                stats.accepted_steps,
+            ))
         };
-        // The end state from the steps' ends: the dense output's point at tf may come from the
-        // polynomial of a step that ends before it ([`Output::Every`]).
-        let (ts, ys, steps) = integrate(Output::Steps)?;
+        // The end state from a sparse run: ode_solvers' dense output is wrong at x_end.
+        let (ts, ys, steps) = integrate(OutputType::Sparse, tf)?;
         let y_end = *ys.last().ok_or("no output")?;
         if (ts.last().copied().unwrap_or(0.0) - tf).abs() > 1e-12 * tf {
             return Err(format!(
@@ -118,7 +130,7 @@ pub fn run(
         };
         let mut trace = Vec::new();
         if let Some(dt) = opts.output_dt {
-            let (ts, ys, _) = integrate(Output::Every(dt))?;
+            let (ts, ys, _) = integrate(OutputType::Dense, dt)?;
             let points = ts
                 .iter()
                 .zip(&ys)

@@ -22,7 +22,10 @@ pub(crate) struct ContinuousLoop<'a> {
     pub p: Matrix3<f64>,
     pub cost: Cost,
     /// `reference` and `model`'s quotients, divided out once ([`Reference::curve`],
-    /// [`NominalModel::quotients`]): the right-hand side is evaluated 16 times per step.
+    /// [`NominalModel::quotients`]): the right-hand side is evaluated 16 times per step, and
+    /// with the reference and the acceleration evaluated once per evaluation a predicted cycle
+    /// took 212–216 µs instead of 246–292 µs (`tests/prediction_cost.rs`; docs/design.md,
+    /// "What the safeguard costs").
     curve: Curve,
     quotients: Quotients,
 }

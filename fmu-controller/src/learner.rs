@@ -281,6 +281,9 @@ impl Learner {
             Some(c) => self.install(settings, c, settings.safeguard_mode()).err(),
             None => None,
         };
+        if let (Some(_), Some(l)) = (candidate, self.law.learner_mut()) {
+            l.runs_with(&self.applied);
+        }
         Ok(CycleOutcome {
             q,
             candidate: self.candidate,

@@ -129,12 +129,13 @@ fn a_passive_cycle_matches_the_monolithic_reference() {
 ///
 /// Learner 3 runs with ls_dither 0.3 (its default is 0.15): the yardstick holds only while no
 /// discrete decision of the learning (a trust-region ratio test, a bisection step of the
-/// safeguard) falls differently in the runs compared. Measured at the default 0.15: the ME loop
-/// agrees with the reference to 2e-9 over cycles 1-3, then one such decision differs in cycle
-/// 4 (2.5e-4 of Q) and the cycles after differ by up to 9.6e-3 of Q (cycle 15), while the
-/// reference at rtol 1e-10 and 1e-12 happens to take the same decisions as at 1e-11 (1.5e-3).
-/// Both learn as much (Q(40) = 6.2e-6 against Q(1) = 74); which run takes which branch at a threshold is
-/// not an accuracy the integrator can be asked for.
+/// safeguard) falls differently in the runs compared. Measured at the default 0.15: one such
+/// decision already differs between the reference at rtol 1e-10 or 1e-12 and at 1e-11 (their
+/// Q differ by a factor of 49 in one cycle), so the yardstick says nothing there (the ME loop
+/// agrees with the reference at 1e-11 to 1.1e-3 per cycle, both end at Q(40) = 3.4e-4 against
+/// Q(1) = 74). At 0.3 the reference's own spread is 2.1e-4, the ME loop's 2.1e-5, the first 8
+/// cycles within 1e-7. Which run takes which branch at a threshold is not an accuracy the
+/// integrator can be asked for.
 #[test]
 fn forty_learning_cycles_follow_the_monolithic_reference() {
     let worst = |a: &[f64], b: &[f64]| {

@@ -34,6 +34,14 @@ pub trait Learn {
         let _ = (g, which);
     }
 
+    /// The next cycle runs with `g`, what the safeguard made of the candidate (the candidate
+    /// itself when it was admitted). A law that fits a model to the (gains, cost) pairs it has
+    /// seen must record these, not its candidate: the cost that comes back is theirs. The
+    /// default ignores them (the paper's law and per-cycle ES demodulate their own dither).
+    fn runs_with(&mut self, g: &Gains) {
+        let _ = g;
+    }
+
     /// The level of the law's amplitude schedule (0 for laws without one).
     fn amplitude_level(&self) -> u8 {
         0

@@ -271,6 +271,27 @@ impl Learn for WindowLs {
         self.coords.gains(&self.centre)
     }
 
+    /// The window records the θ that runs: where the safeguard refused the proposal and
+    /// projected it, the cost that comes back is the projected gains' (without this the fit
+    /// paired the proposals with the projected gains' costs: on a campaign draw with the
+    /// integral cost every proposal from cycle 3 on was refused, the proposals wandered to the
+    /// faces of the box while the gains that ran stayed put, and the regret stalled at 0.44).
+    /// Such a cycle tests no model step, so the trust-region ratio test skips it; the step
+    /// the safeguard would not take was too long, so the radius shrinks as after a failed
+    /// step (without that the same refused step was proposed again every cycle and the gains
+    /// that ran stood still).
+    fn runs_with(&mut self, g: &Gains) {
+        if *g == self.coords.gains(&self.applied) {
+            return;
+        }
+        if let Some(theta) = self.coords.theta(g) {
+            self.applied = self.coords.clip(&theta);
+            self.stepped = false;
+            self.predicted = None;
+            self.rho = (self.rho * self.params.shrink).max(self.params.step_min);
+        }
+    }
+
     /// Its box as the settings make it; its counter at most the finished cycles (not on its
     /// probe cycle), its centre and applied θ inside the box, its trust radius non-negative.
     fn check_restored(&self, fresh: &WindowLs, iterations: u32) -> Result<(), String> {

@@ -305,8 +305,7 @@ fn short_benchmark_orders_the_learners() {
 fn learned_centre_is_a_real_optimum_not_a_sampling_artefact() {
     // 40 cycles of learner 3 at h = 1e-4 s, then its dither-free centre run as external gains
     // at h = 1e-4 and 1e-5 s: Q/Q(1) is the same to within 20 % (measured 3.4e-6 and 3.6e-6
-    // with the default cost bound; 7.8e-8 and 6.9e-8 without it), so the learner did not
-    // exploit the coarse step's error.
+    // with the default safeguard), so the learner did not exploit the coarse step's error.
     let mut l = Loop::new(
         H,
         UNCERTAIN_PLANT,

@@ -52,8 +52,9 @@ pub const STATE_FORMAT: &str = "fmi2-slave FMU state";
 /// is refused with both versions named (version 2: the controller's settings, learner and
 /// safeguard as separate parts; version 3: the controller's test of the master's order and
 /// the safeguard's best finished cycle, the reference of its cost bound; ME states; version 4:
-/// the controller's Model Exchange flag).
-pub const STATE_VERSION: u32 = 4;
+/// the controller's Model Exchange flag; version 5: learner 3's running θ is that of the gains
+/// the safeguard ran, not its proposal).
+pub const STATE_VERSION: u32 = 5;
 
 impl<M: Model, L: LogSink> Instance<M, L> {
     pub fn snapshot(&mut self) -> CallResult<Snapshot<M>> {

@@ -77,8 +77,9 @@ struct SerializedState<M> {
 /// The format tag of this layer's serialized states (the FMI 2.0 layer's is
 /// [`fmi2_slave::fmu_state::STATE_FORMAT`]: a state of one layer is refused by the other).
 pub const STATE_FORMAT: &str = "fmi3-slave FMU state";
-/// Raised whenever the serialized form changes.
-pub const STATE_VERSION: u32 = 1;
+/// Raised whenever the serialized form changes (version 2: learner 3's running θ is that of
+/// the gains the safeguard ran, not its proposal).
+pub const STATE_VERSION: u32 = 2;
 
 /// The most bytes fmi3DeserializeFMUState parses: [`fmi2_slave::fmu_state::STATE_SIZE_FACTOR`]
 /// times an honest state's bound. That bound is the serialized start state with the instant's

@@ -356,9 +356,17 @@ fn a_tampered_or_foreign_serialized_state_is_refused_with_the_field_named() {
     refused(
         &step,
         |d| d["format"] = Value::from(fmi2_slave::fmu_state::STATE_FORMAT),
-        "format \"fmi2-slave FMU state\" version 1 is not 'fmi3-slave FMU state' version 1",
+        &format!(
+            "format \"fmi2-slave FMU state\" version {v} is not 'fmi3-slave FMU state' version {v}",
+            v = fmi3_slave::fmu_state::STATE_VERSION
+        ),
     );
-    refused(&step, |d| d["version"] = Value::from(2), "version 2 is not");
+    let other = fmi3_slave::fmu_state::STATE_VERSION + 1;
+    refused(
+        &step,
+        |d| d["version"] = Value::from(other),
+        &format!("version {other} is not"),
+    );
     refused(
         &step,
         |d| d["instantiation_token"] = Value::from("{0}"),

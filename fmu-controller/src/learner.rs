@@ -185,6 +185,9 @@ impl Learner {
         let fresh = Learner::new(settings, 0.0)?;
         self.safeguard.check_restored(&fresh.safeguard)?;
         self.law.check_restored(&fresh.law, self.iterations)?;
+        if let Some(l) = self.law.learner() {
+            l.check_runs_with(&self.applied)?;
+        }
         let n = self.iterations;
         if self.rejections > n + 1 {
             return Err(format!("{} refusals in {n} cycles", self.rejections));
@@ -396,6 +399,21 @@ mod tests {
             }
         }
         assert!(MADE.lock().unwrap().len() <= MADE_KEPT);
+    }
+
+    #[test]
+    fn a_restored_learner_3_must_run_the_gains_in_force() {
+        let settings = settings_with("learner", 3);
+        let mut l = Learner::new(&settings, 0.0).unwrap();
+        l.finish_cycle(&settings, 1.0, 74.0, Some(5e-4)).unwrap();
+        assert_eq!(l.check_restored(&settings), Ok(()));
+        let mut tampered = l.clone();
+        match &mut tampered.law {
+            LearningLaw::WindowLs(ls) => ls.applied = [0.1, 0.1, 0.1, 0.1],
+            other => panic!("learner 3 expected, got {other:?}"),
+        }
+        let why = tampered.check_restored(&settings).unwrap_err();
+        assert!(why.contains("running theta"), "{why}");
     }
 
     #[test]

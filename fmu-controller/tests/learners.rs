@@ -273,9 +273,9 @@ fn the_sampled_data_safeguard_refuses_what_diverges_at_this_step() {
 #[test]
 fn short_benchmark_orders_the_learners() {
     // 20 cycles on the paper's scenario: the window least-squares learner reaches 0.1 Q(1)
-    // in at most 5 cycles and at least 3x sooner than the paper-exact law (measured: 4 vs 12),
+    // in at most 5 cycles and at least 3x sooner than the paper-exact law (measured: 3 vs 10),
     // with no gains refused by Theorem 1 or the sampled-data limit (their θ box keeps those;
-    // the envelope and the cost bound project some: measured 14 and 18 of 20 cycles' proposals,
+    // the envelope and the cost bound project some: measured 5 and 18 of 20 cycles' proposals,
     // learners 3 and 2); the paper law has refusals of those.
     let (paper, _, paper_refused, _) = run(vec![], 20);
     let (ls, _, _, ls_refused) = run(vec![P::I("learner", 3)], 20);

@@ -136,9 +136,10 @@ class Peer:
         elif name == "optuna_tpe":
             import optuna
 
-            # Optuna's default sampler, TPE (10 random start-up trials, then the tree-structured
-            # Parzen estimator), seeded; in-memory study, no storage. The cycle run at the nominal
-            # gains is told as a finished trial, as the GP is told it.
+            # Optuna's default sampler, TPE (10 start-up trials, then the tree-structured Parzen
+            # estimator), seeded; in-memory study, no storage. The cycle run at the nominal gains
+            # is told as a finished trial, as the GP is told it: it is the first of the 10, so 9
+            # random proposals follow before TPE's.
             optuna.logging.set_verbosity(optuna.logging.WARNING)
             self.optuna = optuna
             self.space = {f"theta{j}": optuna.distributions.FloatDistribution(float(lo), float(hi))

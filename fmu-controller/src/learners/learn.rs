@@ -42,6 +42,13 @@ pub trait Learn {
         let _ = g;
     }
 
+    /// A restored state: what the law records as running agrees with the gains in force `g`
+    /// ([`Learn::runs_with`]; the default records nothing).
+    fn check_runs_with(&self, g: &Gains) -> Result<(), String> {
+        let _ = g;
+        Ok(())
+    }
+
     /// The level of the law's amplitude schedule (0 for laws without one).
     fn amplitude_level(&self) -> u8 {
         0

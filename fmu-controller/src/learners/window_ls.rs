@@ -276,19 +276,36 @@ impl Learn for WindowLs {
     /// paired the proposals with the projected gains' costs: on a campaign draw with the
     /// integral cost every proposal from cycle 3 on was refused, the proposals wandered to the
     /// faces of the box while the gains that ran stayed put, and the regret stalled at 0.44).
-    /// Such a cycle tests no model step, so the trust-region ratio test skips it; the step
-    /// the safeguard would not take was too long, so the radius shrinks as after a failed
-    /// step (without that the same refused step was proposed again every cycle and the gains
-    /// that ran stood still).
+    /// A cycle whose gains the safeguard changed (a step, a dither or the probe it would not
+    /// take) tests no model step, so the trust-region ratio test skips it, and the radius
+    /// shrinks as after a failed step: what was proposed went too far (without the shrink the
+    /// same refused step was proposed again every cycle and the gains that ran stood still).
+    /// Gains the safeguard applies pass Theorem 1, so θ exists.
     fn runs_with(&mut self, g: &Gains) {
         if *g == self.coords.gains(&self.applied) {
             return;
         }
-        if let Some(theta) = self.coords.theta(g) {
+        let theta = self.coords.theta(g);
+        debug_assert!(theta.is_some(), "gains in force {g:?} with a wrong sign");
+        if let Some(theta) = theta {
             self.applied = self.coords.clip(&theta);
             self.stepped = false;
             self.predicted = None;
             self.rho = (self.rho * self.params.shrink).max(self.params.step_min);
+        }
+    }
+
+    /// The running θ is that of the gains in force: the gains it names, or θ of those gains
+    /// as [`Learn::runs_with`] records them.
+    fn check_runs_with(&self, g: &Gains) -> Result<(), String> {
+        let recorded = self.coords.theta(g).map(|t| self.coords.clip(&t));
+        if *g == self.coords.gains(&self.applied) || recorded == Some(self.applied) {
+            Ok(())
+        } else {
+            Err(format!(
+                "the learner's running theta {:?} is not that of the gains in force {g:?}",
+                self.applied
+            ))
         }
     }
 
@@ -407,6 +424,43 @@ mod tests {
             smallest = smallest.min(ls.rho);
         }
         assert!(smallest < params().step, "{smallest}");
+    }
+
+    #[test]
+    fn the_window_records_the_gains_that_ran() {
+        let c = coords();
+        let mut ls = WindowLs::new(params(), c).unwrap();
+        let proposed = ls.finish_cycle(1.0, &theorem1);
+        let (rho, window) = (ls.rho, ls.window.clone());
+        // Admitted as proposed: nothing changes.
+        ls.runs_with(&c.gains(&proposed));
+        assert_eq!((ls.applied, ls.rho), (proposed, rho));
+        assert!(ls.check_runs_with(&c.gains(&proposed)).is_ok());
+        // Projected halfway back to the nominal gains: the running θ is the projected point's,
+        // no step is tested, the radius shrinks (floored at step_min).
+        let ran = c.gains(&proposed.map(|x| 0.5 * x));
+        ls.stepped = true;
+        ls.predicted = Some(-1.0);
+        ls.runs_with(&ran);
+        assert_eq!(Some(ls.applied), c.theta(&ran).map(|t| c.clip(&t)));
+        assert!(!ls.stepped && ls.predicted.is_none());
+        assert_eq!(ls.rho, (rho * params().shrink).max(params().step_min));
+        assert!(ls.check_runs_with(&ran).is_ok());
+        assert!(ls
+            .check_runs_with(&c.gains(&proposed))
+            .unwrap_err()
+            .contains("running theta"));
+        // The cost that comes back is paired with the point that ran.
+        ls.finish_cycle(0.5, &theorem1);
+        assert_eq!(ls.window.len(), window.len() + 1);
+        assert_eq!(
+            ls.window.last().unwrap().0,
+            c.theta(&ran).map(|t| c.clip(&t)).unwrap()
+        );
+        let mut floor = ls.clone();
+        floor.rho = params().step_min;
+        floor.runs_with(&c.gains(&[0.0; 4]));
+        assert_eq!(floor.rho, params().step_min);
     }
 
     #[test]

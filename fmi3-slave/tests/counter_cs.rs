@@ -4,25 +4,10 @@
 //! Int32 `cycle` counts as before, a step before the event is handled and a set of the output
 //! clock are refused by name, and FMU states carry a pending tick (and refuse an invented one).
 
-use std::cell::RefCell;
-
-use fmi3_slave::{instantiation_token, Instance, LogSink, Refused, State, Status};
+use fmi3_slave::{instantiation_token, Instance, Refused, State};
 use fmu_counter::{vr, Counter, CYCLE_TICK};
 
-#[derive(Default)]
-struct Sink(RefCell<Vec<String>>);
-
-impl LogSink for Sink {
-    fn log(&self, _: Status, _: &str, message: &str) {
-        self.0.borrow_mut().push(message.to_string());
-    }
-}
-
-impl Sink {
-    fn last(&self) -> String {
-        self.0.borrow().last().cloned().unwrap_or_default()
-    }
-}
+use crate::messages::Sink;
 
 type K3 = Instance<Counter, Sink>;
 
@@ -30,6 +15,12 @@ const H: f64 = 1e-5;
 
 /// A counter with 5 ms cycles (500 steps of H) in Step Mode at t = 0.
 fn counter() -> K3 {
+    counter_with(5e-3, None)
+}
+
+/// A counter with cycles of `cycle_time` [s] and `lead` lead steps (None: the default), in
+/// Step Mode at t = 0.
+fn counter_with(cycle_time: f64, lead: Option<i32>) -> K3 {
     let mut k = K3::new(
         "counter",
         instantiation_token::<Counter>(),
@@ -38,7 +29,10 @@ fn counter() -> K3 {
         true,
     )
     .unwrap_or_else(|(_, e)| panic!("{e}"));
-    k.set_float64(&[vr::CYCLE_TIME], &[5e-3]).unwrap();
+    k.set_float64(&[vr::CYCLE_TIME], &[cycle_time]).unwrap();
+    if let Some(lead) = lead {
+        k.set_int32(&[vr::LEAD_STEPS], &[lead]).unwrap();
+    }
     k.enter_initialization_mode(None, 0.0, None).unwrap();
     k.exit_initialization_mode().unwrap();
     k.update_discrete_states().unwrap();
@@ -101,20 +95,7 @@ fn the_output_clock_ticks_at_each_cycle_end_until_the_update() {
 #[test]
 fn lead_steps_moves_the_counter_not_the_tick() {
     for lead in [0, 1] {
-        let mut k = K3::new(
-            "counter",
-            instantiation_token::<Counter>(),
-            Sink::default(),
-            true,
-            true,
-        )
-        .unwrap_or_else(|(_, e)| panic!("{e}"));
-        k.set_float64(&[vr::CYCLE_TIME], &[1e-3]).unwrap();
-        k.set_int32(&[vr::LEAD_STEPS], &[lead]).unwrap();
-        k.enter_initialization_mode(None, 0.0, None).unwrap();
-        k.exit_initialization_mode().unwrap();
-        k.update_discrete_states().unwrap();
-        k.enter_step_mode().unwrap();
+        let mut k = counter_with(1e-3, Some(lead));
         let mut first_change = None;
         for n in 1..=100 {
             let t = k.time();

@@ -3,28 +3,13 @@
 //! through the bytes; a tampered or foreign serialized state is refused with fmi3Error, the
 //! field named and the instance in Terminated, from where a good state restores it.
 
-use std::cell::RefCell;
-
 use fmi2_slave::Vr;
 use fmi3_slave::fmu_state::{max_state_bytes, STATE_FORMAT};
-use fmi3_slave::{instantiation_token, Instance, LogSink, Refused, State, Status};
+use fmi3_slave::{instantiation_token, Instance, Refused, State};
 use fmu_plant::{vr, Plant, CYCLE_RESET};
 use serde_json::Value;
 
-#[derive(Default)]
-struct Sink(RefCell<Vec<String>>);
-
-impl LogSink for Sink {
-    fn log(&self, _: Status, _: &str, message: &str) {
-        self.0.borrow_mut().push(message.to_string());
-    }
-}
-
-impl Sink {
-    fn last(&self) -> String {
-        self.0.borrow().last().cloned().unwrap_or_default()
-    }
-}
+use crate::messages::Sink;
 
 type P3 = Instance<Plant, Sink>;
 

@@ -2,22 +2,13 @@
 //! structure element by element, the instantiation token as the document's digest and the one
 //! the binary accepts, and the independent variable `time` the layer adds.
 
-use std::cell::RefCell;
-
 use fmi2_slave::Model;
 use fmi3_slave::instance::{time_vr, TIME_NAME};
 use fmi3_slave::xml::{instantiation_token, model_description, model_description_of};
-use fmi3_slave::{Instance, LogSink, Refused, Status};
+use fmi3_slave::{Instance, Refused};
 use fmu_plant::{vr, Plant, CYCLE_RESET};
 
-#[derive(Default)]
-struct Sink(RefCell<Vec<String>>);
-
-impl LogSink for Sink {
-    fn log(&self, _: Status, _: &str, message: &str) {
-        self.0.borrow_mut().push(message.to_string());
-    }
-}
+use crate::messages::Sink;
 
 /// The value of attribute `name` in the element starting at `element` of `xml`.
 fn attr<'a>(element: &'a str, name: &str) -> Option<&'a str> {

@@ -6,6 +6,7 @@
 mod c_abi;
 mod counter_cs;
 mod fmu_state;
+mod messages;
 mod model_description;
 mod plant_cs;
 mod plant_me;
